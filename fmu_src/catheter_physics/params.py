@@ -1,0 +1,193 @@
+"""Parameters and inputs of the catheter-vessel model, by their SPEC section 7 names.
+
+All values are SI (m, kg, s, N, rad). `Params` is fixed for a run (FMI parameters);
+`Inputs` may change at every step (FMI inputs). `NAMES` maps each FMI variable name to
+the field it sets, so the FMU face, the harness and `.ssv` files share one vocabulary.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+
+import numpy as np
+
+N_PER_MM15 = 1e3 ** 1.5  # 1 N/mm^1.5 in N/m^1.5 (31622.78)
+
+
+class ModelError(ValueError):
+    """Bad parameter or input: names the variable and the offending value."""
+
+    def __init__(self, name: str, value, reason: str):
+        self.name, self.value, self.reason = name, value, reason
+        super().__init__(f"{name} = {value!r}: {reason}")
+
+
+@dataclass(frozen=True)
+class Params:
+    """Fixed parameters (SPEC 2-4). Geometry: 'bend' (kink at x_bend, angle alpha),
+    'arc' (the bend with a circular fillet of radius fillet_radius), 'polyline' (points)."""
+    n_links: int = 20
+    link_length: float = 1e-4          # l, m
+    R_c: float = 5e-4                  # catheter radius, m
+    density: float = 6.5e3             # rho, kg/m^3
+    K_c: float = 8.9e-3                # joint stiffness, N m/rad
+    damping: float = 1e-8              # joint damping c_j, N m s/rad
+    q0: tuple = ()                     # rest angles, rad (empty: all zero)
+    R_v: float = 5e-4                  # vessel radius, m (constant part)
+    alpha: float = math.radians(5.0)   # bend angle, rad
+    x_bend: float = float("nan")       # kink x, m (nan: n*l, the SPEC 3 formula at R_v=R_c)
+    geometry: str = "bend"
+    fillet_radius: float = 0.0         # m, for geometry 'arc'
+    polyline: tuple = ()               # ((x, y), ...) m, for geometry 'polyline'
+    radius_table: tuple = ()           # ((s, R_v), ...) arclength m -> radius m; empty: R_v
+    friction_law: str = "ikuta"        # 'ikuta' | 'coulomb'
+    k_t: float = 1e5                   # coulomb stick stiffness, N/m
+    solver: str = "implicit"           # 'implicit' (default) | 'paper' (explicit Eq. 12-14)
+    max_substep: float = 1e-3          # implicit solver's largest internal step, s
+    paper_substep: float = 1e-8        # explicit scheme's step, s
+
+    def replace(self, **kw) -> "Params":
+        return dataclasses.replace(self, **kw)
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """Inputs held constant over a communication step (SPEC 7)."""
+    v_proximal: float = 1e-3           # m/s
+    K_v: float = 0.5 * N_PER_MM15      # N/m^1.5
+    mu_s0: float = 0.08
+    mu_d0: float = 0.04
+    mu_s_slope: float = 0.0            # 1/rad
+    mu_d_slope: float = 0.0            # 1/rad
+
+    def replace(self, **kw) -> "Inputs":
+        return dataclasses.replace(self, **kw)
+
+
+# FMI name -> (which struct, field). FRICTION_LAWS maps the FMI integer.
+NAMES = {
+    "v_proximal": ("inputs", "v_proximal"),
+    "vessel.K_v": ("inputs", "K_v"),
+    "vessel.mu_s0": ("inputs", "mu_s0"),
+    "vessel.mu_d0": ("inputs", "mu_d0"),
+    "vessel.mu_s_slope": ("inputs", "mu_s_slope"),
+    "vessel.mu_d_slope": ("inputs", "mu_d_slope"),
+    "vessel.R_v": ("params", "R_v"),
+    "vessel.alpha": ("params", "alpha"),
+    "vessel.x_bend": ("params", "x_bend"),
+    "catheter.K_c": ("params", "K_c"),
+    "catheter.R_c": ("params", "R_c"),
+    "catheter.link_length": ("params", "link_length"),
+    "catheter.density": ("params", "density"),
+    "catheter.damping": ("params", "damping"),
+    "friction.law": ("params", "friction_law"),
+    "friction.k_t": ("params", "k_t"),
+}
+FRICTION_LAWS = {1: "ikuta", 2: "coulomb"}
+
+
+def default_x_bend(p: Params) -> float:
+    """SPEC 3: the straight catheter's tip touches the inclined wall at t = 0."""
+    return p.n_links * p.link_length - (p.R_v - p.R_c) / math.sin(p.alpha)
+
+
+def apply(params: Params, inputs: Inputs, values: dict) -> tuple[Params, Inputs]:
+    """Return (params, inputs) with the FMI-named `values` applied."""
+    pk, ik = {}, {}
+    for name, value in values.items():
+        if name not in NAMES:
+            raise ModelError(name, value, "unknown variable")
+        which, fld = NAMES[name]
+        if fld == "friction_law":
+            if value not in FRICTION_LAWS and value not in FRICTION_LAWS.values():
+                raise ModelError(name, value, "must be 1 (ikuta) or 2 (coulomb)")
+            value = FRICTION_LAWS.get(value, value)
+        (pk if which == "params" else ik)[fld] = value
+    return params.replace(**pk), inputs.replace(**ik)
+
+
+def _finite(name, v):
+    if not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
+        raise ModelError(name, v, "must be a finite number")
+
+
+def check_inputs(u: Inputs) -> None:
+    """Raise ModelError for an input outside its physical range."""
+    for fmi, (which, fld) in NAMES.items():
+        if which == "inputs":
+            _finite(fmi, getattr(u, fld))
+    if u.K_v < 0:
+        raise ModelError("vessel.K_v", u.K_v, "must be >= 0")
+    for fmi in ("vessel.mu_s0", "vessel.mu_d0"):
+        if getattr(u, NAMES[fmi][1]) < 0:
+            raise ModelError(fmi, getattr(u, NAMES[fmi][1]), "must be >= 0")
+    if u.mu_d0 > u.mu_s0:
+        raise ModelError("vessel.mu_d0", u.mu_d0, f"must be <= vessel.mu_s0 = {u.mu_s0!r}")
+
+
+def check_params(p: Params) -> None:
+    """Raise ModelError for a parameter outside its physical range."""
+    for fmi, (which, fld) in NAMES.items():
+        if which == "params" and fld not in ("friction_law", "x_bend"):
+            _finite(fmi, getattr(p, fld))
+    if not (isinstance(p.n_links, (int, np.integer)) and p.n_links >= 1):
+        raise ModelError("catheter.n_links", p.n_links, "must be an integer >= 1")
+    for fmi in ("catheter.K_c", "catheter.R_c", "catheter.link_length", "catheter.density", "vessel.R_v"):
+        v = getattr(p, NAMES[fmi][1])
+        if v <= 0:
+            raise ModelError(fmi, v, "must be > 0")
+    for fmi in ("catheter.damping", "friction.k_t"):
+        v = getattr(p, NAMES[fmi][1])
+        if v < 0:
+            raise ModelError(fmi, v, "must be >= 0")
+    if p.R_v < p.R_c:
+        raise ModelError("vessel.R_v", p.R_v, f"must be >= catheter.R_c = {p.R_c!r}")
+    if not abs(p.alpha) < math.pi / 2:
+        raise ModelError("vessel.alpha", p.alpha, "must be in (-pi/2, pi/2)")
+    if p.friction_law not in FRICTION_LAWS.values():
+        raise ModelError("friction.law", p.friction_law, "must be 'ikuta' or 'coulomb'")
+    if p.solver not in ("implicit", "paper"):
+        raise ModelError("solver", p.solver, "must be 'implicit' or 'paper'")
+    if p.q0 and len(p.q0) != p.n_links:
+        raise ModelError("catheter.q0", len(p.q0), f"needs {p.n_links} rest angles")
+    if not math.isnan(p.x_bend):
+        _finite("vessel.x_bend", p.x_bend)
+
+
+# ---- SSP parameter sets (.ssv) -------------------------------------------------------
+_SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+_SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+
+
+def read_ssv(path) -> dict:
+    """FMI-named values of an SSP 1.0 parameter set: {name: float | int}."""
+    root = ET.parse(path).getroot()
+    out = {}
+    for par in root.iter(f"{{{_SSV_NS}}}Parameter"):
+        name = par.get("name")
+        for child in par:
+            tag = child.tag.split("}")[1]
+            raw = child.get("value")
+            out[name] = int(raw) if tag == "Integer" else float(raw)
+    return out
+
+
+def write_ssv(path, name: str, values: dict, units: dict | None = None) -> None:
+    """Write `values` ({FMI name: number}) as an SSP 1.0 parameter set."""
+    ET.register_namespace("ssv", _SSV_NS)
+    ET.register_namespace("ssc", _SSC_NS)
+    root = ET.Element(f"{{{_SSV_NS}}}ParameterSet", {"version": "1.0", "name": name})
+    pars = ET.SubElement(root, f"{{{_SSV_NS}}}Parameters")
+    for k, v in values.items():
+        par = ET.SubElement(pars, f"{{{_SSV_NS}}}Parameter", {"name": k})
+        if isinstance(v, (int, np.integer)) and not isinstance(v, bool):
+            ET.SubElement(par, f"{{{_SSV_NS}}}Integer", {"value": str(int(v))})
+        else:
+            attrs = {"value": repr(float(v))}
+            if units and k in units:
+                attrs["unit"] = units[k]
+            ET.SubElement(par, f"{{{_SSV_NS}}}Real", attrs)
+    ET.indent(root)
+    ET.ElementTree(root).write(path, xml_declaration=True, encoding="UTF-8")
