@@ -1,0 +1,16 @@
+"""Catheter-vessel contact and friction physics (SPEC sections 2-4, 6). No FMI here.
+
+The step is a pipeline of stages, each in its own module, plain arrays between them:
+  kinematics (link angles -> points, Jacobians, mass matrix)
+  -> vessel (nearest centerline point) -> contact (penetration, Eq. 10 normal force)
+  -> friction (Appendix A "ikuta" law, regularised "coulomb" law)
+  -> solvers (implicit quasi-static default; the paper's explicit Eq. 12-14).
+
+    model = build_model(Params(...))
+    state = initial_state(model)
+    state, out = step(model, state, Inputs(...), dt)
+"""
+from .params import (ModelError, Params, Inputs, NAMES, FRICTION_LAWS, N_PER_MM15, apply,
+                     check_inputs, check_params, read_ssv, write_ssv)
+from .model import (Model, State, SolverError, build_model, initial_state, step, outputs,
+                    state_to_bytes, state_from_bytes)

@@ -1,0 +1,60 @@
+"""Stage 4 (reference solver "paper"): the explicit scheme of Eq. 12-14 (SPEC 6).
+
+    qdd = M^-1 [tau - h],  qd(t+dt) = qd + qdd dt,  q(t+dt) = q + qd dt + dt^2 qdd / 2
+
+(Eq. 14's left side read as q(t+dt)), with the friction law of Appendix A evaluated at the
+points' actual velocities. At Table 1's values the joints ring at ~1e6 rad/s, so it needs
+sub-steps of ~1e-8 s (Params.paper_substep) and some joint damping; it is kept as the
+reference the default solver is checked against, not for production use.
+"""
+import numpy as np
+
+from . import friction, kinematics
+from .model import State, evaluate
+
+
+def _modes(fr, v, mu_s):
+    """Appendix A at velocity v: static inside the cone, kinetic outside, none at v_t = 0."""
+    vn = np.einsum("ij,ij->i", fr.n, v)
+    vt = np.einsum("ij,ij->i", fr.t, v)
+    in_cone = (vn > 0) & (np.abs(vt) <= mu_s * vn)
+    kin = np.where(vt > 0, friction.KINETIC_POS, np.where(vt < 0, friction.KINETIC_NEG, friction.FREE))
+    return np.where(in_cone, friction.STATIC, kin).astype(np.int8)
+
+
+def advance(model, s: State, u, dt: float) -> State:
+    p = model.p
+    l, m, I = p.link_length, model.m, model.I
+    k = max(1, int(np.ceil(dt / p.paper_substep - 1e-9)))
+    h = dt / k
+    q, qd, x_b = s.q.copy(), s.qd.copy(), s.x_b
+    v_b = u.v_proximal
+    if v_b != s.v_b:
+        # the base's speed jumps (held inputs): the joint rates take the impulse that keeps
+        # the chain's momentum consistent, M dqd = -M_qb dv_b
+        pts = kinematics.points(x_b, kinematics.link_angles(q), l)
+        qd = qd - np.linalg.solve(kinematics.mass_matrix(pts, m, I),
+                                  kinematics.base_coupling(pts, m) * (v_b - s.v_b))
+    zeros = np.zeros(p.n_links)
+    for _ in range(k):
+        phi = kinematics.link_angles(q)
+        pts = kinematics.points(x_b, phi, l)
+        J = kinematics.point_jacobians(pts)
+        vel = np.einsum("kai,i->ka", J, qd)
+        vel[:, 0] += v_b
+        ev0 = evaluate(model, u, x_b, phi, lambda P: vel, np.zeros(p.n_links, np.int8), zeros, zeros)
+        mode = _modes(ev0["frame"], vel, ev0["mu_s"])
+        ev = evaluate(model, u, x_b, phi, lambda P: vel, mode, zeros, zeros)
+        F = ev["F"]
+        tau = np.einsum("kai,ka->i", J, F) - p.K_c * (q - model.q0) - p.damping * qd
+        Jc = kinematics.point_jacobians(pts, kinematics.centres(pts))
+        a0 = kinematics.centre_accelerations(pts, phi, qd, l)
+        M = kinematics.mass_matrix(pts, m, I)
+        qdd = np.linalg.solve(M, tau - m * np.einsum("kai,ka->i", Jc, a0))
+        # the base's force on the chain: the links' momentum rate minus the wall's force
+        F_x = float(m * (np.einsum("ki,i->k", Jc[:, 0, :], qdd) + a0[:, 0]).sum() - F[:, 0].sum())
+        q = q + qd * h + 0.5 * h * h * qdd
+        qd = qd + qdd * h
+        x_b = x_b + v_b * h
+    return State(t=s.t + dt, x_b=x_b, v_b=v_b, q=q, qd=qd, mode=mode, u_t=s.u_t, lam=zeros,
+                 g=ev["g"], F_x=F_x, jammed=0)

@@ -1,0 +1,103 @@
+"""Stage 3, constraint forces: friction coefficients (Eq. 15-16) and the two friction laws
+(SPEC 4). Everything per contact point, vectorised; the tangential force is a signed scalar
+g along the wall's forward tangent t, so the contact force is F = -|f_n| n + g t (N).
+
+dp is the point's displacement over the step (m); v = dp/dt, and both laws only use the
+direction of v or the displacement itself, so dt cancels. Each function returns
+(g, dg/dp): dg/dp (n, 2) is the derivative at a fixed mode, for the Newton tangent (the
+coefficients' dependence on the contact angle is left out of it: it is small, and only
+slows convergence, the residual stays exact).
+"""
+import numpy as np
+
+# point modes (int8), kept from step to step
+FREE, STATIC, KINETIC_POS, KINETIC_NEG, HOLD = 0, 1, 2, 3, 4   # ikuta
+STICK, SLIDE = 1, 2                                            # coulomb
+EPS_DP = 1e-14   # m: a tangential displacement this small over a step counts as zero
+
+
+def coefficients(theta, mu_s0, mu_d0, mu_s_slope, mu_d_slope):
+    """(mu_s, mu_d) at contact angles theta (rad): lines clamped at 0, mu_d <= mu_s."""
+    mu_s = np.maximum(mu_s0 + mu_s_slope * theta, 0.0)
+    mu_d = np.minimum(np.maximum(mu_d0 + mu_d_slope * theta, 0.0), mu_s)
+    return mu_s, mu_d
+
+
+def _rates(fr, dp):
+    """Normal and tangential displacement and their gradients w.r.t. the point position."""
+    vn = np.einsum("ij,ij->i", fr.n, dp)
+    vt = np.einsum("ij,ij->i", fr.t, dp)
+    k = fr.inv_rho
+    dvn = fr.n + (k * vt)[:, None] * fr.t       # the frame turns as the point moves
+    dvt = (1.0 - k * vn)[:, None] * fr.t
+    return vn, vt, dvn, dvt
+
+
+def ikuta(mode, f, fp, fr, dp, lam, mu_s, mu_d):
+    """Appendix A (SPEC 4), for points in the given modes.
+
+    STATIC: the force is collinear with -v: g = -|f_n| v_t/v_n, clipped at mu_s|f_n| (the
+    clip is only active where the mode is inconsistent, so the next mode round switches it).
+    KINETIC_POS/NEG: g = -/+ mu_d|f_n| (sliding forward/backward). HOLD: g = lam, the
+    multiplier of the constraint v_t = 0. FREE: no friction.
+    """
+    vn, vt, dvn, dvt = _rates(fr, dp)
+    g = np.zeros_like(f)
+    dg = np.zeros_like(dp)
+    kin = (mode == KINETIC_POS) | (mode == KINETIC_NEG)
+    s = np.where(mode == KINETIC_POS, 1.0, -1.0)
+    g = np.where(kin, -s * mu_d * f, g)
+    dg = np.where(kin[:, None], (-s * mu_d * fp)[:, None] * fr.n, dg)
+    st = mode == STATIC
+    if np.any(st):
+        pos = vn > 0
+        vn_safe = np.where(pos, vn, 1.0)
+        r_raw = vt / vn_safe
+        sat = ~pos | (np.abs(r_raw) > mu_s)
+        r = np.where(sat, np.sign(vt) * mu_s, r_raw)
+        dr = np.where(sat[:, None], 0.0, (dvt * vn_safe[:, None] - vt[:, None] * dvn) / (vn_safe ** 2)[:, None])
+        g = np.where(st, -f * r, g)
+        dg = np.where(st[:, None], -(fp * r)[:, None] * fr.n - f[:, None] * dr, dg)
+    hold = mode == HOLD
+    g = np.where(hold, lam, g)
+    return g, dg, hold, vt, dvt
+
+
+def ikuta_next_modes(mode, active, f, fr, dp, lam, mu_s, mu_d):
+    """Modes after a solve at fixed modes: consistent points keep theirs (so where static
+    and kinetic are both consistent the previous one stays); the others switch."""
+    vn, vt, _, _ = _rates(fr, dp)
+    moving = np.abs(vt) > EPS_DP
+    in_cone = (vn > 0) & (np.abs(vt) <= mu_s * vn * (1 + 1e-9) + EPS_DP)
+    by_velocity = np.where(in_cone, STATIC,
+                           np.where(moving, np.where(vt > 0, KINETIC_POS, KINETIC_NEG), HOLD))
+    s = np.where(mode == KINETIC_POS, 1.0, -1.0)
+    kin = (mode == KINETIC_POS) | (mode == KINETIC_NEG)
+    ok_kin = kin & (s * vt > EPS_DP) & ~in_cone
+    ok_static = (mode == STATIC) & in_cone
+    ok_hold = (mode == HOLD) & (vn <= EPS_DP) & (np.abs(lam) <= mu_d * f * (1 + 1e-9) + 1e-300)
+    new = by_velocity.copy()
+    # a kinetic point that reversed while unloading stops first (SPEC 4: hold it)
+    reversed_ = kin & ~ok_kin & ~in_cone
+    new = np.where(reversed_, HOLD, new)
+    # a held point that cannot be held slides against the load it could not carry
+    slip = (mode == HOLD) & ~ok_hold
+    new = np.where(slip, np.where(vn > EPS_DP, STATIC, np.where(lam < 0, KINETIC_POS, KINETIC_NEG)), new)
+    ok = ok_kin | ok_static | ok_hold
+    new = np.where(ok, mode, new)
+    return np.where(active, new, FREE).astype(np.int8)
+
+
+def coulomb(stuck, f, fp, fr, dp, u_old, k_t, mu_s, mu_d):
+    """Regularised stick-slip (SPEC 4): a tangential spring k_t (N/m) with elongation u
+    (m) sticks while |k_t u| <= mu_lim |f_n| and slides at mu_lim |f_n| otherwise, with
+    mu_lim = mu_s for a point stuck at the start of the step, mu_d for a sliding one."""
+    _, vt, _, dvt = _rates(fr, dp)
+    mu_lim = np.where(stuck, mu_s, mu_d)
+    trial = -k_t * (u_old + vt)
+    lim = mu_lim * f
+    stick = np.abs(trial) <= lim
+    sg = np.sign(trial)
+    g = np.where(stick, trial, sg * lim)
+    dg = np.where(stick[:, None], -k_t * dvt, (sg * mu_lim * fp)[:, None] * fr.n)
+    return g, dg, stick

@@ -1,0 +1,152 @@
+"""Stage 4 (default solver): implicit quasi-static stepping (SPEC 6).
+
+Insertion at mm/s is quasi-static: the joints ring at ~1e6 rad/s, so inertia is left out
+and each step solves, at the end of the step, the equilibrium of the damped chain
+
+    K_c (q - q0) + c_j (q - q_old)/h = sum_i J_i^T F_i(q)          (Eq. 9 with qdd = 0)
+
+with the friction law evaluated with v_i = (p_i(t+h) - p_i(t))/h and normals, tangents
+and forces taken at t+h (SPEC 4). It is backward Euler for the damping term, so stable at
+any step. Newton's method runs on the absolute link angles phi; its linear system is
+made banded (O(n)) by carrying, per link, the point displacement w_k and the force sum
+N_k = sum_{i>=k} dF_i as extra unknowns, and the HOLD multipliers (friction.py) as a
+sixth. Friction modes are fixed during a Newton solve and switched between solves until
+every point's mode is consistent (friction.ikuta_next_modes).
+"""
+import numpy as np
+from scipy.linalg import solve_banded
+
+from . import friction, kinematics
+from .model import SolverError, State, evaluate
+
+NEWTON_MAX = 40
+MODE_ROUNDS_MAX = 12
+TOL_PHI = 1e-12        # rad: Newton update small enough to stop
+MAX_DPHI = 0.05        # rad: largest Newton update taken at once
+SPLIT_MAX = 8          # a failed step is halved up to this many times
+
+
+def _newton_matrix(kbar, l, u, du, N, A, t, hold, dvt):
+    """Banded (6, 6) matrix of the augmented Newton system; block k = [phi, w(2), N(2), lam]."""
+    n = u.shape[0]
+    b = 6 * np.arange(n)
+    rows, cols, vals = [], [], []
+
+    def put(r, c, v):
+        rows.append(r); cols.append(c); vals.append(np.broadcast_to(v, r.shape))
+    diag = np.full(n, 2 * kbar); diag[-1] = kbar
+    put(b, b, diag + l * np.einsum("ij,ij->i", u, N))          # elastic + du'/dphi . N
+    put(b[1:], b[:-1], -kbar); put(b[:-1], b[1:], -kbar)
+    for a in range(2):
+        put(b, b + 3 + a, -l * du[:, a])                          # -l u'_k . dN_k
+        put(b + 1 + a, b + 1 + a, 1.0)                            # dw_k - dw_{k-1} - l u'_k dphi_k
+        put(b[1:] + 1 + a, b[:-1] + 1 + a, -1.0)
+        put(b + 1 + a, b, -l * du[:, a])
+        put(b + 3 + a, b + 3 + a, 1.0)                            # dN_k - dN_{k+1} - A_k dw_k - t_k dlam_k
+        put(b[:-1] + 3 + a, b[1:] + 3 + a, -1.0)
+        for c in range(2):
+            put(b + 3 + a, b + 1 + c, -A[:, a, c])
+        put(b + 3 + a, b + 5, np.where(hold, -t[:, a], 0.0))
+        put(b + 5, b + 1 + a, np.where(hold, dvt[:, a], 0.0))     # HOLD: dvt . dw = -vt
+    put(b + 5, b + 5, np.where(hold, 0.0, 1.0))                   # otherwise lam -> 0
+    r = np.concatenate(rows); c = np.concatenate(cols); v = np.concatenate(vals)
+    ab = np.zeros((13, 6 * n))
+    np.add.at(ab, (6 + r - c, c), v)
+    return ab
+
+
+def _solve(model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h):
+    """Newton at fixed modes. Returns (phi, lam, ev) or None if it does not converge."""
+    p = model.p
+    l = p.link_length
+    kbar = p.K_c + p.damping / h
+    dp_of = lambda P: P - P_old
+    for _ in range(NEWTON_MAX):
+        ev = evaluate(model, u, x_b1, phi, dp_of, mode, lam, u_t)
+        q = kinematics.joint_angles(phi)
+        tau = p.K_c * (q - model.q0) + p.damping * (q - q_old) / h
+        N = np.cumsum(ev["F"][::-1], axis=0)[::-1]
+        uvec = np.stack((np.cos(phi), np.sin(phi)), axis=1)
+        du = np.stack((-uvec[:, 1], uvec[:, 0]), axis=1)
+        R = tau - np.append(tau[1:], 0.0) - l * np.einsum("ij,ij->i", du, N)
+        hold = ev["hold"]
+        rhs = np.zeros(6 * phi.size)
+        rhs[0::6] = -R
+        rhs[5::6] = np.where(hold, -ev["vt"] if ev["vt"] is not None else 0.0, -lam)
+        ab = _newton_matrix(kbar, l, uvec, du, N, ev["A"], ev["frame"].t, hold,
+                            ev["dvt"] if ev["dvt"] is not None else np.zeros_like(ev["P"]))
+        try:
+            x = solve_banded((6, 6), ab, rhs, check_finite=False)
+        except (np.linalg.LinAlgError, ValueError):
+            return None
+        dphi = x[0::6]
+        big = np.max(np.abs(dphi))
+        if not np.isfinite(big):
+            return None
+        scale = min(1.0, MAX_DPHI / big) if big > 0 else 1.0
+        phi = phi + scale * dphi
+        lam = lam + scale * x[5::6]
+        if big < TOL_PHI:
+            return phi, lam, evaluate(model, u, x_b1, phi, dp_of, mode, lam, u_t)
+    return None
+
+
+def _substep(model, s: State, u, h):
+    """One implicit step of size h, or None if it cannot be solved."""
+    p = model.p
+    x_b1 = s.x_b + u.v_proximal * h
+    phi_old = kinematics.link_angles(s.q)
+    P_old = kinematics.points(s.x_b, phi_old, p.link_length)[1:]
+    phi = kinematics.link_angles(s.q + h * s.qd)                 # predictor
+    mode, lam = s.mode.copy(), s.lam.copy()
+    jammed = 0
+    for _ in range(MODE_ROUNDS_MAX):
+        sol = _solve(model, u, x_b1, P_old, s.q, phi, mode, lam, s.u_t, h)
+        if sol is None and not np.array_equal(phi, phi_old):
+            phi = phi_old                                        # retry from the last state
+            sol = _solve(model, u, x_b1, P_old, s.q, phi, mode, lam, s.u_t, h)
+        if sol is None:
+            return None
+        phi, lam, ev = sol
+        if p.friction_law == "coulomb":
+            stick = ev["stick"]
+            new_mode = np.where(ev["active"], np.where(stick, friction.STICK, friction.SLIDE), friction.FREE)
+            break
+        new_mode = friction.ikuta_next_modes(mode, ev["active"], ev["f"], ev["frame"], ev["dp"], lam,
+                                             ev["mu_s"], ev["mu_d"])
+        if np.array_equal(new_mode, mode):
+            break
+        mode = new_mode
+        lam = np.where(mode == friction.HOLD, lam, 0.0)
+    else:
+        jammed = int(np.sum(new_mode != mode))
+        new_mode = mode
+    q = kinematics.joint_angles(phi)
+    active = ev["active"]
+    g = ev["g"]
+    u_t = np.where(active, -g / p.k_t, 0.0) if p.friction_law == "coulomb" else s.u_t
+    return State(t=s.t + h, x_b=x_b1, v_b=u.v_proximal, q=q, qd=(q - s.q) / h,
+                 mode=new_mode.astype(np.int8), u_t=u_t,
+                 lam=np.where(new_mode == friction.HOLD, lam, 0.0), g=g,
+                 F_x=float(-ev["F"][:, 0].sum()), jammed=jammed)
+
+
+def _advance_interval(model, s, u, h, depth):
+    new = _substep(model, s, u, h)
+    if new is not None:
+        return new
+    if depth >= SPLIT_MAX:
+        raise SolverError(f"implicit step of {h:.3g} s at t = {s.t:.6g} s did not converge "
+                          f"after {SPLIT_MAX} halvings")
+    mid = _advance_interval(model, s, u, h / 2, depth + 1)
+    return _advance_interval(model, mid, u, h / 2, depth + 1)
+
+
+def advance(model, s: State, u, dt: float) -> State:
+    """Advance by dt in equal sub-steps no longer than Params.max_substep."""
+    k = max(1, int(np.ceil(dt / model.p.max_substep - 1e-9)))
+    h = dt / k
+    t_end = s.t + dt
+    for _ in range(k):
+        s = _advance_interval(model, s, u, h, 0)
+    return State(**{**s.__dict__, "t": t_end})

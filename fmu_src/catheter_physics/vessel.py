@@ -1,0 +1,170 @@
+"""Stage 2a, geometry: vessel centerlines and nearest-point queries (SPEC 3).
+
+A centerline is a chain of primitives (straight segments, circular arcs) from the
+proximal end on. Its first and last segments continue as straight rays (`FAR` long),
+so no point is ever "past the end". The radius is constant or a table R_v(s) over the
+centerline's arclength s. All lengths m, angles rad.
+"""
+import csv
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .params import ModelError
+
+FAR = 1.0  # m: length of the end rays, far beyond any catheter here
+
+
+@dataclass(frozen=True)
+class Centerline:
+    seg_a: np.ndarray      # (ms, 2) segment starts
+    seg_d: np.ndarray      # (ms, 2) segment vectors (end - start)
+    seg_s0: np.ndarray     # (ms,) arclength at the start
+    arc_c: np.ndarray      # (ma, 2) centres
+    arc_r: np.ndarray      # (ma,) radii
+    arc_a0: np.ndarray     # (ma,) polar angle of the start point about the centre
+    arc_sweep: np.ndarray  # (ma,) signed swept angle (+ counter-clockwise)
+    arc_s0: np.ndarray     # (ma,) arclength at the start
+    radius_s: np.ndarray   # (k,) table arclengths (empty: constant R_v)
+    radius_R: np.ndarray   # (k,) table radii
+
+
+def _build(pieces, R_v_table=()):
+    """pieces: ('seg', a, b) and ('arc', c, r, a0, sweep) in order along the centerline."""
+    segs, arcs, s = [], [], 0.0
+    for pc in pieces:
+        if pc[0] == "seg":
+            a, b = np.asarray(pc[1], float), np.asarray(pc[2], float)
+            segs.append((a, b - a, s))
+            s += float(np.hypot(*(b - a)))
+        else:
+            _, c, r, a0, sw = pc
+            arcs.append((np.asarray(c, float), r, a0, sw, s))
+            s += abs(sw) * r
+    tab = np.asarray(R_v_table, float).reshape(-1, 2)
+    col = lambda rows, i: np.array([r[i] for r in rows]) if rows else np.zeros((0,) if i else (0, 2))
+    return Centerline(
+        seg_a=np.array([x[0] for x in segs]).reshape(-1, 2), seg_d=np.array([x[1] for x in segs]).reshape(-1, 2),
+        seg_s0=np.array([x[2] for x in segs]),
+        arc_c=np.array([x[0] for x in arcs]).reshape(-1, 2), arc_r=col(arcs, 1), arc_a0=col(arcs, 2),
+        arc_sweep=col(arcs, 3), arc_s0=col(arcs, 4),
+        radius_s=tab[:, 0].copy(), radius_R=tab[:, 1].copy())
+
+
+def bend(x_bend, alpha, radius_table=()):
+    """SPEC 3 'bend': along +x to (x_bend, 0), then straight at angle alpha (a kink)."""
+    B = np.array([x_bend, 0.0])
+    return _build([("seg", (x_bend - FAR, 0.0), B),
+                   ("seg", B, B + FAR * np.array([math.cos(alpha), math.sin(alpha)]))], radius_table)
+
+
+def arc_bend(x_bend, alpha, fillet_radius, radius_table=()):
+    """The bend with its kink rounded by a circular arc of radius fillet_radius (tangent
+    to both straight parts), so the centreline turns smoothly by alpha."""
+    if fillet_radius <= 0:
+        raise ModelError("vessel.fillet_radius", fillet_radius, "must be > 0 for an arc bend")
+    if alpha == 0:
+        return bend(x_bend, alpha, radius_table)
+    sg = math.copysign(1.0, alpha)
+    d = fillet_radius * math.tan(abs(alpha) / 2)
+    t0 = np.array([x_bend - d, 0.0])
+    e = np.array([math.cos(alpha), math.sin(alpha)])
+    t1 = np.array([x_bend, 0.0]) + d * e
+    c = t0 + np.array([0.0, sg * fillet_radius])
+    return _build([("seg", t0 - (FAR, 0.0), t0),
+                   ("arc", c, fillet_radius, -sg * math.pi / 2, alpha),
+                   ("seg", t1, t1 + FAR * e)], radius_table)
+
+
+def polyline(points, radius_table=()):
+    """Straight segments through `points` ((k, 2), m); the end segments continue as rays."""
+    P = np.asarray(points, float)
+    if P.ndim != 2 or P.shape[1] != 2 or len(P) < 2:
+        raise ModelError("vessel.polyline", P.shape, "needs at least 2 points (x, y)")
+    d = np.diff(P, axis=0)
+    L = np.hypot(d[:, 0], d[:, 1])
+    if np.any(L <= 0) or not np.all(np.isfinite(P)):
+        raise ModelError("vessel.polyline", P.tolist(), "points must be finite and distinct")
+    P = P.copy()
+    P[0] -= FAR * d[0] / L[0]
+    P[-1] += FAR * d[-1] / L[-1]
+    return _build([("seg", P[i], P[i + 1]) for i in range(len(P) - 1)], radius_table)
+
+
+def load_polyline_csv(path):
+    """Read a vessel CSV with columns x_m, y_m and optionally R_v_m (radius at each point).
+
+    Returns (points (k, 2), radius_table ((s, R_v), ...) or ())."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    for col in ("x_m", "y_m"):
+        if not rows or col not in rows[0]:
+            raise ModelError("vessel.csv", str(path), f"missing column {col!r}")
+    P = np.array([[float(r["x_m"]), float(r["y_m"])] for r in rows])
+    if "R_v_m" not in rows[0]:
+        return P, ()
+    s = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(P, axis=0).T)))) + FAR
+    return P, tuple(zip(s, (float(r["R_v_m"]) for r in rows)))
+
+
+def radius(cl: Centerline, s, R_v):
+    """Vessel radius at arclength s (m): the table if given, else the constant R_v."""
+    if cl.radius_s.size == 0:
+        return np.full_like(s, R_v)
+    return np.interp(s, cl.radius_s, cl.radius_R)
+
+
+def nearest(cl: Centerline, P):
+    """Nearest centerline points of P (n, 2).
+
+    Returns c (n, 2) the nearest points, s (n,) their arclength, t (n, 2) the unit forward
+    tangent of the wall there, and inv_rho (n,) the rate (1/m) at which the direction
+    (P - c)/|P - c| turns per unit tangential motion of P: 0 on a straight segment,
+    1/|P - C| on an arc of centre C, 1/|P - c| where c is a vertex (a kink or an end),
+    whose wall tangent is taken perpendicular to P - c.
+    """
+    best = np.full(P.shape[0], np.inf)
+    c = np.zeros_like(P); s = np.zeros(P.shape[0]); t = np.zeros_like(P); inv_rho = np.zeros(P.shape[0])
+    if cl.seg_a.size:
+        L2 = np.einsum("ij,ij->i", cl.seg_d, cl.seg_d)
+        rel = P[:, None, :] - cl.seg_a[None]                              # (n, m, 2)
+        tau_raw = np.einsum("nmj,mj->nm", rel, cl.seg_d) / L2
+        tau = np.clip(tau_raw, 0.0, 1.0)
+        cc = cl.seg_a[None] + tau[..., None] * cl.seg_d[None]
+        dist = np.hypot(*(P[:, None, :] - cc).transpose(2, 0, 1))
+        k = np.argmin(dist, axis=1)
+        r = np.arange(P.shape[0])
+        best = dist[r, k]
+        c = cc[r, k]
+        L = np.sqrt(L2[k])
+        s = cl.seg_s0[k] + tau[r, k] * L
+        t = cl.seg_d[k] / L[:, None]
+        vertex = (tau_raw[r, k] != tau[r, k]) & (best > 0)
+        if np.any(vertex):
+            nv = (P[vertex] - c[vertex]) / best[vertex, None]
+            tv = np.stack((nv[:, 1], -nv[:, 0]), axis=1)                   # perpendicular to l
+            tv *= np.sign(np.einsum("ij,ij->i", tv, t[vertex]) + 1e-300)[:, None]
+            t[vertex] = tv
+            inv_rho[vertex] = 1.0 / best[vertex]
+    if cl.arc_c.size:
+        rv = P[:, None, :] - cl.arc_c[None]
+        rn = np.hypot(rv[..., 0], rv[..., 1])
+        ang = np.arctan2(rv[..., 1], rv[..., 0])
+        sg = np.sign(cl.arc_sweep)
+        rel = np.mod((ang - cl.arc_a0) * sg, 2 * np.pi)
+        inside = (rel <= np.abs(cl.arc_sweep)) & (rn > 0)
+        dist = np.where(inside, np.abs(rn - cl.arc_r), np.inf)
+        k = np.argmin(dist, axis=1)
+        r = np.arange(P.shape[0])
+        better = dist[r, k] < best
+        if np.any(better):
+            i = r[better]; kk = k[better]
+            rhat = rv[i, kk] / rn[i, kk, None]
+            best[i] = dist[i, kk]
+            c[i] = cl.arc_c[kk] + cl.arc_r[kk, None] * rhat
+            s[i] = cl.arc_s0[kk] + rel[i, kk] * cl.arc_r[kk]
+            t[i] = sg[kk, None] * np.stack((-rhat[:, 1], rhat[:, 0]), axis=1)
+            # n = (P - c)/|P - c| is +rhat outside the arc, -rhat inside
+            inv_rho[i] = np.sign(rn[i, kk] - cl.arc_r[kk]) / rn[i, kk]
+    return c, s, t, inv_rho
