@@ -1,0 +1,182 @@
+"""CatheterVessel: the FMI 2.0 co-simulation face of catheter_physics (SPEC 7).
+
+Thin: the variable table (the one place that defines the interface), the mapping of FMI
+values to catheter_physics.Params/Inputs, and the state hooks. Everything generic (units,
+modelDescription, error handling, FMU state) is in fmi_face.py; all physics is in
+catheter_physics. Built by `python build_fmu.py` (which writes the build settings,
+n_links, to resources/catheter_vessel_build.json; read per instance).
+"""
+import hashlib
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import catheter_physics as cp
+from pythonfmu.default_experiment import DefaultExperiment
+
+
+def load_face():
+    """Import fmi_face.py (beside this file) under a name derived from its content: module
+    names are global in the host process, and another FMU may ship another version."""
+    path = Path(__file__).with_name("fmi_face.py")
+    name = "fmi_face_" + hashlib.sha256(path.read_bytes()).hexdigest()[:12]
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+_face = load_face()
+FmiFace, Var = _face.FmiFace, _face.Var
+
+_P, _I = cp.Params(), cp.Inputs()
+_PI2 = math.pi / 2
+
+
+def variable_table(n: int) -> list:
+    """The interface of an n-link build (SPEC 7). Order = value references."""
+    l = _P.link_length
+    R, I, O = "Real", "Integer", "parameter"
+    return [
+        # inputs: held over a communication step, may change at every communication point
+        Var("v_proximal", R, "input", "continuous", "Proximal insertion speed dx_b/dt",
+            "m/s", _I.v_proximal, display_unit="mm/s"),
+        Var("vessel.K_v", R, "input", "continuous",
+            "Wall stiffness of the normal contact law f_n = K_v delta^1.5 (Eq. 10)",
+            "N/m1.5", _I.K_v, min=0.0, display_unit="N/mm1.5"),
+        Var("vessel.mu_s0", R, "input", "continuous",
+            "Static friction coefficient at contact angle 0: mu_s = mu_s0 + mu_s_slope theta",
+            "1", _I.mu_s0, min=0.0),
+        Var("vessel.mu_d0", R, "input", "continuous",
+            "Kinetic friction coefficient at contact angle 0: mu_d = mu_d0 + mu_d_slope theta "
+            "(<= vessel.mu_s0)", "1", _I.mu_d0, min=0.0),
+        Var("vessel.mu_s_slope", R, "input", "continuous",
+            "Slope of mu_s over the contact angle (clamped at 0)", "1/rad", _I.mu_s_slope),
+        Var("vessel.mu_d_slope", R, "input", "continuous",
+            "Slope of mu_d over the contact angle (clamped at 0, kept <= mu_s)", "1/rad",
+            _I.mu_d_slope),
+        # parameters: fixed, set before exitInitializationMode
+        Var("vessel.R_v", R, O, "fixed", "Vessel radius (>= catheter.R_c)", "m", _P.R_v,
+            min=0.0, initial="exact", display_unit="mm"),
+        Var("vessel.alpha", R, O, "fixed", "Bend angle of the vessel centerline (kink at "
+            "vessel.x_bend, counter-clockwise)", "rad", _P.alpha, min=-_PI2, max=_PI2,
+            initial="exact", display_unit="deg"),
+        Var("vessel.x_bend", R, O, "fixed", "x of the centerline's kink; the paper scenario "
+            "uses n l - (R_v - R_c)/sin(alpha)", "m", n * l, initial="exact",
+            display_unit="mm"),
+        Var("catheter.K_c", R, O, "fixed", "Elastic coefficient of each joint", "N.m/rad",
+            _P.K_c, min=0.0, initial="exact", display_unit="N.mm/rad"),
+        Var("catheter.R_c", R, O, "fixed", "Catheter radius", "m", _P.R_c, min=0.0,
+            initial="exact", display_unit="mm"),
+        Var("catheter.link_length", R, O, "fixed", "Length l of each rigid link", "m", l,
+            min=0.0, initial="exact", display_unit="mm"),
+        Var("catheter.density", R, O, "fixed", "Density of the catheter material", "kg/m3",
+            _P.density, min=0.0, initial="exact"),
+        Var("catheter.damping", R, O, "fixed", "Joint damping c_j", "N.m.s/rad", _P.damping,
+            min=0.0, initial="exact"),
+        Var("catheter.n_links", I, "local", "constant",
+            "Number of rigid links n (set at build time: build_fmu.py --links N)",
+            start=n, min=1, initial="exact"),
+        Var("friction.law", I, O, "fixed", "Friction law: 1 = ikuta (Appendix A), "
+            "2 = coulomb (regularised stick-slip)", start=1, min=1, max=2, initial="exact"),
+        Var("friction.k_t", R, O, "fixed", "Tangential stick stiffness of the coulomb law",
+            "N/m", _P.k_t, min=0.0, initial="exact"),
+        # outputs: of the state at the communication point (no direct feedthrough)
+        Var("tip.x", R, "output", "continuous", "Tip position p_n, x", "m",
+            initial="calculated", display_unit="mm"),
+        Var("tip.y", R, "output", "continuous", "Tip position p_n, y", "m",
+            initial="calculated", display_unit="mm"),
+        Var("tip.angle", R, "output", "continuous", "Direction of link n (from +x)", "rad",
+            initial="calculated", display_unit="deg"),
+        Var("proximal.x", R, "output", "continuous", "Base position x_b", "m",
+            initial="calculated", display_unit="mm"),
+        Var("proximal.F_x", R, "output", "continuous", "Axial force the base exerts on the "
+            "catheter over the last step (the actuator's load)", "N", initial="calculated",
+            display_unit="mN"),
+        Var("contact.F_n", R, "output", "continuous", "Sum of the normal force magnitudes",
+            "N", min=0.0, initial="calculated", display_unit="mN"),
+        Var("contact.F_t", R, "output", "continuous", "Sum of the friction force magnitudes",
+            "N", min=0.0, initial="calculated", display_unit="mN"),
+        Var("contact.count", I, "output", "discrete", "Number of points in contact",
+            min=0, max=n, initial="calculated"),
+        Var("contact.max_penetration", R, "output", "continuous",
+            "Largest penetration delta_i (0 without contact)", "m", min=0.0,
+            initial="calculated", display_unit="um"),
+        Var("contact.jammed", I, "output", "discrete", "Points whose friction mode could not "
+            "be made consistent in the last step (steep wall, SPEC 4)", min=0, max=n,
+            initial="calculated"),
+        Var("joint.q", R, "output", "continuous", "Joint angle q_i", "rad",
+            initial="calculated", display_unit="deg", size=n),
+        Var("contact.f_n", R, "output", "continuous", "Normal force magnitude at point i",
+            "N", min=0.0, initial="calculated", display_unit="mN", size=n),
+        Var("contact.f_t", R, "output", "continuous", "Friction force at point i, signed "
+            "(+ along the centerline's forward tangent)", "N", initial="calculated",
+            display_unit="mN", size=n),
+    ]
+
+
+class CatheterVessel(FmiFace):
+    """Catheter-vessel contact and friction (SPEC 7): inputs v_proximal, K_v and the
+    friction coefficients; outputs the tip pose, base force and contact forces."""
+
+    description = ("Catheter-vessel contact and friction: planar chain of rigid links in a "
+                   "bent vessel, Hertz-type wall (delta^1.5), Ikuta/Coulomb friction")
+    author = "CatheterVessel team"
+    version = "0.1.0"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.4, step_size=1e-3)
+    CONFIG_FILE = "catheter_vessel_build.json"
+    DEFAULT_CONFIG = {"n_links": 20}
+
+    def __init__(self, **kwargs):
+        self.model = None
+        self.state = None
+        self._model_key = None
+        super().__init__(**kwargs)
+
+    def variables(self):
+        return variable_table(int(self.config["n_links"]))
+
+    # ---- FMI values -> physics ---------------------------------------------------------
+    def _params_inputs(self):
+        named = {k: v for k, v in self.values.items() if k in cp.NAMES}
+        return cp.apply(cp.Params(n_links=int(self.config["n_links"])), cp.Inputs(), named)
+
+    def _ensure_model(self, params):
+        key = repr(params)
+        if key != self._model_key:
+            self.model = cp.build_model(params)  # validates params (cp.ModelError)
+            self._model_key = key
+        return self.model
+
+    # ---- hooks -------------------------------------------------------------------------
+    def start_model(self):
+        params, inputs = self._params_inputs()
+        model = self._ensure_model(params)
+        cp.check_inputs(inputs)
+        self.state = cp.initial_state(model)
+        return cp.outputs(model, self.state, inputs)
+
+    def step_model(self, t, dt):
+        params, inputs = self._params_inputs()
+        model = self._ensure_model(params)
+        state, out = cp.step(model, self.state, inputs, dt)
+        self.state = state  # only after a successful step
+        return out
+
+    def get_model_state(self):
+        return self.state  # cp.State is immutable
+
+    def set_model_state(self, state):
+        self._ensure_model(self._params_inputs()[0])
+        self.state = state
+
+    @classmethod
+    def encode_model_state(cls, state):
+        return cp.state_to_bytes(state)
+
+    @classmethod
+    def decode_model_state(cls, blob):
+        return cp.state_from_bytes(blob)

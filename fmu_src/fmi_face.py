@@ -1,0 +1,661 @@
+"""Generic FMI 2.0 co-simulation face over pythonfmu 0.7.0. No physics here.
+
+A slave derives from `FmiFace`, lists its interface as a table of `Var` (one place: the
+modelDescription, the getters/setters and the docs are all generated from it) and fills in
+a handful of hooks. The face does what pythonfmu leaves out or gets wrong (SPEC 8):
+
+- registration of the table with explicit causality / variability / initial, arrays
+  expanded to structured names `name[1]..name[n]`;
+- modelDescription post-processing: units, display units, `<UnitDefinitions>`, min/max,
+  exact start values, ModelStructure (Outputs with `dependencies=""`, InitialUnknowns),
+  capability flags, a content-derived GUID;
+- no Python exception ever reaches pythonfmu's C++ layer (which turns it into fmi2Fatal
+  and frees the Python object under the host's feet): every FMI entry point is guarded,
+  logs a message naming the variable and value, and `do_step` refuses with False, which
+  pythonfmu returns as fmi2Discard. The slave's state is unchanged by a refused step;
+- FMU state get/set/serialize of the WHOLE instance (time, all variable values, outputs,
+  the slave's own model state), in a small binary format without pickle;
+- build settings read per instance from a JSON file in `resources/` (not module globals:
+  two builds of one FMU loaded in one process share their Python modules).
+
+Hooks of a slave (see catheter_vessel_fmu.py for a complete one):
+    CONFIG_FILE = "<name>.json"            # build settings in resources/, read into self.config
+    def variables(self) -> list[Var]       # the table; may depend on self.config
+    def start_model(self) -> dict          # exitInitializationMode: build, return outputs
+    def step_model(self, t, dt) -> dict    # one communication step, return outputs;
+                                           # must not change the state if it raises
+    def get_model_state(self) / set_model_state(obj)         # the slave's own state
+    encode_model_state(obj) -> bytes / decode_model_state(b)  # classmethods (serialize)
+Values of inputs and parameters are in `self.values` (by FMI name); `self.outputs` holds
+the latest outputs (by base name; arrays as numpy arrays).
+
+This module is imported by the slave under a content-derived name (see `load_face` in the
+slave scripts) so that two FMUs shipping different versions of it can run in one process.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+import struct
+import traceback
+import uuid
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real
+
+FACE_VERSION = "1"
+
+
+# ---- the variable table ----------------------------------------------------------------
+@dataclass(frozen=True)
+class Var:
+    """One row of a slave's interface table.
+
+    type: 'Real' | 'Integer' | 'Boolean'; causality: parameter | input | output | local;
+    variability: constant | fixed | tunable | discrete | continuous; initial: exact |
+    approx | calculated | None (None only where FMI 2 forbids it: inputs).
+    size: None for a scalar; n for an array, registered as name[1]..name[n].
+    unit: required for Real (a key of the unit table); Integer/Boolean have none in FMI 2.
+    """
+    name: str
+    type: str
+    causality: str
+    variability: str
+    description: str
+    unit: Optional[str] = None
+    start: Any = None
+    min: Any = None
+    max: Any = None
+    initial: Optional[str] = None
+    display_unit: Optional[str] = None
+    size: Optional[int] = None
+
+    def expand(self) -> list["Var"]:
+        """Scalar rows: the row itself, or name[i] for i = 1..size."""
+        if self.size is None:
+            return [self]
+        return [Var(f"{self.name}[{i}]", self.type, self.causality, self.variability,
+                    f"{self.description} (i = {i})", self.unit, self.start, self.min,
+                    self.max, self.initial, self.display_unit, None)
+                for i in range(1, self.size + 1)]
+
+
+@dataclass(frozen=True)
+class Unit:
+    """A unit: SI base-unit exponents (None: no BaseUnit, e.g. non-integer exponents) and
+    display units as (name, factor, offset) with display = factor * value + offset."""
+    base: Optional[dict]
+    display: tuple = ()
+
+
+_DEG = 180.0 / math.pi
+UNITS = {
+    "1": Unit({}),
+    "s": Unit({"s": 1}, (("ms", 1e3, 0.0),)),
+    "m": Unit({"m": 1}, (("mm", 1e3, 0.0), ("um", 1e6, 0.0))),
+    "m/s": Unit({"m": 1, "s": -1}, (("mm/s", 1e3, 0.0),)),
+    "rad": Unit({"rad": 1}, (("deg", _DEG, 0.0),)),
+    "1/rad": Unit({"rad": -1}, (("1/deg", 1.0 / _DEG, 0.0),)),
+    "rad/s": Unit({"rad": 1, "s": -1}, (("rpm", 30.0 / math.pi, 0.0),)),
+    "N": Unit({"kg": 1, "m": 1, "s": -2}, (("mN", 1e3, 0.0),)),
+    "N/m": Unit({"kg": 1, "s": -2}, (("N/mm", 1e-3, 0.0),)),
+    "N/m1.5": Unit(None, (("N/mm1.5", 1e-3 ** 1.5, 0.0),)),  # exponent 1.5: no FMI 2 BaseUnit
+    "N.m": Unit({"kg": 1, "m": 2, "s": -2}, (("N.mm", 1e3, 0.0),)),
+    "N.m/rad": Unit({"kg": 1, "m": 2, "s": -2, "rad": -1}, (("N.mm/rad", 1e3, 0.0),)),
+    "N.m.s/rad": Unit({"kg": 1, "m": 2, "s": -1, "rad": -1}),
+    "kg": Unit({"kg": 1}),
+    "kg/m3": Unit({"kg": 1, "m": -3}),
+    "kg.m2": Unit({"kg": 1, "m": 2}),
+    "V": Unit({"kg": 1, "m": 2, "s": -3, "A": -1}),
+    "A": Unit({"A": 1}),
+    "Ohm": Unit({"kg": 1, "m": 2, "s": -3, "A": -2}),
+    "H": Unit({"kg": 1, "m": 2, "s": -2, "A": -2}),
+    "W": Unit({"kg": 1, "m": 2, "s": -3}),
+    "N.m/A": Unit({"kg": 1, "m": 2, "s": -2, "A": -1}),
+    "V.s/rad": Unit({"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1}),
+}
+
+# FMI 2 (Table in 2.2.7): which `initial` each causality/variability admits.
+_INITIAL_ALLOWED = {
+    ("parameter", "fixed"): {"exact"}, ("parameter", "tunable"): {"exact"},
+    ("input", "discrete"): {None}, ("input", "continuous"): {None},
+    ("output", "constant"): {"exact"},
+    ("output", "discrete"): {"approx", "calculated"},
+    ("output", "continuous"): {"approx", "calculated"},
+    ("local", "constant"): {"exact"},
+    ("local", "fixed"): {"calculated", "approx"}, ("local", "tunable"): {"calculated", "approx"},
+    ("local", "discrete"): {"exact", "approx", "calculated"},
+    ("local", "continuous"): {"exact", "approx", "calculated"},
+    ("calculatedParameter", "fixed"): {"calculated", "approx"},
+    ("calculatedParameter", "tunable"): {"calculated", "approx"},
+}
+
+
+def check_table(table: list[Var], units: dict) -> None:
+    """Raise ValueError for a table row that breaks FMI 2 or the team rules."""
+    seen = set()
+    for v in table:
+        if v.name in seen:
+            raise ValueError(f"{v.name}: duplicate name")
+        seen.add(v.name)
+        if not v.description:
+            raise ValueError(f"{v.name}: needs a description")
+        if v.type not in ("Real", "Integer", "Boolean"):
+            raise ValueError(f"{v.name}: type {v.type!r} not supported")
+        if v.type == "Real":
+            if v.unit not in units:
+                raise ValueError(f"{v.name}: Real needs a unit of the unit table, got {v.unit!r}")
+            if v.display_unit and v.display_unit not in [d[0] for d in units[v.unit].display]:
+                raise ValueError(f"{v.name}: display unit {v.display_unit!r} not in {v.unit!r}")
+        elif v.unit is not None:
+            raise ValueError(f"{v.name}: FMI 2 {v.type} has no unit")
+        if v.type != "Real" and v.variability == "continuous":
+            raise ValueError(f"{v.name}: {v.type} cannot be continuous (use discrete)")
+        if v.initial not in _INITIAL_ALLOWED.get((v.causality, v.variability), ()):
+            raise ValueError(f"{v.name}: initial={v.initial!r} not allowed for "
+                             f"{v.causality}/{v.variability}")
+        needs_start = v.initial in ("exact", "approx") or v.causality in ("input", "parameter")
+        if needs_start and v.start is None:
+            raise ValueError(f"{v.name}: needs a start value")
+        if v.start is not None and not needs_start:
+            raise ValueError(f"{v.name}: must not have a start value")
+        if v.min is not None and v.max is not None and v.min > v.max:
+            raise ValueError(f"{v.name}: min > max")
+
+
+# ---- FMU state --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FaceState:
+    """A saved FMU state: treat as immutable (the host may keep several)."""
+    owner: str            # class name and build settings: a state fits only its own build
+    time: float
+    phase: str
+    values: dict
+    outputs: dict
+    model: Any            # the slave's own state (get_model_state)
+
+
+@dataclass(frozen=True)
+class BadState:
+    """What deserialization returns for bytes it cannot read (it has no instance to log
+    to): setting it logs the reason and leaves the instance as it was."""
+    reason: str
+
+
+_MAGIC = b"FMIFACE" + FACE_VERSION.encode()
+
+
+def _esc(msg: str) -> str:
+    return str(msg).replace("%", "%%")
+
+
+def _num(x):
+    """Plain Python scalar, or a float64 array copy."""
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x)
+    return np.array(x, dtype=float)
+
+
+class FmiFace(Fmi2Slave):
+    """Generic FMI face. Subclass and fill in the hooks (module docstring)."""
+
+    CONFIG_FILE: Optional[str] = None
+    DEFAULT_CONFIG: dict = {}
+    UNITS: dict = {}  # a slave's extra units, merged over the face's UNITS
+    COSIMULATION = {
+        "needsExecutionTool": "false",
+        "canHandleVariableCommunicationStepSize": "true",
+        "canInterpolateInputs": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canGetAndSetFMUstate": "true",
+        "canSerializeFMUstate": "true",
+        "canNotUseMemoryManagementFunctions": "true",
+    }
+
+    # ---- construction ------------------------------------------------------------------
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.config = self._read_config()
+        self.units = {**UNITS, **self.UNITS}
+        self.table = list(self.variables())
+        check_table([s for v in self.table for s in v.expand()], self.units)
+        self.values: dict = {}
+        self.outputs: dict = {}
+        self.time = 0.0
+        self.phase = "instantiated"   # -> "initialization" -> "stepping"
+        self.ready = False             # start_model succeeded
+        self._rows: dict = {}          # scalar name -> Var (expanded rows)
+        for row in self.table:
+            for i, s in enumerate(s for s in row.expand()):
+                self._register(s, row.name, i if row.size is not None else None)
+
+    def _read_config(self) -> dict:
+        cfg = dict(self.DEFAULT_CONFIG)
+        if self.CONFIG_FILE:
+            path = Path(self.resources or ".") / self.CONFIG_FILE
+            if path.is_file():
+                cfg.update(json.loads(path.read_text()))
+            else:
+                self.log_msg(Fmi2Status.warning,
+                             f"{path} not found: using default build settings {cfg}")
+        return cfg
+
+    def _register(self, v: Var, base: str, index: Optional[int]):
+        cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean}[v.type]
+        conv = {"Real": float, "Integer": int, "Boolean": bool}[v.type]
+        kw = dict(causality=Fmi2Causality[v.causality], variability=Fmi2Variability[v.variability],
+                  description=v.description)
+        if v.initial is not None:
+            kw["initial"] = Fmi2Initial[v.initial]
+        self._rows[v.name] = v
+        if v.causality == "output":
+            default = {"Real": math.nan, "Integer": 0, "Boolean": False}[v.type]
+            if index is None:
+                getter = lambda: self.outputs.get(base, default)
+            else:
+                def getter():
+                    a = self.outputs.get(base)
+                    return default if a is None else a[index]
+            self.register_variable(cls(v.name, getter=getter, **kw))
+        else:
+            self.values[v.name] = conv(v.start)
+            getter = lambda: self.values[v.name]
+            setter = None if v.variability == "constant" else (lambda x: self._set(v, conv(x)))
+            self.register_variable(cls(v.name, getter=getter, setter=setter, **kw), nested=False)
+
+    def _set(self, v: Var, value):
+        if v.variability == "fixed" and self.phase == "stepping":
+            self.log_msg(Fmi2Status.error, f"{v.name} = {value!r} ignored: a fixed parameter "
+                         f"can be set only before exitInitializationMode (value stays "
+                         f"{self.values[v.name]!r}; use reset)")
+            return
+        self.values[v.name] = value
+
+    # ---- hooks (override) --------------------------------------------------------------
+    def variables(self) -> list:
+        raise NotImplementedError
+
+    def start_model(self) -> dict:
+        return {}
+
+    def step_model(self, t: float, dt: float) -> dict:
+        return self.outputs
+
+    def get_model_state(self):
+        return None
+
+    def set_model_state(self, obj) -> None:
+        pass
+
+    @classmethod
+    def encode_model_state(cls, obj) -> bytes:
+        return b"" if obj is None else bytes(obj)
+
+    @classmethod
+    def decode_model_state(cls, blob: bytes):
+        return blob or None
+
+    # ---- logging -----------------------------------------------------------------------
+    def log_msg(self, status: Fmi2Status, msg: str) -> None:
+        """self.log without the printf trap: pythonfmu passes msg on as a format."""
+        self.log(_esc(msg), status)
+
+    def log_exception(self, where: str, exc: BaseException) -> None:
+        """One error message naming the variable and value where the exception has them
+        (attributes .name/.value, like catheter_physics.ModelError)."""
+        if hasattr(exc, "name") and hasattr(exc, "value"):
+            reason = getattr(exc, "reason", str(exc))
+            msg = f"{where}: bad value {exc.name} = {exc.value!r}: {reason}"
+        else:
+            tb = traceback.extract_tb(exc.__traceback__)
+            at = f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno})" if tb else ""
+            msg = f"{where}: {type(exc).__name__}: {exc}{at}"
+        self.log_msg(Fmi2Status.error, msg)
+
+    # ---- checks of the declared bounds (interface level, the physics checks the rest) --
+    def check_values(self) -> Optional[str]:
+        """None, or a message naming the first parameter/input outside its declaration."""
+        for name, x in self.values.items():
+            v = self._rows[name]
+            if v.type == "Real" and not math.isfinite(x):
+                return f"bad value {name} = {x!r}: must be finite"
+            if v.min is not None and x < v.min:
+                return f"bad value {name} = {x!r}: below its min {v.min!r}"
+            if v.max is not None and x > v.max:
+                return f"bad value {name} = {x!r}: above its max {v.max!r}"
+        return None
+
+    def _start(self, where: str) -> bool:
+        bad = self.check_values()
+        if bad:
+            self.log_msg(Fmi2Status.error, f"{where}: {bad}")
+            return False
+        try:
+            out = self.start_model()
+        except Exception as exc:
+            self.log_exception(where, exc)
+            return False
+        self.outputs = self._keep_outputs(out)
+        self.ready = True
+        return True
+
+    def _keep_outputs(self, out: dict) -> dict:
+        names = {row.name for row in self.table if row.causality == "output"}
+        return {k: _num(v) for k, v in out.items() if k in names}
+
+    # ---- FMI entry points (all guarded) ------------------------------------------------
+    def setup_experiment(self, start_time=0.0, stop_time=None, tolerance=None):
+        try:
+            self.time = float(start_time)
+        except Exception as exc:
+            self.log_exception("setupExperiment", exc)
+
+    def enter_initialization_mode(self):
+        self.phase = "initialization"
+
+    def exit_initialization_mode(self):
+        try:
+            self.phase = "stepping"
+            self._start("exitInitializationMode")  # a failure is logged; doStep refuses
+        except Exception as exc:
+            self.log_exception("exitInitializationMode", exc)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        try:
+            where = f"doStep(t = {current_time!r}, h = {step_size!r})"
+            if not (isinstance(step_size, (int, float)) and math.isfinite(step_size)
+                    and step_size > 0):
+                self.log_msg(Fmi2Status.error, f"{where}: bad value communicationStepSize = "
+                             f"{step_size!r}: must be a finite number > 0")
+                return False
+            if self.phase != "stepping":
+                self.phase = "stepping"
+            if not self.ready and not self._start(where):
+                return False
+            bad = self.check_values()
+            if bad:
+                self.log_msg(Fmi2Status.error, f"{where}: {bad}")
+                return False
+            if abs(current_time - self.time) > 1e-9 * max(1.0, abs(self.time)):
+                self.log_msg(Fmi2Status.warning, f"{where}: the FMU is at t = {self.time!r}; "
+                             f"stepping from there")
+            out = self.step_model(self.time, float(step_size))
+            self.outputs = self._keep_outputs(out)
+            self.time = self.time + float(step_size)
+            return True
+        except Exception as exc:
+            self.log_exception(where if "where" in locals() else "doStep", exc)
+            return False
+
+    def terminate(self):
+        pass
+
+    def _guard_get(self, kind, fn, vrs, default):
+        try:
+            return fn(self, vrs)
+        except Exception as exc:
+            self.log_exception(f"get{kind}({list(vrs)})", exc)
+            out = []
+            for vr in vrs:
+                try:
+                    out.append(getattr(Fmi2Slave, f"get_{kind.lower()}")(self, [vr])[0])
+                except Exception:
+                    out.append(default)
+            return out
+
+    def _guard_set(self, kind, fn, vrs, values):
+        for vr, x in zip(vrs, values):
+            try:
+                var = self.vars.get(vr)
+                if var is None:
+                    raise KeyError(f"no variable with valueReference {vr}")
+                if var.setter is None:
+                    raise TypeError(f"{var.name} is {var.causality.name}/"
+                                    f"{var.variability.name}: cannot be set")
+                fn(self, [vr], [x])
+            except Exception as exc:
+                self.log_exception(f"set{kind}(valueReference {vr}, value {x!r})", exc)
+
+    def get_real(self, vrs):
+        return self._guard_get("Real", Fmi2Slave.get_real, vrs, math.nan)
+
+    def get_integer(self, vrs):
+        return self._guard_get("Integer", Fmi2Slave.get_integer, vrs, 0)
+
+    def get_boolean(self, vrs):
+        return self._guard_get("Boolean", Fmi2Slave.get_boolean, vrs, False)
+
+    def get_string(self, vrs):
+        return self._guard_get("String", Fmi2Slave.get_string, vrs, "")
+
+    def set_real(self, vrs, values):
+        self._guard_set("Real", Fmi2Slave.set_real, vrs, values)
+
+    def set_integer(self, vrs, values):
+        self._guard_set("Integer", Fmi2Slave.set_integer, vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._guard_set("Boolean", Fmi2Slave.set_boolean, vrs, values)
+
+    def set_string(self, vrs, values):
+        self._guard_set("String", Fmi2Slave.set_string, vrs, values)
+
+    # ---- FMU state ---------------------------------------------------------------------
+    def _owner(self) -> str:
+        return f"{type(self).__name__} {json.dumps(self.config, sort_keys=True)}"
+
+    def _get_fmu_state(self):
+        try:
+            return FaceState(self._owner(), self.time, self.phase, dict(self.values),
+                             {k: (v.copy() if isinstance(v, np.ndarray) else v)
+                              for k, v in self.outputs.items()},
+                             self.get_model_state() if self.ready else None)
+        except Exception as exc:
+            self.log_exception("getFMUstate", exc)
+            return BadState(f"getFMUstate failed: {exc}")
+
+    def _set_fmu_state(self, state):
+        try:
+            if isinstance(state, BadState):
+                raise ValueError(state.reason)
+            if not isinstance(state, FaceState):
+                raise TypeError(f"not an FMU state of this FMU: {type(state).__name__}")
+            if state.owner != self._owner():
+                raise ValueError(f"state of {state.owner!r} does not fit this instance "
+                                 f"({self._owner()!r})")
+            old = (self.time, self.phase, dict(self.values), self.outputs, self.ready)
+            self.time, self.phase, self.values = state.time, state.phase, dict(state.values)
+            self.outputs = {k: (v.copy() if isinstance(v, np.ndarray) else v)
+                            for k, v in state.outputs.items()}
+            try:
+                if state.model is None:
+                    self.ready = False
+                else:
+                    self.set_model_state(state.model)
+                    self.ready = True
+            except Exception:
+                self.time, self.phase, self.values, self.outputs, self.ready = old
+                raise
+        except Exception as exc:
+            self.log_exception("setFMUstate (the instance is unchanged)", exc)
+
+    @classmethod
+    def _fmu_state_to_bytes(cls, state) -> bytes:
+        # Called on the class (no instance to log to): never raise.
+        try:
+            if isinstance(state, BadState):
+                return _MAGIC + b"BAD" + state.reason.encode()
+            blobs, outs = [], {}
+            offset = 0
+            for k, v in state.outputs.items():
+                if isinstance(v, np.ndarray):
+                    b = np.ascontiguousarray(v, dtype="<f8").tobytes()
+                    outs[k] = {"array": [offset, len(b)]}
+                    blobs.append(b)
+                    offset += len(b)
+                else:
+                    outs[k] = v
+            model = b"" if state.model is None else cls.encode_model_state(state.model)
+            head = {"owner": state.owner, "time": state.time, "phase": state.phase,
+                    "values": state.values, "outputs": outs,
+                    "model": None if state.model is None else [offset, len(model)]}
+            h = json.dumps(head, sort_keys=True).encode()
+            return _MAGIC + struct.pack("<Q", len(h)) + h + b"".join(blobs) + model
+        except Exception as exc:
+            return _MAGIC + b"BAD" + f"serializeFMUstate failed: {exc!r}".encode()
+
+    @classmethod
+    def _fmu_state_from_bytes(cls, data: bytes):
+        try:
+            data = bytes(data)
+            if not data.startswith(_MAGIC):
+                return BadState("not a serialized state of this FMU (bad magic)")
+            rest = data[len(_MAGIC):]
+            if rest.startswith(b"BAD"):
+                return BadState(rest[3:].decode(errors="replace"))
+            (n,) = struct.unpack("<Q", rest[:8])
+            head = json.loads(rest[8:8 + n])
+            body = rest[8 + n:]
+            outputs = {}
+            for k, v in head["outputs"].items():
+                if isinstance(v, dict):
+                    o, ln = v["array"]
+                    outputs[k] = np.frombuffer(body[o:o + ln], dtype="<f8").astype(float)
+                else:
+                    outputs[k] = v
+            model = None
+            if head["model"] is not None:
+                o, ln = head["model"]
+                model = cls.decode_model_state(body[o:o + ln])
+            return FaceState(head["owner"], head["time"], head["phase"], head["values"],
+                             outputs, model)
+        except Exception as exc:
+            return BadState(f"deserializeFMUstate failed: {exc!r}")
+
+    # ---- modelDescription --------------------------------------------------------------
+    def to_xml(self, model_options: dict = {}):
+        return finish_model_description(super().to_xml(model_options), self)
+
+
+def _fmt(x) -> str:
+    if isinstance(x, bool):
+        return str(x).lower()
+    if isinstance(x, (int, np.integer)):
+        return str(int(x))
+    return repr(float(x))  # shortest exact repr (pythonfmu's .16g is not always exact)
+
+
+def finish_model_description(root: ET.Element, slave: FmiFace) -> ET.Element:
+    """Complete pythonfmu's modelDescription (SPEC 7-8): capability flags, units, min/max,
+    exact starts, ModelStructure with Outputs/InitialUnknowns, content-derived GUID."""
+    cs = root.find("CoSimulation")
+    for k, v in slave.COSIMULATION.items():
+        cs.set(k, v)
+    rows = slave._rows
+    used = []
+    for sv in root.iter("ScalarVariable"):
+        v = rows[sv.get("name")]
+        typ = sv[0]
+        if v.unit and v.unit not in used:
+            used.append(v.unit)
+        attrs = {"unit": v.unit, "displayUnit": v.display_unit,
+                 "min": None if v.min is None else _fmt(v.min),
+                 "max": None if v.max is None else _fmt(v.max),
+                 "start": None if v.start is None else _fmt(slave.values[v.name])}
+        typ.attrib.clear()
+        typ.attrib.update({k: a for k, a in attrs.items() if a is not None})
+    # <UnitDefinitions> goes right after <CoSimulation>
+    ud = ET.Element("UnitDefinitions")
+    for name in sorted(used):
+        u = slave.units[name]
+        ue = ET.SubElement(ud, "Unit", {"name": name})
+        if u.base is not None:
+            ET.SubElement(ue, "BaseUnit", {k: str(e) for k, e in u.base.items()})
+        for dname, factor, offset in u.display:
+            attrs = {"name": dname, "factor": repr(float(factor))}
+            if offset:
+                attrs["offset"] = repr(float(offset))
+            ET.SubElement(ue, "DisplayUnit", attrs)
+    if used:
+        root.insert(list(root).index(cs) + 1, ud)
+    # ModelStructure, rebuilt: outputs depend on no input within a step (no feedthrough);
+    # initial unknowns: the calculated outputs, depending on all knowns (no attribute).
+    ms = root.find("ModelStructure")
+    for child in list(ms):
+        ms.remove(child)
+    outs, init = [], []
+    for i, sv in enumerate(root.iter("ScalarVariable"), start=1):
+        v = rows[sv.get("name")]
+        if v.causality == "output":
+            outs.append(i)
+            if v.initial in ("approx", "calculated"):
+                init.append(i)
+    if outs:
+        oe = ET.SubElement(ms, "Outputs")
+        for i in outs:
+            ET.SubElement(oe, "Unknown", {"index": str(i), "dependencies": ""})
+    if init:
+        ie = ET.SubElement(ms, "InitialUnknowns")
+        for i in init:
+            ET.SubElement(ie, "Unknown", {"index": str(i)})
+    # GUID from the content, so that a rebuild of the same interface has the same GUID
+    root.set("guid", "")
+    stamp = root.get("generationDateAndTime")
+    root.set("generationDateAndTime", "")
+    digest = hashlib.sha256(ET.tostring(root)).hexdigest()
+    root.set("guid", "{" + str(uuid.UUID(digest[:32])) + "}")
+    root.set("generationDateAndTime", stamp or "")
+    return root
+
+
+# ---- documentation from a modelDescription --------------------------------------------
+def variables_markdown(model_description: str) -> str:
+    """A markdown table of the variables of a modelDescription.xml (text), with arrays
+    name[1..n] folded into one row name[i]."""
+    root = ET.fromstring(model_description)
+    rows, seen = [], {}
+    for sv in root.iter("ScalarVariable"):
+        typ = sv[0]
+        name = sv.get("name")
+        m = re.fullmatch(r"(.*)\[(\d+)\]", name)
+        desc = sv.get("description", "")
+        if m:
+            base = m.group(1)
+            if base in seen:
+                seen[base][1] = int(m.group(2))
+                continue
+            desc = re.sub(r" \(i = \d+\)$", "", desc)
+        start = typ.get("start", "")
+        if start and typ.tag == "Real":
+            start = f"{float(start):.6g}"
+        rng = ""
+        if typ.get("min") is not None or typ.get("max") is not None:
+            lo = typ.get("min")
+            hi = typ.get("max")
+            rng = f"[{'' if lo is None else f'{float(lo):.6g}'}, {'' if hi is None else f'{float(hi):.6g}'}]"
+        row = [name, typ.tag, sv.get("causality", "local"), sv.get("variability", "continuous"),
+               typ.get("unit", "–") if typ.tag == "Real" else "–", start, rng, desc]
+        rows.append(row)
+        if m:
+            seen[m.group(1)] = [row, int(m.group(2))]
+    for base, (row, last) in seen.items():
+        row[0] = f"{base}[i], i = 1..{last}"
+    head = ["name", "type", "causality", "variability", "unit", "start", "range", "description"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        r = [c.replace("|", "\\|") for c in r]
+        r[0] = f"`{r[0]}`"
+        lines.append("| " + " | ".join(r) + " |")
+    return "\n".join(lines) + "\n"
