@@ -4,7 +4,8 @@
 
 (Eq. 14's left side read as q(t+dt)), with the friction law of Appendix A evaluated at the
 points' actual velocities. At Table 1's values the joints ring at ~1e6 rad/s, so it needs
-sub-steps of ~1e-8 s (Params.paper_substep) and some joint damping; it is kept as the
+sub-steps of ~1e-7 s (Params.paper_substep; its stiffest mode, |lambda| ~ 1e6 1/s, makes
+it unstable above ~1e-6 s) and some joint damping; it is kept as the
 reference the default solver is checked against, not for production use.
 """
 import numpy as np

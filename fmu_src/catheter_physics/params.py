@@ -46,7 +46,7 @@ class Params:
     k_t: float = 1e5                   # coulomb stick stiffness, N/m
     solver: str = "implicit"           # 'implicit' (default) | 'paper' (explicit Eq. 12-14)
     max_substep: float = 1e-3          # implicit solver's largest internal step, s
-    paper_substep: float = 1e-8        # explicit scheme's step, s
+    paper_substep: float = 1e-7        # explicit scheme's step, s (stable below ~1e-6 at Table 1)
 
     def replace(self, **kw) -> "Params":
         return dataclasses.replace(self, **kw)

@@ -3,7 +3,8 @@
 A centerline is a chain of primitives (straight segments, circular arcs) from the
 proximal end on. Its first and last segments continue as straight rays (`FAR` long),
 so no point is ever "past the end". The radius is constant or a table R_v(s) over the
-centerline's arclength s. All lengths m, angles rad.
+centerline's arclength s, which is 0 at x = 0 for the bends (the insertion point) and at
+the first given point for a polyline. All lengths m, angles rad.
 """
 import csv
 import math
@@ -30,9 +31,10 @@ class Centerline:
     radius_R: np.ndarray   # (k,) table radii
 
 
-def _build(pieces, R_v_table=()):
-    """pieces: ('seg', a, b) and ('arc', c, r, a0, sweep) in order along the centerline."""
-    segs, arcs, s = [], [], 0.0
+def _build(pieces, R_v_table=(), s_start=0.0):
+    """pieces: ('seg', a, b) and ('arc', c, r, a0, sweep) in order along the centerline;
+    s_start is the arclength at the first piece's start."""
+    segs, arcs, s = [], [], s_start
     for pc in pieces:
         if pc[0] == "seg":
             a, b = np.asarray(pc[1], float), np.asarray(pc[2], float)
@@ -56,7 +58,8 @@ def bend(x_bend, alpha, radius_table=()):
     """SPEC 3 'bend': along +x to (x_bend, 0), then straight at angle alpha (a kink)."""
     B = np.array([x_bend, 0.0])
     return _build([("seg", (x_bend - FAR, 0.0), B),
-                   ("seg", B, B + FAR * np.array([math.cos(alpha), math.sin(alpha)]))], radius_table)
+                   ("seg", B, B + FAR * np.array([math.cos(alpha), math.sin(alpha)]))],
+                  radius_table, x_bend - FAR)
 
 
 def arc_bend(x_bend, alpha, fillet_radius, radius_table=()):
@@ -74,7 +77,7 @@ def arc_bend(x_bend, alpha, fillet_radius, radius_table=()):
     c = t0 + np.array([0.0, sg * fillet_radius])
     return _build([("seg", t0 - (FAR, 0.0), t0),
                    ("arc", c, fillet_radius, -sg * math.pi / 2, alpha),
-                   ("seg", t1, t1 + FAR * e)], radius_table)
+                   ("seg", t1, t1 + FAR * e)], radius_table, t0[0] - FAR)
 
 
 def polyline(points, radius_table=()):
@@ -89,7 +92,7 @@ def polyline(points, radius_table=()):
     P = P.copy()
     P[0] -= FAR * d[0] / L[0]
     P[-1] += FAR * d[-1] / L[-1]
-    return _build([("seg", P[i], P[i + 1]) for i in range(len(P) - 1)], radius_table)
+    return _build([("seg", P[i], P[i + 1]) for i in range(len(P) - 1)], radius_table, -FAR)
 
 
 def load_polyline_csv(path):
@@ -104,7 +107,7 @@ def load_polyline_csv(path):
     P = np.array([[float(r["x_m"]), float(r["y_m"])] for r in rows])
     if "R_v_m" not in rows[0]:
         return P, ()
-    s = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(P, axis=0).T)))) + FAR
+    s = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(P, axis=0).T))))
     return P, tuple(zip(s, (float(r["R_v_m"]) for r in rows)))
 
 
