@@ -388,12 +388,14 @@ class FmiFace(Fmi2Slave):
             if bad:
                 self.log_msg(Fmi2Status.error, f"{where}: {bad}")
                 return False
-            if abs(current_time - self.time) > 1e-9 * max(1.0, abs(self.time)):
+            t = float(current_time)
+            if not abs(t - self.time) <= 1e-9 * max(1.0, abs(self.time)):
                 self.log_msg(Fmi2Status.warning, f"{where}: the FMU is at t = {self.time!r}; "
                              f"stepping from there")
-            out = self.step_model(self.time, float(step_size))
+                t = self.time
+            out = self.step_model(t, float(step_size))
             self.outputs = self._keep_outputs(out)
-            self.time = self.time + float(step_size)
+            self.time = t + float(step_size)
             return True
         except Exception as exc:
             self.log_exception(where if "where" in locals() else "doStep", exc)
@@ -404,6 +406,9 @@ class FmiFace(Fmi2Slave):
 
     def _guard_get(self, kind, fn, vrs, default):
         try:
+            for vr in vrs:
+                if vr not in self.vars:
+                    raise KeyError(f"no variable with valueReference {vr}")
             return fn(self, vrs)
         except Exception as exc:
             self.log_exception(f"get{kind}({list(vrs)})", exc)
