@@ -29,7 +29,10 @@ def load_face():
     return sys.modules[name]
 
 
-_face = load_face()
+# pythonfmu re-executes this file's code in the already imported module's namespace at
+# every instantiation, with __file__ still naming the first FMU's (maybe deleted) unzip
+# folder: keep the face loaded the first time.
+_face = globals().get("_face") or load_face()
 FmiFace, Var = _face.FmiFace, _face.Var
 
 _P, _I = cp.Params(), cp.Inputs()

@@ -39,6 +39,7 @@ import json
 import math
 import re
 import struct
+import sys
 import traceback
 import uuid
 import xml.etree.ElementTree as ET
@@ -309,8 +310,17 @@ class FmiFace(Fmi2Slave):
 
     # ---- logging -----------------------------------------------------------------------
     def log_msg(self, status: Fmi2Status, msg: str) -> None:
-        """self.log without the printf trap: pythonfmu passes msg on as a format."""
+        """self.log without the printf trap: pythonfmu passes msg on as a format.
+        pythonfmu 0.7.0 drops every message unless the host enabled debug logging
+        (loggingOn / fmi2SetDebugLogging), so errors also go to stderr."""
         self.log(_esc(msg), status)
+        if status >= Fmi2Status.error:
+            try:
+                sys.stderr.write(f"[{self.modelName} {self.instance_name!r}] "
+                                 f"{status.name.upper()}: {msg}\n")
+                sys.stderr.flush()
+            except Exception:
+                pass
 
     def log_exception(self, where: str, exc: BaseException) -> None:
         """One error message naming the variable and value where the exception has them

@@ -39,11 +39,11 @@ class ChildFailed(AssertionError):
 
 
 def run_py(code: str, timeout: float = 300, python: str | None = None,
-           env: dict | None = None, cwd=None):
+           env: dict | None = None, cwd=None, with_output: bool = False):
     """Run `code` (dedented) in a fresh `python` (default: this interpreter) and return
-    the object it emitted. Raises ChildFailed with the child's output if it emitted
-    nothing (crash, exception, timeout). The child's exit status after emit is ignored
-    (emit ends it with os._exit(0))."""
+    the object it emitted (with_output: (object, stdout, stderr)). Raises ChildFailed
+    with the child's output if it emitted nothing (crash, exception, timeout). The
+    child's exit status after emit is ignored (emit ends it with os._exit(0))."""
     code = textwrap.dedent(code)
     prelude = (f"import sys; sys.path.insert(0, {str(TESTS)!r})\n")
     full_env = dict(os.environ)
@@ -62,7 +62,8 @@ def run_py(code: str, timeout: float = 300, python: str | None = None,
         os.unlink(script)
     for line in reversed(p.stdout.splitlines()):
         if line.startswith(_MARK):
-            return json.loads(line[len(_MARK):])
+            obj = json.loads(line[len(_MARK):])
+            return (obj, p.stdout, p.stderr) if with_output else obj
     raise ChildFailed(f"child emitted no result (rc {p.returncode})\n--- stdout\n"
                       f"{p.stdout[-4000:]}\n--- stderr\n{p.stderr[-4000:]}")
 
