@@ -640,34 +640,35 @@ def variables_markdown(model_description: str) -> str:
     """A markdown table of the variables of a modelDescription.xml (text), with arrays
     name[1..n] folded into one row name[i]."""
     root = ET.fromstring(model_description)
-    rows, seen = [], {}
+    rows, arrays = [], {}
     for sv in root.iter("ScalarVariable"):
         typ = sv[0]
-        name = sv.get("name")
+        name, vr = sv.get("name"), sv.get("valueReference")
         m = re.fullmatch(r"(.*)\[(\d+)\]", name)
         desc = sv.get("description", "")
         if m:
-            base = m.group(1)
-            if base in seen:
-                seen[base][1] = int(m.group(2))
+            if m.group(1) in arrays:
+                arrays[m.group(1)][1:] = [int(m.group(2)), vr]
                 continue
             desc = re.sub(r" \(i = \d+\)$", "", desc)
         start = typ.get("start", "")
         if start and typ.tag == "Real":
             start = f"{float(start):.6g}"
-        rng = ""
-        if typ.get("min") is not None or typ.get("max") is not None:
-            lo = typ.get("min")
-            hi = typ.get("max")
-            rng = f"[{'' if lo is None else f'{float(lo):.6g}'}, {'' if hi is None else f'{float(hi):.6g}'}]"
-        row = [name, typ.tag, sv.get("causality", "local"), sv.get("variability", "continuous"),
+        lo, hi = typ.get("min"), typ.get("max")
+        g = lambda x: f"{float(x):.6g}"
+        rng = ("" if lo is None and hi is None else f"≥ {g(lo)}" if hi is None
+               else f"≤ {g(hi)}" if lo is None else f"[{g(lo)}, {g(hi)}]")
+        row = [name, vr, typ.tag, sv.get("causality", "local"),
+               sv.get("variability", "continuous"),
                typ.get("unit", "–") if typ.tag == "Real" else "–", start, rng, desc]
         rows.append(row)
         if m:
-            seen[m.group(1)] = [row, int(m.group(2))]
-    for base, (row, last) in seen.items():
+            arrays[m.group(1)] = [row, int(m.group(2)), vr]
+    for base, (row, last, last_vr) in arrays.items():
         row[0] = f"{base}[i], i = 1..{last}"
-    head = ["name", "type", "causality", "variability", "unit", "start", "range", "description"]
+        row[1] = f"{row[1]}..{last_vr}"
+    head = ["name", "vr", "type", "causality", "variability", "unit", "start", "range",
+            "description"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         r = [c.replace("|", "\\|") for c in r]

@@ -305,6 +305,7 @@ def test_variables_markdown_folds_arrays(tmp_path):
     s = make(tmp_path, n=3, init=False)
     import xml.etree.ElementTree as ET
     md = face.variables_markdown(ET.tostring(s.to_xml()).decode())
-    assert "| `joint.q[i], i = 1..3` | Real | output | continuous | rad |" in md
+    assert "| `joint.q[i], i = 1..3` | 27..29 | Real | output | continuous | rad |" in md
     assert "joint.q[2]" not in md
-    assert "| `vessel.K_v` | Real | input | continuous | N/m1.5 | 15811.4 | [0, ] |" in md
+    assert "| `vessel.K_v` | 1 | Real | input | continuous | N/m1.5 | 15811.4 | ≥ 0 |" in md
+    assert "| `friction.law` | 15 | Integer | parameter | fixed | – | 1 | [1, 2] |" in md
