@@ -10,17 +10,8 @@ reference the default solver is checked against, not for production use.
 """
 import numpy as np
 
-from . import friction, kinematics
-from .model import State, evaluate
-
-
-def _modes(fr, v, mu_s):
-    """Appendix A at velocity v: static inside the cone, kinetic outside, none at v_t = 0."""
-    vn = np.einsum("ij,ij->i", fr.n, v)
-    vt = np.einsum("ij,ij->i", fr.t, v)
-    in_cone = (vn > 0) & (np.abs(vt) <= mu_s * vn)
-    kin = np.where(vt > 0, friction.KINETIC_POS, np.where(vt < 0, friction.KINETIC_NEG, friction.FREE))
-    return np.where(in_cone, friction.STATIC, kin).astype(np.int8)
+from . import contact, friction, kinematics
+from .model import State
 
 
 def advance(model, s: State, u, dt: float) -> State:
@@ -36,17 +27,17 @@ def advance(model, s: State, u, dt: float) -> State:
         pts = kinematics.points(x_b, kinematics.link_angles(q), l)
         qd = qd - np.linalg.solve(kinematics.mass_matrix(pts, m, I),
                                   kinematics.base_coupling(pts, m) * (v_b - s.v_b))
-    zeros = np.zeros(p.n_links)
     for _ in range(k):
         phi = kinematics.link_angles(q)
         pts = kinematics.points(x_b, phi, l)
         J = kinematics.point_jacobians(pts)
         vel = np.einsum("kai,i->ka", J, qd)
         vel[:, 0] += v_b
-        ev0 = evaluate(model, u, x_b, phi, lambda P: vel, np.zeros(p.n_links, np.int8), zeros, zeros)
-        mode = _modes(ev0["frame"], vel, ev0["mu_s"])
-        ev = evaluate(model, u, x_b, phi, lambda P: vel, mode, zeros, zeros)
-        F = ev["F"]
+        fr = contact.frame(model.centerline, pts[1:], phi, p.R_c, p.R_v)
+        f, _ = contact.normal_magnitude(fr.delta, u.K_v)
+        mu_s, mu_d = friction.coefficients(fr.theta, u.mu_s0, u.mu_d0, u.mu_s_slope, u.mu_d_slope)
+        g = np.where(fr.delta > 0, friction.ikuta_velocity(f, fr, vel, mu_s, mu_d), 0.0)
+        F = -f[:, None] * fr.n + g[:, None] * fr.t
         tau = np.einsum("kai,ka->i", J, F) - p.K_c * (q - model.q0) - p.damping * qd
         Jc = kinematics.point_jacobians(pts, kinematics.centres(pts))
         a0 = kinematics.centre_accelerations(pts, phi, qd, l)
@@ -57,5 +48,5 @@ def advance(model, s: State, u, dt: float) -> State:
         q = q + qd * h + 0.5 * h * h * qdd
         qd = qd + qdd * h
         x_b = x_b + v_b * h
-    return State(t=s.t + dt, x_b=x_b, v_b=v_b, q=q, qd=qd, mode=mode, u_t=s.u_t, lam=zeros,
-                 g=ev["g"], F_x=F_x, jammed=0)
+    return State(t=s.t + dt, x_b=x_b, v_b=v_b, q=q, qd=qd, mode=s.mode, u_t=s.u_t, lam=s.lam,
+                 g=g, F_x=F_x, jammed=0)

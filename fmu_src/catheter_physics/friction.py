@@ -33,34 +33,39 @@ def _rates(fr, dp):
     return vn, vt, dvn, dvt
 
 
-def ikuta(mode, f, fp, fr, dp, lam, mu_s, mu_d):
-    """Appendix A (SPEC 4), for points in the given modes.
+def ikuta_velocity(f, fr, v, mu_s, mu_d):
+    """Appendix A literally, at velocity v (n, 2) (the explicit scheme): the force collinear
+    with -v whose normal part is f_n (A.1) if its tangential part is within mu_s|f_n| (A.3,
+    static), else mu_d|f_n| against v_t (A.5-A.6, kinetic); no friction at v_t = 0.
+    Returns g (n,), N."""
+    vn, vt, _, _ = _rates(fr, v)
+    in_cone = (vn > 0) & (np.abs(vt) <= mu_s * vn)
+    return np.where(in_cone, -f * vt / np.where(vn > 0, vn, 1.0), -mu_d * f * np.sign(vt))
 
-    STATIC: the force is collinear with -v: g = -|f_n| v_t/v_n, clipped at mu_s|f_n| (the
-    clip is only active where the mode is inconsistent, so the next mode round switches it).
-    KINETIC_POS/NEG: g = -/+ mu_d|f_n| (sliding forward/backward). HOLD: g = lam, the
-    multiplier of the constraint v_t = 0. FREE: no friction.
+
+def ikuta(mode, f, fp, fr, dp, lam, mu_s, mu_d):
+    """Appendix A (SPEC 4) at the end of an implicit step, for points in fixed modes.
+
+    KINETIC_POS/NEG: g = -/+ mu_d|f_n| (sliding forward/backward).
+    STATIC: g = lam, a multiplier with the constraint |f_n| v_t + lam v_n = 0, i.e. the
+    force collinear with -v (A.1, tan beta = v_t/v_n); written this way it stays well posed
+    as v -> 0, where it holds the point (v_t = 0) instead of dividing by v_n.
+    HOLD: g = lam with the constraint v_t = 0 (SPEC 4's reversal while unloading).
+    FREE: no friction.
+    Returns g, dg/dp, the multiplier mask, and the constraint c with dc/dp and dc/dlam.
     """
     vn, vt, dvn, dvt = _rates(fr, dp)
-    g = np.zeros_like(f)
-    dg = np.zeros_like(dp)
     kin = (mode == KINETIC_POS) | (mode == KINETIC_NEG)
     s = np.where(mode == KINETIC_POS, 1.0, -1.0)
-    g = np.where(kin, -s * mu_d * f, g)
-    dg = np.where(kin[:, None], (-s * mu_d * fp)[:, None] * fr.n, dg)
-    st = mode == STATIC
-    if np.any(st):
-        pos = vn > 0
-        vn_safe = np.where(pos, vn, 1.0)
-        r_raw = vt / vn_safe
-        sat = ~pos | (np.abs(r_raw) > mu_s)
-        r = np.where(sat, np.sign(vt) * mu_s, r_raw)
-        dr = np.where(sat[:, None], 0.0, (dvt * vn_safe[:, None] - vt[:, None] * dvn) / (vn_safe ** 2)[:, None])
-        g = np.where(st, -f * r, g)
-        dg = np.where(st[:, None], -(fp * r)[:, None] * fr.n - f[:, None] * dr, dg)
-    hold = mode == HOLD
-    g = np.where(hold, lam, g)
-    return g, dg, hold, vt, dvt
+    st, hold = mode == STATIC, mode == HOLD
+    mult = st | hold
+    g = np.where(kin, -s * mu_d * f, np.where(mult, lam, 0.0))
+    dg = np.where(kin[:, None], (-s * mu_d * fp)[:, None] * fr.n, 0.0)
+    c = np.where(st, f * vt + lam * vn, np.where(hold, vt, 0.0))
+    dc = np.where(st[:, None], (fp * vt)[:, None] * fr.n + f[:, None] * dvt + lam[:, None] * dvn,
+                  np.where(hold[:, None], dvt, 0.0))
+    dcl = np.where(st, vn, 0.0)
+    return g, dg, mult, c, dc, dcl
 
 
 def ikuta_next_modes(mode, active, f, fr, dp, lam, mu_s, mu_d):
@@ -74,12 +79,15 @@ def ikuta_next_modes(mode, active, f, fr, dp, lam, mu_s, mu_d):
     s = np.where(mode == KINETIC_POS, 1.0, -1.0)
     kin = (mode == KINETIC_POS) | (mode == KINETIC_NEG)
     ok_kin = kin & (s * vt > EPS_DP) & ~in_cone
-    ok_static = (mode == STATIC) & in_cone
+    ok_static = (mode == STATIC) & (vn >= -EPS_DP) & (np.abs(lam) <= mu_s * f * (1 + 1e-9) + 1e-300)
     ok_hold = (mode == HOLD) & (vn <= EPS_DP) & (np.abs(lam) <= mu_d * f * (1 + 1e-9) + 1e-300)
     new = by_velocity.copy()
     # a kinetic point that reversed while unloading stops first (SPEC 4: hold it)
     reversed_ = kin & ~ok_kin & ~in_cone
     new = np.where(reversed_, HOLD, new)
+    # a static point that is unloading is held; one whose load leaves the cone slides
+    st_bad = (mode == STATIC) & ~ok_static
+    new = np.where(st_bad, np.where(vn < -EPS_DP, HOLD, np.where(lam < 0, KINETIC_POS, KINETIC_NEG)), new)
     # a held point that cannot be held slides against the load it could not carry
     slip = (mode == HOLD) & ~ok_hold
     new = np.where(slip, np.where(vn > EPS_DP, STATIC, np.where(lam < 0, KINETIC_POS, KINETIC_NEG)), new)

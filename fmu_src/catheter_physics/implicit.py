@@ -9,8 +9,8 @@ with the friction law evaluated with v_i = (p_i(t+h) - p_i(t))/h and normals, ta
 and forces taken at t+h (SPEC 4). It is backward Euler for the damping term, so stable at
 any step. Newton's method runs on the absolute link angles phi; its linear system is
 made banded (O(n)) by carrying, per link, the point displacement w_k and the force sum
-N_k = sum_{i>=k} dF_i as extra unknowns, and the HOLD multipliers (friction.py) as a
-sixth. Friction modes are fixed during a Newton solve and switched between solves until
+N_k = sum_{i>=k} dF_i as extra unknowns, and the friction multiplier of STATIC and HOLD
+points (friction.py) as a sixth. Friction modes are fixed during a Newton solve and switched between solves until
 every point's mode is consistent (friction.ikuta_next_modes).
 """
 import numpy as np
@@ -21,12 +21,14 @@ from .model import SolverError, State, evaluate
 
 NEWTON_MAX = 40
 MODE_ROUNDS_MAX = 12
-TOL_PHI = 1e-12        # rad: Newton update small enough to stop
+TOL_PHI = 1e-12        # rad: Newton update small enough to stop, or else a residual of
+TOL_R = 1e-12          # rad-equivalent (|R| / stiffness) together with friction
+                       # constraints met to friction.EPS_DP (m)
 MAX_DPHI = 0.05        # rad: largest Newton update taken at once
 SPLIT_MAX = 8          # a failed step is halved up to this many times
 
 
-def _newton_matrix(kbar, l, u, du, N, A, t, hold, dvt):
+def _newton_matrix(kbar, l, u, du, N, A, t, mult, dc, dcl):
     """Banded (6, 6) matrix of the augmented Newton system; block k = [phi, w(2), N(2), lam]."""
     n = u.shape[0]
     b = 6 * np.arange(n)
@@ -46,9 +48,9 @@ def _newton_matrix(kbar, l, u, du, N, A, t, hold, dvt):
         put(b[:-1] + 3 + a, b[1:] + 3 + a, -1.0)
         for c in range(2):
             put(b + 3 + a, b + 1 + c, -A[:, a, c])
-        put(b + 3 + a, b + 5, np.where(hold, -t[:, a], 0.0))
-        put(b + 5, b + 1 + a, np.where(hold, dvt[:, a], 0.0))     # HOLD: dvt . dw = -vt
-    put(b + 5, b + 5, np.where(hold, 0.0, 1.0))                   # otherwise lam -> 0
+        put(b + 3 + a, b + 5, np.where(mult, -t[:, a], 0.0))
+        put(b + 5, b + 1 + a, np.where(mult, dc[:, a], 0.0))      # friction constraint c = 0
+    put(b + 5, b + 5, np.where(mult, dcl, 1.0))                   # or else lam -> 0
     r = np.concatenate(rows); c = np.concatenate(cols); v = np.concatenate(vals)
     ab = np.zeros((13, 6 * n))
     np.add.at(ab, (6 + r - c, c), v)
@@ -69,12 +71,15 @@ def _solve(model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h):
         uvec = np.stack((np.cos(phi), np.sin(phi)), axis=1)
         du = np.stack((-uvec[:, 1], uvec[:, 0]), axis=1)
         R = tau - np.append(tau[1:], 0.0) - l * np.einsum("ij,ij->i", du, N)
-        hold = ev["hold"]
+        mult = ev["mult"]
+        # static constraints |f_n| v_t + lam v_n are forces x displacement: per |f_n| they are m
+        c_len = np.abs(ev["c"]) / np.where(ev["dcl"] != 0, np.maximum(ev["f"], 1e-300), 1.0)
+        if np.max(np.abs(R)) <= TOL_R * kbar and np.all(c_len[mult] <= friction.EPS_DP):
+            return phi, lam, ev
         rhs = np.zeros(6 * phi.size)
         rhs[0::6] = -R
-        rhs[5::6] = np.where(hold, -ev["vt"] if ev["vt"] is not None else 0.0, -lam)
-        ab = _newton_matrix(kbar, l, uvec, du, N, ev["A"], ev["frame"].t, hold,
-                            ev["dvt"] if ev["dvt"] is not None else np.zeros_like(ev["P"]))
+        rhs[5::6] = np.where(mult, -ev["c"], -lam)
+        ab = _newton_matrix(kbar, l, uvec, du, N, ev["A"], ev["frame"].t, mult, ev["dc"], ev["dcl"])
         try:
             x = solve_banded((6, 6), ab, rhs, check_finite=False)
         except (np.linalg.LinAlgError, ValueError):
@@ -105,6 +110,16 @@ def _substep(model, s: State, u, h):
         if sol is None and not np.array_equal(phi, phi_old):
             phi = phi_old                                        # retry from the last state
             sol = _solve(model, u, x_b1, P_old, s.q, phi, mode, lam, s.u_t, h)
+        # holding points can be kinematically impossible (a point next to a retracting base
+        # cannot stay put): release held, then static points, and let the next mode round
+        # classify them by how they move
+        for released in ((friction.HOLD,), (friction.HOLD, friction.STATIC)):
+            if sol is not None:
+                break
+            free = np.isin(mode, released)
+            if np.any(free):
+                mode = np.where(free, friction.FREE, mode).astype(np.int8)
+                sol = _solve(model, u, x_b1, P_old, s.q, phi_old, mode, lam, s.u_t, h)
         if sol is None:
             return None
         phi, lam, ev = sol
@@ -116,8 +131,8 @@ def _substep(model, s: State, u, h):
                                              ev["mu_s"], ev["mu_d"])
         if np.array_equal(new_mode, mode):
             break
+        lam = np.where((mode == friction.STATIC) | (mode == friction.HOLD), ev["g"], 0.0)
         mode = new_mode
-        lam = np.where(mode == friction.HOLD, lam, 0.0)
     else:
         jammed = int(np.sum(new_mode != mode))
         new_mode = mode
@@ -127,7 +142,7 @@ def _substep(model, s: State, u, h):
     u_t = np.where(active, -g / p.k_t, 0.0) if p.friction_law == "coulomb" else s.u_t
     return State(t=s.t + h, x_b=x_b1, v_b=u.v_proximal, q=q, qd=(q - s.q) / h,
                  mode=new_mode.astype(np.int8), u_t=u_t,
-                 lam=np.where(new_mode == friction.HOLD, lam, 0.0), g=g,
+                 lam=np.where((new_mode == friction.STATIC) | (new_mode == friction.HOLD), g, 0.0), g=g,
                  F_x=float(-ev["F"][:, 0].sum()), jammed=jammed)
 
 

@@ -79,8 +79,9 @@ def evaluate(model: Model, u: Inputs, x_b, phi, dp_of, mode, lam, u_t):
 
     dp_of(P) gives each point's displacement over the step (or its velocity: both laws
     only use its direction). Returns a dict of per-point arrays: P, frame, |f_n| and its
-    derivative, g (friction along t) and dg/dP, hold mask, F (n, 2), and the local force
-    Jacobian A = dF/dP (n, 2, 2) at fixed modes."""
+    derivative, g (friction along t), the mask of points whose g is a multiplier with its
+    constraint c (dc/dP, dc/dlam), F (n, 2), and the local force Jacobian A = dF/dP
+    (n, 2, 2) at fixed modes."""
     p = model.p
     pts = kinematics.points(x_b, phi, p.link_length)
     P = pts[1:]
@@ -90,15 +91,16 @@ def evaluate(model: Model, u: Inputs, x_b, phi, dp_of, mode, lam, u_t):
     mu_s, mu_d = friction.coefficients(fr.theta, u.mu_s0, u.mu_d0, u.mu_s_slope, u.mu_d_slope)
     dp = dp_of(P)
     if p.friction_law == "ikuta":
-        g, dg, hold, vt, dvt = friction.ikuta(mode, f, fp, fr, dp, lam, mu_s, mu_d)
-        hold = hold & active
+        g, dg, mult, c, dc, dcl = friction.ikuta(mode, f, fp, fr, dp, lam, mu_s, mu_d)
+        mult = mult & active
         g = np.where(active, g, 0.0)
         stick = None
     else:
         stuck = (mode != friction.SLIDE)
         g, dg, stick = friction.coulomb(stuck, f, fp, fr, dp, u_t, p.k_t, mu_s, mu_d)
-        hold = np.zeros_like(active)
-        vt = dvt = None
+        mult = np.zeros_like(active)
+        c = dcl = np.zeros_like(f)
+        dc = np.zeros_like(dp)
     n, t, k = fr.n, fr.t, fr.inv_rho
     F = -f[:, None] * n + g[:, None] * t
     # dF/dP at fixed mode: |f_n| grows along n, the frame (n, t) turns at rate inv_rho
@@ -107,7 +109,7 @@ def evaluate(model: Model, u: Inputs, x_b, phi, dp_of, mode, lam, u_t):
          - (g * k)[:, None, None] * n[:, :, None] * t[:, None, :]
          + t[:, :, None] * dg[:, None, :])
     return dict(pts=pts, P=P, frame=fr, f=f, active=active, mu_s=mu_s, mu_d=mu_d, dp=dp, g=g,
-                hold=hold, vt=vt, dvt=dvt, stick=stick, F=F, A=A)
+                mult=mult, c=c, dc=dc, dcl=dcl, stick=stick, F=F, A=A)
 
 
 def step(model: Model, state: State, u: Inputs, dt: float):

@@ -1,0 +1,161 @@
+"""Whole-step behaviour of the default (implicit quasi-static) and paper (explicit) solvers."""
+import math
+
+import numpy as np
+import pytest
+
+import catheter_physics as cp
+from catheter_physics import contact, kinematics
+
+N = cp.N_PER_MM15
+DEG = math.pi / 180
+
+
+def run(params, inputs, t_end, dt=1e-3, state=None):
+    model = cp.build_model(params)
+    s = cp.initial_state(model) if state is None else state
+    outs = []
+    for _ in range(int(round(t_end / dt))):
+        s, out = cp.step(model, s, inputs, dt)
+        outs.append(out)
+    return model, s, outs
+
+
+def test_straight_vessel_centred_catheter_feels_nothing():
+    _, s, outs = run(cp.Params(alpha=0.0, x_bend=5e-3), cp.Inputs(), 0.05)
+    out = outs[-1]
+    # zero up to round-off: a force of 1e-15 N would come from a 1e-20 m offset
+    assert out["contact.F_n"] < 1e-15 and out["contact.F_t"] < 1e-15 and abs(out["proximal.F_x"]) < 1e-15
+    assert abs(out["tip.y"]) < 1e-15 and out["tip.x"] == pytest.approx(2e-3 + 5e-5, rel=1e-12)
+
+
+def test_mirror_symmetry():
+    a = run(cp.Params(alpha=12 * DEG), cp.Inputs(), 0.05)[2][-1]
+    b = run(cp.Params(alpha=-12 * DEG), cp.Inputs(), 0.05)[2][-1]
+    assert a["tip.y"] > 1e-6
+    assert b["tip.y"] == pytest.approx(-a["tip.y"], rel=1e-9)
+    assert b["tip.x"] == pytest.approx(a["tip.x"], rel=1e-12)
+    assert np.allclose(b["joint.q"], -a["joint.q"], rtol=1e-8, atol=1e-15)
+    assert b["proximal.F_x"] == pytest.approx(a["proximal.F_x"], rel=1e-8)
+
+
+def test_catheter_bends_towards_the_inclined_wall_and_is_pushed_back():
+    model, s, outs = run(cp.Params(alpha=12 * DEG), cp.Inputs(), 0.1)
+    out = outs[-1]
+    assert out["tip.y"] > 0 and out["tip.angle"] > 0 and out["proximal.F_x"] > 0
+    # Eq. 10 per point, from the geometry of the final state by hand
+    phi = kinematics.link_angles(s.q)
+    P = kinematics.points(s.x_b, phi, model.p.link_length)[1:]
+    fr = contact.frame(model.centerline, P, phi, model.p.R_c, model.p.R_v)
+    assert np.allclose(out["contact.f_n"], 0.5 * np.maximum(fr.delta * 1e3, 0) ** 1.5, rtol=1e-12)
+    # kinetic everywhere in contact here (sliding): |f_t| = mu_d |f_n|, opposing the insertion
+    on = out["contact.f_n"] > 0
+    assert np.allclose(np.abs(out["contact.f_t"][on]), 0.04 * out["contact.f_n"][on], rtol=1e-9)
+    assert np.all(out["contact.f_t"][on] < 0)
+
+
+def test_proximal_force_is_minus_the_x_sum_of_contact_forces_from_outputs():
+    model, s, outs = run(cp.Params(alpha=15 * DEG), cp.Inputs(K_v=32 * N), 0.05)
+    out = outs[-1]
+    phi = kinematics.link_angles(s.q)
+    P = kinematics.points(s.x_b, phi, model.p.link_length)[1:]
+    fr = contact.frame(model.centerline, P, phi, model.p.R_c, model.p.R_v)
+    F = -out["contact.f_n"][:, None] * fr.n + out["contact.f_t"][:, None] * fr.t
+    assert out["proximal.F_x"] == pytest.approx(-F[:, 0].sum(), rel=1e-12)
+    assert out["proximal.F_x"] > 0
+
+
+def test_energy_balance_frictionless_quasi_static():
+    """Without friction and damping the base's work equals the stored energy:
+    elastic joints 1/2 K_c q^2 plus the wall's 0.4 K_v delta^2.5 (the potential of Eq. 10)."""
+    p = cp.Params(alpha=15 * DEG, damping=0.0)
+    u = cp.Inputs(K_v=32 * N, mu_s0=0.0, mu_d0=0.0)
+    model, s, outs = run(p, u, 0.1, dt=5e-4)
+    F = np.array([0.0] + [o["proximal.F_x"] for o in outs])
+    x = np.array([0.0] + [o["proximal.x"] for o in outs])
+    W = np.sum(0.5 * (F[1:] + F[:-1]) * np.diff(x))
+    phi = kinematics.link_angles(s.q)
+    P = kinematics.points(s.x_b, phi, p.link_length)[1:]
+    d = np.maximum(contact.frame(model.centerline, P, phi, p.R_c, p.R_v).delta, 0)
+    V = 0.5 * p.K_c * np.sum(s.q ** 2) + 0.4 * u.K_v * np.sum(d ** 2.5)
+    assert W > 0 and W == pytest.approx(V, rel=2e-3)
+
+
+def test_friction_dissipates_base_work_exceeds_stored_energy():
+    p = cp.Params(alpha=15 * DEG, damping=0.0)
+    u = cp.Inputs(K_v=32 * N)
+    model, s, outs = run(p, u, 0.1, dt=5e-4)
+    F = np.array([0.0] + [o["proximal.F_x"] for o in outs])
+    x = np.array([0.0] + [o["proximal.x"] for o in outs])
+    W = np.sum(0.5 * (F[1:] + F[:-1]) * np.diff(x))
+    phi = kinematics.link_angles(s.q)
+    P = kinematics.points(s.x_b, phi, p.link_length)[1:]
+    d = np.maximum(contact.frame(model.centerline, P, phi, p.R_c, p.R_v).delta, 0)
+    V = 0.5 * p.K_c * np.sum(s.q ** 2) + 0.4 * u.K_v * np.sum(d ** 2.5)
+    assert W > 1.01 * V
+
+
+def test_results_converge_as_the_step_is_halved():
+    p, u = cp.Params(alpha=20 * DEG), cp.Inputs(K_v=32 * N)
+    ref = run(p, u, 0.04, dt=1.25e-4)[2][-1]
+    err = []
+    for dt in (4e-3, 2e-3, 1e-3):
+        o = run(p, u, 0.04, dt=dt)[2][-1]
+        err.append(math.hypot(o["tip.x"] - ref["tip.x"], o["tip.y"] - ref["tip.y"]))
+    assert err[2] < err[1] < err[0] or err[0] < 1e-12
+    assert err[2] < 1e-7          # 1e-4 mm at the FMU's default 1 ms step
+
+
+def test_default_solver_agrees_with_paper_explicit_scheme():
+    """SPEC 6: the explicit scheme (sub-steps 1e-7 s) and the quasi-static default agree on
+    the tip within 1e-4 mm on a short window, and on the proximal force."""
+    u = cp.Inputs(K_v=32 * N)
+    t_end = 2e-3
+    imp = run(cp.Params(alpha=20 * DEG), u, t_end, dt=2.5e-4)[2][-1]
+    exp = run(cp.Params(alpha=20 * DEG, solver="paper"), u, t_end, dt=2.5e-4)[2][-1]
+    d = math.hypot(imp["tip.x"] - exp["tip.x"], imp["tip.y"] - exp["tip.y"])
+    assert d < 1e-7
+    assert exp["proximal.F_x"] == pytest.approx(imp["proximal.F_x"], rel=0.05, abs=1e-6)
+
+
+def test_coulomb_and_ikuta_agree_when_everything_slides():
+    u = cp.Inputs(K_v=32 * N)
+    a = run(cp.Params(alpha=12 * DEG), u, 0.1)[2][-1]
+    b = run(cp.Params(alpha=12 * DEG, friction_law="coulomb"), u, 0.1)[2][-1]
+    assert math.hypot(a["tip.x"] - b["tip.x"], a["tip.y"] - b["tip.y"]) < 2e-8
+
+
+def test_stop_and_retract_holds_then_slides_back():
+    p, u = cp.Params(alpha=12 * DEG), cp.Inputs(K_v=32 * N)
+    model, s, outs = run(p, u, 0.05)
+    tip = outs[-1]["tip.x"], outs[-1]["tip.y"]
+    _, s2, o2 = run(p, u.replace(v_proximal=0.0), 0.01, state=s)
+    assert o2[-1]["tip.x"] == pytest.approx(tip[0], abs=1e-12) and o2[-1]["contact.jammed"] == 0
+    _, s3, o3 = run(p, u.replace(v_proximal=-1e-3), 0.02, state=s2)
+    # friction reverses: at the same base position the actuator pushes less than on the way in
+    assert o3[-1]["proximal.x"] == pytest.approx(outs[29]["proximal.x"], rel=1e-9)
+    assert o3[-1]["proximal.F_x"] < outs[29]["proximal.F_x"] - 1e-4
+    assert o3[-1]["contact.jammed"] == 0
+    on = o3[-1]["contact.f_n"] > 0
+    assert np.all(o3[-1]["contact.f_t"][on] >= 0)
+
+
+def test_bad_inputs_raise_model_error_naming_the_variable():
+    model = cp.build_model(cp.Params())
+    s = cp.initial_state(model)
+    for kw, name in [({"K_v": -1.0}, "vessel.K_v"), ({"mu_s0": float("nan")}, "vessel.mu_s0"),
+                     ({"mu_d0": 0.2}, "vessel.mu_d0"), ({"v_proximal": float("inf")}, "v_proximal")]:
+        with pytest.raises(cp.ModelError) as e:
+            cp.step(model, s, cp.Inputs(**kw), 1e-3)
+        assert e.value.name == name
+    with pytest.raises(cp.ModelError):
+        cp.step(model, s, cp.Inputs(), 0.0)
+
+
+def test_state_round_trip_is_bitwise():
+    model, s, _ = run(cp.Params(alpha=12 * DEG), cp.Inputs(), 0.02)
+    s2 = cp.state_from_bytes(cp.state_to_bytes(s))
+    a = cp.step(model, s, cp.Inputs(), 1e-3)[1]
+    b = cp.step(model, s2, cp.Inputs(), 1e-3)[1]
+    for k in a:
+        assert np.array_equal(a[k], b[k])
