@@ -7,6 +7,8 @@ import sys
 
 # one module per command family; each registers its own subcommands
 COMMAND_MODULES = [
+    "harness.identify",
+    "harness.apparatus",
 ]
 
 

@@ -1,0 +1,277 @@
+"""Report of a friction-apparatus reduction (`identify`): plots like the paper's Figs. 7-11 and
+13, report.md with the per-trial table, the fits, the comparison with the paper's numbers and
+the check that those numbers cannot hold together under Eqs. 1-5.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .identify import (D_WINDOW_MM, K_N_PER_MM, L_MM, displacements, fmu_values, hertz_K_v,  # noqa: E402
+                       reduce_samples, FMU_UNITS)
+
+# What the paper reports (3.1, Figs. 7-13, Eqs. 15-16), paper units
+PAPER = {"K_v": 32.0, "mu_s_line": (0.144, -0.0047), "mu_d_line": (0.094, -0.0034),
+         "mu_s_max": (0.13, 12.0), "mu_s_min": (0.015, 20.0), "mu_d_mean": 0.046,
+         "d_n": 0.38, "d_t_max": (0.36, 20.0)}
+DPI = 80
+
+
+def paper_consistency(alphas, K_v=PAPER["K_v"], d_n=PAPER["d_n"], d_t_max=PAPER["d_t_max"][0],
+                      mu_d_line=PAPER["mu_d_line"]) -> list[dict]:
+    """Per alpha: what Eqs. 1-5 (and the ball's balance whose normal part is Eq. 1) require
+    for the paper's d_n, d_t and mu together.
+
+    Eq. 1 is the normal component of the ball's balance under F_a (vertical) and F_s
+    (horizontal); its tangential component is F_v = F_a sin a - F_s cos a, so
+    mu = tan a - F_s / (F_n cos a). At d_n = 0.38 mm, F_n = K_v d_n^1.5 (Eq. 6). Sliding at
+    the paper's mu_d needs F_s = F_n cos a (tan a - mu_d), i.e. theta = atan(F_s / (L k))
+    (Eq. 2), and then Eq. 4 gives the descent y that keeps d_n = 0.38 mm and Eq. 5 the d_t.
+    Conversely |d_t| <= 0.36 mm with y >= 0 bounds theta (Eq. 5 at y = 0), hence F_s, hence
+    mu >= mu_min."""
+    F_n = K_v * d_n ** 1.5
+    LK = L_MM * K_N_PER_MM
+    rows = []
+    for al in alphas:
+        a = math.radians(al)
+        mu_d = mu_d_line[0] + mu_d_line[1] * al
+        F_s = F_n * math.cos(a) * (math.tan(a) - mu_d)
+        th = math.atan(F_s / LK)
+        y = (d_n + L_MM * (math.cos(a) - math.cos(a + th))) / math.cos(a)
+        _, d_t = displacements(a, y, th)
+        th_max = math.asin(math.sin(a) + d_t_max / L_MM) - a
+        F_s_max = LK * math.tan(th_max)
+        rows.append({"alpha": al, "tan": math.tan(a), "mu_d": mu_d, "F_n": F_n, "F_s": F_s,
+                     "theta_deg": math.degrees(th), "y": y, "d_t": float(d_t),
+                     "theta_max_deg": math.degrees(th_max), "F_s_max": F_s_max,
+                     "mu_min": math.tan(a) - F_s_max / (F_n * math.cos(a))})
+    return rows
+
+
+def _md_table(header, rows) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _f(x, fmt=".4g"):
+    return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, fmt)
+
+
+def _by_alpha(table, field, mask=None):
+    """(alphas, per-alpha mean of `field`) over the rows selected by mask."""
+    t = table if mask is None else table[mask]
+    al = np.unique(t["alpha_deg"])
+    return al, np.array([t[field][t["alpha_deg"] == a].mean() for a in al])
+
+
+def _line(ax, fit, alphas, **kw):
+    x = np.linspace(min(alphas), max(alphas), 50)
+    ax.plot(x, fit[0] + fit[1] * x, **kw)
+
+
+def _plots(result, out: Path, truth) -> dict:
+    table, trials = result["table"], result["trials"]
+    alphas = np.unique(table["alpha_deg"])
+    figs = {}
+
+    def save(fig, name, caption):
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=DPI)
+        plt.close(fig)
+        figs[name] = caption
+
+    # Fig. 7: F_v transition, first specimen of each alpha
+    fig, ax = plt.subplots(figsize=(5, 3.3))
+    for al in alphas:
+        i = int(np.flatnonzero(table["alpha_deg"] == al)[0])
+        m, s = trials[i]
+        ax.plot(s["t_s"], s["F_v_N"], lw=0.8, label=f"{al:g}°")
+    ax.set_yscale("log")  # F_v spans 1e-4..1 N over the alphas; the breakaway drop shows
+    ax.set_ylim(bottom=1e-5)
+    ax.set(xlabel="t (s)", ylabel="F_v (N)", title="F_v transition (cf. Fig. 7)")
+    ax.legend(fontsize=7, ncol=3)
+    save(fig, "fig07_Fv.png", "Shear force F_v over a trial, one specimen per α (cf. Fig. 7); log scale.")
+
+    # Figs. 8-9: mu vs alpha with the fitted line
+    for key, fig_no, paper_eq in (("mu_s", 8, 15), ("mu_d", 9, 16)):
+        fig, ax = plt.subplots(figsize=(5, 3.3))
+        sl = table["slides"]
+        ax.plot(table["alpha_deg"][sl], table[key][sl], "o", ms=4, label="sliding trials")
+        if key == "mu_s" and (~sl).any():
+            ax.plot(table["alpha_deg"][~sl], table["mu_max"][~sl], "^", mfc="none", ms=6,
+                    label="never slid: lower bound")
+        f = result[key]
+        _line(ax, (f["a"], f["b_per_deg"]), alphas, color="C0", label="fit")
+        _line(ax, PAPER[f"{key}_line"], alphas, color="k", ls="--", lw=0.8, label=f"paper Eq. {paper_eq}")
+        if truth:
+            _line(ax, truth[f"{key}_line"], alphas, color="C3", ls=":", label="apparatus input")
+        ax.set(xlabel="α (deg)", ylabel=key, title=f"{key} vs α (cf. Fig. {fig_no})")
+        ax.legend(fontsize=7)
+        save(fig, f"fig{fig_no:02d}_{key}.png",
+             f"{key} per trial vs α with the fitted line (cf. Fig. {fig_no}, Eq. {paper_eq}).")
+
+    # Figs. 10-11: max displacements vs alpha
+    w = result["d_window_mm"]
+    for key, fig_no, paper_val in (("d_n", 10, PAPER["d_n"]), ("d_t", 11, PAPER["d_t_max"])):
+        fig, ax = plt.subplots(figsize=(5, 3.3))
+        ax.plot(table["alpha_deg"], table[f"max_{key}_win_mm"], "o", ms=4, label=f"y ≤ {w:g} mm (paper's window)")
+        ax.plot(table["alpha_deg"], table[f"max_{key}_mm"], "s", mfc="none", ms=4, label="whole trial")
+        if key == "d_n":
+            ax.axhline(paper_val, color="k", ls="--", lw=0.8, label="paper ≈ 0.38 mm")
+        else:
+            ax.plot([paper_val[1]], [paper_val[0]], "k*", ms=9, label="paper max 0.36 mm at 20°")
+        ax.set_yscale("log")
+        ax.set(xlabel="α (deg)", ylabel=f"max {key} (mm)", title=f"max {key} vs α (cf. Fig. {fig_no})")
+        ax.legend(fontsize=7)
+        save(fig, f"fig{fig_no:02d}_{key}.png", f"Maximum {key} per trial vs α (cf. Fig. {fig_no}); log scale.")
+
+    # Fig. 13: F_n vs d_n with the fitted curve
+    fig, ax = plt.subplots(figsize=(5, 3.3))
+    dmax = 0.0
+    for al in alphas:
+        for i in np.flatnonzero(table["alpha_deg"] == al)[:1]:
+            m, s = trials[i]
+            r = reduce_samples(m["alpha_deg"], s)
+            use = (r["d_n"] > 0) & (r["F_n"] > 0)
+            step = max(1, use.sum() // 150)
+            ax.plot(r["d_n"][use][::step], r["F_n"][use][::step], ".", ms=2, label=f"{al:g}°")
+            dmax = max(dmax, float(r["d_n"][use].max()))
+    x = np.linspace(0, dmax, 100)
+    K = result["K_v"]["K_v"]
+    ax.plot(x, K * x ** 1.5, "k-", lw=1, label=f"fit K_v = {K:.3g} N/mm^1.5")
+    ax.set(xlabel="d_n (mm)", ylabel="F_n (N)", title="F_n vs d_n (cf. Fig. 13)")
+    ax.legend(fontsize=7, ncol=2)
+    save(fig, "fig13_Fn_dn.png", "F_n vs d_n (one specimen per α, subsampled) with the Eq. 6 fit (cf. Fig. 13).")
+    return figs
+
+
+def write_report(result: dict, out, E_MPa: float, R_c_mm: float) -> Path:
+    """Plots and report.md in `out`; returns the report's path."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    folder = Path(result["folder"])
+    truth_path = folder / "apparatus.json"
+    truth = json.loads(truth_path.read_text()) if truth_path.is_file() else None
+    readme = folder / "README.md"
+    synthetic = readme.is_file() and "SYNTHETIC" in readme.read_text()
+    figs = _plots(result, out, truth)
+    table, k, fs, fd = result["table"], result["K_v"], result["mu_s"], result["mu_d"]
+    w = result["d_window_mm"]
+    K_h = hertz_K_v(E_MPa, R_c_mm)
+    md = [f"# Friction-apparatus data reduction: `{folder}`", ""]
+    if synthetic:
+        md += ["**The data are SYNTHETIC**: generated by the virtual apparatus (`harness/apparatus.py`), "
+               "not measured; they show what the reduction recovers, not what the aorta does.", ""]
+    if truth and truth.get("command"):
+        md += ["Generated with:", "", f"    {truth['command']}", ""]
+    md += [f"Reduced with `python -m harness identify {folder} --out {out}`. Paper units: mm, N, "
+           "N/mm^1.5, deg; the FMU's SI values are in `identified.ssv`.", "",
+           "Method (SPEC 5): Eqs. 1-5 per sample (samples with F_n > 0). Breakaway = the maximum of "
+           "μ; a trial slides if μ then drops clearly (by > 6 noise σ and > 2 %); μ_s = that maximum, "
+           "μ_d = mean μ over the sliding phase. A trial that never slides gives only a lower bound "
+           "on μ_s; it is left out of both lines. **The maximum of a noisy μ is biased upward** "
+           "(the largest noise excursion near the peak); so is max d_n when d_n is a small "
+           "difference of noisy terms (Eq. 4 while sliding).", ""]
+
+    md += ["## Per-trial values", "",
+           _md_table(["file", "α (°)", "specimen", "slides", "μ_s", "μ_d", "breakaway y (mm)",
+                      "max d_n (mm)", "max d_t (mm)", f"max d_n, y≤{w:g} (mm)", f"max d_t, y≤{w:g} (mm)"],
+                     [(r["file"], f"{r['alpha_deg']:g}", r["specimen"], "yes" if r["slides"] else "**no**",
+                       _f(r["mu_s"]) if r["slides"] else f"≥ {r['mu_max']:.4g}", _f(r["mu_d"]),
+                       _f(r["y_break_mm"], ".3g"), _f(r["max_d_n_mm"]), _f(r["max_d_t_mm"]),
+                       _f(r["max_d_n_win_mm"]), _f(r["max_d_t_win_mm"])) for r in table]), ""]
+    never = table[~table["slides"]]
+    if len(never):
+        md += [f"Never slid ({len(never)}): " + ", ".join(
+            f"{r['file']} (α = {r['alpha_deg']:g}°, μ_s ≥ {r['mu_max']:.4g})" for r in never)
+            + ". Left out of the μ_s and μ_d lines.", ""]
+
+    md += ["## Fitted parameters (95 % confidence intervals)", "",
+           _md_table(["parameter", "value", "95 % CI", "note"], [
+               ("K_v (N/mm^1.5)", f"{k['K_v']:.4g}", f"{k['ci'][0]:.4g} … {k['ci'][1]:.4g}",
+                f"clustered by trial ({k['n_trials']} trials, {k['n_samples']} samples); "
+                f"iid-sample CI {k['ci_iid'][0]:.4g} … {k['ci_iid'][1]:.4g} is too narrow"),
+               ("fit residual", f"{k['rms_N']:.3g} N RMS", "", f"{100 * k['rms_rel']:.2g} % of RMS F_n"),
+               ("μ_s intercept a (Eq. 15)", f"{fs['a']:.4g}", f"{fs['ci_a'][0]:.4g} … {fs['ci_a'][1]:.4g}",
+                f"{fs['n']} sliding trials"),
+               ("μ_s slope b (1/deg)", f"{fs['b_per_deg']:.4g}", f"{fs['ci_b'][0]:.4g} … {fs['ci_b'][1]:.4g}", ""),
+               ("μ_d intercept a (Eq. 16)", f"{fd['a']:.4g}", f"{fd['ci_a'][0]:.4g} … {fd['ci_a'][1]:.4g}",
+                f"{fd['n']} sliding trials"),
+               ("μ_d slope b (1/deg)", f"{fd['b_per_deg']:.4g}", f"{fd['ci_b'][0]:.4g} … {fd['ci_b'][1]:.4g}", ""),
+               (f"Hertz K_v, Eq. 11 (E = {E_MPa:g} MPa, R_c = {R_c_mm:g} mm)", f"{K_h:.4g}", "",
+                f"fitted / Hertz = {k['K_v'] / K_h:.3g} (paper: 32/0.5 = 64, '65 times')")]), "",
+           "FMU parameter set `identified.ssv` (SI, SPEC 7):", "",
+           _md_table(["FMI name", "value", "unit"],
+                     [(n, f"{v:.6g}", FMU_UNITS[n]) for n, v in fmu_values(result).items()]), ""]
+    if fs["a"] < fd["a"] or fd["a"] < 0:
+        md += ["**Warning**: the intercepts violate 0 <= mu_d0 <= mu_s0, which the FMU refuses.", ""]
+
+    if truth:
+        al = np.array(truth["alphas_deg"], float)
+        rows = [("K_v (N/mm^1.5)", f"{truth['K_v_N_per_mm1.5']:.4g}", f"{k['K_v']:.4g}",
+                 f"{100 * (k['K_v'] / truth['K_v_N_per_mm1.5'] - 1):+.2f} %")]
+        for key in ("mu_s", "mu_d"):
+            ta, tb = truth[f"{key}_line"]
+            err = (result[key]["a"] + result[key]["b_per_deg"] * al) - (ta + tb * al)
+            rows.append((f"{key} = a + b α", f"{ta:g} + ({tb:g}) α",
+                         f"{result[key]['a']:.4g} + ({result[key]['b_per_deg']:.4g}) α",
+                         f"max |Δ{key}| over α = {np.abs(err).max():.2g}"))
+        md += ["## Recovered vs the apparatus's input", "",
+               _md_table(["quantity", "given", "recovered", "error"], rows), "",
+               f"Noise {truth['noise_rel']:g} (relative) on y, θ, F_a, F_v; c_t = {truth['kt_ratio']:g}. "
+               "The upward bias of μ_s is the max-of-noise effect; K_v comes out slightly low "
+               "because noise in d_n (errors in the regressor) attenuates a least-squares slope.", ""]
+
+    sl = table["slides"]
+    al_s, mus = _by_alpha(table, "mu_s", sl)
+    _, mud = _by_alpha(table, "mu_d", sl)
+    al_all, dn_w = _by_alpha(table, "max_d_n_win_mm")
+    _, dt_w = _by_alpha(table, "max_d_t_win_mm")
+    _, dn_all = _by_alpha(table, "max_d_n_mm")
+    _, dt_all = _by_alpha(table, "max_d_t_mm")
+    md += ["## Comparison with the paper (numbers measured on this dataset; per-α means over specimens)", "",
+           _md_table(["quantity", "paper", "this dataset"], [
+               ("μ_s maximum", "0.13 at 12°", f"{mus.max():.3g} at {al_s[np.argmax(mus)]:g}°"),
+               ("μ_s minimum", "0.015 at 20°", f"{mus.min():.3g} at {al_s[np.argmin(mus)]:g}°"),
+               ("mean μ_d", "0.046", f"{np.nanmean(table['mu_d']):.3g}"),
+               (f"max d_n (y ≤ {w:g} mm)", "≈ 0.38 mm at all α",
+                f"{dn_w.min():.3g} … {dn_w.max():.3g} mm (whole trial {dn_all.min():.3g} … {dn_all.max():.3g})"),
+               (f"max d_t (y ≤ {w:g} mm)", "max 0.36 mm at 20°",
+                f"max {dt_w.max():.3g} mm at {al_all[np.argmax(dt_w)]:g}° (whole trial up to {dt_all.max():.3g} mm)"),
+               ("K_v", "32 N/mm^1.5", f"{k['K_v']:.4g} N/mm^1.5"),
+               ("trials that never slide", "none reported (d_t > 0 even at 5°)",
+                ", ".join(sorted({f"{a:g}°" for a in never["alpha_deg"]})) or "none")]), ""]
+
+    rows = paper_consistency(al_all)
+    md += ["## The paper's d_n ≈ 0.38 mm and d_t ≤ 0.36 mm cannot hold together under Eqs. 1-5", "",
+           f"L·k = {L_MM * K_N_PER_MM:.3f} N, K_v = 32 N/mm^1.5, so d_n = 0.38 mm means "
+           f"F_n = {rows[0]['F_n']:.2f} N (Eq. 6). Eq. 1 is the normal part of the ball's balance "
+           "under F_a (vertical) and F_s (horizontal); its tangential part is F_v = F_a sin α − F_s cos α, "
+           "so μ = tan α − F_s/(F_n cos α). Sliding at the paper's μ_d (Eq. 16) therefore needs "
+           "F_s = F_n cos α (tan α − μ_d), a shaft angle θ = atan(F_s/(L k)) (Eq. 2), and then "
+           "Eq. 4 needs the descent y below to keep d_n = 0.38 mm and Eq. 5 gives d_t. Conversely "
+           "|d_t| ≤ 0.36 mm bounds θ (Eq. 5 at y = 0) and so F_s and μ from below:", "",
+           _md_table(["α (°)", "tan α", "paper μ_d", "F_s needed (N)", "θ needed (°)", "y needed (mm)",
+                      "d_t then (mm)", "θ max for d_t ≤ 0.36 (°)", "F_s max (N)", "μ ≥"],
+                     [(f"{r['alpha']:g}", f"{r['tan']:.4f}", f"{r['mu_d']:.4f}", f"{r['F_s']:.3f}",
+                       f"{r['theta_deg']:.1f}", f"{r['y']:.2f}", f"{r['d_t']:.2f}", f"{r['theta_max_deg']:.3f}",
+                       f"{r['F_s_max']:.4f}", f"{r['mu_min']:.4f}") for r in rows]), "",
+           "The descent is 1 mm (0.2 mm for Figs. 10-11), yet sliding at the paper's μ with "
+           "d_n = 0.38 mm needs y of several to tens of mm and d_t of mm to tens of mm at α ≥ 8°; "
+           "with d_t ≤ 0.36 mm the spring can carry at most ~0.013 N and μ would be ≈ tan α "
+           "(0.14-0.47), not 0.015-0.13. The virtual apparatus obeys the same equations and shows "
+           "the same thing: sliding trials have d_n of tens of µm and d_t of mm (table above). "
+           "We report this rather than tune the apparatus to the paper's figures.", ""]
+
+    md += ["## Plots", ""] + [f"![{cap}]({name})\n\n{cap}\n" for name, cap in figs.items()]
+    path = out / "report.md"
+    path.write_text("\n".join(md))
+    return path

@@ -1,0 +1,286 @@
+"""Friction-apparatus data reduction (harness.identify, SPEC 5): Eqs. 1-5 on hand-computed
+samples, Eq. 11, the fits' confidence intervals, round trips through the virtual apparatus,
+the committed Table 2 E dataset, and clear errors for bad data."""
+import argparse
+import json
+import math
+import shlex
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from catheter_physics.params import read_ssv
+from harness import apparatus, identify
+from harness.apparatus import generate
+from harness.identify import fit_K_v, fit_line, hertz_K_v, reduce_samples, reduce_trial
+from harness.trials import CHANNELS, SAMPLE_DTYPE, TrialDataError, read_trials, write_trials
+
+REPO = Path(__file__).resolve().parents[1]
+TABLE2_E = REPO / "models" / "trials" / "table2_E_synthetic"
+MU_S, MU_D = (0.144, -0.0047), (0.094, -0.0034)   # Eqs. 15-16, per degree
+ALPHAS = (5.0, 8.0, 12.0, 15.0, 20.0, 25.0)
+
+
+def line_errors(fit, truth, alphas=ALPHAS):
+    al = np.asarray(alphas)
+    return np.abs(fit["a"] + fit["b_per_deg"] * al - (truth[0] + truth[1] * al))
+
+
+def samples(**cols):
+    n = len(next(iter(cols.values())))
+    s = np.zeros(n, SAMPLE_DTYPE)
+    for c, v in cols.items():
+        s[c] = v
+    return s
+
+
+# ---- Eqs. 1-5, Eq. 11 ----------------------------------------------------------------
+
+def test_eqs_1_to_5_on_hand_computed_samples():
+    # sample 1: alpha = 30 deg, theta = 30 deg (alpha + theta = 60), y = 20 mm, F_a = 1 N,
+    # F_v = 0.1 N. cos 30 = 0.8660254038, sin 30 = 0.5, cos 60 = 0.5, sin 60 = 0.8660254038,
+    # tan 30 = 0.5773502692.
+    #   F_s = 47 * 0.034 * 0.5773502692 = 1.598 * 0.5773502692 = 0.9226057302
+    #   F_n = 1 * 0.8660254038 + 0.9226057302 * 0.5 = 0.8660254038 + 0.4613028651 = 1.3273282689
+    #   mu  = 0.1 / 1.3273282689 = 0.0753393131
+    #   d_n = 20 * 0.8660254038 - 47 * (0.8660254038 - 0.5) = 17.320508076 - 17.203193979 = 0.117314097
+    #   d_t = 20 * 0.5 + 47 * (0.8660254038 - 0.5) = 10 + 17.203193979 = 27.203193979
+    # sample 2: alpha = 45 deg, theta = 0, y = 0.3 mm, F_a = 2 N, F_v = 0.5 N: no spring force,
+    #   F_n = 2 / sqrt 2 = 1.4142135624, mu = 0.5 / 1.4142135624 = 0.3535533906,
+    #   d_n = d_t = 0.3 / sqrt 2 = 0.2121320344
+    r1 = reduce_samples(30.0, samples(y_mm=[20.0], theta_deg=[30.0], F_a_N=[1.0], F_v_N=[0.1]))
+    for name, want in (("F_s", 0.9226057302), ("F_n", 1.3273282689), ("mu", 0.0753393131),
+                       ("d_n", 0.117314097), ("d_t", 27.203193979)):
+        assert r1[name][0] == pytest.approx(want, abs=2e-9), name
+    r2 = reduce_samples(45.0, samples(y_mm=[0.3], theta_deg=[0.0], F_a_N=[2.0], F_v_N=[0.5]))
+    for name, want in (("F_s", 0.0), ("F_n", 1.4142135624), ("mu", 0.3535533906),
+                       ("d_n", 0.2121320344), ("d_t", 0.2121320344)):
+        assert r2[name][0] == pytest.approx(want, abs=1e-9), name
+
+
+def test_no_contact_gives_no_mu():
+    r = reduce_samples(10.0, samples(y_mm=[0.0, 0.1], theta_deg=[0.0, 0.0], F_a_N=[0.0, 0.5], F_v_N=[0.0, 0.05]))
+    assert math.isnan(r["mu"][0]) and r["mu"][1] == pytest.approx(0.05 / (0.5 * math.cos(math.radians(10))))
+
+
+def test_eq11_hertz_value():
+    # 16 * sqrt(0.5) * 0.4 / 9 = 16 * 0.70710678 * 0.4 / 9 = 4.52548 / 9 = 0.50283
+    assert hertz_K_v(0.4, 0.5) == pytest.approx(0.50283, abs=1e-5)
+    assert round(hertz_K_v(0.4, 0.5), 3) == 0.503
+
+
+# ---- fits and their confidence intervals ---------------------------------------------
+
+def test_line_fit_ci_covers_truth_95_percent():
+    # independent check of the interval: on data that meet the model (iid Gaussian errors)
+    # a 95 % interval must contain the true value in ~95 % of repetitions
+    rng = np.random.default_rng(3)
+    x = np.repeat(ALPHAS, 3)
+    hits = np.zeros(2)
+    reps = 400
+    for _ in range(reps):
+        f = fit_line(x, 0.1 - 0.003 * x + 0.004 * rng.standard_normal(len(x)))
+        hits += [f["ci_a"][0] <= 0.1 <= f["ci_a"][1], f["ci_b"][0] <= -0.003 <= f["ci_b"][1]]
+    assert np.all(np.abs(hits / reps - 0.95) < 0.035), hits / reps
+
+
+def test_K_v_ci_is_clustered_by_trial():
+    # specimens differ (K_v varies 5 % between trials) and samples within a trial share it:
+    # the trial-clustered interval still covers ~95 %, the iid-sample one badly undercovers
+    rng = np.random.default_rng(4)
+    d = np.linspace(0.01, 0.4, 200)
+    groups = np.repeat(np.arange(18), len(d))
+    hit_cl = hit_iid = 0
+    reps = 200
+    for _ in range(reps):
+        K = 32 * (1 + 0.05 * rng.standard_normal(18))
+        F = np.concatenate([k * d ** 1.5 for k in K]) * (1 + 0.01 * rng.standard_normal(len(groups)))
+        f = fit_K_v(np.tile(d, 18), F, groups)
+        hit_cl += f["ci"][0] <= 32 <= f["ci"][1]
+        hit_iid += f["ci_iid"][0] <= 32 <= f["ci_iid"][1]
+    assert 0.88 <= hit_cl / reps <= 0.99 and hit_iid / reps < 0.5, (hit_cl, hit_iid)
+
+
+def test_K_v_fit_residual_on_exact_data():
+    d = np.linspace(0.01, 0.4, 50)
+    f = fit_K_v(d, 7.0 * d ** 1.5, np.zeros(50))
+    assert f["K_v"] == pytest.approx(7.0, rel=1e-12) and f["rms_N"] < 1e-12
+
+
+# ---- round trips through the virtual apparatus ---------------------------------------
+
+def test_noise_free_round_trip_recovers_to_1e_6(tmp_path):
+    generate(tmp_path, 32.0, MU_S, MU_D, rate=250)
+    r = identify.identify(tmp_path)
+    assert r["K_v"]["K_v"] == pytest.approx(32.0, rel=1e-6)
+    for key, truth in (("mu_s", MU_S), ("mu_d", MU_D)):
+        assert r[key]["a"] == pytest.approx(truth[0], rel=1e-6)
+        assert r[key]["b_per_deg"] == pytest.approx(truth[1], rel=1e-6)
+    t = r["table"]
+    # tan 5 deg = 0.0875 < mu_s(5) = 0.1205: the ball cannot slide, only a lower bound shows
+    assert not t["slides"][t["alpha_deg"] == 5].any() and t["slides"][t["alpha_deg"] > 5].all()
+    assert (t["mu_max"][t["alpha_deg"] == 5] < MU_S[0] + 5 * MU_S[1]).all()
+
+
+def test_noisy_round_trip_with_a_never_sliding_alpha(tmp_path):
+    generate(tmp_path, 32.0, MU_S, MU_D, noise=0.01, seed=11, rate=250)
+    r = identify.identify(tmp_path)
+    assert r["K_v"]["K_v"] == pytest.approx(32.0, rel=0.03)
+    assert line_errors(r["mu_s"], MU_S).max() < 0.005
+    assert line_errors(r["mu_d"], MU_D).max() < 0.005
+    assert r["mu_s"]["n"] == 15   # the three 5-deg trials are left out
+    t = r["table"]
+    assert not t["slides"][t["alpha_deg"] == 5].any()
+
+
+def test_constant_mu_and_other_K_v_round_trip(tmp_path):
+    # another regime: soft contact (the Hertz value; breakaway needs a stiffer tangential
+    # specimen, c_t = 0.2, to come within the 1 mm descent), constant friction, other alphas
+    generate(tmp_path, 0.5, (0.08, 0.0), (0.04, 0.0), alphas=(6, 10, 14), specimens=2,
+             noise=0.01, seed=2, kt_ratio=0.2, rate=250)
+    r = identify.identify(tmp_path)
+    assert r["K_v"]["K_v"] == pytest.approx(0.5, rel=0.03)
+    assert line_errors(r["mu_s"], (0.08, 0), (6, 10, 14)).max() < 0.005
+    assert line_errors(r["mu_d"], (0.04, 0), (6, 10, 14)).max() < 0.005
+
+
+def test_max_of_noisy_mu_is_biased_upward(tmp_path):
+    # the estimator's known bias (reported): over many noisy trials mu_s comes out high
+    generate(tmp_path, 32.0, MU_S, MU_D, alphas=(8, 12), specimens=8, noise=0.01, seed=5, rate=250)
+    t = identify.identify(tmp_path)["table"]
+    err = t["mu_s"] - (MU_S[0] + MU_S[1] * t["alpha_deg"])
+    assert err.mean() > 0
+
+
+def test_ssv_in_fmu_units(tmp_path):
+    data, out = tmp_path / "d", tmp_path / "o"
+    generate(data, 32.0, MU_S, MU_D, rate=250)
+    r = identify.identify(data)
+    identify.write_outputs(r, out, 0.4, 0.5)
+    v = read_ssv(out / "identified.ssv")
+    # 32 N/mm^1.5 = 32 * 1000^1.5 N/m^1.5; -0.0047 /deg = -0.0047 * 180/pi /rad
+    expected = {"vessel.K_v": 1011928.85, "vessel.mu_s0": 0.144, "vessel.mu_d0": 0.094,
+                "vessel.mu_s_slope": -0.26929016, "vessel.mu_d_slope": -0.19480565}
+    for k, want in expected.items():
+        assert v[k] == pytest.approx(want, rel=1e-6), k
+    fit = json.loads((out / "fit.json").read_text())
+    assert fit["never_slides"] == ["a5_s1.csv", "a5_s2.csv", "a5_s3.csv"]
+
+
+def test_table2_E_committed_dataset():
+    readme = (TABLE2_E / "README.md").read_text()
+    truth = json.loads((TABLE2_E / "apparatus.json").read_text())
+    assert "SYNTHETIC" in readme and truth["command"] in readme and f"seed {truth['seed']}" in readme
+    assert (truth["K_v_N_per_mm1.5"], truth["mu_s_line"], truth["mu_d_line"]) == (32, list(MU_S), list(MU_D))
+    r = identify.identify(TABLE2_E)
+    t = r["table"]
+    assert sorted(set(t["alpha_deg"])) == list(ALPHAS) and len(t) == 18
+    assert r["K_v"]["K_v"] == pytest.approx(32.0, rel=0.03)
+    assert line_errors(r["mu_s"], MU_S).max() < 0.005
+    assert line_errors(r["mu_d"], MU_D).max() < 0.005
+
+
+def test_table2_E_dataset_is_reproducible_from_its_command(tmp_path):
+    truth = json.loads((TABLE2_E / "apparatus.json").read_text())
+    argv = shlex.split(truth["command"])[3:]          # drop "python -m harness"
+    argv[argv.index("--out") + 1] = str(tmp_path)
+    assert run_cli(argv) == 0
+    committed, again = read_trials(TABLE2_E), read_trials(tmp_path)
+    assert [m for m, _ in committed] == [m for m, _ in again]
+    for (m, a), (_, b) in zip(committed, again):
+        for c in CHANNELS:
+            np.testing.assert_allclose(a[c], b[c], rtol=1e-8, atol=1e-15, err_msg=f"{m['file']} {c}")
+
+
+# ---- bad data ------------------------------------------------------------------------
+
+def run_cli(argv):
+    """The two commands on their own parser (as harness/__main__ registers them)."""
+    p = argparse.ArgumentParser()
+    sub = p.add_subparsers(dest="command", required=True)
+    identify.register(sub)
+    apparatus.register(sub)
+    args = p.parse_args(argv)
+    return args.func(args)
+
+
+@pytest.fixture
+def folder(tmp_path):
+    generate(tmp_path, 32.0, MU_S, MU_D, alphas=(8, 12), specimens=1, rate=50)
+    return tmp_path
+
+
+def rewrite(folder, fn):
+    trials = read_trials(folder)
+    write_trials(folder, [fn(m, s) for m, s in trials])
+
+
+def test_error_missing_column(folder):
+    f = folder / "a8_s1.csv"
+    lines = f.read_text().splitlines()
+    f.write_text("\n".join(",".join(l.split(",")[:4]) for l in lines) + "\n")
+    with pytest.raises(TrialDataError, match=r"a8_s1.csv: missing column\(s\) F_v_N"):
+        read_trials(folder)
+    (folder / "trials.csv").write_text("file,alpha\na8_s1.csv,8\n")
+    with pytest.raises(TrialDataError, match=r"trials.csv: missing column\(s\) alpha_deg, specimen"):
+        read_trials(folder)
+
+
+def test_error_nan(folder):
+    def f(m, s):
+        s = s.copy()
+        s["F_a_N"][7] = np.nan
+        return m, s
+    rewrite(folder, f)
+    with pytest.raises(TrialDataError, match=r"a8_s1.csv line 9: column F_a_N is nan"):
+        read_trials(folder)
+
+
+def test_error_forces_in_mN(folder):
+    def f(m, s):
+        s = s.copy()
+        s["F_a_N"] *= 1000
+        s["F_v_N"] *= 1000
+        return m, s
+    rewrite(folder, f)
+    with pytest.raises(TrialDataError, match="look like mN"):
+        read_trials(folder)
+
+
+def test_error_d_n_never_positive(folder):
+    def f(m, s):   # the pivot's height instead of its descent: y negative
+        s = s.copy()
+        s["y_mm"] *= -1
+        s["theta_deg"] = 0
+        return m, s
+    rewrite(folder, f)
+    with pytest.raises(TrialDataError, match=r"a8_s1.csv: d_n <= 0 in every sample"):
+        identify.identify(folder)
+
+
+def test_error_fewer_than_two_alphas(tmp_path):
+    # 5 deg never slides, so the mu lines have sliding trials at 8 deg only
+    generate(tmp_path, 32.0, MU_S, MU_D, alphas=(5, 8), specimens=2, rate=50)
+    with pytest.raises(TrialDataError, match=r"mu_s \(Eq. 15\) line needs trials at >= 2 distinct "
+                                             r"alphas, got alpha = \[8.0\]; 2 trial\(s\) never slide"):
+        identify.identify(tmp_path)
+
+
+def test_cli_reports_error_and_exit_code(folder, tmp_path, capsys):
+    (folder / "trials.csv").write_text("file,alpha_deg,specimen\nnope.csv,8,1\n")
+    assert run_cli(["identify", str(folder), "--out", str(tmp_path / "o")]) == 2
+    assert "nope.csv: file not found" in capsys.readouterr().out
+
+
+def test_cli_end_to_end(tmp_path, capsys):
+    d, o = tmp_path / "d", tmp_path / "o"
+    assert run_cli(["apparatus", "--kv", "20", "--mu-s", "0.12", "--mu-d", "0.06", "--alphas", "12,15",
+                    "--specimens", "2", "--noise", "0.005", "--rate", "100", "--out", str(d)]) == 0
+    assert run_cli(["identify", str(d), "--out", str(o)]) == 0
+    out = capsys.readouterr().out
+    assert "K_v = " in out and "Eq. 11: 0.5028" in out
+    for name in ("report.md", "per_trial.csv", "fit.json", "identified.ssv", "fig08_mu_s.png", "fig13_Fn_dn.png"):
+        assert (o / name).is_file(), name
+    # all trials slide: d_n of tens of um from noisy terms, so least squares reads K_v low
+    assert read_ssv(o / "identified.ssv")["vessel.K_v"] == pytest.approx(20 * 1000 ** 1.5, rel=0.03)
