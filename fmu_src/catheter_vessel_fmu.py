@@ -137,6 +137,9 @@ class CatheterVessel(FmiFace):
         self.model = None
         self.state = None
         self._model_key = None
+        self._pnames = [k for k, (which, _) in cp.NAMES.items() if which == "params"]
+        self._inames = [k for k, (which, _) in cp.NAMES.items() if which == "inputs"]
+        self._pcache = self._icache = (None, None)
         super().__init__(**kwargs)
 
     def variables(self):
@@ -144,14 +147,26 @@ class CatheterVessel(FmiFace):
 
     # ---- FMI values -> physics ---------------------------------------------------------
     def _params_inputs(self):
-        named = {k: v for k, v in self.values.items() if k in cp.NAMES}
-        return cp.apply(cp.Params(n_links=int(self.config["n_links"])), cp.Inputs(), named)
+        """(Params, Inputs) of the current values, rebuilt only when they changed."""
+        v = self.values
+        pv = tuple(v[n] for n in self._pnames)
+        if pv != self._pcache[0]:
+            params = cp.apply(cp.Params(n_links=int(self.config["n_links"])), cp.Inputs(),
+                              dict(zip(self._pnames, pv)))[0]
+            self._pcache = (pv, params)
+        iv = tuple(v[n] for n in self._inames)
+        if iv != self._icache[0]:
+            self._icache = (iv, cp.apply(self._pcache[1], cp.Inputs(),
+                                         dict(zip(self._inames, iv)))[1])
+        return self._pcache[1], self._icache[1]
 
     def _ensure_model(self, params):
+        if params is self._model_key:
+            return self.model
         key = repr(params)
-        if key != self._model_key:
+        if key != repr(self._model_key):
             self.model = cp.build_model(params)  # validates params (cp.ModelError)
-            self._model_key = key
+        self._model_key = params
         return self.model
 
     # ---- hooks -------------------------------------------------------------------------

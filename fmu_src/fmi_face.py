@@ -199,14 +199,20 @@ def _esc(msg: str) -> str:
 
 
 def _num(x):
-    """Plain Python scalar, or a float64 array copy."""
+    """Plain Python scalar, or a tuple of floats for an array (immutable: snapshots of
+    the outputs need no copies; indexing it is faster than indexing numpy)."""
+    t = type(x)
+    if t is float or t is int:
+        return x
+    if t is np.ndarray:
+        return tuple(x.astype(float, copy=False).ravel().tolist())
     if isinstance(x, (bool, np.bool_)):
         return bool(x)
     if isinstance(x, (int, np.integer)):
         return int(x)
     if isinstance(x, (float, np.floating)):
         return float(x)
-    return np.array(x, dtype=float)
+    return tuple(np.asarray(x, dtype=float).ravel().tolist())
 
 
 class FmiFace(Fmi2Slave):
@@ -237,10 +243,14 @@ class FmiFace(Fmi2Slave):
         self.time = 0.0
         self.phase = "instantiated"   # -> "initialization" -> "stepping"
         self.ready = False             # start_model succeeded
+        self._dirty = set()            # names set since their last check
         self._rows: dict = {}          # scalar name -> Var (expanded rows)
+        self._getters = {"Real": {}, "Integer": {}, "Boolean": {}, "String": {}}
+        self._setters = {"Real": {}, "Integer": {}, "Boolean": {}, "String": {}}
+        self._output_names = {row.name for row in self.table if row.causality == "output"}
         for row in self.table:
             for i, s in enumerate(s for s in row.expand()):
-                self._register(s, row.name, i if row.size is not None else None)
+                self._register(s, row.name, i if row.size is not None else None, row.size)
 
     def _read_config(self) -> dict:
         cfg = dict(self.DEFAULT_CONFIG)
@@ -253,7 +263,7 @@ class FmiFace(Fmi2Slave):
                              f"{path} not found: using default build settings {cfg}")
         return cfg
 
-    def _register(self, v: Var, base: str, index: Optional[int]):
+    def _register(self, v: Var, base: str, index: Optional[int], size: Optional[int]):
         cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean}[v.type]
         conv = {"Real": float, "Integer": int, "Boolean": bool}[v.type]
         kw = dict(causality=Fmi2Causality[v.causality], variability=Fmi2Variability[v.variability],
@@ -261,20 +271,24 @@ class FmiFace(Fmi2Slave):
         if v.initial is not None:
             kw["initial"] = Fmi2Initial[v.initial]
         self._rows[v.name] = v
+        setter = None
         if v.causality == "output":
             default = {"Real": math.nan, "Integer": 0, "Boolean": False}[v.type]
             if index is None:
                 getter = lambda: self.outputs.get(base, default)
             else:
-                def getter():
-                    a = self.outputs.get(base)
-                    return default if a is None else a[index]
-            self.register_variable(cls(v.name, getter=getter, **kw))
+                defaults = (default,) * size
+                getter = lambda: self.outputs.get(base, defaults)[index]
         else:
             self.values[v.name] = conv(v.start)
             getter = lambda: self.values[v.name]
-            setter = None if v.variability == "constant" else (lambda x: self._set(v, conv(x)))
-            self.register_variable(cls(v.name, getter=getter, setter=setter, **kw), nested=False)
+            if v.variability != "constant":
+                setter = lambda x: self._set(v, conv(x))
+        var = cls(v.name, getter=getter, setter=setter, **kw)
+        self.register_variable(var, nested=False)
+        self._getters[v.type][var.value_reference] = getter
+        if setter is not None:
+            self._setters[v.type][var.value_reference] = setter
 
     def _set(self, v: Var, value):
         if v.variability == "fixed" and self.phase == "stepping":
@@ -283,6 +297,7 @@ class FmiFace(Fmi2Slave):
                          f"{self.values[v.name]!r}; use reset)")
             return
         self.values[v.name] = value
+        self._dirty.add(v.name)
 
     # ---- hooks (override) --------------------------------------------------------------
     def variables(self) -> list:
@@ -335,10 +350,11 @@ class FmiFace(Fmi2Slave):
         self.log_msg(Fmi2Status.error, msg)
 
     # ---- checks of the declared bounds (interface level, the physics checks the rest) --
-    def check_values(self) -> Optional[str]:
-        """None, or a message naming the first parameter/input outside its declaration."""
-        for name, x in self.values.items():
-            v = self._rows[name]
+    def check_values(self, names=None) -> Optional[str]:
+        """None, or a message naming the first parameter/input (of `names`, default all)
+        outside its declaration."""
+        for name in (self.values if names is None else sorted(names)):
+            x, v = self.values[name], self._rows[name]
             if v.type == "Real" and not math.isfinite(x):
                 return f"bad value {name} = {x!r}: must be finite"
             if v.min is not None and x < v.min:
@@ -359,10 +375,11 @@ class FmiFace(Fmi2Slave):
             return False
         self.outputs = self._keep_outputs(out)
         self.ready = True
+        self._dirty.clear()
         return True
 
     def _keep_outputs(self, out: dict) -> dict:
-        names = {row.name for row in self.table if row.causality == "output"}
+        names = self._output_names
         return {k: _num(v) for k, v in out.items() if k in names}
 
     # ---- FMI entry points (all guarded) ------------------------------------------------
@@ -394,10 +411,12 @@ class FmiFace(Fmi2Slave):
                 self.phase = "stepping"
             if not self.ready and not self._start(where):
                 return False
-            bad = self.check_values()
-            if bad:
-                self.log_msg(Fmi2Status.error, f"{where}: {bad}")
-                return False
+            if self._dirty:
+                bad = self.check_values(self._dirty)
+                if bad:
+                    self.log_msg(Fmi2Status.error, f"{where}: {bad}")
+                    return False
+                self._dirty.clear()
             t = float(current_time)
             if not abs(t - self.time) <= 1e-9 * max(1.0, abs(self.time)):
                 self.log_msg(Fmi2Status.warning, f"{where}: the FMU is at t = {self.time!r}; "
@@ -414,58 +433,65 @@ class FmiFace(Fmi2Slave):
     def terminate(self):
         pass
 
-    def _guard_get(self, kind, fn, vrs, default):
+    def _get(self, kind, vrs, default):
         try:
-            for vr in vrs:
+            g = self._getters[kind]
+            return [g[vr]() for vr in vrs]
+        except Exception:
+            pass
+        out = []  # the slow path, one by one, naming what is wrong
+        for vr in vrs:
+            try:
                 if vr not in self.vars:
                     raise KeyError(f"no variable with valueReference {vr}")
-            return fn(self, vrs)
-        except Exception as exc:
-            self.log_exception(f"get{kind}({list(vrs)})", exc)
-            out = []
-            for vr in vrs:
-                try:
-                    out.append(getattr(Fmi2Slave, f"get_{kind.lower()}")(self, [vr])[0])
-                except Exception:
-                    out.append(default)
-            return out
+                if vr not in self._getters[kind]:
+                    raise TypeError(f"{self.vars[vr].name} is not of type {kind}")
+                out.append(self._getters[kind][vr]())
+            except Exception as exc:
+                self.log_exception(f"get{kind}(valueReference {vr})", exc)
+                out.append(default)
+        return out
 
-    def _guard_set(self, kind, fn, vrs, values):
+    def _put(self, kind, vrs, values):
+        setters = self._setters[kind]
         for vr, x in zip(vrs, values):
             try:
-                var = self.vars.get(vr)
-                if var is None:
-                    raise KeyError(f"no variable with valueReference {vr}")
-                if var.setter is None:
+                fn = setters.get(vr)
+                if fn is None:
+                    var = self.vars.get(vr)
+                    if var is None:
+                        raise KeyError(f"no variable with valueReference {vr}")
+                    if vr not in self._getters[kind]:
+                        raise TypeError(f"{var.name} is not of type {kind}")
                     raise TypeError(f"{var.name} is {var.causality.name}/"
                                     f"{var.variability.name}: cannot be set")
-                fn(self, [vr], [x])
+                fn(x)
             except Exception as exc:
                 self.log_exception(f"set{kind}(valueReference {vr}, value {x!r})", exc)
 
     def get_real(self, vrs):
-        return self._guard_get("Real", Fmi2Slave.get_real, vrs, math.nan)
+        return self._get("Real", vrs, math.nan)
 
     def get_integer(self, vrs):
-        return self._guard_get("Integer", Fmi2Slave.get_integer, vrs, 0)
+        return self._get("Integer", vrs, 0)
 
     def get_boolean(self, vrs):
-        return self._guard_get("Boolean", Fmi2Slave.get_boolean, vrs, False)
+        return self._get("Boolean", vrs, False)
 
     def get_string(self, vrs):
-        return self._guard_get("String", Fmi2Slave.get_string, vrs, "")
+        return self._get("String", vrs, "")
 
     def set_real(self, vrs, values):
-        self._guard_set("Real", Fmi2Slave.set_real, vrs, values)
+        self._put("Real", vrs, values)
 
     def set_integer(self, vrs, values):
-        self._guard_set("Integer", Fmi2Slave.set_integer, vrs, values)
+        self._put("Integer", vrs, values)
 
     def set_boolean(self, vrs, values):
-        self._guard_set("Boolean", Fmi2Slave.set_boolean, vrs, values)
+        self._put("Boolean", vrs, values)
 
     def set_string(self, vrs, values):
-        self._guard_set("String", Fmi2Slave.set_string, vrs, values)
+        self._put("String", vrs, values)
 
     # ---- FMU state ---------------------------------------------------------------------
     def _owner(self) -> str:
@@ -474,8 +500,7 @@ class FmiFace(Fmi2Slave):
     def _get_fmu_state(self):
         try:
             return FaceState(self._owner(), self.time, self.phase, dict(self.values),
-                             {k: (v.copy() if isinstance(v, np.ndarray) else v)
-                              for k, v in self.outputs.items()},
+                             dict(self.outputs),
                              self.get_model_state() if self.ready else None)
         except Exception as exc:
             self.log_exception("getFMUstate", exc)
@@ -492,8 +517,8 @@ class FmiFace(Fmi2Slave):
                                  f"({self._owner()!r})")
             old = (self.time, self.phase, dict(self.values), self.outputs, self.ready)
             self.time, self.phase, self.values = state.time, state.phase, dict(state.values)
-            self.outputs = {k: (v.copy() if isinstance(v, np.ndarray) else v)
-                            for k, v in state.outputs.items()}
+            self.outputs = dict(state.outputs)
+            self._dirty = set(self.values)
             try:
                 if state.model is None:
                     self.ready = False
@@ -515,8 +540,8 @@ class FmiFace(Fmi2Slave):
             blobs, outs = [], {}
             offset = 0
             for k, v in state.outputs.items():
-                if isinstance(v, np.ndarray):
-                    b = np.ascontiguousarray(v, dtype="<f8").tobytes()
+                if isinstance(v, (tuple, list, np.ndarray)):
+                    b = np.asarray(v, dtype="<f8").tobytes()
                     outs[k] = {"array": [offset, len(b)]}
                     blobs.append(b)
                     offset += len(b)
@@ -547,7 +572,7 @@ class FmiFace(Fmi2Slave):
             for k, v in head["outputs"].items():
                 if isinstance(v, dict):
                     o, ln = v["array"]
-                    outputs[k] = np.frombuffer(body[o:o + ln], dtype="<f8").astype(float)
+                    outputs[k] = tuple(np.frombuffer(body[o:o + ln], dtype="<f8").tolist())
                 else:
                     outputs[k] = v
             model = None
