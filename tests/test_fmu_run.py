@@ -294,3 +294,45 @@ def test_fresh_venv_with_only_fmpy_and_requirements(fmu, tmp_path):
     """)
     assert res["final"] == pytest.approx(ref, rel=1e-9, abs=1e-15)
     assert res["final"]["contact.F_n"] > 0
+
+
+def test_non_python_host_with_preloaded_libpython(fmu, tmp_path):
+    """A C master (tests/c_host/fmi2_host.c, dlopen) runs the FMU when libpython is
+    preloaded, as docs/using_fmu.md says; same numbers as fmpy."""
+    import shutil
+    import sysconfig
+    import numpy
+    from fmpy import read_model_description
+    gcc = shutil.which("gcc") or shutil.which("cc")
+    if gcc is None:
+        pytest.skip("no C compiler")
+    import fmpy
+    inc = Path(fmpy.__file__).parent / "c-code"
+    exe = tmp_path / "fmi2_host"
+    subprocess.run([gcc, "-O1", "-o", str(exe), str(ROOT / "tests" / "c_host" / "fmi2_host.c"),
+                    f"-I{inc}", "-ldl"], check=True, capture_output=True, timeout=120)
+    unz = tmp_path / "fmu"
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(unz)
+    vr = {v.name: v.valueReference for v in read_model_description(str(fmu)).modelVariables}
+    libpy = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    cmd = [str(exe), str(unz), "CatheterVessel", "20", "0.001", f"{vr['vessel.K_v']}=1e6",
+           "--", str(vr["tip.x"]), str(vr["tip.y"])]
+    bare = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=120)
+    assert bare.returncode != 0 and "undefined symbol" in bare.stderr  # why the preload
+    env.update(LD_PRELOAD=str(libpy),
+               PYTHONPATH=str(Path(numpy.__file__).resolve().parents[1]))
+    p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    import json
+    res = json.loads(p.stdout.strip().splitlines()[-1])
+    assert res["status"] == [0, 0, 0, 0]
+    ref = run_py(f"""
+        from fmu_util import Slave, emit
+        s = Slave({str(fmu)!r}, start={{"vessel.K_v": 1e6}})
+        for k in range(20):
+            assert s.step(k * 0.001, 0.001) == 0
+        emit(s.get(["tip.x", "tip.y"]))
+    """)
+    assert res["out"] == {str(vr["tip.x"]): ref["tip.x"], str(vr["tip.y"]): ref["tip.y"]}
