@@ -33,11 +33,14 @@ What this gives. While sticking, at small load the spring (k) is stiffer than th
 (K_v sqrt(d_n)): the shaft stays vertical, d_t/d_n = tan a and mu = c_t tan a; at large load
 the contact dominates, F_s << F_n and mu -> tan a. Hence: tan a < mu_s never slides (mu_s is
 then unobservable, only bounded below); c_t tan a >= mu_s slides at first contact; in between
-the ball breaks away where the rising stick ratio meets mu_s. The crossover load scales as
-d_n ~ (k / (K_v (sin^2 a + c_t cos^2 a)))^2: with K_v = 32 N/mm^1.5 and c_t = 1 it is ~1 nm,
-so mu_s never shows (SPEC 5); with c_t = 0.01 and Table 2's lines breakaway comes after a
-descent of ~280 um at 8 deg, ~15 um at 12 deg, ~5 um at 15 deg and below 1 um at 20-25 deg
-(the sin^2 a term: no c_t makes it tens of um at every alpha). Sliding needs
+the ball breaks away where the rising stick ratio meets mu_s. With the Mindlin c_t = 1 the
+stick ratio is tan a from the first touch, so a ball that can slide does so at vanishing load
+and mu_s never shows (SPEC 5). The crossover load scales as
+d_n ~ (k / (K_v (sin^2 a + c_t cos^2 a)))^2 (~1 nm for K_v = 32 N/mm^1.5, c_t = 1); with
+c_t = 0.01 and Table 2's lines breakaway comes after a descent of ~280 um at 8 deg, ~15 um
+at 12 deg, ~4 um at 15 deg and below 1 um at 20-25 deg
+(the sin^2 a term). A smaller c_t delays the steep alphas but then the small ones no longer
+break away within the descent: no c_t makes it tens of um at every alpha. Sliding needs
 F_s = F_n cos a (tan a - mu_d), which the soft spring (L k = 1.6 N) only gives with the shaft
 swung by degrees: d_t of mm, d_n of tens of um.
 

@@ -25,17 +25,21 @@ DPI = 80
 
 
 def paper_consistency(alphas, K_v=PAPER["K_v"], d_n=PAPER["d_n"], d_t_max=PAPER["d_t_max"][0],
-                      mu_d_line=PAPER["mu_d_line"]) -> list[dict]:
+                      mu_d_line=PAPER["mu_d_line"], y_window=D_WINDOW_MM) -> list[dict]:
     """Per alpha: what Eqs. 1-5 (and the ball's balance whose normal part is Eq. 1) require
     for the paper's d_n, d_t and mu together.
 
     Eq. 1 is the normal component of the ball's balance under F_a (vertical) and F_s
     (horizontal); its tangential component is F_v = F_a sin a - F_s cos a, so
-    mu = tan a - F_s / (F_n cos a). At d_n = 0.38 mm, F_n = K_v d_n^1.5 (Eq. 6). Sliding at
-    the paper's mu_d needs F_s = F_n cos a (tan a - mu_d), i.e. theta = atan(F_s / (L k))
-    (Eq. 2), and then Eq. 4 gives the descent y that keeps d_n = 0.38 mm and Eq. 5 the d_t.
-    Conversely |d_t| <= 0.36 mm with y >= 0 bounds theta (Eq. 5 at y = 0), hence F_s, hence
-    mu >= mu_min."""
+    mu = tan a - F_s / (F_n cos a). At d_n = 0.38 mm, F_n = K_v d_n^1.5 (Eq. 6).
+    - Sliding at the paper's mu_d needs F_s = F_n cos a (tan a - mu_d), i.e.
+      theta = atan(F_s / (L k)) (Eq. 2); Eq. 4 then gives the descent y that keeps
+      d_n = 0.38 mm and Eq. 5 the d_t.
+    - Conversely |d_t| <= 0.36 mm with y >= 0 bounds theta (Eq. 5 at y = 0), hence F_s,
+      hence mu >= mu_min.
+    - Within the paper's window y <= 0.2 mm, Eq. 4 gives d_n <= y cos a for theta >= 0; reaching
+      0.38 mm needs theta < 0 (theta_win, nan if even theta = -alpha, the deepest, is short)
+      and then d_t_win from Eq. 5."""
     F_n = K_v * d_n ** 1.5
     LK = L_MM * K_N_PER_MM
     rows = []
@@ -45,13 +49,17 @@ def paper_consistency(alphas, K_v=PAPER["K_v"], d_n=PAPER["d_n"], d_t_max=PAPER[
         F_s = F_n * math.cos(a) * (math.tan(a) - mu_d)
         th = math.atan(F_s / LK)
         y = (d_n + L_MM * (math.cos(a) - math.cos(a + th))) / math.cos(a)
-        _, d_t = displacements(a, y, th)
         th_max = math.asin(math.sin(a) + d_t_max / L_MM) - a
         F_s_max = LK * math.tan(th_max)
+        c_win = math.cos(a) + (d_n - y_window * math.cos(a)) / L_MM   # cos(a + theta_win), Eq. 4
+        th_win = math.acos(c_win) - a if c_win <= 1 else math.nan
         rows.append({"alpha": al, "tan": math.tan(a), "mu_d": mu_d, "F_n": F_n, "F_s": F_s,
-                     "theta_deg": math.degrees(th), "y": y, "d_t": float(d_t),
+                     "theta_deg": math.degrees(th), "y": y, "d_t": float(displacements(a, y, th)[1]),
                      "theta_max_deg": math.degrees(th_max), "F_s_max": F_s_max,
-                     "mu_min": math.tan(a) - F_s_max / (F_n * math.cos(a))})
+                     "mu_min": math.tan(a) - F_s_max / (F_n * math.cos(a)),
+                     "d_n_win_max": y_window * math.cos(a),
+                     "theta_win_deg": math.degrees(th_win),
+                     "d_t_win": float(displacements(a, y_window, th_win)[1])})
     return rows
 
 
@@ -227,8 +235,12 @@ def write_report(result: dict, out, E_MPa: float, R_c_mm: float) -> Path:
         md += ["## Recovered vs the apparatus's input", "",
                _md_table(["quantity", "given", "recovered", "error"], rows), "",
                f"Noise {truth['noise_rel']:g} (relative) on y, θ, F_a, F_v; c_t = {truth['kt_ratio']:g}. "
-               "The upward bias of μ_s is the max-of-noise effect; K_v comes out slightly low "
-               "because noise in d_n (errors in the regressor) attenuates a least-squares slope.", ""]
+               "The upward bias of μ_s is the max-of-noise effect; K_v comes out low because noise "
+               "in d_n (errors in the regressor; d_n is a small difference of noisy terms while "
+               "sliding) attenuates a least-squares slope. "
+               + ("The K_v interval covers the given value." if k["ci"][0] <= truth["K_v_N_per_mm1.5"] <= k["ci"][1]
+                  else "The K_v interval measures scatter only, not this bias, and here it does not "
+                       "cover the given value."), ""]
 
     sl = table["slides"]
     al_s, mus = _by_alpha(table, "mu_s", sl)
@@ -239,37 +251,62 @@ def write_report(result: dict, out, E_MPa: float, R_c_mm: float) -> Path:
     _, dt_all = _by_alpha(table, "max_d_t_mm")
     md += ["## Comparison with the paper (numbers measured on this dataset; per-α means over specimens)", "",
            _md_table(["quantity", "paper", "this dataset"], [
-               ("μ_s maximum", "0.13 at 12°", f"{mus.max():.3g} at {al_s[np.argmax(mus)]:g}°"),
-               ("μ_s minimum", "0.015 at 20°", f"{mus.min():.3g} at {al_s[np.argmin(mus)]:g}°"),
-               ("mean μ_d", "0.046", f"{np.nanmean(table['mu_d']):.3g}"),
-               (f"max d_n (y ≤ {w:g} mm)", "≈ 0.38 mm at all α",
+               ("μ_s maximum", "{:g} at {:g}°".format(*PAPER["mu_s_max"]), f"{mus.max():.3g} at {al_s[np.argmax(mus)]:g}°"),
+               ("μ_s minimum", "{:g} at {:g}°".format(*PAPER["mu_s_min"]), f"{mus.min():.3g} at {al_s[np.argmin(mus)]:g}°"),
+               ("mean μ_d", f"{PAPER['mu_d_mean']:g}", f"{np.nanmean(table['mu_d']):.3g} (sliding trials)"),
+               (f"max d_n (y ≤ {w:g} mm)", f"≈ {PAPER['d_n']:g} mm at all α",
                 f"{dn_w.min():.3g} … {dn_w.max():.3g} mm (whole trial {dn_all.min():.3g} … {dn_all.max():.3g})"),
-               (f"max d_t (y ≤ {w:g} mm)", "max 0.36 mm at 20°",
+               (f"max d_t (y ≤ {w:g} mm)", "max {:g} mm at {:g}°".format(*PAPER["d_t_max"]),
                 f"max {dt_w.max():.3g} mm at {al_all[np.argmax(dt_w)]:g}° (whole trial up to {dt_all.max():.3g} mm)"),
-               ("K_v", "32 N/mm^1.5", f"{k['K_v']:.4g} N/mm^1.5"),
-               ("trials that never slide", "none reported (d_t > 0 even at 5°)",
+               ("K_v", f"{PAPER['K_v']:g} N/mm^1.5", f"{k['K_v']:.4g} N/mm^1.5"),
+               ("trials that never slide", "none reported; Eq. 15 fits all six α, yet its μ_s(5°) = "
+                f"{PAPER['mu_s_line'][0] + 5 * PAPER['mu_s_line'][1]:.4g} > tan 5° = {math.tan(math.radians(5)):.4f}, "
+                "the most μ can reach with F_s ≥ 0",
                 ", ".join(sorted({f"{a:g}°" for a in never["alpha_deg"]})) or "none")]), ""]
 
-    rows = paper_consistency(al_all)
+    rows = paper_consistency(al_all, y_window=w)
+    ys, dts = [r["y"] for r in rows], [r["d_t"] for r in rows]
+    win_ok = [r for r in rows if not math.isnan(r["theta_win_deg"])]
+    win_no = [f"{r['alpha']:g}°" for r in rows if math.isnan(r["theta_win_deg"])]
     md += ["## The paper's d_n ≈ 0.38 mm and d_t ≤ 0.36 mm cannot hold together under Eqs. 1-5", "",
            f"L·k = {L_MM * K_N_PER_MM:.3f} N, K_v = 32 N/mm^1.5, so d_n = 0.38 mm means "
            f"F_n = {rows[0]['F_n']:.2f} N (Eq. 6). Eq. 1 is the normal part of the ball's balance "
            "under F_a (vertical) and F_s (horizontal); its tangential part is F_v = F_a sin α − F_s cos α, "
            "so μ = tan α − F_s/(F_n cos α). Sliding at the paper's μ_d (Eq. 16) therefore needs "
-           "F_s = F_n cos α (tan α − μ_d), a shaft angle θ = atan(F_s/(L k)) (Eq. 2), and then "
-           "Eq. 4 needs the descent y below to keep d_n = 0.38 mm and Eq. 5 gives d_t. Conversely "
-           "|d_t| ≤ 0.36 mm bounds θ (Eq. 5 at y = 0) and so F_s and μ from below:", "",
+           "F_s = F_n cos α (tan α − μ_d), a shaft angle θ = atan(F_s/(L k)) (Eq. 2); Eq. 4 then needs "
+           "the descent y below to keep d_n = 0.38 mm, and Eq. 5 gives d_t. Conversely "
+           "|d_t| ≤ 0.36 mm bounds θ (Eq. 5 at y = 0) and so F_s, and μ from below:", "",
            _md_table(["α (°)", "tan α", "paper μ_d", "F_s needed (N)", "θ needed (°)", "y needed (mm)",
                       "d_t then (mm)", "θ max for d_t ≤ 0.36 (°)", "F_s max (N)", "μ ≥"],
                      [(f"{r['alpha']:g}", f"{r['tan']:.4f}", f"{r['mu_d']:.4f}", f"{r['F_s']:.3f}",
                        f"{r['theta_deg']:.1f}", f"{r['y']:.2f}", f"{r['d_t']:.2f}", f"{r['theta_max_deg']:.3f}",
                        f"{r['F_s_max']:.4f}", f"{r['mu_min']:.4f}") for r in rows]), "",
-           "The descent is 1 mm (0.2 mm for Figs. 10-11), yet sliding at the paper's μ with "
-           "d_n = 0.38 mm needs y of several to tens of mm and d_t of mm to tens of mm at α ≥ 8°; "
-           "with d_t ≤ 0.36 mm the spring can carry at most ~0.013 N and μ would be ≈ tan α "
-           "(0.14-0.47), not 0.015-0.13. The virtual apparatus obeys the same equations and shows "
-           "the same thing: sliding trials have d_n of tens of µm and d_t of mm (table above). "
+           f"The apparatus descends 1 mm, yet sliding at the paper's μ_d with d_n = 0.38 mm needs "
+           f"y = {min(ys):.2f} … {max(ys):.1f} mm and gives d_t = {min(dts):.2f} … {max(dts):.1f} mm. "
+           f"With |d_t| ≤ 0.36 mm the spring carries at most {max(r['F_s_max'] for r in rows):.4f} N, "
+           "so μ is within 0.002 of tan α (the last column) — not the paper's 0.015-0.13 (Figs. 8-9).", "",
+           f"Figs. 10-11 take the maxima until the shaft has descended {w:g} mm. There Eq. 4 gives "
+           f"d_n ≤ y cos α ≤ {max(r['d_n_win_max'] for r in rows):.3f} mm whenever θ ≥ 0 (ball moving "
+           "downhill), about half of 0.38 mm. Reaching 0.38 mm needs θ < 0, i.e. the ball moving uphill: "
+           + (", ".join(f"θ = {r['theta_win_deg']:.2f}°, d_t = {r['d_t_win']:.2f} mm at {r['alpha']:g}°"
+                        for r in win_ok) if win_ok else "")
+           + (f"; at {', '.join(win_no)} not even θ = −α reaches it" if win_no else "")
+           + ". Negative d_t contradicts Fig. 11 (d_t > 0, rising with α).", "",
+           "The virtual apparatus obeys the same equations and shows it: within y ≤ "
+           f"{w:g} mm its sliding trials have d_n of {table['max_d_n_win_mm'][sl].min() * 1e3:.0f}-"
+           f"{table['max_d_n_win_mm'][sl].max() * 1e3:.0f} µm and d_t of {table['max_d_t_win_mm'][sl].min():.2f}-"
+           f"{table['max_d_t_win_mm'][sl].max():.2f} mm (table above). "
            "We report this rather than tune the apparatus to the paper's figures.", ""]
+
+    yb = table["y_break_mm"]
+    md += ["## When breakaway happens in this dataset", "",
+           "Breakaway descent y per α (mean over sliding specimens): " + ", ".join(
+               f"{a:g}°: {np.nanmean(yb[table['alpha_deg'] == a]) * 1e3:.3g} µm" for a in al_s) + ". "
+           "In the apparatus the breakaway load scales as (k/K_v)² at fixed α, c_t and μ, and falls "
+           "steeply with α through the crossover scale (k/(K_v (sin²α + c_t cos²α)))² (module docstring "
+           "of `harness/apparatus.py`). A smaller c_t delays breakaway at steep α, but then the small α "
+           "no longer break away within the 1 mm descent: no c_t gives tens of µm at every α. The "
+           "apparatus records the breakaway instant, so μ_s is sampled even when it comes early.", ""]
 
     md += ["## Plots", ""] + [f"![{cap}]({name})\n\n{cap}\n" for name, cap in figs.items()]
     path = out / "report.md"

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from catheter_physics.params import read_ssv
+from catheter_physics.params import Inputs, Params, apply, check_inputs, read_ssv
 from harness import apparatus, identify
 from harness.apparatus import generate
 from harness.identify import fit_K_v, fit_line, hertz_K_v, reduce_samples, reduce_trial
@@ -68,6 +68,33 @@ def test_eq11_hertz_value():
     # 16 * sqrt(0.5) * 0.4 / 9 = 16 * 0.70710678 * 0.4 / 9 = 4.52548 / 9 = 0.50283
     assert hertz_K_v(0.4, 0.5) == pytest.approx(0.50283, abs=1e-5)
     assert round(hertz_K_v(0.4, 0.5), 3) == 0.503
+
+
+def mu_trace_trial(mu, alpha_deg=10.0):
+    """A trial with theta = 0 (no spring force) whose F_v/F_n follows `mu`."""
+    y = np.linspace(0.001, 1.0, len(mu))
+    F_n = 2.0 * y ** 1.5
+    s = samples(t_s=y, y_mm=y, theta_deg=np.zeros_like(y), F_a_N=F_n / math.cos(math.radians(alpha_deg)),
+                F_v_N=mu * F_n)
+    return reduce_trial({"file": "x.csv", "alpha_deg": alpha_deg, "specimen": "1"}, s)
+
+
+def test_slide_detection_on_constructed_mu_traces():
+    rng = np.random.default_rng(8)
+    y = np.linspace(0, 1, 400)
+    noise = 1 + 0.01 * rng.standard_normal(len(y))
+    # sticking: mu rises towards a plateau, noisy, no drop -> not sliding, mu_max a lower bound
+    stick = mu_trace_trial(0.08 * (1 - np.exp(-y / 0.1)) * noise)
+    assert not stick["slides"] and math.isnan(stick["mu_s"]) and math.isnan(stick["mu_d"])
+    assert stick["mu_max"] == pytest.approx(0.08, rel=0.05)
+    # breakaway at y = 0.3 from 0.1 to a kinetic 0.06
+    slide = mu_trace_trial(np.where(y <= 0.3, 0.1 * y / 0.3, 0.06) * noise)
+    assert slide["slides"] and slide["y_break_mm"] == pytest.approx(0.3, abs=0.01)
+    assert slide["mu_s"] == pytest.approx(0.1, abs=0.004) and slide["mu_d"] == pytest.approx(0.06, abs=5e-4)
+    # noise-free: exact
+    exact = mu_trace_trial(np.where(y <= 0.3, 0.1 * y / 0.3, 0.06))
+    assert exact["mu_s"] == pytest.approx(0.1 * y[y <= 0.3][-1] / 0.3, rel=1e-12)
+    assert exact["mu_d"] == pytest.approx(0.06, rel=1e-12)
 
 
 # ---- fits and their confidence intervals ---------------------------------------------
@@ -164,6 +191,10 @@ def test_ssv_in_fmu_units(tmp_path):
                 "vessel.mu_s_slope": -0.26929016, "vessel.mu_d_slope": -0.19480565}
     for k, want in expected.items():
         assert v[k] == pytest.approx(want, rel=1e-6), k
+    # the FMU's own checks accept the set (mu >= 0, mu_d0 <= mu_s0, K_v >= 0)
+    params, inputs = apply(Params(), Inputs(), v)
+    check_inputs(inputs)
+    assert inputs.K_v == v["vessel.K_v"]
     fit = json.loads((out / "fit.json").read_text())
     assert fit["never_slides"] == ["a5_s1.csv", "a5_s2.csv", "a5_s3.csv"]
 
