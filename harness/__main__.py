@@ -9,6 +9,9 @@ import sys
 COMMAND_MODULES = [
     "harness.identify",
     "harness.apparatus",
+    "harness.run",
+    "harness.paper",
+    "harness.crosscheck",
 ]
 
 
