@@ -190,3 +190,254 @@ def test_bad_values_rejected_with_message_never_fatal(bad_runs):
 def test_outputs_finite_after_refused_initialization(bad_runs):
     nan_cases = [(c["name"], c["x"]) for c in bad_runs["init"] if not c["finite"]]
     assert nan_cases == [], f"{len(nan_cases)} cases with NaN outputs: {nan_cases[:5]}"
+
+
+# ---- communication step sizes ------------------------------------------------------------
+def test_step_sizes_tiny_huge_mixed_and_bad(fmu):
+    res = child(f"""
+        import random
+        fmu = {str(fmu)!r}
+        ud = extract(fmu)
+        r = {{}}
+        start = {{"vessel.K_v": 1e6}}
+        def fresh(name):
+            return Slave(fmu, unzip_dir=ud, start=start, instance_name=name)
+        for h, n, t_from in [(1e-9, 50, 0.0), (1e-9, 50, 0.05), (1e-6, 50, 0.0),
+                             (1e-6, 50, 0.05), (0.1, 2, 0.0), (1.0, 1, 0.0)]:
+            s = fresh(f"h{{h}}")
+            t, bad = run(s, 0.0, round(t_from / 1e-3))
+            t, bad2 = run(s, t, n, h=h)
+            o = s.get(all_outputs(s))
+            r[f"{{h:g}}@{{t_from:g}}"] = dict(bad=bad + bad2, finite=finite(o), x=o["proximal.x"],
+                                         t=t, count=o["contact.count"])
+        # 0.1 s steps against 1 ms steps: tip position at 0.1, 0.2, 0.3, 0.4 s
+        a, b = fresh("coarse"), fresh("fine")
+        dev, t = [], 0.0
+        for k in range(4):
+            assert a.step(0.1 * k, 0.1) == 0, a.log
+            t, bad = run(b, t, 100)
+            assert not bad, bad
+            pa, pb = a.get(["tip.x", "tip.y"]), b.get(["tip.x", "tip.y"])
+            dev.append(math.hypot(pa["tip.x"] - pb["tip.x"], pa["tip.y"] - pb["tip.y"]))
+        r["dev"] = dev
+        r["fine_count"] = b.get(["contact.count"])["contact.count"]
+        # variable-step master: random mix of 1e-9 .. 2e-2 s
+        rng = random.Random(6)
+        s = fresh("mix")
+        t, hs, bad = 0.0, [], []
+        while t < 0.15:
+            h = rng.choice([1e-9, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 3e-3, 2e-2])
+            rc = s.step(t, h)
+            if rc: bad.append((t, h, rc))
+            o = s.get(all_outputs(s))
+            if not finite(o): bad.append((t, h, "nan"))
+            t += h; hs.append(h)
+        r["mix"] = dict(n=len(hs), bad=bad, t=t, x=s.get(["proximal.x"])["proximal.x"])
+        # zero/negative/non-finite steps refused with a message, the instance continues
+        r["refused"] = []
+        for h in [0.0, -0.0, -1e-3, -1e-9, nan, inf, -inf]:
+            n0 = len(s.log)
+            r["refused"].append((repr(h), s.step(t, h), [m for lv, m in s.log[n0:] if lv >= 2]))
+        r["after"] = s.step(t, 1e-3)
+        emit(r)
+    """)
+    for key, c in res.items():
+        if "@" in key:
+            assert c["bad"] == [] and c["finite"], (key, c)
+            assert c["x"] == pytest.approx(1e-3 * c["t"], rel=1e-9, abs=1e-15), key
+    tol = 1e-9   # m: 0.1 s vs 1 ms communication steps; the FMU sub-steps on a fixed grid
+    assert max(res["dev"]) <= tol, res["dev"]
+    assert res["fine_count"] > 0
+    m = res["mix"]
+    assert m["bad"] == [] and m["n"] > 20
+    assert m["x"] == pytest.approx(1e-3 * m["t"], rel=1e-9)
+    for h, rc, msgs in res["refused"]:
+        assert rc in (2, 3), h
+        assert any("communicationStepSize" in x for x in msgs), (h, msgs)
+    assert res["after"] == 0
+    record("step_sizes", {
+        "accepted": [1e-9, 1e-6, 0.1, 1.0], "mixed_master_steps": m["n"],
+        "refused": [h for h, _, _ in res["refused"]],
+        "tip_dev_0.1s_vs_1ms_m": max(res["dev"]), "tip_dev_tolerance_m": tol})
+
+
+# ---- rollback, serialized state, determinism --------------------------------------------
+def test_rollback_then_other_input_equals_fresh_run(fmu):
+    res = child(f"""
+        fmu = {str(fmu)!r}
+        ud = extract(fmu)
+        A = {{"v_proximal": 3e-3, "vessel.mu_s0": 0.2, "vessel.K_v": 5e5}}
+        B = {{"v_proximal": -1e-3, "vessel.K_v": 2e6, "vessel.mu_d0": 0.02}}
+        hs = [1e-3, 5e-4, 2e-3, 1e-4, 3e-3] * 4
+        def cont(s, t, u):
+            s.set(u)
+            for h in hs:
+                assert s.step(t, h) == 0, s.log
+                t += h
+            return s.get(all_outputs(s))
+        s = Slave(fmu, unzip_dir=ud, start={{"vessel.K_v": 1e6}}, instance_name="s")
+        t1, bad = run(s, 0.0, 50)
+        st = s.fmu.getFMUstate()
+        a = cont(s, t1, A)
+        s.fmu.setFMUstate(st)
+        a2 = cont(s, t1, {{**A, "v_proximal": 2e-3}})
+        s.fmu.setFMUstate(st)
+        b = cont(s, t1, B)
+        f = Slave(fmu, unzip_dir=ud, start={{"vessel.K_v": 1e6}}, instance_name="f")
+        t, bad2 = run(f, 0.0, 50)
+        fb = cont(f, t, B)
+        emit(dict(a=a, a2=a2, b=b, fb=fb, bad=bad + bad2))
+    """)
+    assert res["bad"] == []
+    assert res["b"] == res["fb"]            # bitwise, every output
+    assert res["a"] != res["b"] and res["a"] != res["a2"]
+    assert res["b"]["contact.count"] > 0
+
+
+DET_RUN = """
+    import sys
+    fmu = {fmu!r}
+    blob_in = {blob!r}
+    sched = [(1e-3 if k % 4 else 3e-3, {{"v_proximal": 1e-3 * (1 + (k % 5)) * (-1) ** (k // 17),
+              "vessel.K_v": 1e6 + 1e4 * k, "vessel.mu_s0": 0.08 + 1e-3 * (k % 7)}})
+             for k in range(80)]
+    def go(s, t, ks):
+        rows = []
+        for k in ks:
+            h, u = sched[k]
+            s.set(u)
+            assert s.step(t, h) == 0, s.log
+            t += h
+            rows.append(s.get(all_outputs(s)))
+        return t, rows
+    s = Slave(fmu, start={{"friction.law": 1}}, instance_name="det")
+    t, rows1 = go(s, 0.0, range(40))
+    blob = s.fmu.serializeFMUstate(s.fmu.getFMUstate())
+    t, rows2 = go(s, t, range(40, 80))
+    out = dict(rows=rows1 + rows2, blob=blob.hex(), t1=sum(h for h, _ in sched[:40]))
+    if blob_in:
+        f = Slave(fmu, instance_name="other")
+        f.fmu.setFMUstate(f.fmu.deSerializeFMUstate(bytes.fromhex(blob_in)))
+        out["cont"] = go(f, out["t1"], range(40, 80))[1]
+    emit(out)
+"""
+
+
+def test_determinism_and_serialized_state_across_processes(fmu):
+    """Two processes: the same schedule gives the same bits; a state serialized in the
+    first, deserialized in the second into a new instance, continues bitwise equal."""
+    p1 = child(DET_RUN.format(fmu=str(fmu), blob=""))
+    p2 = child(DET_RUN.format(fmu=str(fmu), blob=p1["blob"]))
+    assert len(p1["rows"]) == 80
+    assert p1["rows"] == p2["rows"]
+    assert p2["cont"] == p1["rows"][40:]
+    assert any(r["contact.count"] > 0 for r in p1["rows"])
+    record("determinism", {"processes": 2, "steps_compared": 80,
+                           "outputs_per_step": len(p1["rows"][0]),
+                           "state_bytes": len(p1["blob"]) // 2})
+
+
+# ---- many instances, instantiate/free memory --------------------------------------------
+def test_fifty_instances_interleaved_equal_solo(fmu5):
+    res = child(f"""
+        fmu = {str(fmu5)!r}
+        ud = extract(fmu)
+        def par(k):
+            return {{"vessel.K_v": 1e5 * (1 + k), "vessel.mu_s0": 0.05 + 0.005 * k,
+                    "vessel.mu_d0": 0.03, "v_proximal": 1e-3 * (1 + k % 3),
+                    "vessel.alpha": math.radians(2 + k % 7), "vessel.R_v": 5e-4 + 1e-5 * (k % 4)}}
+        insts = [Slave(fmu, unzip_dir=ud, start=par(k), instance_name=f"i{{k}}") for k in range(50)]
+        t, bad = 0.0, []
+        for j in range(30):
+            for k, s in enumerate(insts):
+                rc = s.step(t, 1e-3)
+                if rc: bad.append((k, j, rc))
+            t += 1e-3
+        inter = [s.get(all_outputs(s)) for s in insts]
+        solo = []
+        for k in range(50):
+            s = Slave(fmu, unzip_dir=ud, start=par(k), instance_name=f"solo{{k}}")
+            tt, b = run(s, 0.0, 30)
+            bad += b
+            solo.append(s.get(all_outputs(s)))
+            s.fmu.terminate(); s.fmu.freeInstance()
+        emit(dict(inter=inter, solo=solo, bad=bad))
+    """)
+    assert res["bad"] == []
+    mism = [k for k in range(50) if res["inter"][k] != res["solo"][k]]
+    assert mism == []
+    assert len({r["contact.F_n"] for r in res["inter"]}) > 10   # the parameters differ
+    assert all(finite for r in res["inter"] for finite in [all(map(math.isfinite, r.values()))])
+    record("instances", {"interleaved": 50, "steps_each": 30, "links": 5})
+
+
+def test_instantiate_free_500_rss_growth(fmu5):
+    res = child(f"""
+        import os, psutil
+        from fmpy import read_model_description
+        from fmpy.fmi2 import FMU2Slave
+        fmu = {str(fmu5)!r}
+        ud = extract(fmu)
+        md = read_model_description(fmu)
+        proc = psutil.Process(os.getpid())
+        rss = {{}}
+        bad = []
+        for k in range(500):
+            s = FMU2Slave(guid=md.guid, unzipDirectory=ud,
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName=f"c{{k}}")
+            s.instantiate()
+            s.setupExperiment(startTime=0.0)
+            s.enterInitializationMode(); s.exitInitializationMode()
+            s.doStep(0.0, 1e-3)
+            x = s.getReal([0])[0]
+            s.terminate(); s.freeInstance()
+            if k + 1 in (50, 500):
+                rss[k + 1] = proc.memory_info().rss
+        emit(dict(rss=rss))
+    """, timeout=200)
+    growth = (res["rss"]["500"] - res["rss"]["50"]) / 2 ** 20
+    print(f"RSS growth over instantiate/free cycles 50..500: {growth:.1f} MB")
+    assert growth < 50
+    record("instantiate_free", {"cycles": 500, "rss_growth_MB_50_to_500": round(growth, 2),
+                                "bound_MB": 50, "rss_MB_at_50": round(res["rss"]["50"] / 2 ** 20, 1)})
+
+
+# ---- hard runs ---------------------------------------------------------------------------
+def test_hard_runs_finite(fmu):
+    res = child(f"""
+        fmu = {str(fmu)!r}
+        ud = extract(fmu)
+        cases = {{
+            "K_v=0 (no wall)": ({{"vessel.K_v": 0.0}}, lambda t: {{}}),
+            "K_v=1e3 N/mm^1.5": ({{"vessel.K_v": 3.16e7}}, lambda t: {{}}),
+            "reversal every 10 ms": ({{"vessel.K_v": 1e6}},
+                lambda t: {{"v_proximal": 2e-3 if int(round(t * 1e3)) // 10 % 2 == 0 else -2e-3}}),
+            "retraction after insertion": ({{"vessel.K_v": 1e6, "vessel.mu_s0": 0.2}},
+                lambda t: {{"v_proximal": 3e-3 if t < 0.06 - 1e-12 else -3e-3}}),
+        }}
+        r = {{}}
+        for name, (start, u) in cases.items():
+            s = Slave(fmu, unzip_dir=ud, start=start, instance_name=name[:8])
+            names = all_outputs(s)
+            t, bad, fmax, nan_at, cnt = 0.0, [], 0.0, None, 0
+            for k in range(120):
+                s.set(u(t))
+                rc = s.step(t, 1e-3)
+                if rc: bad.append((t, rc))
+                t += 1e-3
+                o = s.get(names)
+                if not finite(o) and nan_at is None: nan_at = t
+                fmax = max(fmax, max(abs(o[n]) for n in ("proximal.F_x", "contact.F_n", "contact.F_t")))
+                cnt = max(cnt, o["contact.count"])
+            r[name] = dict(bad=bad, nan_at=nan_at, fmax=fmax, max_count=cnt,
+                           x=s.get(["proximal.x"])["proximal.x"], errors=s.messages(2))
+        emit(r)
+    """)
+    for name, c in res.items():
+        assert c["bad"] == [] and c["nan_at"] is None, (name, c)
+        assert math.isfinite(c["fmax"]) and c["fmax"] < 10.0, (name, c)
+    assert res["K_v=0 (no wall)"]["max_count"] == 0 or res["K_v=0 (no wall)"]["fmax"] < 1e-2
+    assert res["K_v=1e3 N/mm^1.5"]["max_count"] > 0
+    assert abs(res["reversal every 10 ms"]["x"]) < 3e-5
+    record("hard_runs", {name: {"steps": 120, "max_force_N": c["fmax"],
+                                "max_contacts": c["max_count"]} for name, c in res.items()})
