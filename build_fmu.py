@@ -46,6 +46,20 @@ TARGETS = {
         requirements=["numpy", "scipy"],
         default_out=ROOT / "build" / "CatheterVessel.fmu",
     ),
+    "CatheterDrive": Target(  # issue 7: the insertion stage (python build_fmu.py --drive)
+        script=FMU_SRC / "catheter_drive_fmu.py",
+        project_files=[FMU_SRC / "drive_physics", FMU_SRC / "fmi_face.py"],
+        config_file="catheter_drive_build.json",
+        requirements=["numpy", "scipy"],
+        default_out=ROOT / "build" / "CatheterDrive.fmu",
+    ),
+    "InsertionProfile": Target(  # issue 7: the speed command source (--profile)
+        script=FMU_SRC / "insertion_profile_fmu.py",
+        project_files=[FMU_SRC / "drive_physics", FMU_SRC / "fmi_face.py"],
+        config_file="insertion_profile_build.json",
+        requirements=["numpy", "scipy"],
+        default_out=ROOT / "build" / "InsertionProfile.fmu",
+    ),
 }
 
 
@@ -130,7 +144,15 @@ def main(argv=None):
     ap.add_argument("--doc", action="store_true",
                     help=f"regenerate the variables table in {DOC.relative_to(ROOT)} "
                          "(from a 20-link build unless --links is given)")
+    ap.add_argument("--drive", action="store_true",
+                    help="build the CatheterDrive FMU instead (build/CatheterDrive.fmu)")
+    ap.add_argument("--profile", action="store_true",
+                    help="build the InsertionProfile FMU instead (build/InsertionProfile.fmu)")
     a = ap.parse_args(argv)
+    if a.drive or a.profile:
+        fmu = build_target("CatheterDrive" if a.drive else "InsertionProfile", a.out)
+        print(f"wrote {fmu}")
+        return 0
     fmu = build_catheter_vessel(a.links, a.out)
     print(f"wrote {fmu}")
     if a.doc:
