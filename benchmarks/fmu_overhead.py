@@ -105,7 +105,9 @@ def machine() -> dict:
                 break
     except OSError:
         pass
+    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     return {"CPU": cpu, "cores (os.cpu_count)": os.cpu_count(),
+            "load average at the end (1, 5, 15 min)": load,
             "OS": platform.platform(), "Python": platform.python_version(),
             "numpy": numpy.__version__, "scipy": scipy.__version__,
             "fmpy": fmpy.__version__, "pythonfmu": pythonfmu.__version__}
