@@ -441,3 +441,114 @@ def test_hard_runs_finite(fmu):
     assert abs(res["reversal every 10 ms"]["x"]) < 3e-5
     record("hard_runs", {name: {"steps": 120, "max_force_N": c["fmax"],
                                 "max_contacts": c["max_count"]} for name, c in res.items()})
+
+
+# ---- hypothesis fuzz: input sequences through ONE instance in one child ------------------
+FUZZ_SERVER = CHILD + """
+import json, sys, os
+s = Slave({fmu!r}, start={{"vessel.K_v": 1e6}}, instance_name="fuzz")
+names = all_outputs(s)
+t0, bad = run(s, 0.0, 10)
+st0 = s.fmu.getFMUstate()
+for line in sys.stdin:
+    req = json.loads(line)
+    if req is None:
+        break
+    s.fmu.setFMUstate(st0)
+    t, saved, res = t0, None, []
+    for op in req:
+        n0 = len(s.log)
+        r = {{"op": op[0]}}
+        if op[0] == "set":
+            r["rc"] = call(s.set, {{op[1]: op[2]}})
+        elif op[0] == "step":
+            r["rc"] = s.step(t, op[1])
+            if r["rc"] == 0:
+                t += op[1]
+        elif op[0] == "save":
+            saved = (s.fmu.getFMUstate(), t)
+        elif op[0] == "restore" and saved:
+            r["rc"] = call(s.fmu.setFMUstate, saved[0]); t = saved[1]
+        r["finite"] = finite(s.get(names))
+        r["msgs"] = [m for lv, m in s.log[n0:] if lv >= 2]
+        res.append(r)
+    sys.stdout.write("@@FUZZ@@" + json.dumps(res) + "\\n"); sys.stdout.flush()
+os._exit(0)
+"""
+DEFAULTS = {"v_proximal": 1e-3, "vessel.K_v": 1e6, "vessel.mu_s0": 0.08, "vessel.mu_d0": 0.04,
+            "vessel.mu_s_slope": 0.0, "vessel.mu_d_slope": 0.0}
+VALUES = {"v_proximal": [-3e-3, -1e-3, 0.0, 1e-3, 3e-3, math.nan, math.inf, -math.inf],
+          "vessel.K_v": [0.0, 1e4, 1e6, 3.16e7, -1.0, math.nan, math.inf],
+          "vessel.mu_s0": [0.0, 0.05, 0.1, 0.3, -0.01, math.nan],
+          "vessel.mu_d0": [0.0, 0.02, 0.07, 0.2, -0.01, math.inf],
+          "vessel.mu_s_slope": [0.0, math.nan, math.inf],
+          "vessel.mu_d_slope": [0.0, -math.inf, math.nan]}
+STEPS = [1e-4, 1e-3, 5e-3, 2e-2, 0.0, -1e-3, math.nan, math.inf]
+OPS = st.one_of(
+    st.sampled_from(sorted(VALUES)).flatmap(
+        lambda n: st.sampled_from(VALUES[n]).map(lambda x: ("set", n, x))),
+    st.sampled_from(STEPS).map(lambda h: ("step", h)),
+    st.just(("save",)), st.just(("restore",)))
+FUZZ = {"examples": 0, "ops": 0, "refused_steps": 0}
+
+
+def _invalid(u: dict) -> set:
+    bad = {n for n, x in u.items() if not math.isfinite(x)}
+    bad |= {n for n in ("vessel.K_v", "vessel.mu_s0", "vessel.mu_d0") if u[n] < 0}
+    if not bad and u["vessel.mu_d0"] > u["vessel.mu_s0"]:
+        bad |= {"vessel.mu_d0", "vessel.mu_s0"}
+    return bad
+
+
+@pytest.fixture(scope="module")
+def fuzz_server(fmu):
+    code = f"import sys; sys.path.insert(0, {str(TESTS)!r})\n" + FUZZ_SERVER.format(fmu=str(fmu))
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+                         cwd=ROOT, env=env)
+
+    def ask(seq):
+        p.stdin.write(json.dumps(seq) + "\n"); p.stdin.flush()
+        for line in p.stdout:
+            if line.startswith("@@FUZZ@@"):
+                return json.loads(line[8:])
+        raise AssertionError(f"fuzz child died (rc {p.wait()})")
+    yield ask
+    try:
+        p.stdin.write("null\n"); p.stdin.flush()
+        p.wait(timeout=30)
+    except Exception:
+        p.kill()
+    record("fuzz", dict(FUZZ, max_examples=25, instances=1))
+
+
+@settings(max_examples=25, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(seq=st.lists(OPS, min_size=1, max_size=12))
+def test_fuzz_input_sequences_one_instance(fuzz_server, seq):
+    res = fuzz_server(seq)
+    FUZZ["examples"] += 1
+    FUZZ["ops"] += len(seq)
+    u, saved = dict(DEFAULTS), None
+    for op, r in zip(seq, res):
+        assert r.get("rc", 0) != 4 and r["finite"], (op, r)
+        if op[0] == "set":
+            u[op[1]] = op[2]
+            assert r["rc"] in (0, 2, 3), (op, r)
+        elif op[0] == "save":
+            saved = dict(u)
+        elif op[0] == "restore" and saved is not None:
+            assert r["rc"] == 0, (op, r)
+            u = dict(saved)
+        elif op[0] == "step":
+            h = op[1]
+            if not (math.isfinite(h) and h > 0):
+                assert r["rc"] in (2, 3) and any("communicationStepSize" in m for m in r["msgs"])
+                FUZZ["refused_steps"] += 1
+            elif _invalid(u):
+                assert r["rc"] in (2, 3), (op, u, r)
+                assert any(n in m for n in _invalid(u) for m in r["msgs"]), (op, u, r)
+                FUZZ["refused_steps"] += 1
+            else:
+                assert r["rc"] == 0, (op, u, r)

@@ -1,0 +1,58 @@
+"""`python -m harness reliability`: docs/reliability.json (written by
+tests/test_robustness.py) -> docs/reliability.md, the README "Reliability" section."""
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def render(doc: dict) -> str:
+    lines = ["## Reliability", "",
+             "Figures from the last run of `pytest tests/test_robustness.py` (built FMU in fmpy).", ""]
+    b = doc.get("bad_values")
+    if b:
+        lines.append(f"- Bad values tried: {b['cases']} ({b['while_stepping']} while stepping, "
+                     f"{b['at_initialization']} at initialization) over {len(b['variables'])} "
+                     "variables; each refused (discard/error) with a message naming variable and value.")
+    s = doc.get("step_sizes")
+    if s:
+        lines.append(f"- Communication steps accepted: {', '.join(f'{h:g} s' for h in s['accepted'])}, "
+                     f"and a variable-step master ({s['mixed_master_steps']} mixed steps); refused: "
+                     f"{', '.join(s['refused'])}. Tip deviation 0.1 s vs 1 ms steps: "
+                     f"{s['tip_dev_0.1s_vs_1ms_m']:.3g} m (tolerance {s['tip_dev_tolerance_m']:g} m).")
+    d = doc.get("determinism")
+    if d:
+        lines.append(f"- Determinism: {d['processes']} processes, {d['steps_compared']} steps x "
+                     f"{d['outputs_per_step']} outputs bitwise equal; serialized state "
+                     f"({d['state_bytes']} bytes) continues bitwise in another process.")
+    i = doc.get("instances")
+    if i:
+        lines.append(f"- {i['interleaved']} instances ({i['links']} links) stepped interleaved, "
+                     "each bitwise equal to its solo run.")
+    m = doc.get("instantiate_free")
+    if m:
+        lines.append(f"- Instantiate/free {m['cycles']} times: RSS growth "
+                     f"{m['rss_growth_MB_50_to_500']} MB (bound {m['bound_MB']} MB).")
+    h = doc.get("hard_runs")
+    if h:
+        lines.append("- Hard runs, no NaN, finite forces: " + "; ".join(
+            f"{k} (max force {v['max_force_N']:.3g} N)" for k, v in sorted(h.items())) + ".")
+    f = doc.get("fuzz")
+    if f:
+        lines.append(f"- Hypothesis fuzz: {f['examples']} input sequences ({f['ops']} operations, "
+                     f"{f['refused_steps']} refused steps) through {f['instances']} instance.")
+    return "\n".join(lines) + "\n"
+
+
+def cmd(args) -> int:
+    src, dst = Path(args.json), Path(args.out)
+    dst.write_text(render(json.loads(src.read_text())))
+    print(f"wrote {dst}")
+    return 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("reliability", help="docs/reliability.json -> docs/reliability.md")
+    p.add_argument("--json", default=str(ROOT / "docs" / "reliability.json"))
+    p.add_argument("--out", default=str(ROOT / "docs" / "reliability.md"))
+    p.set_defaults(func=cmd)
