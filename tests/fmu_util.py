@@ -13,7 +13,8 @@ ready to import:
         emit(s.get(["tip.x", "contact.count"]))
     ''')
 
-Parent side: run_py, built_fmu (a cached build per n_links per test session).
+Parent side: run_py, run_many (children in parallel), built_fmu (a cached build per
+n_links per test session).
 Child side:  emit, Slave (fmpy FMU2Slave by variable name, log captured), simulate.
 """
 from __future__ import annotations
@@ -66,6 +67,13 @@ def run_py(code: str, timeout: float = 300, python: str | None = None,
             return (obj, p.stdout, p.stderr) if with_output else obj
     raise ChildFailed(f"child emitted no result (rc {p.returncode})\n--- stdout\n"
                       f"{p.stdout[-4000:]}\n--- stderr\n{p.stderr[-4000:]}")
+
+
+def run_many(codes, **kw) -> list:
+    """run_py for several snippets at once (one child process each, in parallel)."""
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(max_workers=max(1, len(codes))) as ex:
+        return list(ex.map(lambda c: run_py(c, **kw), codes))
 
 
 _BUILD_DIR = None

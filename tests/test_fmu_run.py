@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 import catheter_physics as cp
-from fmu_util import ROOT, built_fmu, run_py
+from fmu_util import ROOT, built_fmu, run_many, run_py
 
 PARAMS = ROOT / "models" / "parameters"
 SETS = ("TT", "TE", "ET", "EE")
@@ -40,55 +40,65 @@ def fmu():
     return built_fmu(20)
 
 
+FMPY_PAPER = """
+    from fmu_util import simulate, emit
+    res = {{}}
+    for name, start in {scen!r}.items():
+        res[name] = simulate({fmu!r}, start=start, stop_time=0.4, dt=1e-3, output={out!r})
+    emit(res)
+"""
+LIB_PAPER = """
+    import math
+    import catheter_physics as cp
+    from fmu_util import emit
+    res = {{}}
+    for name, vals in {scen!r}.items():
+        p, u = cp.apply(cp.Params(n_links=20), cp.Inputs(), vals)
+        model = cp.build_model(p)
+        st = cp.initial_state(model)
+        o = cp.outputs(model, st, u)
+        rows = [o]
+        t, k, stop, dt = 0.0, 0, 0.4, 1e-3
+        times = [t]
+        while not (t > stop or math.isclose(t, stop)):   # fmpy's simulateCS loop
+            nxt = (k + 1) * dt
+            if nxt > stop and not math.isclose(nxt, stop):
+                nxt = stop
+            st, o = cp.step(model, st, u, nxt - t)
+            t, k = nxt, k + 1
+            rows.append(o)
+            times.append(t)
+        r = {{"time": times}}
+        for key in {scalars!r}:
+            r[key] = [float(o[key]) for o in rows]
+        for key in ("joint.q", "contact.f_n", "contact.f_t"):
+            for i in range(20):
+                r[f"{{key}}[{{i + 1}}]"] = [float(o[key][i]) for o in rows]
+        res[name] = r
+    emit(res)
+"""
+
+
 @pytest.fixture(scope="module")
-def paper_fmpy(fmu):
-    """fmpy.simulate_fmu of the paper scenario for TT/TE/ET/EE: {set: {name: series}}."""
+def paper_runs(fmu):
+    """The paper scenario for TT/TE/ET/EE, by fmpy.simulate_fmu and by catheter_physics
+    stepped on fmpy's time grid (two children in parallel): {"fmpy"|"lib": {set: {name:
+    series}}}."""
     scen = {s: paper_values(s) for s in SETS}
-    return run_py(f"""
-        from fmu_util import simulate, emit
-        out = {all_outputs()!r}
-        res = {{}}
-        for name, start in {scen!r}.items():
-            res[name] = simulate({str(fmu)!r}, start=start, stop_time=0.4, dt=1e-3,
-                                 output=out)
-        emit(res)
-    """)
+    fm, lib = run_many([FMPY_PAPER.format(scen=scen, fmu=str(fmu), out=all_outputs()),
+                        LIB_PAPER.format(scen=scen, scalars=SCALARS)])
+    return {"fmpy": fm, "lib": lib}
 
 
-def test_paper_scenario_fmpy_equals_library(paper_fmpy):
+@pytest.fixture(scope="module")
+def paper_fmpy(paper_runs):
+    return paper_runs["fmpy"]
+
+
+def test_paper_scenario_fmpy_equals_library(paper_runs):
     """simulate_fmu's trajectories = catheter_physics stepped on fmpy's time grid, to the
     bit (the FMI face only maps names)."""
-    scen = {s: paper_values(s) for s in SETS}
-    lib = run_py(f"""
-        import math
-        import catheter_physics as cp
-        from fmu_util import emit
-        res = {{}}
-        for name, vals in {scen!r}.items():
-            p, u = cp.apply(cp.Params(n_links=20), cp.Inputs(), vals)
-            model = cp.build_model(p)
-            st = cp.initial_state(model)
-            o = cp.outputs(model, st, u)
-            rows = [o]
-            t, k, stop, dt = 0.0, 0, 0.4, 1e-3
-            times = [t]
-            while not (t > stop or math.isclose(t, stop)):   # fmpy's simulateCS loop
-                nxt = (k + 1) * dt
-                if nxt > stop and not math.isclose(nxt, stop):
-                    nxt = stop
-                st, o = cp.step(model, st, u, nxt - t)
-                t, k = nxt, k + 1
-                rows.append(o)
-                times.append(t)
-            r = {{"time": times}}
-            for key in {SCALARS!r}:
-                r[key] = [float(o[key]) for o in rows]
-            for key in ("joint.q", "contact.f_n", "contact.f_t"):
-                for i in range(20):
-                    r[f"{{key}}[{{i + 1}}]"] = [float(o[key][i]) for o in rows]
-            res[name] = r
-        emit(res)
-    """)
+    paper_fmpy, lib = paper_runs["fmpy"], paper_runs["lib"]
     for name in SETS:
         f, l = paper_fmpy[name], lib[name]
         assert len(f["time"]) == 401 and f["time"][-1] == pytest.approx(0.4)
