@@ -127,8 +127,8 @@ def check_time(path, where, t) -> None:
     d = np.diff(t)
     if np.any(d < 0):
         k = int(np.argmax(d < 0))
-        raise _err(path, f"{where}: time is not monotonic: t = {t[k]!r} is followed by "
-                         f"t = {t[k + 1]!r} (row {k + 2})")
+        raise _err(path, f"{where}: time is not monotonic: t = {t[k]:g} is followed by "
+                         f"t = {t[k + 1]:g} (row {k + 2})")
 
 
 def _inputs(path, raw, stop_time) -> dict:

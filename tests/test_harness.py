@@ -1,0 +1,217 @@
+"""The fmpy validation harness (harness/: scenario, simulate, compare, run, paper,
+crosscheck). FMUs run only in the harness's worker processes (subprocesses); this
+process reads modelDescriptions at most."""
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fmu_util import ROOT, built_fmu
+from harness import compare, paper, scenario
+
+SCENARIOS = ROOT / "models" / "scenarios"
+
+
+def harness(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "harness", *map(str, args)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def scenario_file(tmp_path, name="scn", base="paper_TT_a05", **changes):
+    """A copy of a shipped scenario in tmp_path, its paths made absolute, with `changes`
+    (None deletes an entry)."""
+    raw = json.loads((SCENARIOS / f"{base}.json").read_text())
+    raw["parameter_sets"] = [str((SCENARIOS / p).resolve()) for p in raw["parameter_sets"]]
+    raw["reference"] = str((SCENARIOS / raw["reference"]).resolve())
+    for k, v in changes.items():
+        if v is None:
+            raw.pop(k, None)
+        else:
+            raw[k] = v
+    path = tmp_path / f"{name}.json"
+    path.write_text(json.dumps(raw))
+    return path
+
+
+@pytest.fixture(scope="module")
+def fmu():
+    return built_fmu(20)
+
+
+@pytest.fixture(scope="module")
+def md(fmu):
+    from fmpy import read_model_description
+    return read_model_description(str(fmu))
+
+
+# ---- scenario files: clear messages ------------------------------------------------------
+def test_shipped_scenarios_load_and_match_the_fmu(md):
+    files = sorted(SCENARIOS.glob("*.json"))
+    assert len(files) >= 24
+    for f in files:
+        scn = scenario.load(f)
+        scenario.check_variables(scn, md)
+        assert scn.reference is not None and scn.reference.is_file(), f
+        ref = scenario.read_reference(scn)
+        assert ref["time"][-1] == pytest.approx(scn.stop_time)
+
+
+def test_unknown_variable_names_the_entry_and_suggests(tmp_path, md):
+    start = {**json.loads((SCENARIOS / "paper_TT_a05.json").read_text())["start_values"],
+             "vessel.Kv": 1.0}
+    scn = scenario.load(scenario_file(tmp_path, start_values=start))
+    with pytest.raises(scenario.ScenarioError, match=r"start value: unknown variable "
+                                                     r"'vessel.Kv' \(did you mean 'vessel.K_v'"):
+        scenario.check_variables(scn, md)
+    scn = scenario.load(scenario_file(tmp_path, outputs=["tip.x", "tip.z"], tolerances={
+        "default": {"abs": 1e-7}}))
+    with pytest.raises(scenario.ScenarioError, match=r"output: unknown variable 'tip.z'"):
+        scenario.check_variables(scn, md)
+    scn = scenario.load(scenario_file(tmp_path, inputs={"time": [0, 0.4],
+                                                        "catheter.K_c": [9e-3, 9e-3]}))
+    with pytest.raises(scenario.ScenarioError, match=r"input signal 'catheter.K_c' is a "
+                                                     r"parameter, not an input"):
+        scenario.check_variables(scn, md)
+
+
+@pytest.mark.parametrize("inputs, message", [
+    ({"t": [0, 0.4], "v_proximal": [1e-3, 1e-3]}, r"inputs: missing column 'time'"),
+    ({"time": [0, 0.2, 0.4], "v_proximal": [1e-3, 1e-3]},
+     r"column 'v_proximal' has 2 values, 'time' has 3"),
+    ({"time": [0, 0.3, 0.2, 0.4], "v_proximal": [1e-3] * 4},
+     r"time is not monotonic: t = 0.3 is followed by t = 0.2 \(row 3\)"),
+    ({"time": [0, 0.3], "v_proximal": [1e-3] * 2}, r"time must cover 0 .. stop_time = 0.4"),
+    ({"time": [0, 0.4]}, r"no input column besides 'time'"),
+])
+def test_bad_input_tables(tmp_path, inputs, message):
+    with pytest.raises(scenario.ScenarioError, match=message):
+        scenario.load(scenario_file(tmp_path, inputs=inputs))
+
+
+def test_bad_input_csv_and_reference(tmp_path):
+    (tmp_path / "in.csv").write_text('"time","v_proximal"\n0,1e-3\n0.4\n')
+    with pytest.raises(scenario.ScenarioError, match=r"in.csv: line 3 has 1 values for 2 "
+                                                     r"columns"):
+        scenario.load(scenario_file(tmp_path, inputs="in.csv"))
+    (tmp_path / "ref.csv").write_text('"time","tip.x"\n0,0.002\n0.4,0.0024\n')
+    scn = scenario.load(scenario_file(tmp_path, reference=str(tmp_path / "ref.csv")))
+    with pytest.raises(scenario.ScenarioError, match=r"reference ref.csv has no column "
+                                                     r"'tip.y' \(columns: time, tip.x\)"):
+        scenario.read_reference(scn)
+    cols = ["time", *scn.outputs]
+    (tmp_path / "ref.csv").write_text(",".join(f'"{c}"' for c in cols) + "\n"
+                                      + "0.2" + ",0" * len(scn.outputs) + "\n"
+                                      + "0.1" + ",0" * len(scn.outputs) + "\n")
+    with pytest.raises(scenario.ScenarioError, match=r"ref.csv: reference: time is not "
+                                                     r"monotonic"):
+        scenario.read_reference(scn)
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"stop_time": None}, r"missing entries \['stop_time'\]"),
+    ({"stop_tme": 0.4}, r"unknown entries \['stop_tme'\]"),
+    ({"output_interval": 0.0}, r"output_interval must be > 0"),
+    ({"tolerances": {"tip.x": {"abs": 1e-7}}}, r"no tolerance for output 'tip.y'"),
+    ({"parameter_sets": ["nowhere.ssv"]}, r"parameter set 'nowhere.ssv' not found"),
+    ({"start_values": {"v_proximal": 1e-3}}, r"given both as start value and as input"),
+])
+def test_bad_entries(tmp_path, changes, message):
+    with pytest.raises(scenario.ScenarioError, match=message):
+        scenario.load(scenario_file(tmp_path, **changes))
+
+
+def test_cli_reports_a_bad_scenario_without_simulating(tmp_path, fmu):
+    bad = scenario_file(tmp_path, inputs={"time": [0, 0.3, 0.2, 0.4],
+                                          "v_proximal": [1e-3] * 4})
+    p = harness("run", bad, "--fmu", fmu, "--out", tmp_path / "res", "--no-progress")
+    assert p.returncode == 2, p.stdout + p.stderr
+    assert "time is not monotonic" in p.stderr and "scn.json" in p.stderr
+
+
+# ---- compare ----------------------------------------------------------------------------
+def test_compare_tolerance_and_outlier_fraction(tmp_path):
+    scn = scenario.load(scenario_file(tmp_path, outputs=["tip.x"],
+                                      tolerances={"tip.x": {"abs": 1e-7, "rel": 0.0}}))
+    t = np.linspace(0, 0.4, 401)
+    ref = np.zeros(401, dtype=[("time", float), ("tip.x", float)])
+    ref["time"], ref["tip.x"] = t, 2e-3 + 1e-3 * t
+    res = ref.copy()
+    res["tip.x"] += 0.9e-7
+    (row,) = compare.compare(res, ref, scn)
+    assert row["passed"] and row["outliers"] == 0
+    res["tip.x"][200] += 0.2e-7
+    (row,) = compare.compare(res, ref, scn)
+    assert not row["passed"] and row["t_worst"] == pytest.approx(0.2)
+    assert row["dev"] == pytest.approx(1.1e-7)
+    res = ref.copy()
+    res["tip.x"][100:] += 1e-3  # far outside fmpy's band for 3/4 of the samples
+    (row,) = compare.compare(res, ref, scn)
+    assert row["outliers"] > 0.7 and not row["passed"]
+
+
+# ---- runs through the FMU -------------------------------------------------------------
+def test_run_passes_the_reference_and_catches_kv_off_by_10_percent(tmp_path, fmu):
+    start = json.loads((SCENARIOS / "paper_TT_a05.json").read_text())["start_values"]
+    from catheter_physics import read_ssv
+    kv = read_ssv(ROOT / "models" / "parameters" / "TT.ssv")["vessel.K_v"]
+    bad = scenario_file(tmp_path, "kv_off", start_values={**start, "vessel.K_v": 1.1 * kv})
+    out = tmp_path / "res"
+    p = harness("run", "paper_TT_a05", bad, "--fmu", fmu, "--out", out, "--no-progress")
+    assert p.returncode == 1, p.stdout + p.stderr
+    summary = {s["scenario"]: s for s in json.loads((out / "summary.json").read_text())
+               ["scenarios"]}
+    assert summary["paper_TT_a05"]["status"] == "PASS", p.stdout
+    assert summary["kv_off"]["status"] == "FAIL", p.stdout
+    failing = {r["variable"] for r in summary["kv_off"]["rows"] if not r["passed"]}
+    assert {"tip.y", "proximal.F_x", "contact.F_n"} <= failing
+    assert "FAIL" in p.stdout and "1/2 scenarios passed" in p.stdout
+    res = scenario.read_table(out / "kv_off.csv")
+    assert res["time"][-1] == pytest.approx(0.4) and len(res) == 401
+
+
+def test_variant_values_clearance_sets_x_bend_by_the_spec_formula(md):
+    scn = scenario.load(SCENARIOS / "paper_TT_a12.json")
+    v = paper.variant_values("clearance", scn, paper.defaults(md))
+    a = math.radians(12)
+    assert v["vessel.R_v"] == 6e-4
+    assert v["vessel.x_bend"] == pytest.approx(20 * 1e-4 - 1e-4 / math.sin(a), rel=1e-12)
+    assert paper.variant_values("density", scn, {})["catheter.density"] == 6.5e6
+    assert paper.variant_values("coulomb", scn, {})["friction.law"] == 2
+
+
+def test_paper_report_on_two_alphas(tmp_path, fmu):
+    out = tmp_path / "paper"
+    p = harness("paper", "--out", out, "--alphas", 5, 20, "--variants", "--fmu", fmu,
+                "--no-progress")
+    assert p.returncode == 0, p.stdout + p.stderr
+    rows = scenario.read_table(out / "fig14.csv")
+    assert list(rows["alpha_deg"]) == [5, 20]
+    # SPEC 6's qualitative claim: the K_v effect exceeds the mu effect by > 100
+    assert np.all(rows["ratio_Kv_mu"] > 100), rows
+    assert np.all(np.minimum(rows["d_ET_mm"], rows["d_EE_mm"]) > 100 * rows["d_TE_mm"])
+    for png in ("fig14.png", "shapes.png", "shapes_zoom.png", "tip_trajectories.png"):
+        data = (out / png).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, png
+    text = (out / "report.md").read_text()
+    assert "| K_v effect / mu effect, min(ET, EE)/TE (SPEC 6) | > 100 |" in text
+    assert "**holds**" in text
+    assert f"{rows['d_ET_mm'][0]:.4g}" in text
+
+
+def test_crosscheck_layout_validates(tmp_path, fmu):
+    out = tmp_path / "xc"
+    p = harness("crosscheck", "--out", out, "--fmu", fmu)
+    assert p.returncode == 0, p.stdout + p.stderr
+    (exp,) = list((out / "fmus").glob("2.0/cs/*/pythonfmu/*/CatheterVessel"))
+    for f in ("CatheterVessel.fmu", "CatheterVessel_ref.csv", "CatheterVessel_in.csv",
+              "CatheterVessel_ref.opt", "ReadMe.txt"):
+        assert (exp / f).is_file(), f
+    (res,) = list((out / "results").glob("2.0/cs/*/FMPy/*/pythonfmu/*/CatheterVessel"))
+    assert (res / "passed").is_file()
+    names = scenario.read_table(exp / "CatheterVessel_in.csv").dtype.names
+    assert names == ("time", "v_proximal", "vessel.K_v", "vessel.mu_s0", "vessel.mu_d0",
+                     "vessel.mu_s_slope", "vessel.mu_d_slope")
+    assert "0 problem(s)" in p.stdout
