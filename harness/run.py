@@ -99,8 +99,13 @@ def main(args) -> int:
     for summ in summaries:
         if summ["status"] == "ERROR":
             print(f"\n{summ['scenario']}: {summ['error']}")
-    bad = [x for x in summaries if x["status"] in ("FAIL", "ERROR")]
-    print(f"\n{len(summaries) - len(bad)}/{len(summaries)} scenarios passed; results in {out}")
+    count = {k: sum(x["status"] == k for x in summaries)
+             for k in ("PASS", "FAIL", "ERROR", "NO REF", "UPDATED")}
+    print(f"\n{count['PASS']}/{len(summaries)} scenarios passed, {count['FAIL']} failed, "
+          f"{count['ERROR']} could not be simulated"
+          + (f", {count['NO REF']} had no reference" if count["NO REF"] else "")
+          + (f", {count['UPDATED']} references written" if count["UPDATED"] else "")
+          + f"; results in {out}")
     (out / "summary.json").write_text(json.dumps({"fmu": str(fmu), "scenarios": summaries},
                                                  indent=1, default=float))
-    return 1 if bad else 0
+    return 1 if count["FAIL"] or count["ERROR"] else 0

@@ -167,7 +167,7 @@ def test_run_passes_the_reference_and_catches_kv_off_by_10_percent(tmp_path, fmu
     assert summary["kv_off"]["status"] == "FAIL", p.stdout
     failing = {r["variable"] for r in summary["kv_off"]["rows"] if not r["passed"]}
     assert {"tip.y", "proximal.F_x", "contact.F_n"} <= failing
-    assert "FAIL" in p.stdout and "1/2 scenarios passed" in p.stdout
+    assert "FAIL" in p.stdout and "1/2 scenarios passed, 1 failed" in p.stdout
     res = scenario.read_table(out / "kv_off.csv")
     assert res["time"][-1] == pytest.approx(0.4) and len(res) == 401
 
