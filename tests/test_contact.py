@@ -96,3 +96,10 @@ def test_radius_smaller_than_catheter_is_rejected():
     with pytest.raises(cp.ModelError) as e:
         cp.build_model(cp.Params(R_v=4e-4))
     assert e.value.name == "vessel.R_v" and "catheter.R_c" in str(e.value)
+
+
+def test_points_on_the_centerline_are_not_in_contact_at_literal_radius():
+    """R_v = R_c: the straight catheter at t = 0 touches nothing (no round-off contact)."""
+    model = cp.build_model(cp.Params(alpha=0.2))
+    out = cp.outputs(model, cp.initial_state(model), cp.Inputs())
+    assert out["contact.count"] == 0 and out["contact.max_penetration"] == 0

@@ -134,8 +134,16 @@ def nearest(cl: Centerline, P):
         rel = P[:, None, :] - cl.seg_a[None]                              # (n, m, 2)
         tau_raw = np.einsum("nmj,mj->nm", rel, cl.seg_d) / L2
         tau = np.clip(tau_raw, 0.0, 1.0)
-        cc = cl.seg_a[None] + tau[..., None] * cl.seg_d[None]
-        dist = np.hypot(*(P[:, None, :] - cc).transpose(2, 0, 1))
+        # off a segment's interior the distance is the perpendicular one, taken as a cross
+        # product so that a point on the line is at exactly 0 (no round-off "contact" when
+        # R_v = R_c); past its ends it is the distance to the end point
+        L1 = np.sqrt(L2)
+        side = (rel[..., 1] * cl.seg_d[None, :, 0] - rel[..., 0] * cl.seg_d[None, :, 1]) / L1
+        nrm = np.stack((-cl.seg_d[:, 1], cl.seg_d[:, 0]), axis=1) / L1[:, None]
+        end = cl.seg_a[None] + tau[..., None] * cl.seg_d[None]
+        interior = tau_raw == tau
+        cc = np.where(interior[..., None], P[:, None, :] - side[..., None] * nrm[None], end)
+        dist = np.where(interior, np.abs(side), np.hypot(*(P[:, None, :] - end).transpose(2, 0, 1)))
         k = np.argmin(dist, axis=1)
         r = np.arange(P.shape[0])
         best = dist[r, k]
