@@ -166,6 +166,22 @@ def _plt():
     return plt
 
 
+def _save(fig, path) -> None:
+    """PNG at 80 dpi with a 64-colour palette (a quarter of the size; the report is
+    committed)."""
+    import io
+
+    import matplotlib.pyplot as plt
+    from PIL import Image
+
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80)
+    plt.close(fig)
+    buf.seek(0)
+    Image.open(buf).convert("RGB").quantize(colors=64).save(path, optimize=True)
+
+
 def plot_fig14(tables: dict, path: Path) -> None:
     plt = _plt()
     variants = list(tables)
@@ -184,9 +200,7 @@ def plot_fig14(tables: dict, path: Path) -> None:
         ax.grid(True, which="both", lw=0.3)
     axes[0][0].set_ylabel("distance from TT tip at 0.4 s (mm)")
     axes[0][-1].legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_shapes(results, geometry, alphas, variant, n, path: Path, zoom=False) -> None:
@@ -225,9 +239,7 @@ def plot_shapes(results, geometry, alphas, variant, n, path: Path, zoom=False) -
     fig.supylabel("y (mm)" + (" (stretched)" if zoom else ""), fontsize=9)
     fig.suptitle(f"catheter at 0.4 s ({variant}); dash-dot: vessel centerline"
                  + ("" if zoom else ", solid grey: walls"), fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_tips(results, alphas, variant, path: Path) -> None:
@@ -248,9 +260,7 @@ def plot_tips(results, alphas, variant, path: Path) -> None:
     fig.supxlabel("tip x (mm)", fontsize=9)
     fig.supylabel("tip y (mm)", fontsize=9)
     fig.suptitle(f"tip trajectories 0..0.4 s ({variant})", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    _save(fig, path)
 
 
 # ---- report --------------------------------------------------------------------------
@@ -258,6 +268,12 @@ def _md_table(head, rows) -> str:
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     out += ["| " + " | ".join(map(str, r)) + " |" for r in rows]
     return "\n".join(out)
+
+
+def _mu(values, kind) -> str:
+    """mu_s or mu_d of a parameter set as in Table 2 (slope per degree)."""
+    mu0, slope = values[f"vessel.mu_{kind}0"], values[f"vessel.mu_{kind}_slope"] * math.pi / 180
+    return f"{mu0:g}" if slope == 0 else f"{slope:.2g}·θ[°] + {mu0:g}"
 
 
 def write_csv(path, rows: list[dict]) -> None:
@@ -282,15 +298,14 @@ def report(out: Path, tables, results, variants, alphas, fmu, sets_values, timin
         "",
         "- Scenario family: `models/scenarios/paper_{SET}_a{ALPHA}.json`, SPEC 6: Table 1 "
         "catheter (`models/parameters/catheter_table1.ssv`), R_v = R_c = 0.5 mm, bend "
-        "geometry of SPEC 3 (kink at x_bend = n l = 2 mm: the straight tip touches the "
-        "inclined wall at t = 0), v_proximal = 1 mm/s, ikuta friction, 0..0.4 s.",
+        f"geometry of SPEC 3 (kink at x_bend = {timing['x_bend']}: the straight tip "
+        "touches the inclined wall at t = 0), v_proximal = 1 mm/s, ikuta friction, "
+        "0..0.4 s.",
         f"- alpha = {', '.join(map(str, alphas))} deg.",
         "- Table 2 sets, applied from `models/parameters/{TT,TE,ET,EE}.ssv` (paper units):",
         "",
         _md_table(["set", "K_v (N/mm^1.5)", "mu_s", "mu_d"], [
-            (s, f"{v['vessel.K_v'] / 1e3 ** 1.5:.4g}",
-             f"{v['vessel.mu_s0']:g} {v['vessel.mu_s_slope'] * math.pi / 180:+.4g}·θ[°]",
-             f"{v['vessel.mu_d0']:g} {v['vessel.mu_d_slope'] * math.pi / 180:+.4g}·θ[°]")
+            (s, f"{v['vessel.K_v'] / 1e3 ** 1.5:.4g}", _mu(v, "s"), _mu(v, "d"))
             for s, v in sets_values.items()]),
         "",
         "## Fig. 14: distance of each set's tip from TT's at 0.4 s",
@@ -422,7 +437,9 @@ def main(args) -> int:
     timing = {"runs": len(jobs), "wall": time.perf_counter() - t0,
               "workers": max(1, min(len(jobs), args.jobs or simulate.default_workers())),
               "cpu": sum(r["seconds"] for r in reports.values()), "n": n,
-              "interval": fam[SETS[0], alphas[0]].output_interval}
+              "interval": fam[SETS[0], alphas[0]].output_interval,
+              "x_bend": " / ".join(sorted({f"{1e3 * geometry['baseline', a][0]:g} mm"
+                                           for a in alphas}))}
     report(out, tables, results, variants, alphas, fmu, sets_values, timing)
     print(_md_table(["alpha (deg)", "TE (mm)", "ET (mm)", "EE (mm)", "min(ET,EE)/TE"],
                     [(r["alpha_deg"], f"{r['d_TE_mm']:.3g}", f"{r['d_ET_mm']:.4g}",

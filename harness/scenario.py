@@ -25,7 +25,7 @@ from __future__ import annotations
 import difflib
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +48,7 @@ class Scenario:
     path: Path
     description: str
     n_links: int | None          # the FMU build the scenario needs (None: any)
-    start_values: dict           # {FMI name: number}: parameter sets, then start_values
+    start_values: dict           # {FMI name: number}: parameter_sets, then start_values
     inputs: dict | None          # {"time": array, input name: array} or None
     stop_time: float
     output_interval: float
@@ -56,7 +56,6 @@ class Scenario:
     tolerances: dict             # {output: {"abs": a, "rel": r}} for every output
     max_outlier_fraction: float
     reference: Path | None
-    parameter_sets: list = field(default_factory=list)
 
 
 def resolve(arg) -> list[Path]:
@@ -218,12 +217,11 @@ def load(path) -> Scenario:
     if n_links is not None and (not isinstance(n_links, int) or n_links < 1):
         raise _err(path, f"n_links must be an integer >= 1, got {n_links!r}")
 
-    sets, values = [], {}
+    values = {}
     for rel in raw.get("parameter_sets", []):
         ssv = (path.parent / rel).resolve()
         if not ssv.is_file():
             raise _err(path, f"parameter set {rel!r} not found ({ssv})")
-        sets.append(ssv)
         values.update(read_ssv(ssv))
     start = raw.get("start_values", {})
     if not isinstance(start, dict):
@@ -256,7 +254,7 @@ def load(path) -> Scenario:
     return Scenario(name=path.stem, path=path.resolve(), description=raw.get("description", ""),
                     n_links=n_links, start_values=values, inputs=inputs, stop_time=stop,
                     output_interval=interval, outputs=outputs, tolerances=tolerances,
-                    max_outlier_fraction=frac, reference=ref, parameter_sets=sets)
+                    max_outlier_fraction=frac, reference=ref)
 
 
 def read_reference(scn: Scenario) -> np.ndarray:

@@ -9,6 +9,7 @@ os._exit(0). The caller reads the CSVs back as numpy structured arrays.
 """
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import queue
@@ -22,7 +23,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_FMU = ROOT / "build" / "CatheterVessel.fmu"
-SOURCES = [ROOT / "build_fmu.py", ROOT / "fmu_src"]
 _MARK = "@@HARNESS_JOB@@"
 
 
@@ -30,26 +30,36 @@ class SimulationError(RuntimeError):
     pass
 
 
-def _newest_source() -> float:
-    files = [p for s in SOURCES for p in ([s] if s.is_file() else s.rglob("*.py"))]
-    return max(p.stat().st_mtime for p in files)
+def _build_fmu_module():
+    """build_fmu.py (repo root, not a package) as a module."""
+    if "build_fmu" not in sys.modules:
+        spec = importlib.util.spec_from_file_location("build_fmu", ROOT / "build_fmu.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules["build_fmu"] = module  # dataclasses look their module up there
+        spec.loader.exec_module(module)
+    return sys.modules["build_fmu"]
 
 
 def fmu_path(fmu=None) -> Path:
     """The FMU to run: `fmu` if given (must exist), else build/CatheterVessel.fmu, built
-    with `python build_fmu.py` if missing or older than its sources."""
+    (build_fmu.build_catheter_vessel, 20 links) if missing or older than its sources."""
     if fmu is not None:
         fmu = Path(fmu)
         if not fmu.is_file():
             raise SimulationError(f"{fmu}: no such FMU")
         return fmu
-    if not DEFAULT_FMU.is_file() or DEFAULT_FMU.stat().st_mtime < _newest_source():
-        print(f"building {DEFAULT_FMU.relative_to(ROOT)} (python build_fmu.py)", file=sys.stderr)
-        p = subprocess.run([sys.executable, str(ROOT / "build_fmu.py")], cwd=ROOT,
-                           capture_output=True, text=True)
-        if p.returncode != 0:
-            raise SimulationError(f"python build_fmu.py failed (rc {p.returncode}):\n"
-                                  f"{p.stdout}\n{p.stderr}")
+    bf = _build_fmu_module()
+    target = bf.TARGETS["CatheterVessel"]
+    sources = [ROOT / "build_fmu.py", target.script]
+    for f in target.project_files:
+        sources += sorted(Path(f).rglob("*.py")) if Path(f).is_dir() else [Path(f)]
+    newest = max(f.stat().st_mtime for f in sources)
+    if not DEFAULT_FMU.is_file() or DEFAULT_FMU.stat().st_mtime < newest:
+        print(f"building {DEFAULT_FMU.relative_to(ROOT)} (build_fmu.py)", file=sys.stderr)
+        DEFAULT_FMU.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=DEFAULT_FMU.parent) as tmp:
+            built = bf.build_catheter_vessel(20, Path(tmp) / DEFAULT_FMU.name)
+            os.replace(built, DEFAULT_FMU)  # atomic: a concurrent reader sees old or new
     return DEFAULT_FMU
 
 

@@ -194,7 +194,7 @@ def test_paper_report_on_two_alphas(tmp_path, fmu):
     assert np.all(np.minimum(rows["d_ET_mm"], rows["d_EE_mm"]) > 100 * rows["d_TE_mm"])
     for png in ("fig14.png", "shapes.png", "shapes_zoom.png", "tip_trajectories.png"):
         data = (out / png).read_bytes()
-        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, png
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 2000, png
     text = (out / "report.md").read_text()
     assert "| K_v effect / mu effect, min(ET, EE)/TE (SPEC 6) | > 100 |" in text
     assert "**holds**" in text
