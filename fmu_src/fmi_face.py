@@ -434,6 +434,8 @@ class FmiFace(Fmi2Slave):
         pass
 
     def _get(self, kind, vrs, default):
+        if self.phase == "initialization" and not self.ready:
+            self._initial_outputs()
         try:
             g = self._getters[kind]
             return [g[vr]() for vr in vrs]
@@ -451,6 +453,22 @@ class FmiFace(Fmi2Slave):
                 self.log_exception(f"get{kind}(valueReference {vr})", exc)
                 out.append(default)
         return out
+
+    def _initial_outputs(self):
+        """Outputs in Initialization Mode, where FMI 2 lets a master read calculated outputs
+        (libcosim does, and passes them on to connected inputs before
+        exitInitializationMode): those of start_model for the current values, recomputed
+        when they change. A failure leaves them undefined; exitInitializationMode reports
+        it. (Added for issue 7: a connected system in libcosim got nan inputs.)"""
+        key = tuple(self.values.values())
+        if key == getattr(self, "_init_key", None):
+            return
+        self._init_key = key
+        if self.check_values() is None:
+            try:
+                self.outputs = self._keep_outputs(self.start_model())
+            except Exception:
+                pass
 
     def _put(self, kind, vrs, values):
         setters = self._setters[kind]

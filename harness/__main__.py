@@ -12,6 +12,7 @@ COMMAND_MODULES = [
     "harness.run",
     "harness.paper",
     "harness.crosscheck",
+    "harness.cosim",
     "harness.reliability",
 ]
 

@@ -1,0 +1,240 @@
+"""Run the co-simulation SSP (models/cosim) in one engine, in a child process.
+
+A process that loaded a numpy-using pythonfmu FMU often aborts at exit (SPEC 8), so each
+run is a child: `run(engine, ssp, variant, dt, t_end)` starts
+`python -m harness.cosim_engines '<json>'`, which prints one JSON line (marked) and ends
+with os._exit(0). The result is {"time": [...], "<component>.<variable>": [...], ...} at
+the communication points t_k = k dt, k = 1..N (after each step), for every connector of
+the variant's SSD, plus "wall_s".
+
+Engines (both use the SSP as it is, both are Jacobi masters: every component steps from
+the outputs of the others at t_k):
+- "libcosim": libcosimpy `CosimExecution.from_ssp_file` on the variant's .ssd inside the
+  extracted .ssp (fixed-step algorithm, step in integer ns), last-value observer read
+  after each step.
+- "fmpy": `fmpy.ssp.simulation.simulate_ssp`. It reads only SystemStructure.ssd and
+  ignores ParameterBindings, so the variant's bindings are read here (fmpy.ssp.ssd.read_ssv)
+  and passed as its `parameter_set`, prefixed with the component names.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+import xml.etree.ElementTree as ET
+
+ROOT = Path(__file__).resolve().parents[1]
+MARK = "@@COSIM_RESULT@@"
+NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+      "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon"}
+
+
+class EngineFailed(RuntimeError):
+    pass
+
+
+# ---- parent side -----------------------------------------------------------------------
+def run(engine: str, ssp, variant: str = "SystemStructure", dt: float = 1e-3,
+        t_end: float = 1.0, timeout: float = 900) -> dict:
+    """Run `variant` (an .ssd name in the .ssp, without extension) of `ssp` in `engine`
+    ('libcosim' | 'fmpy') with communication step dt up to t_end, in a child process."""
+    args = json.dumps({"engine": engine, "ssp": str(ssp), "variant": variant, "dt": dt,
+                       "t_end": t_end})
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    try:
+        p = subprocess.run([sys.executable, "-m", "harness.cosim_engines", args], cwd=ROOT,
+                           capture_output=True, text=True, timeout=timeout, env=env)
+    except subprocess.TimeoutExpired as e:
+        raise EngineFailed(f"{engine} {variant} dt={dt}: timed out after {timeout} s") from None
+    for line in reversed(p.stdout.splitlines()):
+        if line.startswith(MARK):
+            return json.loads(line[len(MARK):])
+    raise EngineFailed(f"{engine} {variant} dt={dt}: no result (rc {p.returncode})\n"
+                       f"--- stdout\n{p.stdout[-3000:]}\n--- stderr\n{p.stderr[-3000:]}")
+
+
+# ---- child side ------------------------------------------------------------------------
+def connectors(ssd_text: str) -> list:
+    """[(component, connector, kind, type)] of an SSD."""
+    root = ET.fromstring(ssd_text)
+    out = []
+    for comp in root.iter(f"{{{NS['ssd']}}}Component"):
+        for c in comp.iter(f"{{{NS['ssd']}}}Connector"):
+            typ = "Real"
+            for child in c:
+                typ = child.tag.split("}")[1]
+            out.append((comp.get("name"), c.get("name"), c.get("kind"), typ))
+    return out
+
+
+def bindings(ssd_text: str) -> list:
+    """[(component, source)] of the ParameterBindings of an SSD."""
+    root = ET.fromstring(ssd_text)
+    return [(comp.get("name"), b.get("source"))
+            for comp in root.iter(f"{{{NS['ssd']}}}Component")
+            for b in comp.iter(f"{{{NS['ssd']}}}ParameterBinding") if b.get("source")]
+
+
+def _steps(dt, t_end) -> int:
+    n = int(round(t_end / dt))
+    if n < 1 or abs(n * dt - t_end) > 1e-9 * max(1.0, t_end):
+        raise ValueError(f"t_end = {t_end} is not a multiple of dt = {dt}")
+    return n
+
+
+def run_libcosim(ssp: str, variant: str, dt: float, t_end: float) -> dict:
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.WARNING)
+    n = _steps(dt, t_end)
+    step_ns = int(round(dt * 1e9))
+    if abs(step_ns - dt * 1e9) > 1e-6:
+        raise ValueError(f"dt = {dt} s is not a whole number of ns")
+    tmp = tempfile.mkdtemp(prefix="cosim_ssp_")
+    with zipfile.ZipFile(ssp) as z:
+        z.extractall(tmp)
+    ssd = Path(tmp) / f"{variant}.ssd"
+    conns = connectors(ssd.read_text())
+    ex = CosimExecution.from_ssp_file(str(ssd), step_size=step_ns)
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    plan = {}   # slave index -> (real [(key, vr)], integer [(key, vr)])
+    for comp, name, kind, typ in conns:
+        idx = ex.slave_index_from_instance_name(comp)
+        refs = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}
+        reals, ints = plan.setdefault(idx, ([], []))
+        (ints if typ == "Integer" else reals).append((f"{comp}.{name}", refs[name]))
+    out = {"time": []}
+    for reals, ints in plan.values():
+        for key, _ in reals + ints:
+            out[key] = []
+    t0 = time.time()
+    for k in range(n):
+        if not ex.step():
+            raise RuntimeError(f"libcosim step {k + 1} failed (t = {k * dt})")
+        out["time"].append(ex.status().current_time * 1e-9)
+        for idx, (reals, ints) in plan.items():
+            if reals:
+                vals = obs.last_real_values(idx, [vr for _, vr in reals])
+                for (key, _), v in zip(reals, vals):
+                    out[key].append(float(v))
+            if ints:
+                vals = obs.last_integer_values(idx, [vr for _, vr in ints])
+                for (key, _), v in zip(ints, vals):
+                    out[key].append(int(v))
+    out["wall_s"] = time.time() - t0
+    return out
+
+
+def run_fmpy(ssp: str, variant: str, dt: float, t_end: float) -> dict:
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssv
+
+    n = _steps(dt, t_end)
+    with zipfile.ZipFile(ssp) as z:
+        text = z.read(f"{variant}.ssd").decode()
+        default = z.read("SystemStructure.ssd").decode()
+    # simulate_ssp runs SystemStructure.ssd: a variant may differ only in its bindings
+    if connectors(text) != connectors(default):
+        raise ValueError(f"variant {variant} differs from SystemStructure.ssd in more than "
+                         "its parameter bindings: fmpy.ssp cannot run it")
+    ps = ParameterSet(name=variant)
+    for comp, source in bindings(text):
+        for par in read_ssv(ssp, resource=source).parameters:
+            ps.parameters.append(Parameter(name=f"{comp}.{par.name}", type=par.type,
+                                           value=par.value))
+    t0 = time.time()
+    # simulate_ssp steps while time < stop_time with time += dt: stop half a step early
+    res = simulate_ssp(ssp, start_time=0.0, stop_time=(n - 0.5) * dt, step_size=dt,
+                       parameter_set=ps)
+    wall = time.time() - t0
+    if len(res) != n:
+        raise RuntimeError(f"fmpy made {len(res)} steps, expected {n}")
+    # its rows are labelled with the time at the start of the step they end
+    out = {"time": [float(t) + dt for t in res["time"]]}
+    for comp, name, kind, typ in connectors(text):
+        key = f"{comp}.{name}"
+        out[key] = [int(x) if typ == "Integer" else float(x) for x in res[key]]
+    out["wall_s"] = wall
+    return out
+
+
+def run_drive_alone(fmu: str, start: dict, steps: list) -> dict:
+    """The CatheterDrive FMU alone in fmpy (FMU2Slave): `start` values, then `steps` =
+    [(dt, v_command, F_load), ...]; returns the outputs after each step."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(fmu)
+    var = {v.name: v for v in md.modelVariables}
+    outs = [v.name for v in md.modelVariables if v.causality == "output"]
+    fmu2 = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu),
+                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName="drive")
+    fmu2.instantiate()
+    fmu2.setupExperiment(startTime=0.0)
+    fmu2.enterInitializationMode()
+    for name, x in start.items():
+        fmu2.setReal([var[name].valueReference], [float(x)])
+    fmu2.exitInitializationMode()
+    vr_v, vr_F = var["v_command"].valueReference, var["F_load"].valueReference
+    res = {"time": []}
+    res.update({n: [] for n in outs})
+    t = 0.0
+    for k, (dt, v, F) in enumerate(steps):
+        fmu2.setReal([vr_v, vr_F], [float(v), float(F)])
+        fmu2.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
+        t += dt
+        res["time"].append(t)
+        for n in outs:
+            vr = [var[n].valueReference]
+            res[n].append(fmu2.getInteger(vr)[0] if var[n].type == "Integer"
+                          else fmu2.getReal(vr)[0])
+    return res
+
+
+def run_child(kind: str, timeout: float = 600, **kw) -> dict:
+    """Run one of the child-side functions (CHILD) in a child process."""
+    args = json.dumps({"kind": kind, **kw})
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    try:
+        p = subprocess.run([sys.executable, "-m", "harness.cosim_engines", args], cwd=ROOT,
+                           capture_output=True, text=True, timeout=timeout, env=env)
+    except subprocess.TimeoutExpired:
+        raise EngineFailed(f"{kind}: timed out after {timeout} s") from None
+    for line in reversed(p.stdout.splitlines()):
+        if line.startswith(MARK):
+            return json.loads(line[len(MARK):])
+    raise EngineFailed(f"{kind} {kw}: no result (rc {p.returncode})\n--- stdout\n"
+                       f"{p.stdout[-3000:]}\n--- stderr\n{p.stderr[-3000:]}")
+
+
+CHILD = {"drive_alone": run_drive_alone}
+
+
+def _child(argv) -> None:
+    a = json.loads(argv[0])
+    if "kind" in a:
+        kind = a.pop("kind")
+        res = CHILD[kind](**a)
+    else:
+        fn = {"libcosim": run_libcosim, "fmpy": run_fmpy}[a["engine"]]
+        res = fn(a["ssp"], a["variant"], float(a["dt"]), float(a["t_end"]))
+        res.update(engine=a["engine"], variant=a["variant"], dt=a["dt"])
+    sys.stdout.write(MARK + json.dumps(res) + "\n")
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
+
+
+if __name__ == "__main__":
+    _child(sys.argv[1:])

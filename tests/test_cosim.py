@@ -1,0 +1,147 @@
+"""The co-simulation system (issue 7): the SSP package validates and loads in libcosim and
+fmpy, the two engines agree, the drive's force balance holds with the catheter's load, and
+the coupling does what the connections say. FMU runs happen in child processes
+(harness.cosim_engines)."""
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from lxml import etree
+
+from harness import cosim, cosim_engines
+
+ROOT = Path(__file__).resolve().parents[1]
+DT = 1e-3
+
+
+def _schema(name):
+    import fmpy.ssp.ssd
+    return etree.XMLSchema(file=str(Path(fmpy.ssp.ssd.__file__).parent / "schema" / name))
+
+
+@pytest.fixture(scope="module")
+def ssp(tmp_path_factory):
+    return cosim.build_ssp(tmp_path_factory.mktemp("ssp") / "CatheterCosim.ssp")
+
+
+@pytest.fixture(scope="module")
+def et_runs(ssp):
+    """The whole scenario, set ET, dt = 1 ms, in both engines."""
+    return {e: cosim_engines.run(e, ssp, "ET", DT, cosim.T_END) for e in ("libcosim", "fmpy")}
+
+
+# ---- the package -----------------------------------------------------------------------
+def test_ssp_contents_validate_against_the_ssp_1_0_schemas(ssp):
+    ssd_schema = _schema("SystemStructureDescription.xsd")
+    ssv_schema = _schema("SystemStructureParameterValues.xsd")
+    with zipfile.ZipFile(ssp) as z:
+        names = z.namelist()
+        assert {"SystemStructure.ssd", "TT.ssd", "TE.ssd", "ET.ssd", "EE.ssd",
+                "resources/CatheterVessel.fmu", "resources/CatheterDrive.fmu",
+                "resources/InsertionProfile.fmu"} <= set(names)
+        for n in names:
+            if n.endswith(".ssd") or n.endswith(".ssv"):
+                doc = etree.fromstring(z.read(n))
+                schema = ssd_schema if n.endswith(".ssd") else ssv_schema
+                assert schema.validate(doc), (n, str(schema.error_log))
+        for n in [n for n in names if n.endswith(".ssd")]:
+            text = z.read(n).decode()
+            # every binding and FMU it references is in the package, one binding each
+            for comp, source in cosim_engines.bindings(text):
+                assert source in names, (n, source)
+            comps = [c for c, *_ in cosim_engines.connectors(text)]
+            assert len(cosim_engines.bindings(text)) == len(set(comps)) == 3
+
+
+def test_variants_bind_the_table_2_sets_and_differ_only_there(ssp):
+    with zipfile.ZipFile(ssp) as z:
+        default = z.read("SystemStructure.ssd").decode()
+        for s in cosim.SETS:
+            text = z.read(f"{s}.ssd").decode()
+            assert text.replace(f"catheter_{s}.ssv", "catheter_TT.ssv") == default
+            vals = {n: v for n, _, v, _ in cosim.read_ssv(z.open(f"resources/catheter_{s}.ssv"))}
+            table2 = {n: v for n, _, v, _ in cosim.read_ssv(cosim.PARAMETERS / f"{s}.ssv")}
+            assert vals == {**table2, **cosim.CATHETER_OVERRIDES}
+    k = {s: {n: v for n, _, v, _ in cosim.read_ssv(cosim.COSIM / f"catheter_{s}.ssv")}
+         for s in cosim.SETS}
+    assert k["ET"]["vessel.K_v"] / k["TT"]["vessel.K_v"] == pytest.approx(64.0)
+
+
+def test_committed_sources_are_in_sync():
+    for name, text in cosim.source_texts().items():
+        assert (cosim.COSIM / name).read_text() == text, f"models/cosim/{name}: run --build-ssp"
+
+
+def test_drive_binding_is_the_design():
+    sys.path.insert(0, str(ROOT / "fmu_src"))
+    import drive_physics as dp
+    vals = cosim.ssv_values("drive")
+    Kp, Ki = dp.design_pi(dp.Params())
+    assert vals["controller.Kp"] == Kp and vals["controller.Ki"] == Ki
+    assert vals["drive.v_max"] == 0.02
+
+
+# ---- running it --------------------------------------------------------------------------
+def test_engines_agree(et_runs):
+    a, b = et_runs["libcosim"], et_runs["fmpy"]
+    assert len(a["time"]) == len(b["time"]) == round(cosim.T_END / DT)
+    d = cosim.engine_difference(a, b)
+    assert d["tip_m"] < 1e-9          # stated tolerance (docs/cosim/report.md)
+    assert d["F_x_N"] < 1e-7
+    assert d["v_stage_m_s"] < 1e-12
+
+
+def test_force_balance_of_the_coupled_run(et_runs):
+    for res in et_runs.values():
+        f = cosim.force_balance(res, DT)
+        # M dv/dt = mean F_motor - mean F_friction - catheter load, every step
+        assert f["max_residual_N"] < 1e-8 * f["force_scale_N"]
+        # the drive was loaded with what the catheter output at the previous point
+        assert f["max_load_transfer_N"] == 0.0
+        # friction is viscous + Coulomb while sliding, at most F_s while stuck
+        c = cosim.drive_constants()
+        assert f["sliding_steps"] > 600 and f["max_friction_law_dev_N"] < 1e-9
+        assert f["stuck_steps"] > 50 and f["max_stuck_friction_N"] <= c["F_s"]
+        # holding 1 mm/s the motor supplies friction + the catheter's load (no inertia
+        # on average); the load is a visible part of it
+        assert abs(f["hold_mean_dev_N"]) < 0.01 * f["hold_mean_load_N"]
+        assert f["hold_mean_load_N"] > 1e-3
+
+
+def test_the_coupling_moves_the_catheter_with_the_stage(et_runs):
+    R = cosim.arrays(et_runs["libcosim"])
+    v = R["drive.v_stage"]
+    # Jacobi: the catheter integrates the stage speed of the previous point, held
+    xb = DT * np.cumsum(np.concatenate([[0.0], v[:-1]]))
+    assert np.max(np.abs(R["catheter.proximal.x"] - xb)) < 1e-12
+    # the stage follows the commanded travel to within a few um, and stops and returns
+    t = R["time"]
+    vc = R["profile.v_command"]      # the profile at t_k: the drive's reference after t_k
+    cmd = DT * np.cumsum(np.concatenate([[0.0], vc[:-1]]))
+    assert np.max(np.abs(R["drive.x_stage"] - cmd)) < 5e-6
+    stand = (t > 0.46) & (t < 0.6)
+    assert np.all(R["drive.stage.stuck"][stand] == 1) and np.all(v[stand] == 0.0)
+    assert R["drive.x_stage"].max() == pytest.approx(0.35e-3, abs=5e-6)
+    assert abs(R["drive.x_stage"][-1]) < 5e-6
+
+
+def test_load_on_the_drive_follows_the_motion(et_runs):
+    R = cosim.arrays(et_runs["libcosim"])
+    t, F = R["time"], R["catheter.proximal.F_x"]
+    ins = (t > 0.05) & (t <= 0.4)
+    assert np.all(F[ins] > 0)                      # pushing the catheter in
+    stand = (t > 0.46) & (t < 0.6)
+    assert np.ptp(F[stand]) < 1e-9 and F[stand].mean() > 0  # held: constant, still loaded
+    assert F[(t > 0.7)].min() < 0                  # pulling it back: friction reverses
+
+
+def test_stiffer_wall_loads_the_drive_more(ssp, et_runs):
+    """Table 2: ET has a 64x stiffer wall than TT. The catheter then has to bend around
+    the bend instead of indenting the wall: larger contact and proximal forces."""
+    tt = cosim.arrays(cosim_engines.run("libcosim", ssp, "TT", 2e-3, 0.4))
+    et = cosim.arrays(et_runs["libcosim"])
+    F_tt = tt["catheter.proximal.F_x"][-1]
+    F_et = et["catheter.proximal.F_x"][round(0.4 / DT) - 1]
+    assert F_et > 5 * F_tt > 0
