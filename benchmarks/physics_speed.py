@@ -24,14 +24,16 @@ U = cp.Inputs(K_v=32 * cp.N_PER_MM15)
 def machine():
     cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), platform.processor())
     import os, scipy
-    return f"{cpu}, {os.cpu_count()} cores; Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}"
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    return (f"{cpu}, {os.cpu_count()} cores, load average {load} (shared machine); "
+            f"Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}")
 
 
-def wall_per_sim_second(params, window, dt):
+def wall_per_sim_second(params, window, dt, warmup=3):
+    """Wall seconds per simulated second over `window` after `warmup` steps; (w, state, out)."""
     model = cp.build_model(params)
     s = cp.initial_state(model)
-    # warm-up to first contact everywhere, then time
-    for _ in range(3):
+    for _ in range(warmup):
         s, _ = cp.step(model, s, U, dt)
     k = max(1, int(round(window / dt)))
     t0 = time.perf_counter()
@@ -58,8 +60,8 @@ def main(quick=False):
     s = cp.initial_state(model)
     for _ in range(int(T / 1e-5)):
         s, ref = cp.step(model, s, U, 1e-5)
-    w_imp, _, o_imp = wall_per_sim_second_from_zero(p, T, 1e-3)
-    w_exp, _, o_exp = wall_per_sim_second_from_zero(p.replace(solver="paper"), T, 1e-3)
+    w_imp, _, o_imp = wall_per_sim_second(p, T, 1e-3, warmup=0)
+    w_exp, _, o_exp = wall_per_sim_second(p.replace(solver="paper"), T, 1e-3, warmup=0)
     e_imp = np.linalg.norm(tip(o_imp) - tip(ref)) * 1e3
     e_exp = np.linalg.norm(tip(o_exp) - tip(ref)) * 1e3
     rows.append((f"implicit, n = 20, 0-2 ms, tip error {e_imp:.1e} mm", w_imp, 1 / w_imp))
@@ -83,15 +85,6 @@ def main(quick=False):
     print(text)
     if not quick:
         Path(__file__).with_name("physics_speed.md").write_text(text)
-
-
-def wall_per_sim_second_from_zero(params, T, dt):
-    model = cp.build_model(params)
-    s = cp.initial_state(model)
-    t0 = time.perf_counter()
-    for _ in range(int(round(T / dt))):
-        s, out = cp.step(model, s, U, dt)
-    return (time.perf_counter() - t0) / T, s, out
 
 
 if __name__ == "__main__":
