@@ -328,7 +328,12 @@ def report(out: Path, tables, results, variants, alphas, fmu, sets_values, timin
         "",
     ]
     n_hold = sum(ok for *_, ok in claims(base))
-    lines += [f"In the baseline, {n_hold} of 3 hold. Our vessel centerlines are a "
+    kv = [min(r["d_ET_mm"], r["d_EE_mm"]) for r in base]
+    lo, hi = int(np.argmin(kv)), int(np.argmax(kv))
+    lines += [f"In the baseline, {n_hold} of 3 hold. The K_v effect (min of ET, EE) ranges "
+              f"from {kv[lo]:.3g} mm (alpha = {base[lo]['alpha_deg']} deg) to {kv[hi]:.3g} mm "
+              f"(alpha = {base[hi]['alpha_deg']} deg), against the paper's > "
+              f"{PAPER_KV_MIN} mm at every alpha. Our vessel centerlines are a "
               "reconstruction (the paper's Fig. 6 equations are not available, SPEC 3), so "
               "the absolute distances are not expected to match; the qualitative result, "
               "K_v matters far more than mu, is the ratio row.", ""]
@@ -336,8 +341,8 @@ def report(out: Path, tables, results, variants, alphas, fmu, sets_values, timin
               "From the joint.q[i] outputs: base at (proximal.x, 0) pointing +x, link k "
               "along q_1 + ... + q_k, links of catheter.link_length; the vessel is the "
               "bend at vessel.x_bend with angle alpha and radius vessel.R_v. With "
-              "R_v = R_c the wall is a foundation without play (SPEC 4): the chain's "
-              "centerline stays close to the vessel's.", "",
+              "R_v = R_c every point off the vessel's centerline is in contact: the wall "
+              "is a delta^1.5 foundation without play (SPEC 4).", "",
               "![shapes](shapes.png)", "", "Near the bend, y stretched:", "",
               "![shapes, zoomed](shapes_zoom.png)", "",
               "Tip positions at 0.4 s (mm): `tips.csv`.", "",
