@@ -87,8 +87,11 @@ need libpython preloaded (e.g. LD_PRELOAD on Linux).
 
 def main(args) -> int:
     from fmpy import __version__ as fmpy_version, platform, read_model_description
-    from fmpy.cross_check import validate_result
-    from fmpy.cross_check.validate_vendor_repo import validate_repo
+    try:
+        from fmpy.cross_check import validate_result
+        from fmpy.cross_check.validate_vendor_repo import validate_repo
+    except ImportError:  # an fmpy without its cross-check tools: write, compare, no validation
+        validate_result = validate_repo = None
 
     fmu = simulate.fmu_path(args.fmu)
     md = read_model_description(str(fmu))
@@ -137,14 +140,18 @@ def main(args) -> int:
         rows = []
     else:
         result = simulate.read_result(out_csv)
-        problem = validate_result(result, reference, 0.0, scn.stop_time)
+        problem = validate_result and validate_result(result, reference, 0.0, scn.stop_time)
         if problem:
             problems.append(f"fmpy.cross_check.validate_result: {problem}")
         rows = compare.compare(result, reference, scn)
         problems += [f"{r['variable']}: |dev| {r['dev']:.3g} > allowed {r['allowed']:.3g} "
                      f"at t = {r['t_worst']:.3f} s" for r in rows if not r["passed"]]
     (res / ("failed" if problems else "passed")).write_text("")
-    n_fmus, n_results, repo_problems = validate_repo(str(Path(args.out)))
+    if validate_repo is None:
+        print("fmpy.cross_check is not available: the layout is written but not validated")
+        repo_problems = []
+    else:
+        n_fmus, n_results, repo_problems = validate_repo(str(Path(args.out)))
     problems += repo_problems
 
     units = {v.name: v.unit or "" for v in md.modelVariables}
@@ -152,8 +159,9 @@ def main(args) -> int:
         print(compare.format_table([{"scenario": f"{MODEL} (from _in.csv)",
                                      "status": "PASS" if not problems else "FAIL",
                                      "rows": rows}], units))
-    print(f"\nfmpy validate_repo: {n_fmus} FMU(s), {n_results} result(s), "
-          f"{len(repo_problems)} problem(s)")
+    if validate_repo is not None:
+        print(f"\nfmpy validate_repo: {n_fmus} FMU(s), {n_results} result(s), "
+              f"{len(repo_problems)} problem(s)")
     for p in problems:
         print(f"problem: {p}")
     print(f"{'passed' if not problems else 'FAILED'}: {exp}\n  and {res}")
