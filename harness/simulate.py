@@ -1,11 +1,11 @@
 """Run scenarios through the FMU with fmpy, in worker processes.
 
 A process that loaded a numpy-using pythonfmu FMU often aborts at exit (SPEC 8), so no
-FMU is ever loaded in the calling process: `simulate` splits the jobs over worker
-subprocesses (`python -m harness.simulate JOBFILE`), each of which extracts the FMU once,
-runs its jobs with `fmpy.simulate_fmu`, writes one result CSV per job (fmpy.util.write_csv,
-the FMI cross-check format), reports each job on stdout as it finishes and ends with
-os._exit(0). The caller reads the CSVs back as numpy structured arrays.
+FMU is ever loaded in the calling process: `simulate` starts worker subprocesses
+(`python -m harness.simulate FMU`, one per core), each of which extracts the FMU once,
+takes jobs from its stdin one at a time, runs each with `fmpy.simulate_fmu`, writes its
+result CSV (the FMI cross-check format), reports it on stdout, and at the end of its
+stdin ends with os._exit(0). The caller reads the CSVs back as structured arrays.
 """
 from __future__ import annotations
 
@@ -69,7 +69,8 @@ def job(scn, csv, extra_outputs=(), start_values=None) -> dict:
     `extra_outputs`, and the CSV file to write."""
     outputs = list(dict.fromkeys([*scn.outputs, *extra_outputs]))
     inputs = None if scn.inputs is None else {k: v.tolist() for k, v in scn.inputs.items()}
-    return {"name": scn.name, "start_values": dict(start_values or scn.start_values),
+    start = scn.start_values if start_values is None else start_values
+    return {"name": scn.name, "start_values": dict(start),
             "inputs": inputs, "stop_time": scn.stop_time,
             "output_interval": scn.output_interval, "outputs": outputs, "csv": str(csv)}
 
@@ -80,54 +81,72 @@ def default_workers() -> int:
 
 def simulate(fmu, jobs: list, workers: int | None = None, progress: bool = True,
              desc: str = "simulate") -> dict:
-    """Run `jobs` (see `job`) on `fmu` in worker processes; returns {name: report} with
-    report = {"ok": bool, "seconds": float, "csv": path} or {"ok": False, "error": msg}."""
+    """Run `jobs` (see `job`) on `fmu` in worker processes, each handed its next job when
+    it reports the last; returns {name: report} with report = {"ok": True, "seconds": s,
+    "csv": path} or {"ok": False, "error": msg}."""
     from tqdm import tqdm
 
     names = [j["name"] for j in jobs]
     if len(set(names)) != len(names):
         raise SimulationError("job names must be unique")
-    workers = max(1, min(len(jobs), workers or default_workers()))
-    chunks = [jobs[k::workers] for k in range(workers)]
+    pending = list(jobs)
     reports: dict = {}
     done: queue.Queue = queue.Queue()
     with tempfile.TemporaryDirectory(prefix="harness_jobs_") as tmp:
-        procs = []
-        for k, chunk in enumerate(chunks):
-            spec = Path(tmp) / f"jobs{k}.json"
-            spec.write_text(json.dumps({"fmu": str(Path(fmu).resolve()), "jobs": chunk}))
+        pool = []
+        for k in range(max(1, min(len(jobs), workers or default_workers()))):
             err = open(Path(tmp) / f"stderr{k}.txt", "w+")
-            p = subprocess.Popen([sys.executable, "-m", "harness.simulate", str(spec)],
+            p = subprocess.Popen([sys.executable, "-m", "harness.simulate",
+                                  str(Path(fmu).resolve())], stdin=subprocess.PIPE,
                                  stdout=subprocess.PIPE, stderr=err, text=True, cwd=ROOT)
-            threading.Thread(target=_read_reports, args=(p, done), daemon=True).start()
-            procs.append((p, err, chunk))
+            threading.Thread(target=_read_reports, args=(k, p, done), daemon=True).start()
+            pool.append({"proc": p, "err": err, "running": None})
+            _feed(pool[k], pending)
         with tqdm(total=len(jobs), desc=desc, unit="run", disable=not progress,
                   file=sys.stderr) as bar:
-            finished = 0
-            while finished < len(procs):
-                item = done.get()
-                if item is None:
-                    finished += 1
+            live = len(pool)
+            while live:
+                k, item = done.get()
+                if item is None:  # the worker's stdout closed: it has ended
+                    live -= 1
                     continue
                 reports[item.pop("name")] = item
+                pool[k]["running"] = None
                 bar.update(1)
-        for p, err, chunk in procs:
-            p.wait()
-            err.seek(0)
-            tail = err.read()[-3000:]
-            err.close()
-            for j in chunk:
-                reports.setdefault(j["name"], {
-                    "ok": False, "error": f"worker ended (rc {p.returncode}) before reporting "
-                                          f"this run; its stderr:\n{tail}"})
+                _feed(pool[k], pending)
+        for w in pool:
+            w["proc"].wait()
+            w["err"].seek(0)
+            tail = w["err"].read()[-3000:]
+            w["err"].close()
+            if w["running"] is not None:
+                reports[w["running"]] = {
+                    "ok": False, "error": f"worker ended (rc {w['proc'].returncode}) during "
+                                          f"this run; its stderr:\n{tail}"}
+    for j in pending:
+        reports[j["name"]] = {"ok": False, "error": "not run: every worker had ended"}
     return reports
 
 
-def _read_reports(proc, done):
+def _feed(w, pending) -> None:
+    """Hand worker `w` its next job, or tell it there is none (close its stdin)."""
+    try:
+        if pending:
+            j = pending.pop(0)
+            w["running"] = j["name"]
+            w["proc"].stdin.write(json.dumps(j) + "\n")
+            w["proc"].stdin.flush()
+        else:
+            w["proc"].stdin.close()
+    except (BrokenPipeError, OSError):  # it has died; its reader reports the end
+        pass
+
+
+def _read_reports(k, proc, done):
     for line in proc.stdout:
         if line.startswith(_MARK):
-            done.put(json.loads(line[len(_MARK):]))
-    done.put(None)
+            done.put((k, json.loads(line[len(_MARK):])))
+    done.put((k, None))
 
 
 def read_result(csv):
@@ -151,22 +170,29 @@ def _run_job(unzipdir, md, spec, log) -> "np.ndarray":
         signals = np.zeros(len(cols["time"]), dtype=[(n, np.float64) for n in cols])
         for n, v in cols.items():
             signals[n] = v
-    return simulate_fmu(unzipdir, model_description=md, start_time=0.0,
-                        stop_time=spec["stop_time"], output_interval=spec["output_interval"],
-                        start_values=spec["start_values"], input=signals,
-                        output=spec["outputs"], logger=logger)
+    result = simulate_fmu(unzipdir, model_description=md, start_time=0.0,
+                          stop_time=spec["stop_time"], output_interval=spec["output_interval"],
+                          start_values=spec["start_values"], input=signals,
+                          output=spec["outputs"], logger=logger, debug_logging=True)
+    # fmpy ends a co-simulation quietly when the FMU refuses a step (fmi2Discard)
+    end = result["time"][-1]
+    if end < spec["stop_time"] - 1e-9 * max(1.0, spec["stop_time"]):
+        raise SimulationError(f"the run ended at t = {end:g} s, before stop_time = "
+                              f"{spec['stop_time']:g} s: the FMU refused a step")
+    return result
 
 
-def worker(spec_file) -> None:
-    """Run the jobs of `spec_file`, report each on stdout, then os._exit(0) (SPEC 8)."""
+def worker(fmu) -> None:
+    """Run the jobs read from stdin (one JSON line each) on `fmu`, report each on stdout,
+    and at the end of stdin os._exit(0) (SPEC 8)."""
     from fmpy import extract, read_model_description
 
     from .scenario import write_table
 
-    spec = json.loads(Path(spec_file).read_text())
-    unzipdir = extract(spec["fmu"])
+    unzipdir = extract(fmu)
     md = read_model_description(unzipdir)
-    for j in spec["jobs"]:
+    for line in sys.stdin:
+        j = json.loads(line)
         t0, log = time.perf_counter(), []
         try:
             result = _run_job(unzipdir, md, j, log)

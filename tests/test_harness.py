@@ -158,8 +158,10 @@ def test_run_passes_the_reference_and_catches_kv_off_by_10_percent(tmp_path, fmu
     from catheter_physics import read_ssv
     kv = read_ssv(ROOT / "models" / "parameters" / "TT.ssv")["vessel.K_v"]
     bad = scenario_file(tmp_path, "kv_off", start_values={**start, "vessel.K_v": 1.1 * kv})
+    refused = scenario_file(tmp_path, "refused", start_values={**start, "vessel.R_v": 4e-4})
     out = tmp_path / "res"
-    p = harness("run", "paper_TT_a05", bad, "--fmu", fmu, "--out", out, "--no-progress")
+    p = harness("run", "paper_TT_a05", bad, refused, "--fmu", fmu, "--out", out,
+                "--no-progress")
     assert p.returncode == 1, p.stdout + p.stderr
     summary = {s["scenario"]: s for s in json.loads((out / "summary.json").read_text())
                ["scenarios"]}
@@ -167,7 +169,11 @@ def test_run_passes_the_reference_and_catches_kv_off_by_10_percent(tmp_path, fmu
     assert summary["kv_off"]["status"] == "FAIL", p.stdout
     failing = {r["variable"] for r in summary["kv_off"]["rows"] if not r["passed"]}
     assert {"tip.y", "proximal.F_x", "contact.F_n"} <= failing
-    assert "FAIL" in p.stdout and "1/2 scenarios passed, 1 failed" in p.stdout
+    assert "FAIL" in p.stdout and "1/3 scenarios passed, 1 failed, 1 could not" in p.stdout
+    # a parameter the FMU refuses: reported with the FMU's message, not compared
+    assert summary["refused"]["status"] == "ERROR"
+    assert "before stop_time" in summary["refused"]["error"]
+    assert "vessel.R_v = 0.0004" in summary["refused"]["error"]
     res = scenario.read_table(out / "kv_off.csv")
     assert res["time"][-1] == pytest.approx(0.4) and len(res) == 401
 
