@@ -43,11 +43,13 @@ T_END = 1.0
 STUDY_STEPS = (1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2)
 
 # Catheter settings of the co-simulation on top of each Table 2 set. friction.law = 2
-# (coulomb): the default "ikuta" law's implicit step does not converge when the base stops
-# or reverses (SolverError at v_proximal = 0 or < 0, catheter_physics as of this commit),
-# and the scenario has a stop and a retraction. SPEC 4: in the sliding (paper) regime
-# both laws give the same end state.
-CATHETER_OVERRIDES = {"friction.law": 2}
+# (coulomb): with the default "ikuta" law the catheter's friction breaks the friction cone
+# when the base comes to rest (measured in the coupled TT run, catheter_physics as of
+# f078b49: sum |f_t| up to 6.8 x mu_s sum |f_n| at the stop in libcosim, ~300 x in fmpy,
+# proximal force spikes of 2-72 mN on a 0.4 mN load), and the scenario stops and reverses.
+# In the sliding phases both laws agree to 1e-12 N (docs/cosim/report.md). The report
+# runs ikuta too, through build_ssp(overrides={"friction.law": 1}).
+CATHETER_OVERRIDES: dict = {"friction.law": 2}
 
 _SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 _SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -104,8 +106,9 @@ def drive_defaults() -> list:
 
 
 def source_texts(overrides: dict | None = None) -> dict:
-    """{file name in models/cosim: text} of the generated .ssv bindings; `overrides` of the
-    catheter's settings (default CATHETER_OVERRIDES)."""
+    """{file name in models/cosim and the .ssp's resources/: text} of the .ssv bindings:
+    drive.ssv, profile.ssv, and catheter_XX.ssv = the Table 2 set models/parameters/XX.ssv
+    with `overrides` (default CATHETER_OVERRIDES) of the catheter's settings merged in."""
     overrides = CATHETER_OVERRIDES if overrides is None else overrides
     _fmu_src()
     from drive_physics import profile
@@ -142,7 +145,7 @@ def write_sources() -> list:
 
 
 def variant_ssd(s: str) -> str:
-    """The SSD of variant s: SystemStructure.ssd with the catheter bound to catheter_s.ssv."""
+    """The SSD of variant s: SystemStructure.ssd with the catheter bound to set s."""
     text = (COSIM / "SystemStructure.ssd").read_text()
     if text.count(_BINDING) != 1:
         raise SystemExit(f"SystemStructure.ssd: expected one {_BINDING}")
@@ -217,8 +220,9 @@ def engine_difference(a: dict, b: dict) -> dict:
         raise ValueError("runs are not on the same time grid")
     tip = np.hypot(A["catheter.tip.x"] - B["catheter.tip.x"],
                    A["catheter.tip.y"] - B["catheter.tip.y"])
+    dF = np.abs(A["catheter.proximal.F_x"] - B["catheter.proximal.F_x"])
     return {"tip_m": float(tip.max()),
-            "F_x_N": float(np.abs(A["catheter.proximal.F_x"] - B["catheter.proximal.F_x"]).max()),
+            "F_x_N": float(dF.max()), "F_x_at_s": float(A["time"][np.argmax(dF)]),
             "v_stage_m_s": float(np.abs(A["drive.v_stage"] - B["drive.v_stage"]).max()),
             "F_motor_N": float(np.abs(A["drive.F_motor"] - B["drive.F_motor"]).max())}
 
@@ -530,16 +534,29 @@ def make_report(ssp: Path, out_dir: Path = DOCS, sets=("TT", "ET"), steps=STUDY_
               "ramp to 1 mm/s, hold, stop, standstill, retraction (libcosim, dt = 1 ms)")
     # the drive alone
     with tempfile.TemporaryDirectory(prefix="cosim_drive_") as tmp:
-        steps_ = drive_step_runs(extract_fmu(ssp, "CatheterDrive", tmp))
+        fmu = extract_fmu(ssp, "CatheterDrive", tmp)
+        steps_ = drive_step_runs(fmu)
+        with zipfile.ZipFile(fmu) as z:
+            md = z.read("modelDescription.xml").decode()
     p = dp.resolve(dp.Params())
     s1, s2 = dp.plant_poles(p)
     ps, pf = dp.closed_loop_poles(p)
+    a2, a1, a0 = dp.plant(p)
+    w = np.logspace(0, 6, 2000)
+    jw = 1j * w
+    # load -> speed with the loop closed: v/F = -(L s + R) s / (s (a2 s^2 + a1 s + a0) + K (Kp s + Ki))
+    Y = np.abs(-(p.L * jw + p.R) * jw / (jw * (a2 * jw ** 2 + a1 * jw + a0)
+                                        + p.K * (p.Kp * jw + p.Ki)))
     summary["drive"] = {"M_kg": p.M, "K_N_per_A": p.K, "plant_poles": [s1, s2],
-                        "Kp": p.Kp, "Ki": p.Ki, "closed_loop_poles": [ps, pf]}
+                        "Kp": p.Kp, "Ki": p.Ki, "closed_loop_poles": [ps, pf],
+                        "load_admittance_max": float(Y.max()),
+                        "load_admittance_w": float(w[np.argmax(Y)])}
     for case, (r, ana) in steps_.items():
         v = np.asarray(r["v_stage"])
         ok = np.isfinite(ana)
         summary["drive"][f"step_{case}_max_err_m_s"] = float(np.abs(v[ok] - ana[ok]).max())
+    import fmi_face
+    summary["drive_variables_md"] = fmi_face.variables_markdown(md)
     r, ana = steps_["rest"]
     plot_drive_step(r, ana, out_dir / "drive_step.png",
                     "v_command step 0 -> 1 mm/s, no stage friction")
@@ -556,23 +573,34 @@ def make_report(ssp: Path, out_dir: Path = DOCS, sets=("TT", "ET"), steps=STUDY_
     plot_study(summary["study"], out_dir / "step_study.png")
     # the paper's friction law (ikuta) instead of coulomb, same FMUs
     summary["ikuta"] = {}
+    cone = lambda R, mu: float(np.max(R["catheter.contact.F_t"][R["time"] > 0.01]
+                                      / (mu * R["catheter.contact.F_n"][R["time"] > 0.01])))
     with tempfile.TemporaryDirectory(prefix="cosim_ikuta_") as tmp:
         fm = {n: extract_fmu(ssp, n, tmp) for n in FMUS}
         ik = build_ssp(Path(tmp) / "ikuta.ssp", fm, {"friction.law": 1})
         for s in sets:
-            log(f"scenario {s} with the ikuta law (libcosim, dt = 1 ms)")
-            r = run_cached(ik, "libcosim", s, 1e-3)
-            d = engine_difference(r, runs[s, "libcosim"])
-            R = arrays(r)
-            stand = (R["time"] > 0.46) & (R["time"] <= 0.6 + 1e-9)
-            F = R["catheter.proximal.F_x"][stand]
-            d.update(wall_s=r["wall_s"], standstill_F_min_N=float(F.min()),
-                     standstill_F_max_N=float(F.max()),
-                     numbers=scenario_numbers(r))
-            summary["ikuta"][s] = d
+            mu_s = {n: v for n, _, v, _ in read_ssv(PARAMETERS / f"{s}.ssv")}["vessel.mu_s0"]
+            summary["ikuta"][s] = d = {}
+            for eng in ("libcosim", "fmpy"):
+                log(f"scenario {s} with the ikuta law ({eng}, dt = 1 ms)")
+                r = run_cached(ik, eng, s, 1e-3)
+                R, R0 = arrays(r), arrays(runs[s, eng])
+                dF = np.abs(R["catheter.proximal.F_x"] - R0["catheter.proximal.F_x"])
+                t = R["time"]
+                d[eng] = {**engine_difference(r, runs[s, eng]),
+                          "t_max_diff_s": float(t[np.argmax(dF)]),
+                          "F_phase_diff_N": {n: float(dF[(t > a + 1e-9) & (t <= b + 1e-9)].max())
+                                             for n, (a, b) in PHASES.items()},
+                          "F_x_max_N": float(np.abs(R["catheter.proximal.F_x"]).max()),
+                          "cone_ikuta": cone(R, mu_s), "cone_coulomb": cone(R0, mu_s),
+                          "wall_s": r["wall_s"]}
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     (out_dir / "report.md").write_text(report_text(summary, sets))
     return summary
+
+
+def _delay(x):
+    return "–" if not math.isfinite(x) else f"{x * 1e3:.1f}"
 
 
 def report_text(S: dict, sets) -> str:
@@ -593,8 +621,9 @@ def report_text(S: dict, sets) -> str:
     w("| `drive.v_stage -> catheter.v_proximal` | the stage moves the catheter's base |")
     w("| `catheter.proximal.F_x -> drive.F_load` | force feedback: the catheter's axial load on the stage |\n")
     w("Variants: `SystemStructure.ssd` (= TT), `TT.ssd`, `TE.ssd`, `ET.ssd`, `EE.ssd`, each "
-      "binding `catheter_XX.ssv` = Table 2 set XX (`models/parameters/XX.ssv`) plus the "
-      f"co-simulation setting {CATHETER_OVERRIDES} (coulomb friction law, see Notes). "
+      "binding the catheter to `catheter_XX.ssv` = Table 2 set XX (`models/parameters/XX.ssv`) "
+      f"plus {CATHETER_OVERRIDES} (the coulomb friction law: see the friction-law section); "
+      "the FMU's defaults otherwise (Table 1, 20 links, alpha = 5 deg). "
       "Scenario: command ramp 0 -> 1 mm/s in 0.1 s, hold to 0.4 s, stop (command step "
       "to 0), standstill to 0.6 s, ramp to -1 mm/s by 0.7 s (retraction), hold to 1.0 s.\n")
     w("## The drive (CatheterDrive)\n")
@@ -628,13 +657,16 @@ def report_text(S: dict, sets) -> str:
       "fixed step in ns) and fmpy 0.3.32 (`fmpy.ssp.simulation.simulate_ssp`, with the "
       "variant's bindings passed as its parameter_set: it ignores ParameterBindings) run the "
       "same .ssp. Both are Jacobi masters; at dt = 1 ms over the scenario:\n")
-    w("| set | max tip difference (m) | max proximal force difference (N) | max stage speed difference (m/s) | wall libcosim / fmpy (s) |\n|---|---|---|---|---|")
+    w("| set | max tip difference (m) | max proximal force difference (N), at t (s) | max stage speed difference (m/s) | wall libcosim / fmpy (s) |\n|---|---|---|---|---|")
     for s in sets:
         e = S["engines"][s]
-        w(f"| {s} | {e['tip_m']:.2e} | {e['F_x_N']:.2e} | {e['v_stage_m_s']:.2e} | "
+        w(f"| {s} | {e['tip_m']:.2e} | {e['F_x_N']:.2e}, {e['F_x_at_s']:.3f} | {e['v_stage_m_s']:.2e} | "
           f"{e['wall_s']['libcosim']:.1f} / {e['wall_s']['fmpy']:.1f} |")
-    w("\nTolerance asserted by tests/test_cosim.py: tip within 1e-9 m, proximal force within "
-      "1e-7 N (the engines differ only in how they form the communication times).\n")
+    w("\nTolerance asserted by tests/test_cosim.py (set ET): tip within 1e-9 m, proximal "
+      "force within 1e-6 of its peak, stage speed within 1e-9 m/s. The engines pass the "
+      "same values; they differ only in how they form the communication times (integer ns "
+      "in libcosim, float sums in fmpy, ~1e-16 s). With the ikuta law they do not agree at "
+      "the stop (friction-law section).\n")
     w("## Force balance (libcosim, dt = 1 ms)\n")
     w("Per communication step: `M dv/dt = mean F_motor - mean F_friction - F_load`, F_load "
       "= the catheter's proximal.F_x of the previous communication point, M from the "
@@ -668,7 +700,7 @@ def report_text(S: dict, sets) -> str:
       f"| ({_mm(B['tip_end_m'][0])}, {_mm(B['tip_end_m'][1])}) |")
     w(f"\nLargest distance between the {a} and {b} tip positions at equal times: "
       f"{S['tt_et_path_distance_m'] * 1e3:.4f} mm.\n")
-    w("<!-- FINDINGS -->\n")
+    w(findings_scenario(S, a, b))
     w("## Communication-step study\n")
     w("libcosim, whole scenario, each run against the dt = 0.1 ms run, on the 10 ms grid.\n")
     w("![step study](step_study.png)\n")
@@ -681,22 +713,151 @@ def report_text(S: dict, sets) -> str:
               f"{r['x_stop_err_m'] * 1e6:+.3f} | {r['base_drift_m'] * 1e6:.3f} | "
               f"{_mN(r['F_err_N'])} | {_mN(ph['insertion'])} / {_mN(ph['standstill'])} / "
               f"{_mN(ph['retraction'])} | {r['F_phase_err_rel']:.1e} | "
-              f"{r['reversal_delay_s'] * 1e3:.1f} | {r['tv_ratio']:.3f} | {r['wall_s']:.1f} |")
+              f"{_delay(r['reversal_delay_s'])} | {r['tv_ratio']:.3f} | {r['wall_s']:.1f} |")
         w("")
-    w("<!-- STUDY -->\n")
+    w(findings_study(S, sets))
     if S.get("ikuta"):
         w("## Friction law: coulomb (used) vs ikuta (the paper's)\n")
-        w("Same .ssp with `friction.law = 1`, libcosim, dt = 1 ms, against the coulomb runs:\n")
-        w("| set | max tip difference (um) | max proximal force difference (mN) | proximal force in the standstill, min / max (mN) | wall (s) |\n|---|---|---|---|---|")
+        w("Same .ssp with `friction.law = 1` (ikuta), dt = 1 ms, against the coulomb runs of "
+          "the same engine. Friction cone: max over the run of sum|f_t| / (mu_s sum|f_n|) "
+          "(contact.F_t, contact.F_n; <= 1 for a law that respects static friction).\n")
+        w("| set | engine | max tip difference (um) | max proximal force difference (mN), at t (s) | within the phases: insertion / standstill / retraction (N) | max |F_x| with ikuta (mN) | friction cone: coulomb / ikuta | wall ikuta (s) |\n|---|---|---|---|---|---|---|---|")
         for s in sets:
-            k = S["ikuta"][s]
-            w(f"| {s} | {k['tip_m'] * 1e6:.3f} | {_mN(k['F_x_N'])} | {_mN(k['standstill_F_min_N'])} / "
-              f"{_mN(k['standstill_F_max_N'])} | {k['wall_s']:.1f} |")
+            for eng, k in S["ikuta"][s].items():
+                ph = k["F_phase_diff_N"]
+                w(f"| {s} | {eng} | {k['tip_m'] * 1e6:.3f} | {_mN(k['F_x_N'])}, "
+                  f"{k['t_max_diff_s']:.3f} | {ph['insertion']:.1e} / {ph['standstill']:.1e} / "
+                  f"{ph['retraction']:.1e} | {_mN(k['F_x_max_N'])} | {k['cone_coulomb']:.3f} / "
+                  f"{k['cone_ikuta']:.3f} | {k['wall_s']:.1f} |")
         w("")
-        w("<!-- IKUTA -->\n")
+        w(findings_law(S, sets))
     w("## Notes\n")
-    w("<!-- NOTES -->\n")
+    w(NOTES)
+    if S.get("drive_variables_md"):
+        w("## CatheterDrive variables (from its modelDescription.xml)\n")
+        w(S["drive_variables_md"])
     return "\n".join(L) + "\n"
+
+
+def findings_scenario(S, a, b) -> str:
+    A, B = S["scenario"][a], S["scenario"][b]
+    ka = S["balance"][a]
+    kb = S["balance"][b]
+    share = lambda k: k["hold_mean_load_N"] / k["hold_mean_motor_N"]
+    d04 = math.hypot(A["tip_at_0.4_m"][0] - B["tip_at_0.4_m"][0],
+                     A["tip_at_0.4_m"][1] - B["tip_at_0.4_m"][1])
+    out = [f"**{a} vs {b}.** The wall stiffness K_v ({b}: 64 x {a}) changes both the path and "
+           "the load on the actuator:",
+           f"- load: during the insertion the proximal force reaches "
+           f"{_mN(A['F_x_max_insertion_N'])} mN ({a}) and {_mN(B['F_x_max_insertion_N'])} mN "
+           f"({b}), {B['F_x_max_insertion_N'] / A['F_x_max_insertion_N']:.1f} x. Holding "
+           f"1 mm/s the motor supplies {_mN(ka['hold_mean_motor_N'])} mN ({a}) and "
+           f"{_mN(kb['hold_mean_motor_N'])} mN ({b}), of which the catheter is "
+           f"{100 * share(ka):.1f} % and {100 * share(kb):.1f} %; the rest is the stage's own "
+           f"friction (b v + F_c = {_mN(0.5 * 1e-3 + 0.05)} mN). Motor current "
+           f"{_mN(A['i_hold_A'])} vs {_mN(B['i_hold_A'])} mA.",
+           f"- standstill: the stage is held by its static friction and carries the "
+           f"catheter's residual load, {_mN(A['F_x_standstill_N'])} mN ({a}) and "
+           f"{_mN(B['F_x_standstill_N'])} mN ({b}).",
+           f"- retraction: the proximal force goes down to {_mN(A['F_x_retraction_min_N'])} mN "
+           f"({a}) and {_mN(B['F_x_retraction_min_N'])} mN ({b})"
+           + (f": with {a} the drive never pulls, with {b} it does."
+              if A["F_x_retraction_min_N"] >= -1e-6 > B["F_x_retraction_min_N"] else "."),
+           f"- tip path: the tip's lateral deflection reaches {_mm(A['tip_y_max_m'])} mm ({a}) "
+           f"and {_mm(B['tip_y_max_m'])} mm ({b}); the tips are "
+           f"{1e3 * d04:.4f} mm apart at t = 0.4 s and at most "
+           f"{1e3 * S['tt_et_path_distance_m']:.4f} mm apart at equal times (the paper, Fig. "
+           "14, reports > 0.076 mm between ET and TT at t = 0.4 s; our vessel is the SPEC 3 "
+           "reconstruction at alpha = 5 deg, and the stage travels 0.35 mm, not 0.4 mm). "
+           "Both return to the start: the retraction undoes the insertion.",
+           ""]
+    return "\n".join(out) + "\n"
+
+
+def findings_study(S, sets) -> str:
+    out = []
+    for s in sets:
+        rows = S["study"][s]
+        by = {round(r["dt"], 6): r for r in rows}
+        r1 = by[0.001]
+        ok_tip = [r["dt"] for r in rows if r["tip_err_m"] <= 1e-6]
+        ok_F = [r["dt"] for r in rows if r["F_phase_err_rel"] <= 0.01]
+        tv = [r["tv_ratio"] for r in rows]
+        fin = all(r["finite"] for r in rows)
+        out.append(
+            f"- {s}: the errors are first order in dt. At 1 ms the tip is within "
+            f"{r1['tip_err_m'] * 1e6:.2f} um of the 0.1 ms run: the commanded ramp is sampled "
+            f"(stage {r1['x_stop_err_m'] * 1e6:+.2f} um after the stop) and the catheter "
+            f"integrates the held stage speed (base drift {r1['base_drift_m'] * 1e6:.2f} um). "
+            f"Tip within 1 um: dt <= {max(ok_tip) * 1e3:g} ms; proximal force within 1 % of its "
+            f"peak inside the phases: dt <= {max(ok_F) * 1e3:g} ms"
+            + (f"; the force reversal at the retraction comes "
+               f"{_delay(by[max(ok_F)]['reversal_delay_s'])} ms late at that step"
+               if math.isfinite(by[max(ok_F)]['reversal_delay_s']) else "")
+            + f". No instability at any step: all runs finite, total variation of F_x "
+            f"{min(tv):.3f}-{max(tv):.3f} x the reference" + ("" if fin else " (NOT all finite)")
+            + ".")
+    d = S["drive"]
+    c = drive_constants()
+    F_pk = max(r["F_peak_N"] for s in sets for r in S["study"][s][:1])
+    out.append(
+        f"- Why stable: the coupling is weak. The closed velocity loop lets a load change "
+        f"move the stage speed by at most {d['load_admittance_max'] * 1e3:.3f} mm/s per N "
+        f"(|v/F_load| of the design, at {d['load_admittance_w']:.0f} rad/s), so the "
+        f"catheter's peak load of {_mN(F_pk)} mN moves it by at most "
+        f"{d['load_admittance_max'] * F_pk * 1e6:.1f} um/s against the commanded 1000 um/s. "
+        f"The stage's own friction (F_c = {_mN(c['F_c'])} mN, static "
+        f"{_mN(c['F_s'])} mN) is larger than that load.")
+    need_tip = min(max([r["dt"] for r in S["study"][s] if r["tip_err_m"] <= 1e-6])
+                   for s in sets)
+    need_F = min(max([r["dt"] for r in S["study"][s] if r["F_phase_err_rel"] <= 0.01])
+                 for s in sets)
+    slope = max(r["tip_err_m"] / r["dt"] for s in sets for r in S["study"][s][1:])
+    out.append(
+        f"- **Step needed:** tip within 1 um of the converged co-simulation: dt <= "
+        f"{need_tip * 1e3:g} ms; proximal force within 1 % of its peak inside the phases: "
+        f"dt <= {need_F * 1e3:g} ms (both sets). Larger steps up to 10 ms stay stable but "
+        f"misplace the tip by up to {slope * 1e-3 * 1e6:.2f} um per ms of step and shift the "
+        "transients of the load (stop, reversal) by about a step. The drive itself is "
+        "exact at any step (it sub-steps and locates its friction switches internally), so "
+        "the communication step only sets how often speed, command and load are exchanged.")
+    return "\n".join(out) + "\n"
+
+
+def findings_law(S, sets) -> str:
+    k = [S["ikuta"][s][e] for s in sets for e in S["ikuta"][s]]
+    ph = max(max(x["F_phase_diff_N"]["insertion"], x["F_phase_diff_N"]["retraction"]) for x in k)
+    worst = max(k, key=lambda x: x["cone_ikuta"])
+    return "\n".join([
+        f"- In the sliding phases (insertion, retraction) the two laws give the same proximal "
+        f"force to {ph:.1e} N (SPEC 4 says the same of the end state).",
+        f"- Where the base comes to rest (the stop, the reversal) they differ. The ikuta law "
+        f"breaks the friction cone there: sum|f_t| reaches {worst['cone_ikuta']:.1f} x mu_s "
+        f"sum|f_n|, with proximal-force spikes up to {_mN(worst['F_x_max_N'])} mN, and the two "
+        "engines give different spikes (they differ in ~1e-16 s in the communication times); "
+        f"the coulomb law stays inside (<= {max(x['cone_coulomb'] for x in k):.3f}). This is "
+        "a catheter_physics issue (ikuta hold/static multipliers at a resting base), reported "
+        "with these numbers; the co-simulation uses coulomb until it is fixed.",
+        ""]) + "\n"
+
+
+NOTES = """- libcosim reads the outputs of every FMU in Initialization Mode and passes them to the
+  connected inputs before exitInitializationMode. fmi_face.py computed the outputs only at
+  exitInitializationMode, so connected inputs got nan and the system failed to start; the
+  face now returns the start outputs in Initialization Mode (`FmiFace._initial_outputs`,
+  a minimal edit made for this issue).
+- fmpy 0.3.32's `simulate_ssp` reads only SystemStructure.ssd, ignores ParameterBindings,
+  starts all connectors at 0 and records connectors only; harness/cosim_engines.py reads
+  the variant's bindings itself and passes them as `parameter_set`. libcosim's SSP parser
+  needs component-to-component connections (no system connectors), literal `ssd:`/`ssv:`
+  prefixes and uses the first ParameterBinding of a component: the SSD is written for
+  that (models/cosim/README.md).
+- The speed command is sampled at the communication points (InsertionProfile outputs its
+  value at t_k, held by the drive over the step): part of the step dependence above is the
+  command, not the catheter-drive coupling.
+- CatheterVessel: 20 links, alpha = 5 deg (FMU defaults), friction law coulomb
+  (friction.k_t = 1e5 N/m, FMU default).
+"""
 
 
 # ---- command line ----------------------------------------------------------------------
