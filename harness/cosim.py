@@ -385,12 +385,17 @@ def plot_runs(runs: dict, path: Path, title: str = "") -> Path:
     {label: result}."""
     plt = _plt()
     fig, ax = plt.subplots(2, 2, figsize=(11, 7.5))
+    lim, low = 0.0, 0.0
     for label, res in runs.items():
         R = arrays(res)
         t = R["time"]
         line, = ax[0, 0].plot(t, 1e3 * R["drive.v_stage"], label=f"{label}: v_stage")
         ax[0, 1].plot(t, 1e3 * R["catheter.proximal.F_x"], color=line.get_color(), label=label)
-        ax[1, 0].plot(t, 1e3 * R["drive.F_motor"], color=line.get_color(), label=label)
+        Fm = R["drive.mean.F_motor"]
+        ax[1, 0].plot(t, 1e3 * Fm, color=line.get_color(), label=label)
+        steady = (t > 0.2) & (t <= 0.4) | (t > 0.8)
+        lim = max(lim, 1.6e3 * np.abs(Fm[steady]).max()) if steady.any() else lim
+        low = min(low, 1e3 * Fm.min())
         ax[1, 1].plot(1e3 * R["catheter.tip.x"], 1e6 * R["catheter.tip.y"],
                       color=line.get_color(), label=label)
     R = arrays(next(iter(runs.values())))
@@ -398,8 +403,12 @@ def plot_runs(runs: dict, path: Path, title: str = "") -> Path:
     ax[0, 0].set(xlabel="t (s)", ylabel="speed (mm/s)", title="stage speed")
     ax[0, 1].set(xlabel="t (s)", ylabel="proximal.F_x (mN)",
                  title="proximal force = load on the drive")
-    ax[1, 0].set(xlabel="t (s)", ylabel="F_motor (mN)",
-                 title="motor force at the stage (k_t i / ratio)")
+    ax[1, 0].set(xlabel="t (s)", ylabel="mean.F_motor (mN)",
+                 title="motor force at the stage (k_t i / ratio), step mean")
+    if lim > 0 and low < -lim:
+        ax[1, 0].set_ylim(-lim, lim)
+        ax[1, 0].text(0.02, 0.04, f"clipped: decelerating the stage at the stop takes "
+                      f"down to {low:.0f} mN", transform=ax[1, 0].transAxes, fontsize=8)
     ax[1, 1].set(xlabel="tip x (mm)", ylabel="tip y (um)", title="tip path")
     for a in ax.flat:
         a.grid(True, alpha=0.3)
@@ -592,6 +601,10 @@ def make_report(ssp: Path, out_dir: Path = DOCS, sets=("TT", "ET"), steps=STUDY_
                           "F_phase_diff_N": {n: float(dF[(t > a + 1e-9) & (t <= b + 1e-9)].max())
                                              for n, (a, b) in PHASES.items()},
                           "F_x_max_N": float(np.abs(R["catheter.proximal.F_x"]).max()),
+                          "rev_min_ikuta_N": float(R["catheter.proximal.F_x"][
+                              (t > 0.6 + 1e-9) & (t <= 0.65 + 1e-9)].min()),
+                          "rev_min_coulomb_N": float(R0["catheter.proximal.F_x"][
+                              (t > 0.6 + 1e-9) & (t <= 0.65 + 1e-9)].min()),
                           "cone_ikuta": cone(R, mu_s), "cone_coulomb": cone(R0, mu_s),
                           "wall_s": r["wall_s"]}
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
@@ -680,6 +693,14 @@ def report_text(S: dict, sets) -> str:
           f"{f['hold_mean_dev_N']:.1e} / {f['hold_max_dev_N']:.1e} | {_mN(f['hold_mean_motor_N'])} / "
           f"{_mN(f['hold_mean_load_N'])} |")
     w("")
+    for s in sets:
+        f = S["balance"][s]
+        w(f"{s}: the balance closes to {f['max_residual_N']:.1e} N on a force scale of "
+          f"{f['force_scale_N']:.3f} N; in the hold the motor force equals friction + load on "
+          f"average to {f['hold_mean_dev_N']:.1e} N ({100 * abs(f['hold_mean_dev_N']) / f['hold_mean_load_N']:.2f} % "
+          f"of the mean load); instantaneously it deviates by up to "
+          f"{f['hold_max_dev_N'] * 1e3:.3f} mN, the inertia force M dv/dt of the speed ripple "
+          "that the steps of the load cause.\n")
     w(f"## Scenario: {a} vs {b}\n")
     w("![scenario](scenario_TT_ET.png)\n")
     w(f"| quantity | {a} | {b} |\n|---|---|---|")
@@ -741,6 +762,7 @@ def report_text(S: dict, sets) -> str:
 
 def findings_scenario(S, a, b) -> str:
     A, B = S["scenario"][a], S["scenario"][b]
+    c = drive_constants()
     ka = S["balance"][a]
     kb = S["balance"][b]
     share = lambda k: k["hold_mean_load_N"] / k["hold_mean_motor_N"]
@@ -754,7 +776,7 @@ def findings_scenario(S, a, b) -> str:
            f"1 mm/s the motor supplies {_mN(ka['hold_mean_motor_N'])} mN ({a}) and "
            f"{_mN(kb['hold_mean_motor_N'])} mN ({b}), of which the catheter is "
            f"{100 * share(ka):.1f} % and {100 * share(kb):.1f} %; the rest is the stage's own "
-           f"friction (b v + F_c = {_mN(0.5 * 1e-3 + 0.05)} mN). Motor current "
+           f"friction (b v + F_c = {_mN(c['b'] * 1e-3 + c['F_c'])} mN). Motor current "
            f"{_mN(A['i_hold_A'])} vs {_mN(B['i_hold_A'])} mA.",
            f"- standstill: the stage is held by its static friction and carries the "
            f"catheter's residual load, {_mN(A['F_x_standstill_N'])} mN ({a}) and "
@@ -827,18 +849,30 @@ def findings_study(S, sets) -> str:
 def findings_law(S, sets) -> str:
     k = [S["ikuta"][s][e] for s in sets for e in S["ikuta"][s]]
     ph = max(max(x["F_phase_diff_N"]["insertion"], x["F_phase_diff_N"]["retraction"]) for x in k)
-    worst = max(k, key=lambda x: x["cone_ikuta"])
-    return "\n".join([
-        f"- In the sliding phases (insertion, retraction) the two laws give the same proximal "
-        f"force to {ph:.1e} N (SPEC 4 says the same of the end state).",
-        f"- Where the base comes to rest (the stop, the reversal) they differ. The ikuta law "
-        f"breaks the friction cone there: sum|f_t| reaches {worst['cone_ikuta']:.1f} x mu_s "
-        f"sum|f_n|, with proximal-force spikes up to {_mN(worst['F_x_max_N'])} mN, and the two "
-        "engines give different spikes (they differ in ~1e-16 s in the communication times); "
-        f"the coulomb law stays inside (<= {max(x['cone_coulomb'] for x in k):.3f}). This is "
-        "a catheter_physics issue (ikuta hold/static multipliers at a resting base), reported "
-        "with these numbers; the co-simulation uses coulomb until it is fixed.",
-        ""]) + "\n"
+    out = [f"- In the sliding phases (insertion, retraction) the two laws give the same "
+           f"proximal force to {ph:.1e} N (SPEC 4 says the same of the end state); they "
+           "differ where the base comes to rest (the stop, the reversal):"]
+    for s in sets:
+        for eng, x in S["ikuta"][s].items():
+            bad = x["cone_ikuta"] > 1.0 + 1e-9
+            out.append(
+                f"  - {s}, {eng}: largest difference {_mN(x['F_x_N'])} mN at t = "
+                f"{x['t_max_diff_s']:.3f} s; friction cone coulomb {x['cone_coulomb']:.3f}, "
+                f"ikuta {x['cone_ikuta']:.3f}"
+                + (f" (broken: proximal-force spike to {_mN(x['F_x_max_N'])} mN)" if bad else "")
+                + (f"; reversal: min F_x in 0.6-0.65 s coulomb {_mN(x['rev_min_coulomb_N'])}, "
+                   f"ikuta {_mN(x['rev_min_ikuta_N'])} mN" if "rev_min_ikuta_N" in x else "")
+                + ".")
+    broken = sorted({s for s in sets for x in S["ikuta"][s].values()
+                     if x["cone_ikuta"] > 1.0 + 1e-9})
+    out.append(f"- So the ikuta law breaks the friction cone where the base comes to rest "
+               f"(set{'s' if len(broken) > 1 else ''} {', '.join(broken) or 'none'}), "
+               "and differently in the two engines (they differ by ~1e-16 s in the "
+               "communication times): a catheter_physics issue (ikuta hold / static "
+               "multipliers at a resting base), reported with these numbers. The "
+               "co-simulation uses coulomb until it is fixed; coulomb's stick spring "
+               "(friction.k_t) makes the reversal take a few steps.")
+    return "\n".join(out) + "\n\n"
 
 
 NOTES = """- libcosim reads the outputs of every FMU in Initialization Mode and passes them to the
