@@ -23,7 +23,10 @@ def _schema(name):
 
 @pytest.fixture(scope="module")
 def ssp(tmp_path_factory):
-    return cosim.build_ssp(tmp_path_factory.mktemp("ssp") / "CatheterCosim.ssp")
+    # with the overrides given, build_ssp packs the generated bindings and leaves
+    # models/cosim alone (test_committed_sources_are_in_sync checks those)
+    return cosim.build_ssp(tmp_path_factory.mktemp("ssp") / "CatheterCosim.ssp",
+                           overrides=cosim.CATHETER_OVERRIDES)
 
 
 @pytest.fixture(scope="module")
