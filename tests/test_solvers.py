@@ -159,3 +159,21 @@ def test_state_round_trip_is_bitwise():
     b = cp.step(model, s2, cp.Inputs(), 1e-3)[1]
     for k in a:
         assert np.array_equal(a[k], b[k])
+
+
+def test_coming_to_rest_keeps_friction_in_the_cone():
+    """A base that decelerates and rings around zero speed (as a real drive does) makes the
+    ikuta law degenerate (displacements of 1e-15 m); friction must stay inside its cone."""
+    p, u = cp.Params(alpha=5 * DEG), cp.Inputs(K_v=0.5 * N)
+    model = cp.build_model(p)
+    s = cp.initial_state(model)
+    worst = 0.0
+    for i in range(150):
+        t = i * 1e-3
+        v = 1e-3 if t < 0.1 else 1e-3 * math.exp(-(t - 0.1) / 0.004) * math.cos((t - 0.1) * 800)
+        s, out = cp.step(model, s, u.replace(v_proximal=v), 1e-3)
+        fn, ft = out["contact.f_n"], out["contact.f_t"]
+        on = fn > 0
+        worst = max(worst, float(np.max(np.abs(ft[on]) / (0.08 * fn[on]))))
+        assert 0 <= out["proximal.F_x"] < 1e-3
+    assert worst <= 1 + 1e-6

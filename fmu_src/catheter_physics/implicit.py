@@ -96,6 +96,15 @@ def _solve(model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h):
     return None
 
 
+def _multiplier(mode):
+    return (mode == friction.STATIC) | (mode == friction.HOLD)
+
+
+def _next_modes(mode, lam, ev):
+    return friction.ikuta_next_modes(mode, ev["active"], ev["f"], ev["frame"], ev["dp"], lam,
+                                     ev["mu_s"], ev["mu_d"])
+
+
 def _substep(model, s: State, u, h):
     """One implicit step of size h, or None if it cannot be solved."""
     p = model.p
@@ -127,14 +136,28 @@ def _substep(model, s: State, u, h):
             stick = ev["stick"]
             new_mode = np.where(ev["active"], np.where(stick, friction.STICK, friction.SLIDE), friction.FREE)
             break
-        new_mode = friction.ikuta_next_modes(mode, ev["active"], ev["f"], ev["frame"], ev["dp"], lam,
-                                             ev["mu_s"], ev["mu_d"])
+        new_mode = _next_modes(mode, lam, ev)
         if np.array_equal(new_mode, mode):
             break
-        lam = np.where((mode == friction.STATIC) | (mode == friction.HOLD), ev["g"], 0.0)
+        lam = np.where(_multiplier(mode), ev["g"], 0.0)
         mode = new_mode
     else:
-        jammed = int(np.sum(new_mode != mode))
+        # the modes cycle (near rest the law is degenerate: displacements of 1e-15 m flip
+        # between loading and unloading). Settle monotonically: a multiplier point whose
+        # force leaves its cone slides against it, never the other way, so this ends, and
+        # the accepted forces always lie in the cone; points left inconsistent are counted.
+        sol = _solve(model, u, x_b1, P_old, s.q, phi, mode, lam, s.u_t, h)
+        for _ in range(mode.size + 1):
+            if sol is None:
+                return None
+            phi, lam, ev = sol
+            limit = np.where(mode == friction.STATIC, ev["mu_s"], ev["mu_d"]) * ev["f"]
+            out = _multiplier(mode) & ev["active"] & (np.abs(lam) > limit * (1 + 1e-9))
+            if not np.any(out):
+                break
+            mode = np.where(out, np.where(lam < 0, friction.KINETIC_POS, friction.KINETIC_NEG), mode).astype(np.int8)
+            sol = _solve(model, u, x_b1, P_old, s.q, phi, mode, lam, s.u_t, h)
+        jammed = int(np.sum(_next_modes(mode, lam, ev) != mode))
         new_mode = mode
     q = kinematics.joint_angles(phi)
     active = ev["active"]
@@ -142,7 +165,7 @@ def _substep(model, s: State, u, h):
     u_t = np.where(active, -g / p.k_t, 0.0) if p.friction_law == "coulomb" else s.u_t
     return State(t=s.t + h, x_b=x_b1, v_b=u.v_proximal, q=q, qd=(q - s.q) / h,
                  mode=new_mode.astype(np.int8), u_t=u_t,
-                 lam=np.where((new_mode == friction.STATIC) | (new_mode == friction.HOLD), g, 0.0), g=g,
+                 lam=np.where(_multiplier(new_mode), g, 0.0), g=g,
                  F_x=float(-ev["F"][:, 0].sum()), jammed=jammed)
 
 
