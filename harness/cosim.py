@@ -43,12 +43,14 @@ T_END = 1.0
 STUDY_STEPS = (1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2)
 
 # Catheter settings of the co-simulation on top of each Table 2 set. friction.law = 2
-# (coulomb): with the default "ikuta" law the catheter's friction breaks the friction cone
-# when the base comes to rest (measured in the coupled TT run, catheter_physics as of
-# f078b49: sum |f_t| up to 6.8 x mu_s sum |f_n| at the stop in libcosim, ~300 x in fmpy,
-# proximal force spikes of 2-72 mN on a 0.4 mN load), and the scenario stops and reverses.
-# In the sliding phases both laws agree to 1e-12 N (docs/cosim/report.md). The report
-# runs ikuta too, through build_ssp(overrides={"friction.law": 1}).
+# (coulomb): with the "ikuta" law, catheter_physics as of f078b49 broke the friction cone
+# when the base came to rest (coupled TT run: sum |f_t| up to 6.8 x mu_s sum |f_n| in
+# libcosim, ~300 x in fmpy, proximal force spikes of 2-72 mN on a 0.4 mN load). The physics
+# now keeps the forces in the cone there, but near rest its modes still cycle (counted in
+# contact.jammed) and the proximal force chatters (library run, base speed decaying and
+# ringing to zero: F_x between 14 and 17 uN at standstill), so the coupled scenario, which
+# stops and reverses, keeps coulomb. In the sliding phases both laws agree to 1e-12 N
+# (docs/cosim/report.md). The report runs ikuta too, through build_ssp(overrides={"friction.law": 1}).
 CATHETER_OVERRIDES: dict = {"friction.law": 2}
 
 _SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
