@@ -13,6 +13,9 @@ a handful of hooks. The face does what pythonfmu leaves out or gets wrong (SPEC 
   and frees the Python object under the host's feet): every FMI entry point is guarded,
   logs a message naming the variable and value, and `do_step` refuses with False, which
   pythonfmu returns as fmi2Discard. The slave's state is unchanged by a refused step;
+- outputs are never a silent NaN: before the model has computed any (before
+  initialization, after a refused one) they read the outputs of start_model at the
+  declared start values; after a refused step, the last good ones;
 - FMU state get/set/serialize of the WHOLE instance (time, all variable values, outputs,
   the slave's own model state), in a small binary format without pickle;
 - build settings read per instance from a JSON file in `resources/` (not module globals:
@@ -251,6 +254,8 @@ class FmiFace(Fmi2Slave):
         for row in self.table:
             for i, s in enumerate(s for s in row.expand()):
                 self._register(s, row.name, i if row.size is not None else None, row.size)
+        self._start_values = dict(self.values)
+        self._fallback_outputs = None  # computed on first need (_fallback)
 
     def _read_config(self) -> dict:
         cfg = dict(self.DEFAULT_CONFIG)
@@ -273,12 +278,16 @@ class FmiFace(Fmi2Slave):
         self._rows[v.name] = v
         setter = None
         if v.causality == "output":
-            default = {"Real": math.nan, "Integer": 0, "Boolean": False}[v.type]
+            # never a silent NaN (SPEC 7): an output the model has not computed yet (before
+            # initialization, after a refused one) reads the start-value outputs
             if index is None:
-                getter = lambda: self.outputs.get(base, default)
+                def getter(base=base):
+                    x = self.outputs.get(base)
+                    return self._fallback(base) if x is None else x
             else:
-                defaults = (default,) * size
-                getter = lambda: self.outputs.get(base, defaults)[index]
+                def getter(base=base, index=index):
+                    x = self.outputs.get(base)
+                    return (self._fallback(base) if x is None else x)[index]
         else:
             self.values[v.name] = conv(v.start)
             getter = lambda: self.values[v.name]
@@ -378,6 +387,35 @@ class FmiFace(Fmi2Slave):
         self._dirty.clear()
         return True
 
+    def _fallback(self, base: str):
+        """The value of output `base` while the model has computed none: the outputs of
+        start_model at the declared start values (t = start, computed once per instance),
+        so an output never reads NaN, not even after a refused initialization (whose
+        refusal and message stay: doStep keeps refusing). Last resort (start_model fails
+        at the start values, a bug of the slave): 0 / False, with an error logged once."""
+        if self._fallback_outputs is None:
+            self._fallback_outputs = {}
+            values, outputs, ready = self.values, self.outputs, self.ready
+            saved = self.get_model_state() if ready else None
+            try:
+                self.values = dict(self._start_values)
+                self._fallback_outputs = self._keep_outputs(self.start_model())
+            except Exception as exc:
+                self.log_exception("outputs at the start values (reading 0 instead)", exc)
+            finally:
+                # start_model may have set the slave's state: harmless while not ready
+                # (the next _start sets it again), restored otherwise
+                self.values, self.outputs, self.ready = values, outputs, ready
+                if ready:
+                    self.set_model_state(saved)
+        x = self._fallback_outputs.get(base)
+        if x is None:
+            row = next(r for r in self.table if r.name == base)
+            zero = {"Real": 0.0, "Integer": 0, "Boolean": False}[row.type]
+            x = zero if row.size is None else (zero,) * row.size
+            self._fallback_outputs[base] = x
+        return x
+
     def _keep_outputs(self, out: dict) -> dict:
         names = self._output_names
         return {k: _num(v) for k, v in out.items() if k in names}
@@ -458,8 +496,9 @@ class FmiFace(Fmi2Slave):
         """Outputs in Initialization Mode, where FMI 2 lets a master read calculated outputs
         (libcosim does, and passes them on to connected inputs before
         exitInitializationMode): those of start_model for the current values, recomputed
-        when they change. A failure leaves them undefined; exitInitializationMode reports
-        it. (Added for issue 7: a connected system in libcosim got nan inputs.)"""
+        when they change. A failure keeps the last good ones (or the start-value outputs,
+        _fallback); exitInitializationMode and doStep report it. (Added for issue 7: a
+        connected system in libcosim got nan inputs.)"""
         key = tuple(self.values.values())
         if key == getattr(self, "_init_key", None):
             return

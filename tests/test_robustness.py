@@ -142,12 +142,15 @@ def bad_runs(fmu):
                                       after_rollback=rc2))
         for k, (name, x) in enumerate({BAD_INPUTS + BAD_PARAMS + BAD_INTS!r}):
             b = Slave(fmu, unzip_dir=ud, initialize=False, instance_name=f"b{{k}}")
+            pre = finite(b.get(all_outputs(b)))     # before initialization
             b.fmu.setupExperiment(startTime=0.0)
             b.fmu.enterInitializationMode()
             sr = call(b.set, {{name: x}})
             ei = call(b.fmu.exitInitializationMode)
             rc = b.step(0.0, 1e-3)
             fin = finite(b.get(all_outputs(b)))
+            held = b.get(["tip.x", "tip.y", "proximal.x", "contact.count"])
+            rc2 = b.step(0.0, 1e-3)                 # the refusal stays
             msgs = [m for lv, m in b.log if lv >= 2]
             b.fmu.reset()
             b.initialize({{}})
@@ -155,7 +158,8 @@ def bad_runs(fmu):
             fin = fin and finite(b.get(all_outputs(b)))
             b.fmu.terminate(); b.fmu.freeInstance()
             out["init"].append(dict(name=name, x=x, set=sr, exit_init=ei, step=rc, msgs=msgs,
-                                    finite=fin, after_reset=ok))
+                                    finite=fin, pre_finite=pre, held=held, step2=rc2,
+                                    after_reset=ok))
         emit(out)
     """)
 
@@ -182,14 +186,22 @@ def test_bad_values_rejected_with_message_never_fatal(bad_runs):
         "variables": sorted({c["name"] for c in res["inputs"] + res["init"]})})
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: after a bad parameter/input is refused at exitInitializationMode (status OK, "
-    "error logged) and the first doStep is discarded, getReal of every Real output "
-    "(tip.x, contact.F_n, joint.q[i], ...) returns NaN (no model built); the same before "
-    "initialization. SPEC 7: never a NaN output."))
 def test_outputs_finite_after_refused_initialization(bad_runs):
-    nan_cases = [(c["name"], c["x"]) for c in bad_runs["init"] if not c["finite"]]
+    """Was a bug (every Real output NaN after a refused initialization, and before
+    initialization). Now the outputs read those of the start-value model at t = 0
+    (straight catheter, tip at n l, base at 0), while doStep keeps refusing."""
+    init = bad_runs["init"]
+    nan_cases = [(c["name"], c["x"]) for c in init if not (c["finite"] and c["pre_finite"])]
     assert nan_cases == [], f"{len(nan_cases)} cases with NaN outputs: {nan_cases[:5]}"
+    for c in init:
+        if c["step"] in (2, 3):                   # refused at doStep: refused again
+            assert c["step2"] in (2, 3), c
+            assert c["held"] == {"tip.x": N * 1e-4, "tip.y": 0.0, "proximal.x": 0.0,
+                                 "contact.count": 0}, c
+    assert sum(c["step"] in (2, 3) for c in init) > 50
+    record("refused_initialization", {
+        "cases": len(init), "finite_outputs": sum(c["finite"] and c["pre_finite"] for c in init),
+        "refused_at_doStep": sum(c["step"] in (2, 3) for c in init)})
 
 
 # ---- communication step sizes ------------------------------------------------------------
