@@ -13,6 +13,8 @@ N_k = sum_{i>=k} dF_i as extra unknowns, and the friction multiplier of STATIC a
 points (friction.py) as a sixth. Friction modes are fixed during a Newton solve and switched between solves until
 every point's mode is consistent (friction.ikuta_next_modes).
 """
+import functools
+
 import numpy as np
 from scipy.linalg import solve_banded
 
@@ -28,32 +30,42 @@ MAX_DPHI = 0.05        # rad: largest Newton update taken at once
 SPLIT_MAX = 8          # a failed step is halved up to this many times
 
 
-def _newton_matrix(kbar, l, u, du, N, A, t, mult, dc, dcl):
-    """Banded (6, 6) matrix of the augmented Newton system; block k = [phi, w(2), N(2), lam]."""
-    n = u.shape[0]
+@functools.lru_cache(maxsize=16)
+def _pattern(n):
+    """The banded layout for n links: the constant entries already in place, and the
+    (row, column) storage indices of the variable ones in the order _newton_matrix fills
+    them. Block k = [phi, w(2), N(2), lam]; rows: moment balance, dw, dN, friction."""
     b = 6 * np.arange(n)
-    rows, cols, vals = [], [], []
-
-    def put(r, c, v):
-        rows.append(r); cols.append(c); vals.append(np.broadcast_to(v, r.shape))
-    diag = np.full(n, 2 * kbar); diag[-1] = kbar
-    put(b, b, diag + l * np.einsum("ij,ij->i", u, N))          # elastic + du'/dphi . N
-    put(b[1:], b[:-1], -kbar); put(b[:-1], b[1:], -kbar)
+    const, var = [], []
     for a in range(2):
-        put(b, b + 3 + a, -l * du[:, a])                          # -l u'_k . dN_k
-        put(b + 1 + a, b + 1 + a, 1.0)                            # dw_k - dw_{k-1} - l u'_k dphi_k
-        put(b[1:] + 1 + a, b[:-1] + 1 + a, -1.0)
-        put(b + 1 + a, b, -l * du[:, a])
-        put(b + 3 + a, b + 3 + a, 1.0)                            # dN_k - dN_{k+1} - A_k dw_k - t_k dlam_k
-        put(b[:-1] + 3 + a, b[1:] + 3 + a, -1.0)
-        for c in range(2):
-            put(b + 3 + a, b + 1 + c, -A[:, a, c])
-        put(b + 3 + a, b + 5, np.where(mult, -t[:, a], 0.0))
-        put(b + 5, b + 1 + a, np.where(mult, dc[:, a], 0.0))      # friction constraint c = 0
-    put(b + 5, b + 5, np.where(mult, dcl, 1.0))                   # or else lam -> 0
-    r = np.concatenate(rows); c = np.concatenate(cols); v = np.concatenate(vals)
+        const += [(b + 1 + a, b + 1 + a, 1.0), (b[1:] + 1 + a, b[:-1] + 1 + a, -1.0),  # dw_k - dw_{k-1}
+                  (b + 3 + a, b + 3 + a, 1.0), (b[:-1] + 3 + a, b[1:] + 3 + a, -1.0)]  # dN_k - dN_{k+1}
+    var += [(b, b), (b[1:], b[:-1]), (b[:-1], b[1:])]                        # elastic, du'/dphi . N
+    var += [(b, b + 3 + a) for a in range(2)]                                # -l u'_k . dN_k
+    var += [(b + 1 + a, b) for a in range(2)]                                # -l u'_k dphi_k
+    var += [(b + 3 + a, b + 1 + c) for a in range(2) for c in range(2)]      # -A_k dw_k
+    var += [(b + 3 + a, b + 5) for a in range(2)]                            # -t_k dlam_k
+    var += [(b + 5, b + 1 + a) for a in range(2)] + [(b + 5, b + 5)]         # c = 0, or lam -> 0
     ab = np.zeros((13, 6 * n))
-    np.add.at(ab, (6 + r - c, c), v)
+    for r, c, v in const:
+        ab[6 + r - c, c] = v
+    r = np.concatenate([x[0] for x in var]); c = np.concatenate([x[1] for x in var])
+    return ab, (6 + r - c, c)
+
+
+def _newton_matrix(kbar, l, u, du, N, A, t, mult, dc, dcl):
+    """Banded (6, 6) matrix of the augmented Newton system (layout: _pattern)."""
+    n = u.shape[0]
+    ab0, idx = _pattern(n)
+    ab = ab0.copy()
+    diag = np.full(n, 2 * kbar); diag[-1] = kbar
+    off = np.full(n - 1, -kbar)
+    ab[idx] = np.concatenate((
+        diag + l * np.einsum("ij,ij->i", u, N), off, off,
+        -l * du[:, 0], -l * du[:, 1], -l * du[:, 0], -l * du[:, 1],
+        -A[:, 0, 0], -A[:, 0, 1], -A[:, 1, 0], -A[:, 1, 1],
+        np.where(mult, -t[:, 0], 0.0), np.where(mult, -t[:, 1], 0.0),
+        np.where(mult, dc[:, 0], 0.0), np.where(mult, dc[:, 1], 0.0), np.where(mult, dcl, 1.0)))
     return ab
 
 
