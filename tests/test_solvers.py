@@ -65,33 +65,31 @@ def test_proximal_force_is_minus_the_x_sum_of_contact_forces_from_outputs():
     assert out["proximal.F_x"] > 0
 
 
-def test_energy_balance_frictionless_quasi_static():
-    """Without friction and damping the base's work equals the stored energy:
+def _base_work_and_stored_energy(p, u, t_end, dt):
+    """Work of the base on the catheter (trapezoidal in x_b) and the energy stored at t_end:
     elastic joints 1/2 K_c q^2 plus the wall's 0.4 K_v delta^2.5 (the potential of Eq. 10)."""
-    p = cp.Params(alpha=15 * DEG, damping=0.0)
-    u = cp.Inputs(K_v=32 * N, mu_s0=0.0, mu_d0=0.0)
-    model, s, outs = run(p, u, 0.1, dt=5e-4)
+    model, s, outs = run(p, u, t_end, dt=dt)
     F = np.array([0.0] + [o["proximal.F_x"] for o in outs])
     x = np.array([0.0] + [o["proximal.x"] for o in outs])
     W = np.sum(0.5 * (F[1:] + F[:-1]) * np.diff(x))
     phi = kinematics.link_angles(s.q)
     P = kinematics.points(s.x_b, phi, p.link_length)[1:]
     d = np.maximum(contact.frame(model.centerline, P, phi, p.R_c, p.R_v).delta, 0)
-    V = 0.5 * p.K_c * np.sum(s.q ** 2) + 0.4 * u.K_v * np.sum(d ** 2.5)
+    return W, 0.5 * p.K_c * np.sum(s.q ** 2) + 0.4 * u.K_v * np.sum(d ** 2.5)
+
+
+def test_energy_balance_frictionless_quasi_static():
+    """Without friction and damping the base's work equals the stored energy."""
+    p = cp.Params(alpha=15 * DEG, damping=0.0)
+    u = cp.Inputs(K_v=32 * N, mu_s0=0.0, mu_d0=0.0)
+    W, V = _base_work_and_stored_energy(p, u, 0.1, 5e-4)
     assert W > 0 and W == pytest.approx(V, rel=2e-3)
 
 
 def test_friction_dissipates_base_work_exceeds_stored_energy():
     p = cp.Params(alpha=15 * DEG, damping=0.0)
     u = cp.Inputs(K_v=32 * N)
-    model, s, outs = run(p, u, 0.1, dt=5e-4)
-    F = np.array([0.0] + [o["proximal.F_x"] for o in outs])
-    x = np.array([0.0] + [o["proximal.x"] for o in outs])
-    W = np.sum(0.5 * (F[1:] + F[:-1]) * np.diff(x))
-    phi = kinematics.link_angles(s.q)
-    P = kinematics.points(s.x_b, phi, p.link_length)[1:]
-    d = np.maximum(contact.frame(model.centerline, P, phi, p.R_c, p.R_v).delta, 0)
-    V = 0.5 * p.K_c * np.sum(s.q ** 2) + 0.4 * u.K_v * np.sum(d ** 2.5)
+    W, V = _base_work_and_stored_energy(p, u, 0.1, 5e-4)
     assert W > 1.01 * V
 
 
