@@ -14,6 +14,7 @@ COMMAND_MODULES = [
     "harness.crosscheck",
     "harness.cosim",
     "harness.reliability",
+    "harness.sweep",
 ]
 
 

@@ -156,7 +156,9 @@ def read_result(csv):
 
 
 # ---- worker side ------------------------------------------------------------------------
-def _run_job(unzipdir, md, spec, log) -> "np.ndarray":
+def _run_job(unzipdir, md, spec, log, fmu_instance=None) -> "np.ndarray":
+    """One run of job `spec`; `fmu_instance`: an instantiated (and reset) FMU2Slave to reuse
+    (its logger is the one given at instantiation, not this `log`)."""
     import numpy as np
     from fmpy import simulate_fmu
 
@@ -173,7 +175,8 @@ def _run_job(unzipdir, md, spec, log) -> "np.ndarray":
     result = simulate_fmu(unzipdir, model_description=md, start_time=0.0,
                           stop_time=spec["stop_time"], output_interval=spec["output_interval"],
                           start_values=spec["start_values"], input=signals,
-                          output=spec["outputs"], logger=logger, debug_logging=True)
+                          output=spec["outputs"], logger=logger, debug_logging=True,
+                          fmu_instance=fmu_instance)
     # fmpy ends a co-simulation quietly when the FMU refuses a step (fmi2Discard)
     end = result["time"][-1]
     if end < spec["stop_time"] - 1e-9 * max(1.0, spec["stop_time"]):

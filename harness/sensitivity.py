@@ -1,0 +1,230 @@
+"""Sensitivity of a sweep's output (harness/sweep.py): first-order indices and plots.
+
+Indices, over the sweep's points (role "point", status ok), for each numeric axis x_i
+(log10 x_i for log-scaled axes):
+- SRC: standardized regression coefficients beta_i·sd(x_i)/sd(y) of a linear least-squares
+  fit y ~ x (their squares sum to R² for uncorrelated inputs); also of log10 y.
+- S1: the first-order Sobol index estimated from the samples, Var(E[y | x_i]) / Var(y),
+  with E[y | x_i] the mean of y over the points sharing x_i's level (factorial) or over
+  quantile bins of x_i (sampled designs; biased up by ~(bins-1)/n).
+Plots: the output against each axis; a map over two axes (default K_v x the first mu
+axis): Fig. 14 generalised, the tip's deviation from its base run.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from . import sweep as sweep_mod
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def output_name(sw) -> str:
+    t = max(sw.times)
+    return sw.report.get("output", f"tip_dev@{t:g}" if sw.baseline else
+                         f"{sw.outputs[0]}@{t:g}")
+
+
+def data(sw, table):
+    """(rows of the ok points, {axis: values in the axis' unit}, y, failed rows)."""
+    rows = sweep_mod.read_results(table)
+    pts = [r for r in rows if r["role"] == "point"]
+    ok = [r for r in pts if r["status"] == sweep_mod.STATUS_OK]
+    failed = [r for r in pts if r["status"] == sweep_mod.STATUS_FAILED]
+    y = np.array([float(r[output_name(sw)]) for r in ok])
+    cols = {}
+    for a in sw.axes:
+        vals = [r[a.name] for r in ok]
+        cols[a.name] = vals if a.name == sweep_mod.PSET else np.array(vals, dtype=float)
+    return ok, cols, y, failed
+
+
+def src(X: np.ndarray, y: np.ndarray):
+    """Standardized regression coefficients of y on the columns of X, and R²."""
+    Xs = (X - X.mean(0)) / X.std(0)
+    ys = (y - y.mean()) / y.std()
+    A = np.column_stack([np.ones(len(y)), Xs])
+    beta, *_ = np.linalg.lstsq(A, ys, rcond=None)
+    r2 = 1 - np.sum((ys - A @ beta) ** 2) / np.sum(ys ** 2)
+    return beta[1:], float(r2)
+
+
+def first_order(x, y: np.ndarray, bins: int | None = None) -> float:
+    """Var(E[y | x]) / Var(y) from samples: by x's levels if few, else quantile bins."""
+    x = np.asarray(x)
+    levels = np.unique(x)
+    if len(levels) <= 12:
+        groups = [y[x == v] for v in levels]
+    else:
+        bins = bins or max(4, min(12, int(math.sqrt(len(y)))))
+        edges = np.quantile(x, np.linspace(0, 1, bins + 1))
+        k = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, bins - 1)
+        groups = [y[k == i] for i in range(bins) if np.any(k == i)]
+    mean = y.mean()
+    between = sum(len(g) * (g.mean() - mean) ** 2 for g in groups) / len(y)
+    return float(between / y.var()) if y.var() > 0 else 0.0
+
+
+def indices(sw, cols, y) -> list[dict]:
+    axes = [a for a in sw.axes if a.name != sweep_mod.PSET and len(np.unique(cols[a.name])) > 1]
+    out = []
+    if not axes or len(y) < len(axes) + 2:
+        return out
+    X = np.column_stack([np.log10(cols[a.name]) if a.log else cols[a.name] for a in axes])
+    b, r2 = src(X, y)
+    blog, r2log = (src(X, np.log10(y)) if np.all(y > 0) else ([math.nan] * len(axes), math.nan))
+    for k, a in enumerate(axes):
+        out.append({"axis": a.name, "log": a.log, "src": float(b[k]), "src_log": float(blog[k]),
+                    "s1": first_order(X[:, k], y), "r2": r2, "r2_log": r2log})
+    if sweep_mod.PSET in cols and len(set(cols[sweep_mod.PSET])) > 1:
+        out.append({"axis": sweep_mod.PSET, "log": False, "src": math.nan, "src_log": math.nan,
+                    "s1": first_order(np.array(cols[sweep_mod.PSET]), y), "r2": r2,
+                    "r2_log": r2log})
+    return out
+
+
+def _label(a):
+    return f"{a.name} ({a.unit})" if a.unit else a.name
+
+
+def plot_axes(sw, cols, y, ylabel, path) -> None:
+    plt = _plt()
+    num = [a for a in sw.axes if a.name != sweep_mod.PSET]
+    groups = cols.get(sweep_mod.PSET)
+    fig, axs = plt.subplots(1, len(num), figsize=(3.6 * len(num), 3.2), squeeze=False)
+    for ax, a in zip(axs[0], num):
+        x = cols[a.name]
+        if groups is None:
+            ax.plot(x, y, ".", ms=4, alpha=0.7)
+        else:
+            for g in dict.fromkeys(groups):
+                m = np.array([v == g for v in groups])
+                order = np.argsort(x[m])
+                ax.plot(x[m][order], y[m][order], ".-" if sw.design == "factorial" else ".",
+                        label=g)
+            ax.legend(fontsize=7)
+        if a.log:
+            ax.set_xscale("log")
+        if np.all(y > 0):
+            ax.set_yscale("log")
+        ax.set_xlabel(_label(a))
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def map_axes(sw):
+    names = [a.name for a in sw.axes]
+    if "map" in sw.report:
+        return sw.report["map"]
+    mus = [n for n in names if n.startswith("vessel.mu")]
+    if "vessel.K_v" in names and mus:
+        return ["vessel.K_v", mus[0]]
+    return None
+
+
+def plot_map(sw, cols, y, ylabel, path) -> bool:
+    pair = map_axes(sw)
+    if not pair:
+        return False
+    plt = _plt()
+    ax_by = {a.name: a for a in sw.axes}
+    a, b = ax_by[pair[0]], ax_by[pair[1]]
+    x1, x2 = cols[a.name], cols[b.name]
+    z = np.log10(y) if np.all(y > 0) else y
+    fig, ax = plt.subplots(figsize=(5.2, 4))
+    u1, u2 = np.unique(x1), np.unique(x2)
+    if sw.design == "factorial" and len(u1) * len(u2) == len(y):
+        grid = np.full((len(u2), len(u1)), np.nan)
+        for v1, v2, v in zip(x1, x2, z):
+            grid[np.searchsorted(u2, v2), np.searchsorted(u1, v1)] = v
+        m = ax.pcolormesh(u1, u2, grid, shading="nearest")
+    else:
+        t1 = np.log10(x1) if a.log else x1
+        m = ax.tricontourf(t1, x2, z, levels=14)
+        ax.plot(t1, x2, "k.", ms=2, alpha=0.5)
+        if a.log:
+            ticks = ax.get_xticks()
+            ax.set_xticks(ticks)
+            ax.set_xticklabels([f"{10 ** t:.3g}" for t in ticks])
+            ax.set_xlim(t1.min(), t1.max())
+    if a.log and sw.design == "factorial":
+        ax.set_xscale("log")
+    fig.colorbar(m, ax=ax, label=("log10 " if z is not y else "") + ylabel)
+    ax.set_xlabel(_label(a))
+    ax.set_ylabel(_label(b))
+    others = [n for n in cols if n not in pair]
+    ax.set_title(f"{ylabel}" + (f" (over {', '.join(others)})" if others else ""), fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def _fmt(v, spec=".3f"):
+    return "–" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, spec)
+
+
+def report(sw, table, out) -> Path:
+    """out/report.md with the indices, the plots (PNG) and the failed points."""
+    out = Path(out)
+    ok, cols, y, failed = data(sw, table)
+    name = output_name(sw)
+    ylabel = name.replace("tip_dev", "tip deviation (m)")
+    lines = [f"# Sweep `{sw.name}`", "", sw.description, "",
+             f"- design: {sw.design}" + (f", {sw.samples} samples (seed {sw.seed})"
+                                        if sw.design != "factorial" else ""),
+             f"- base scenario: `{sw.scenario.name}`, 0..{sw.scenario.stop_time:g} s, output "
+             f"interval {sw.scenario.output_interval:g} s",
+             "- axes: " + "; ".join(
+                 f"`{a.name}` " + (f"{a.dist}{tuple(round(a.display(v), 6) for v in a.args)}"
+                                   if a.kind == "distribution" else
+                                   f"{len(a.values)} values " + (
+                                       ", ".join(Path(v).stem for v in a.values)
+                                       if a.name == sweep_mod.PSET else
+                                       f"{a.display(min(a.values)):.4g}..{a.display(max(a.values)):.4g}"))
+                 + (f" {a.unit}" if a.unit else "") + (" (log)" if a.log else "")
+                 for a in sw.axes),
+             ]
+    if sw.baseline:
+        lines.append("- baseline (each point's base run): " + ", ".join(
+            f"`{k}` = {Path(v).stem if k == sweep_mod.PSET else v}" for k, v in sw.baseline.items()))
+    lines += [f"- points: {len(ok)} ok, {len(failed)} failed; output `{name}`", ""]
+    if len(y):
+        lines += [f"`{name}`: min {y.min():.4g}, median {np.median(y):.4g}, max {y.max():.4g}", ""]
+    ind = indices(sw, cols, y) if len(y) > 2 else []
+    if ind:
+        lines += ["## First-order sensitivity indices", "",
+                  f"Of `{name}`; SRC on the axis (log10 for log axes), R² = {ind[0]['r2']:.3f} "
+                  f"(of y) and {_fmt(ind[0]['r2_log'])} (of log10 y); S1 = Var(E[y|x])/Var(y) "
+                  "from the samples.", "",
+                  "| axis | SRC (y) | SRC (log10 y) | S1 |", "|---|---|---|---|"]
+        lines += [f"| `{r['axis']}`{' (log)' if r['log'] else ''} | {_fmt(r['src'])} | "
+                  f"{_fmt(r['src_log'])} | {_fmt(r['s1'])} |" for r in ind]
+        lines.append("")
+    if len(y):
+        plot_axes(sw, cols, y, ylabel, out / "sens_axes.png")
+        lines += ["## Output against each axis", "", "![](sens_axes.png)", ""]
+        if len(y) > 3 and plot_map(sw, cols, y, ylabel, out / "sens_map.png"):
+            lines += [f"## Map over {' x '.join(map_axes(sw))}", "", "![](sens_map.png)", ""]
+    if failed:
+        lines += ["## Failed points", "", "| id | message |", "|---|---|"]
+        lines += [f"| {r['id']} | {r['message'][:300].replace('|', '/')} |" for r in failed[:20]]
+        lines.append("")
+    sims = [float(r["sim_s"]) for r in ok if r.get("sim_s")]
+    if sims:
+        lines += [f"Simulation time per run: mean {np.mean(sims):.2f} s (of {len(sims)} runs "
+                  "timed in this table).", ""]
+    path = out / "report.md"
+    path.write_text("\n".join(lines))
+    return path
