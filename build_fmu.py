@@ -2,6 +2,7 @@
 
     python build_fmu.py                    # -> build/CatheterVessel.fmu, 20 links
     python build_fmu.py --links 50 --out /tmp/cv50.fmu
+    python build_fmu.py --vessel models/vessels/tortuous.csv   # polyline vessel
     python build_fmu.py --doc              # build, then regenerate the variables table
                                            # in docs/using_fmu.md from its modelDescription
 
@@ -93,18 +94,28 @@ def build(script, project_files, out, extra_resources: dict | None = None) -> Pa
     return Path(written)
 
 
-def build_target(name: str, out=None, config: dict | None = None) -> Path:
+def build_target(name: str, out=None, config: dict | None = None,
+                 resources: dict | None = None) -> Path:
     t = TARGETS[name]
     extra = {t.config_file: json.dumps(config or {}, indent=1, sort_keys=True) + "\n"}
     if t.requirements:
         extra["requirements.txt"] = "\n".join(t.requirements) + "\n"
-    return build(t.script, t.project_files, out or t.default_out, extra)
+    return build(t.script, t.project_files, out or t.default_out, {**extra, **(resources or {})})
 
 
-def build_catheter_vessel(n_links: int = 20, out=None) -> Path:
+def build_catheter_vessel(n_links: int = 20, out=None, vessel=None) -> Path:
+    """vessel: a polyline vessel CSV (x_m, y_m[, R_v_m]; docs/using_fmu.md), shipped in
+    resources/ as vessel_<name>.csv."""
     if n_links < 1:
         raise SystemExit(f"--links must be >= 1, got {n_links}")
-    return build_target("CatheterVessel", out, {"n_links": int(n_links)})
+    config, res = {"n_links": int(n_links)}, {}
+    if vessel is not None:
+        vessel = Path(vessel)
+        if not vessel.is_file():
+            raise SystemExit(f"--vessel {vessel}: no such file")
+        config["vessel"] = f"vessel_{vessel.stem}.csv"
+        res[config["vessel"]] = vessel.read_text()
+    return build_target("CatheterVessel", out, config, res)
 
 
 def model_description(fmu) -> str:
@@ -141,6 +152,9 @@ def main(argv=None):
     ap.add_argument("--links", type=int, default=20, help="number of rigid links n (20)")
     ap.add_argument("--out", type=Path, default=None,
                     help="FMU file to write (build/CatheterVessel.fmu)")
+    ap.add_argument("--vessel", type=Path, default=None,
+                    help="polyline vessel CSV (e.g. models/vessels/tortuous.csv) instead of "
+                         "the bend (docs/using_fmu.md)")
     ap.add_argument("--doc", action="store_true",
                     help=f"regenerate the variables table in {DOC.relative_to(ROOT)} "
                          "(from a 20-link build unless --links is given)")
@@ -153,7 +167,7 @@ def main(argv=None):
         fmu = build_target("CatheterDrive" if a.drive else "InsertionProfile", a.out)
         print(f"wrote {fmu}")
         return 0
-    fmu = build_catheter_vessel(a.links, a.out)
+    fmu = build_catheter_vessel(a.links, a.out, a.vessel)
     print(f"wrote {fmu}")
     if a.doc:
         changed = update_doc(fmu)

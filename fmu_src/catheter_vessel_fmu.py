@@ -5,6 +5,8 @@ values to catheter_physics.Params/Inputs, and the state hooks. Everything generi
 modelDescription, error handling, FMU state) is in fmi_face.py; all physics is in
 catheter_physics. Built by `python build_fmu.py` (which writes the build settings,
 n_links, to resources/catheter_vessel_build.json; read per instance).
+`python build_fmu.py --vessel models/vessels/NAME.csv` builds it with a polyline vessel
+instead of the bend: the CSV ships in resources/ (its name in the build settings).
 """
 import hashlib
 import importlib.util
@@ -39,11 +41,13 @@ _P, _I = cp.Params(), cp.Inputs()
 _PI2 = math.pi / 2
 
 
-def variable_table(n: int) -> list:
-    """The interface of an n-link build (SPEC 7). Order = value references."""
+def variable_table(n: int, vessel: str = None, radius_table: bool = False) -> list:
+    """The interface of an n-link build (SPEC 7). Order = value references. A polyline
+    vessel build (`vessel`: the CSV's name) has no vessel.alpha / vessel.x_bend, and no
+    vessel.R_v if the CSV gives the radius (R_v_m)."""
     l = _P.link_length
     R, I, O = "Real", "Integer", "parameter"
-    return [
+    rows = [
         # inputs: held over a communication step, may change at every communication point
         Var("v_proximal", R, "input", "continuous", "Proximal insertion speed dx_b/dt",
             "m/s", _I.v_proximal, display_unit="mm/s"),
@@ -119,6 +123,23 @@ def variable_table(n: int) -> list:
             "(+ along the centerline's forward tangent)", "N", initial="calculated",
             display_unit="mN", size=n),
     ]
+    if vessel is not None:
+        drop = {"vessel.alpha", "vessel.x_bend"} | ({"vessel.R_v"} if radius_table else set())
+        rows = [r for r in rows if r.name not in drop]
+    return rows
+
+
+def check_vessel(points, length=0.0) -> None:
+    """A polyline vessel of a build (x_m, y_m in the catheter's frame: the base starts at
+    the origin, the catheter along +x): its first segment must lie on the x axis, point
+    along +x and reach the tip's start x = n l = `length` (the straight catheter lies in
+    it at t = 0; the base is driven along the x axis: keep that segment at least as long
+    as the insertion). Before the first point the vessel continues as a ray."""
+    (x0, y0), (x1, y1) = points[0], points[1]
+    if not (y0 == 0.0 and y1 == 0.0 and x1 > x0 and x1 >= length):
+        raise cp.ModelError("vessel.csv", [list(map(float, points[0])), list(map(float, points[1]))],
+                            f"the first segment must lie on the x axis, point along +x and "
+                            f"reach the tip's start x = n l = {length!r}")
 
 
 class CatheterVessel(FmiFace):
@@ -141,9 +162,28 @@ class CatheterVessel(FmiFace):
         self._inames = [k for k, (which, _) in cp.NAMES.items() if which == "inputs"]
         self._pcache = self._icache = (None, None)
         super().__init__(**kwargs)
+        self._pnames = [k for k in self._pnames if k in self.values]  # polyline: fewer
 
     def variables(self):
-        return variable_table(int(self.config["n_links"]))
+        self.vessel = None  # (points (k, 2) relative to the tip's start, radius table)
+        name = self.config.get("vessel")
+        if name:
+            points, table = cp.vessel.load_polyline_csv(Path(self.resources or ".") / name)
+            check_vessel(points)
+            self.vessel = (points, table)
+        return variable_table(int(self.config["n_links"]), name,
+                              bool(self.vessel and self.vessel[1]))
+
+    def to_xml(self, model_options: dict = {}):
+        root = _face.Fmi2Slave.to_xml(self, model_options)
+        if self.vessel is not None:
+            pts = self.vessel[0]
+            root.set("description", type(self).description.replace(
+                "in a bent vessel", f"in a polyline vessel ({self.config['vessel']} in "
+                f"resources/: {len(pts)} centerline points in the catheter's frame, the base "
+                "starting at the origin; the end segments continue as rays"
+                + (", radius from its R_v_m column" if self.vessel[1] else "") + ")"))
+        return _face.finish_model_description(root, self)
 
     # ---- FMI values -> physics ---------------------------------------------------------
     def _params_inputs(self):
@@ -153,6 +193,13 @@ class CatheterVessel(FmiFace):
         if pv != self._pcache[0]:
             params = cp.apply(cp.Params(n_links=int(self.config["n_links"])), cp.Inputs(),
                               dict(zip(self._pnames, pv)))[0]
+            if self.vessel is not None:  # polyline build
+                pts, table = self.vessel
+                check_vessel(pts, params.n_links * params.link_length)
+                params = params.replace(
+                    geometry="polyline", radius_table=table,
+                    polyline=tuple((float(x), float(y)) for x, y in pts),
+                    R_v=min(r for _, r in table) if table else params.R_v)
             self._pcache = (pv, params)
         iv = tuple(v[n] for n in self._inames)
         if iv != self._icache[0]:

@@ -564,3 +564,67 @@ def test_fuzz_input_sequences_one_instance(fuzz_server, seq):
                 FUZZ["refused_steps"] += 1
             else:
                 assert r["rc"] == 0, (op, u, r)
+
+
+# ---- polyline vessel: long insertion (short CI version of benchmarks/long_run.py), escape --
+sys.path.insert(0, str(ROOT / "benchmarks"))
+import long_run  # noqa: E402  (the long run's child code and the vessel's end ray)
+
+SHORT_BENDS = ROOT / "models" / "vessels" / "short_bends.csv"   # bends from 8 mm on
+
+
+def _build_polyline(tmp, n_links, vessel):
+    out = tmp / f"CatheterVessel_{n_links}_{vessel.stem}.fmu"
+    subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--links", str(n_links),
+                    "--vessel", str(vessel), "--out", str(out)], check=True,
+                   capture_output=True, timeout=300)
+    return out
+
+
+def _check_long(res, insert):
+    assert res["bad"] == [] and res["nan_at"] is None, res
+    assert res["steps"] == res["planned"], res
+    m = res["max"]
+    assert all(math.isfinite(m[k]) for k in ("F_x", "F_n", "F_t", "E", "pen")), m
+    assert m["F_n"] < 10.0 and m["F_x"] < 10.0, m             # N: as test_hard_runs_finite
+    assert m["count"] > 0                                      # the bends were reached
+    # energy bounded: the elastic energy never exceeds the work the base has done
+    # (W - E is the dissipated energy, >= 0 for a passive model) and W > 0
+    assert res["W"] > 0, res["W"]
+    assert m["W_minus_E"] >= -0.02 * m["E"], m
+
+
+def test_polyline_insertion_and_retraction(tmp_path):
+    """Issue 6 long run, shortened for CI: 60 links (6 mm) through short_bends.csv (three
+    8 deg bends from x = 8 mm on), 5 mm insertion at 5 mm/s then 2 mm retraction, 10 ms
+    communication steps. The full run (200 links, 50 mm through tortuous.csv, 1 ms) is
+    benchmarks/long_run.py -> benchmarks/long_run.md."""
+    fmu = _build_polyline(tmp_path, 60, SHORT_BENDS)
+    res = run_py(long_run.child_code(fmu, 60, SHORT_BENDS, 5e-3, 2e-3, 5e-3, 1e-2), timeout=300)
+    _check_long(res, 5e-3)
+    assert res["rows"][-1]["x_b"] == pytest.approx(3e-3, rel=1e-9)
+    record("polyline_run", {"vessel": SHORT_BENDS.name, "links": 60, "insert_mm": 5,
+                            "retract_mm": 2, "dt_s": 1e-2, "steps": res["steps"],
+                            "wall_s": round(res["wall_s"], 2),
+                            "max_force_N": max(res["max"][k] for k in ("F_x", "F_n", "F_t")),
+                            "max_elastic_energy_J": res["max"]["E"], "base_work_J": res["W"],
+                            "max_contacts": res["max"]["count"]})
+
+
+def test_polyline_escape_follows_end_ray(tmp_path):
+    """A catheter pushed beyond the polyline's last point: the vessel's end segment
+    continues as a straight ray (vessel.py), the distal part follows it, finite forces,
+    no NaN, no refused step."""
+    csv = tmp_path / "short.csv"
+    # straight to x = 6 mm (the base's travel), one 8 deg bend, last point at x = 7 mm
+    csv.write_text("x_m,y_m,R_v_m\n0,0,0.0006\n0.006,0,0.0006\n0.007,0.00014054,0.0006\n")
+    fmu = _build_polyline(tmp_path, 20, csv)
+    res = run_py(long_run.child_code(fmu, 20, csv, 6e-3, 0.0, 5e-3, 1e-2), timeout=300)
+    _check_long(res, 6e-3)
+    clearance = 1e-4
+    assert res["past_end"] > 0.5e-3, res["past_end"]          # the tip left the polyline
+    assert res["max"]["lat"] <= clearance + res["max"]["pen"] + 1e-6, res["max"]
+    record("escape", {"past_end_mm": res["past_end"] * 1e3,
+                      "max_lateral_offset_mm": res["max"]["lat"] * 1e3,
+                      "clearance_mm": clearance * 1e3,
+                      "max_force_N": max(res["max"][k] for k in ("F_x", "F_n", "F_t"))})
