@@ -57,20 +57,29 @@ def src(X: np.ndarray, y: np.ndarray):
     return beta[1:], float(r2)
 
 
-def first_order(x, y: np.ndarray, bins: int | None = None) -> float:
-    """Var(E[y | x]) / Var(y) from samples: by x's levels if few, else quantile bins."""
+def _groups(x, n, bins=None) -> np.ndarray:
+    """Group index of each sample: x's level if few levels, else its quantile bin."""
     x = np.asarray(x)
     levels = np.unique(x)
     if len(levels) <= 12:
-        groups = [y[x == v] for v in levels]
-    else:
-        bins = bins or max(4, min(12, int(math.sqrt(len(y)))))
-        edges = np.quantile(x, np.linspace(0, 1, bins + 1))
-        k = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, bins - 1)
-        groups = [y[k == i] for i in range(bins) if np.any(k == i)]
+        return np.searchsorted(levels, x)
+    bins = bins or max(4, min(12, int(math.sqrt(n))))
+    edges = np.quantile(x, np.linspace(0, 1, bins + 1))
+    return np.clip(np.searchsorted(edges, x, side="right") - 1, 0, bins - 1)
+
+
+def first_order(x, y: np.ndarray, bins: int | None = None) -> float:
+    """Var(E[y | x]) / Var(y) from samples: by x's levels if few, else quantile bins.
+    With g groups and no effect of x its expectation is about (g - 1)/n (the noise floor)."""
+    k = _groups(x, len(y), bins)
+    groups = [y[k == i] for i in np.unique(k)]
     mean = y.mean()
     between = sum(len(g) * (g.mean() - mean) ** 2 for g in groups) / len(y)
     return float(between / y.var()) if y.var() > 0 else 0.0
+
+
+def noise_floor(x, n: int) -> float:
+    return (len(np.unique(_groups(x, n))) - 1) / n
 
 
 def indices(sw, cols, y) -> list[dict]:
@@ -83,10 +92,12 @@ def indices(sw, cols, y) -> list[dict]:
     blog, r2log = (src(X, np.log10(y)) if np.all(y > 0) else ([math.nan] * len(axes), math.nan))
     for k, a in enumerate(axes):
         out.append({"axis": a.name, "log": a.log, "src": float(b[k]), "src_log": float(blog[k]),
-                    "s1": first_order(X[:, k], y), "r2": r2, "r2_log": r2log})
+                    "s1": first_order(X[:, k], y), "floor": noise_floor(X[:, k], len(y)),
+                    "r2": r2, "r2_log": r2log})
     if sweep_mod.PSET in cols and len(set(cols[sweep_mod.PSET])) > 1:
         out.append({"axis": sweep_mod.PSET, "log": False, "src": math.nan, "src_log": math.nan,
-                    "s1": first_order(np.array(cols[sweep_mod.PSET]), y), "r2": r2,
+                    "s1": first_order(np.array(cols[sweep_mod.PSET]), y),
+                    "floor": noise_floor(np.array(cols[sweep_mod.PSET]), len(y)), "r2": r2,
                     "r2_log": r2log})
     return out
 
@@ -97,7 +108,7 @@ def _label(a):
 
 def plot_axes(sw, cols, y, ylabel, path) -> None:
     plt = _plt()
-    num = [a for a in sw.axes if a.name != sweep_mod.PSET]
+    num = [a for a in sw.axes if a.name != sweep_mod.PSET and len(np.unique(cols[a.name])) > 1]
     groups = cols.get(sweep_mod.PSET)
     fig, axs = plt.subplots(1, len(num), figsize=(3.6 * len(num), 3.2), squeeze=False)
     for ax, a in zip(axs[0], num):
@@ -151,8 +162,7 @@ def plot_map(sw, cols, y, ylabel, path) -> bool:
         m = ax.pcolormesh(u1, u2, grid, shading="nearest")
     else:
         t1 = np.log10(x1) if a.log else x1
-        m = ax.tricontourf(t1, x2, z, levels=14)
-        ax.plot(t1, x2, "k.", ms=2, alpha=0.5)
+        m = ax.scatter(t1, x2, c=z, s=22, cmap="viridis")
         if a.log:
             ticks = ax.get_xticks()
             ax.set_xticks(ticks)
@@ -207,11 +217,18 @@ def report(sw, table, out) -> Path:
         lines += ["## First-order sensitivity indices", "",
                   f"Of `{name}`; SRC on the axis (log10 for log axes), R² = {ind[0]['r2']:.3f} "
                   f"(of y) and {_fmt(ind[0]['r2_log'])} (of log10 y); S1 = Var(E[y|x])/Var(y) "
-                  "from the samples.", "",
-                  "| axis | SRC (y) | SRC (log10 y) | S1 |", "|---|---|---|---|"]
+                  "from the samples by levels or quantile bins of x; an axis without effect gets "
+                  "S1 of about its noise floor (groups - 1)/n.", "",
+                  "| axis | SRC (y) | SRC (log10 y) | S1 | S1 noise floor |",
+                  "|---|---|---|---|---|"]
         lines += [f"| `{r['axis']}`{' (log)' if r['log'] else ''} | {_fmt(r['src'])} | "
-                  f"{_fmt(r['src_log'])} | {_fmt(r['s1'])} |" for r in ind]
-        lines.append("")
+                  f"{_fmt(r['src_log'])} | {_fmt(r['s1'])} | {_fmt(r['floor'])} |" for r in ind]
+        rank = sorted(ind, key=lambda r: -r["s1"])
+        weak = [r["axis"] for r in ind if r["s1"] < 2 * r["floor"]]
+        lines += ["", "Ranking by S1: " + " > ".join(f"`{r['axis']}` ({r['s1']:.2f})"
+                                                    for r in rank) + "."
+                  + (f" Not distinguishable from no effect (S1 < 2x its noise floor): "
+                     f"{', '.join(f'`{w}`' for w in weak)}." if weak else ""), ""]
     if len(y):
         plot_axes(sw, cols, y, ylabel, out / "sens_axes.png")
         lines += ["## Output against each axis", "", "![](sens_axes.png)", ""]
