@@ -45,11 +45,10 @@ STUDY_STEPS = (1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2)
 # Catheter settings of the co-simulation on top of each Table 2 set. friction.law = 2
 # (coulomb): with the "ikuta" law, catheter_physics as of f078b49 broke the friction cone
 # when the base came to rest (coupled TT run: sum |f_t| up to 6.8 x mu_s sum |f_n| in
-# libcosim, ~300 x in fmpy, proximal force spikes of 2-72 mN on a 0.4 mN load). The physics
-# now keeps the forces in the cone there, but near rest its modes still cycle (counted in
-# contact.jammed) and the proximal force chatters (library run, base speed decaying and
-# ringing to zero: F_x between 14 and 17 uN at standstill), so the coupled scenario, which
-# stops and reverses, keeps coulomb. In the sliding phases both laws agree to 1e-12 N
+# libcosim, ~300 x in fmpy). The physics now keeps the forces in the cone (report: cone
+# ratio 0.50 with ikuta), but near rest its modes are decided by ~1e-15 m displacements and
+# the two engines differ there by up to 0.2 mN, so the coupled scenario, which stops and
+# reverses, keeps coulomb. In the sliding phases both laws agree to 1e-12 N
 # (docs/cosim/report.md). The report runs ikuta too, through build_ssp(overrides={"friction.law": 1}).
 CATHETER_OVERRIDES: dict = {"friction.law": 2}
 
@@ -867,13 +866,17 @@ def findings_law(S, sets) -> str:
                 + ".")
     broken = sorted({s for s in sets for x in S["ikuta"][s].values()
                      if x["cone_ikuta"] > 1.0 + 1e-9})
-    out.append(f"- So the ikuta law breaks the friction cone where the base comes to rest "
-               f"(set{'s' if len(broken) > 1 else ''} {', '.join(broken) or 'none'}), "
-               "and differently in the two engines (they differ by ~1e-16 s in the "
-               "communication times): a catheter_physics issue (ikuta hold / static "
-               "multipliers at a resting base), reported with these numbers. The "
-               "co-simulation uses coulomb until it is fixed; coulomb's stick spring "
-               "(friction.k_t) makes the reversal take a few steps.")
+    if broken:
+        out.append(f"- So the ikuta law breaks the friction cone where the base comes to rest "
+                   f"(set{'s' if len(broken) > 1 else ''} {', '.join(broken)}): a "
+                   "catheter_physics issue, reported with these numbers.")
+    else:
+        out.append("- Both laws keep the friction inside its cone throughout. Near rest the "
+                   "ikuta law is degenerate (displacements of ~1e-15 m decide its modes; points "
+                   "it cannot settle are counted in contact.jammed), so the two engines, whose "
+                   "communication times differ by ~1e-16 s, differ there by the amounts above.")
+    out.append("- The co-simulation uses coulomb (CATHETER_OVERRIDES in harness/cosim.py); its "
+               "stick spring (friction.k_t) makes the reversal take a few steps.")
     return "\n".join(out) + "\n\n"
 
 
