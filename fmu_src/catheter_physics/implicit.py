@@ -10,8 +10,14 @@ and forces taken at t+h (SPEC 4). It is backward Euler for the damping term, so 
 any step. Newton's method runs on the absolute link angles phi; its linear system is
 made banded (O(n)) by carrying, per link, the point displacement w_k and the force sum
 N_k = sum_{i>=k} dF_i as extra unknowns, and the friction multiplier of STATIC and HOLD
-points (friction.py) as a sixth. Friction modes are fixed during a Newton solve and switched between solves until
-every point's mode is consistent (friction.ikuta_next_modes).
+points (friction.py) as a sixth. Friction modes are fixed during a Newton solve and
+switched between solves until every point's mode is consistent
+(friction.ikuta_next_modes); where they cycle (near rest) they are settled so that the
+forces stay in the friction cone, and the points left inconsistent are reported
+(State.jammed). A step that cannot be solved is halved (SPLIT_MAX times).
+
+Inertia is not in this solver, so catheter.density does not affect its results; the
+explicit solver has it.
 """
 import functools
 
