@@ -72,7 +72,7 @@ def measure(sw, workers, fmu, tmp) -> dict:
     inst = f("instantiate_s")
     return {"runs": s["ran"], "failed": s["failed"], "workers": workers, "start_s": start,
             "wall_s": s["seconds"], "rate": s["ran"] / s["seconds"],
-            "sim_s": f("sim_s").mean(), "reset_s": f("reset_s").mean(),
+            "sim_s": f("sim_s").mean(), "cpu_s": f("sim_cpu_s").mean(), "reset_s": f("reset_s").mean(),
             "extract_s": load.mean() if len(load) else float("nan"),
             "instantiate_s": inst.mean() if len(inst) else float("nan"), "n_loads": len(inst),
             "busy_s": f("sim_s").sum() + f("reset_s").sum() + load.sum() + inst.sum(),
@@ -119,9 +119,11 @@ def main(argv=None) -> int:
              f"worker process; parallel = {cores} worker processes (threads_per_worker=1); "
              "both in this one run, each sweep from scratch on a cluster already started. "
              "Per-run times are the workers' own (mean per run); the FMU is extracted and "
-             "instantiated once per worker and reset between runs.", "",
+             "instantiated once per worker and reset between runs. A simulation's wall time "
+             "above its CPU time is time the worker waited for a core (the machine is shared).",
+             "",
              "| sweep | stop time | runs | workers | wall (s) | runs/s | speed-up | "
-             "sim / run (s) | reset / run (ms) | extract + instantiate, once per worker (s) | "
+             "sim / run, wall (CPU) (s) | reset / run (ms) | extract + instantiate, once per worker (s) | "
              "dask + harness / run (ms) | cluster start (s) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     base = {}
@@ -131,7 +133,7 @@ def main(argv=None) -> int:
         lines.append(
             f"| {sw.name} | {sw.scenario.stop_time:g} s | {m['runs']} | {m['workers']} | "
             f"{m['wall_s']:.1f} | {m['rate']:.2f} | {m['rate'] / base[sw.name]:.2f} | "
-            f"{m['sim_s']:.3f} | {m['reset_s'] * 1e3:.1f} | "
+            f"{m['sim_s']:.3f} ({m['cpu_s']:.3f}) | {m['reset_s'] * 1e3:.1f} | "
             f"{m['extract_s']:.3f} + {m['instantiate_s']:.3f} ({m['n_loads']}x) | "
             f"{other * 1e3:.0f} | {m['start_s']:.1f} |")
     big = [m for sw, m in results if sw.name != "fig14"][0]

@@ -173,7 +173,7 @@ def plot_map(sw, cols, y, ylabel, path) -> bool:
     fig.colorbar(m, ax=ax, label=("log10 " if z is not y else "") + ylabel)
     ax.set_xlabel(_label(a))
     ax.set_ylabel(_label(b))
-    others = [n for n in cols if n not in pair]
+    others = [n for n in cols if n not in pair and len(set(cols[n])) > 1]
     ax.set_title(f"{ylabel}" + (f" (over {', '.join(others)})" if others else ""), fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -417,7 +417,7 @@ def run_point(fmu: str, spec: dict) -> dict:
         _CACHE.pop(fmu)
         c = _instance(fmu)
         c["runs"] += 1
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     try:
         with contextlib.redirect_stdout(io.StringIO()):  # fmpy's 'missing input' notes
             result = simulate._run_job(c["unzipdir"], c["md"], spec, c["log"],
@@ -431,7 +431,8 @@ def run_point(fmu: str, spec: dict) -> dict:
         if c["log"]:
             msg += " | FMU log: " + " | ".join(c["log"][-5:])
         row.update(status=STATUS_FAILED, message=msg)
-    row.update(reset_s=t1 - t0, sim_s=time.perf_counter() - t1)
+    row.update(reset_s=t1 - t0, sim_s=time.perf_counter() - t1,
+               sim_cpu_s=time.process_time() - c1)
     return row
 
 
@@ -440,7 +441,7 @@ def columns(sw: Sweep) -> list[str]:
     outs = [f"{o}@{t:g}" for o in sw.outputs for t in sw.times]
     dev = [f"tip_dev@{t:g}" for t in sw.times] if sw.baseline else []
     return ["id", "role", "index", "base", *[a.name for a in sw.axes], "status", *outs, *dev,
-            "message", "sim_s", "reset_s", "extract_s", "instantiate_s", "worker"]
+            "message", "sim_s", "sim_cpu_s", "reset_s", "extract_s", "instantiate_s", "worker"]
 
 
 def read_results(path) -> list[dict]:

@@ -107,7 +107,9 @@ def test_resume_runs_only_missing(small, fmu, client):
 
 def test_invalid_point_recorded_as_failed(tmp_path, fmu, client):
     sw = _write(tmp_path, {"vessel.K_v": {"values": [-1.0, KV, -2.0, 2 * KV]}})
-    summary = sweep.run(sw, tmp_path / "out", client=client, fmu=fmu, progress=False)
+    # through --scheduler ADDRESS: a Client of its own on the running cluster
+    summary = sweep.run(sw, tmp_path / "out", scheduler=client.scheduler.address, fmu=fmu,
+                        progress=False)
     assert summary["ran"] == 4 and summary["failed"] == 2
     rows = _rows(summary["table"])
     for r in rows:
