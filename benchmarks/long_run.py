@@ -98,6 +98,14 @@ def vessel_geometry(csv_path: Path, n_links: int, link_length: float = 1e-4):
     return P[-1], ((bx - ax) / L, (by - ay) / L), R_v - 5e-4, R_v, s, P[1][0]
 
 
+def kinks(csv_path: Path) -> list:
+    """The polyline's turning angles at its inner points, deg."""
+    import csv
+    P = [(float(r["x_m"]), float(r["y_m"])) for r in csv.DictReader(open(csv_path))]
+    h = [math.atan2(P[i + 1][1] - P[i][1], P[i + 1][0] - P[i][0]) for i in range(len(P) - 1)]
+    return [math.degrees(b - a) for a, b in zip(h, h[1:])]
+
+
 def child_code(fmu, n_links, vessel, insert, retract, speed, dt, start=None):
     end_pt, end_dir, clearance, *_ = vessel_geometry(Path(vessel), n_links)
     return CHILD.format(fmu=str(fmu), insert=insert, retract=retract, speed=speed, dt=dt,
@@ -113,22 +121,19 @@ def build(n_links: int, vessel: Path, out: Path) -> float:
     return time.perf_counter() - t0
 
 
-def report(a, res, build_s) -> str:
+def report(a, res, build_s, dt) -> str:
     _, _, clearance, R_v, length, straight = vessel_geometry(Path(a.vessel), a.links)
     m = res["max"]
     ok = not res["bad"] and res["nan_at"] is None and res["steps"] == res["planned"]
-    sim = res["steps"] * a.dt
-    L = [f"## Long run: {a.insert * 1e3:g} mm insertion through `{Path(a.vessel).name}`", "",
-         f"Measured by `python benchmarks/long_run.py` on {datetime.date.today()} "
-         f"({platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-         f"load average {os.getloadavg()[0]:.2f}); CatheterVessel FMU built with "
-         f"`--links {a.links} --vessel {a.vessel}` ({build_s:.1f} s), run in fmpy.", "",
+    sim = res["steps"] * dt
+    L = [f"### Communication step {dt * 1e3:g} ms", "",
          f"- Scenario: insertion of {a.insert * 1e3:g} mm at {a.speed * 1e3:g} mm/s, then "
-         f"retraction of {a.retract * 1e3:g} mm; communication step {a.dt * 1e3:g} ms "
+         f"retraction of {a.retract * 1e3:g} mm; communication step {dt * 1e3:g} ms "
          f"(the FMU sub-steps at <= 1 ms); {res['n']} links of 0.1 mm (catheter "
          f"{res['n'] * 0.1:g} mm); vessel: {length * 1e3:.1f} mm polyline from the base's start, "
          f"straight for the first {straight * 1e3:g} mm (the base is driven along x), then "
-         "bends of 8-16 deg, "
+         f"{len(kinks(Path(a.vessel)))} bends of "
+         f"{', '.join(f'{k:+.0f}' for k in kinks(Path(a.vessel)))} deg, "
          f"R_v = {R_v * 1e3:g} mm (clearance {clearance * 1e3:g} mm), K_v = 0.5 N/mm^1.5 "
          "(default), mu_s0/mu_d0 = 0.08/0.04.",
          f"- Result: {'completed' if ok else 'FAILED'}: {res['steps']} of {res['planned']} "
@@ -150,7 +155,7 @@ def report(a, res, build_s) -> str:
           "beyond the polyline the vessel continues as a straight ray (vessel.py, 1 m), so "
           "the catheter simply follows it; no crash, no NaN."
           if res["past_end"] else "- Escape: the tip stayed inside the polyline."), "",
-         "Every mm of base travel:", "",
+         f"Every {max(1, len(res['rows']) // 30)} mm of base travel:", "",
          "| t s | x_b mm | tip x mm | tip y mm | F_x mN | F_n mN | contacts | E uJ | W uJ |",
          "|---|---|---|---|---|---|---|---|---|"]
     for r in res["rows"][::max(1, len(res["rows"]) // 30)]:
@@ -169,19 +174,29 @@ def main(argv=None):
     ap.add_argument("--insert", type=float, default=0.05, help="m (0.05)")
     ap.add_argument("--retract", type=float, default=0.01, help="m (0.01)")
     ap.add_argument("--speed", type=float, default=5e-3, help="m/s (5e-3)")
-    ap.add_argument("--dt", type=float, default=1e-3, help="communication step, s (1e-3)")
+    ap.add_argument("--dt", type=float, nargs="+", default=[1e-3, 1e-2],
+                    help="communication steps, s, one run each (1e-3 1e-2)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "long_run.md"))
     a = ap.parse_args(argv)
     from fmu_util import run_py
+    parts, results = [], {}
     with tempfile.TemporaryDirectory() as tmp:
         fmu = Path(tmp) / "CatheterVessel_long.fmu"
         build_s = build(a.links, ROOT / a.vessel, fmu)
-        res = run_py(child_code(fmu, a.links, ROOT / a.vessel, a.insert, a.retract, a.speed,
-                                a.dt), timeout=6 * 3600)
-    text = report(a, res, build_s)
+        for dt in a.dt:
+            res = run_py(child_code(fmu, a.links, ROOT / a.vessel, a.insert, a.retract,
+                                    a.speed, dt), timeout=6 * 3600)
+            parts.append(report(a, res, build_s, dt))
+            results[f"{dt:g}"] = res
+    head = [f"## Long run: {a.insert * 1e3:g} mm insertion through `{Path(a.vessel).name}`", "",
+            f"Measured by `python benchmarks/long_run.py` on {datetime.date.today()} "
+            f"({platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+            f"load average {os.getloadavg()[0]:.2f} at the end: other jobs were running); "
+            f"CatheterVessel FMU built with `--links {a.links} --vessel {a.vessel}` "
+            f"({build_s:.1f} s), run in fmpy, one run per communication step.", ""]
+    text = "\n".join(head) + "\n" + "\n".join(parts)
     Path(a.out).write_text(text)
-    Path(a.out).with_suffix(".json").write_text(
-        json.dumps({k: v for k, v in res.items() if k != "rows"}, indent=1) + "\n")
+    Path(a.out).with_suffix(".json").write_text(json.dumps(results, indent=1) + "\n")
     print(text)
     return 0
 

@@ -165,7 +165,7 @@ class CatheterVessel(FmiFace):
         self._pnames = [k for k in self._pnames if k in self.values]  # polyline: fewer
 
     def variables(self):
-        self.vessel = None  # (points (k, 2) relative to the tip's start, radius table)
+        self.vessel = None  # polyline builds: (points (k, 2) in m, radius table or ())
         name = self.config.get("vessel")
         if name:
             points, table = cp.vessel.load_polyline_csv(Path(self.resources or ".") / name)
