@@ -93,6 +93,13 @@ def fig14_check(table) -> float:
     return worst
 
 
+def _pairs(results):
+    by = {}
+    for sw, m in results:
+        by.setdefault(sw.name, []).append(m)
+    return [(name, ms[0], ms[-1]) for name, ms in by.items()]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fig14", default=str(ROOT / "models" / "sweeps" / "fig14.json"))
@@ -147,6 +154,11 @@ def main(argv=None) -> int:
               f"costs {big['reset_s'] * 1e3:.1f} ms. 'dask + harness / run' is the rest of the "
               "workers' wall time (wall x workers - their busy time) per run: scheduling, "
               "serialisation, writing the table, idle time at the end.", "",
+              "CPU-bound estimate (what the cores would give if nothing else ran): " + "; ".join(
+                  f"{name}: {cores} workers x 1/CPU per run = "
+                  f"{cores / par['cpu_s']:.2f} runs/s, {serial['cpu_s'] / (par['cpu_s'] / cores):.2f}"
+                  f"x serial's {1 / serial['cpu_s']:.2f}"
+                  for name, serial, par in _pairs(results)) + ".", "",
               *([f"Check: the Fig. 14 sweep's tip deviations match docs/paper/fig14.csv "
                  f"(harness.paper) to {dev:.2g} mm.", ""] if dev is not None else []),
               "Machine:", "",
