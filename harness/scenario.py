@@ -189,25 +189,32 @@ def _tolerances(path, raw, outputs) -> dict:
     return out
 
 
+def read_object(path: Path, keys, required, error=ScenarioError) -> dict:
+    """The JSON object in file `path`, its entries checked against `keys` and `required`;
+    problems raise `error` naming the file."""
+    try:
+        raw = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise error(f"{path}: no such file") from None
+    except json.JSONDecodeError as e:
+        raise error(f"{path}: not valid JSON: {e}") from None
+    if not isinstance(raw, dict):
+        raise error(f"{path}: must be a JSON object")
+    unknown = set(raw) - set(keys)
+    if unknown:
+        raise error(f"{path}: unknown entries {sorted(unknown)} (known: {sorted(keys)})")
+    missing = set(required) - set(raw)
+    if missing:
+        raise error(f"{path}: missing entries {sorted(missing)}")
+    return raw
+
+
 def load(path) -> Scenario:
     """Read and check a scenario file (everything but the variable names: check_variables)."""
     from catheter_physics import read_ssv
 
     path = Path(path)
-    try:
-        raw = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such file") from None
-    except json.JSONDecodeError as e:
-        raise _err(path, f"not valid JSON: {e}") from None
-    if not isinstance(raw, dict):
-        raise _err(path, "must be a JSON object")
-    unknown = set(raw) - KEYS
-    if unknown:
-        raise _err(path, f"unknown entries {sorted(unknown)} (known: {sorted(KEYS)})")
-    missing = REQUIRED - set(raw)
-    if missing:
-        raise _err(path, f"missing entries {sorted(missing)}")
+    raw = read_object(path, KEYS, REQUIRED, ScenarioError)
 
     stop = _number(path, "stop_time", raw["stop_time"], positive=True)
     interval = _number(path, "output_interval", raw.get("output_interval", 1e-3), positive=True)

@@ -191,20 +191,7 @@ def _axis(path, name, raw) -> Axis:
 def load(path) -> Sweep:
     """Read and check a sweep file and its scenario (variable names: check_variables)."""
     path = Path(path)
-    try:
-        raw = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise SweepError(f"{path}: no such file") from None
-    except json.JSONDecodeError as e:
-        raise _err(path, f"not valid JSON: {e}") from None
-    if not isinstance(raw, dict):
-        raise _err(path, "must be a JSON object")
-    unknown = set(raw) - KEYS
-    if unknown:
-        raise _err(path, f"unknown entries {sorted(unknown)} (known: {sorted(KEYS)})")
-    for k in ("scenario", "axes"):
-        if k not in raw:
-            raise _err(path, f"missing entry {k!r}")
+    raw = scenario_mod.read_object(path, KEYS, ("scenario", "axes"), SweepError)
     scn_path = (path.parent / raw["scenario"]).resolve()
     scn = scenario_mod.load(scn_path)
     if "stop_time" in raw:
