@@ -68,6 +68,11 @@ def test_previous_mode_kept_when_both_are_consistent():
     # each point keeps the mode it had
     assert _modes(fr_.KINETIC_POS, 0.5e-6, 1e-6) == fr_.KINETIC_POS
     assert _modes(fr_.STATIC, 0.05e-6, 1e-6) == fr_.STATIC
+    # where classification by velocity alone would differ, the previous mode decides: a
+    # static point resting on the wall (v_n a hair below 0, v_t = 0) stays static, a fresh
+    # one at the same velocity is held
+    assert _modes(fr_.STATIC, 0.0, -0.5 * fr_.EPS_DP) == fr_.STATIC
+    assert _modes(fr_.FREE, 0.0, -0.5 * fr_.EPS_DP) == fr_.HOLD
     # an inconsistent one switches: static solution outside the cone -> kinetic
     assert _modes(fr_.STATIC, 0.5e-6, 1e-6) == fr_.KINETIC_POS
     # a kinetic solution that fell inside the cone -> static (A.3)

@@ -1,4 +1,5 @@
 """Whole-step behaviour of the default (implicit quasi-static) and paper (explicit) solvers."""
+import functools
 import math
 
 import numpy as np
@@ -29,9 +30,10 @@ def test_straight_vessel_centred_catheter_feels_nothing():
     assert abs(out["tip.y"]) < 1e-15 and out["tip.x"] == pytest.approx(2e-3 + 5e-5, rel=1e-12)
 
 
-def test_mirror_symmetry():
-    a = run(cp.Params(alpha=12 * DEG), cp.Inputs(), 0.05)[2][-1]
-    b = run(cp.Params(alpha=-12 * DEG), cp.Inputs(), 0.05)[2][-1]
+@pytest.mark.parametrize("R_v", [5e-4, 6e-4])
+def test_mirror_symmetry(R_v):
+    a = run(cp.Params(alpha=12 * DEG, R_v=R_v), cp.Inputs(K_v=32 * N), 0.05)[2][-1]
+    b = run(cp.Params(alpha=-12 * DEG, R_v=R_v), cp.Inputs(K_v=32 * N), 0.05)[2][-1]
     assert a["tip.y"] > 1e-6
     assert b["tip.y"] == pytest.approx(-a["tip.y"], rel=1e-9)
     assert b["tip.x"] == pytest.approx(a["tip.x"], rel=1e-12)
@@ -54,15 +56,24 @@ def test_catheter_bends_towards_the_inclined_wall_and_is_pushed_back():
     assert np.all(out["contact.f_t"][on] < 0)
 
 
-def test_proximal_force_is_minus_the_x_sum_of_contact_forces_from_outputs():
-    model, s, outs = run(cp.Params(alpha=15 * DEG), cp.Inputs(K_v=32 * N), 0.05)
-    out = outs[-1]
+@functools.lru_cache(maxsize=None)
+def _short_window(solver):
+    """Both solvers over the same 2 ms of the paper scenario (20 deg, ET)."""
+    model, s, outs = run(cp.Params(alpha=20 * DEG, solver=solver), cp.Inputs(K_v=32 * N), 2e-3, dt=2.5e-4)
+    return model, s, outs[-1]
+
+
+def test_explicit_proximal_force_is_minus_the_x_sum_of_contact_forces():
+    """The explicit scheme computes proximal.F_x from the links' momentum rate; at this
+    quasi-static insertion it must equal minus the x-sum of the wall's forces (rebuilt from
+    its per-point outputs and the geometry)."""
+    model, s, out = _short_window("paper")
     phi = kinematics.link_angles(s.q)
     P = kinematics.points(s.x_b, phi, model.p.link_length)[1:]
     fr = contact.frame(model.centerline, P, phi, model.p.R_c, model.p.R_v)
     F = -out["contact.f_n"][:, None] * fr.n + out["contact.f_t"][:, None] * fr.t
-    assert out["proximal.F_x"] == pytest.approx(-F[:, 0].sum(), rel=1e-12)
     assert out["proximal.F_x"] > 0
+    assert out["proximal.F_x"] == pytest.approx(-F[:, 0].sum(), rel=0.02)
 
 
 def _base_work_and_stored_energy(p, u, t_end, dt):
@@ -107,12 +118,12 @@ def test_results_converge_as_the_step_is_halved():
 def test_default_solver_agrees_with_paper_explicit_scheme():
     """SPEC 6: the explicit scheme (sub-steps 1e-7 s) and the quasi-static default agree on
     the tip within 1e-4 mm on a short window, and on the proximal force."""
-    u = cp.Inputs(K_v=32 * N)
-    t_end = 2e-3
-    imp = run(cp.Params(alpha=20 * DEG), u, t_end, dt=2.5e-4)[2][-1]
-    exp = run(cp.Params(alpha=20 * DEG, solver="paper"), u, t_end, dt=2.5e-4)[2][-1]
+    imp = _short_window("implicit")[2]
+    exp = _short_window("paper")[2]
     d = math.hypot(imp["tip.x"] - exp["tip.x"], imp["tip.y"] - exp["tip.y"])
-    assert d < 1e-7
+    # the tip moves ~2e-7 m off the straight line here; K_v = 0.5 instead of 32 moves it
+    # 1.7e-7 m, so 1e-8 m (measured: 2e-9) is a discriminating bound
+    assert d < 1e-8
     assert exp["proximal.F_x"] == pytest.approx(imp["proximal.F_x"], rel=0.05, abs=1e-6)
 
 
@@ -120,7 +131,9 @@ def test_coulomb_and_ikuta_agree_when_everything_slides():
     u = cp.Inputs(K_v=32 * N)
     a = run(cp.Params(alpha=12 * DEG), u, 0.1)[2][-1]
     b = run(cp.Params(alpha=12 * DEG, friction_law="coulomb"), u, 0.1)[2][-1]
-    assert math.hypot(a["tip.x"] - b["tip.x"], a["tip.y"] - b["tip.y"]) < 2e-8
+    # mu_d 0.04 -> 0.06 would move the tip 1.8e-8 m and F_x by ~30 %: both laws slide at mu_d
+    assert math.hypot(a["tip.x"] - b["tip.x"], a["tip.y"] - b["tip.y"]) < 1e-12
+    assert b["proximal.F_x"] == pytest.approx(a["proximal.F_x"], rel=1e-9)
 
 
 def test_stop_and_retract_holds_then_slides_back():
@@ -136,6 +149,22 @@ def test_stop_and_retract_holds_then_slides_back():
     assert o3[-1]["contact.jammed"] == 0
     on = o3[-1]["contact.f_n"] > 0
     assert np.all(o3[-1]["contact.f_t"][on] >= 0)
+
+
+def test_default_x_bend_follows_spec3_for_both_signs_and_no_bend():
+    assert cp.build_model(cp.Params(alpha=0.0)).x_bend == pytest.approx(2e-3)
+    up = cp.build_model(cp.Params(alpha=12 * DEG, R_v=6e-4)).x_bend
+    down = cp.build_model(cp.Params(alpha=-12 * DEG, R_v=6e-4)).x_bend
+    assert up == down == pytest.approx(2e-3 - 1e-4 / math.sin(12 * DEG))
+
+
+def test_bad_parameters_raise_model_error_naming_the_variable():
+    for kw, name in [({"k_t": 0.0}, "friction.k_t"), ({"max_substep": 0.0}, "max_substep"),
+                     ({"fillet_radius": float("nan")}, "vessel.fillet_radius"),
+                     ({"q0": (float("nan"),) * 20}, "catheter.q0"), ({"K_c": 0.0}, "catheter.K_c")]:
+        with pytest.raises(cp.ModelError) as e:
+            cp.build_model(cp.Params(**kw))
+        assert e.value.name == name
 
 
 def test_bad_inputs_raise_model_error_naming_the_variable():

@@ -91,8 +91,8 @@ def _solve(model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h):
         R = tau - np.append(tau[1:], 0.0) - l * np.einsum("ij,ij->i", du, N)
         mult = ev["mult"]
         # static constraints |f_n| v_t + lam v_n are forces x displacement: per |f_n| they are m
-        c_len = np.abs(ev["c"]) / np.where(ev["dcl"] != 0, np.maximum(ev["f"], 1e-300), 1.0)
-        if np.max(np.abs(R)) <= TOL_R * kbar and np.all(c_len[mult] <= friction.EPS_DP):
+        c_len = np.abs(ev["c"][mult]) / np.where(ev["dcl"][mult] != 0, ev["f"][mult], 1.0)
+        if np.max(np.abs(R)) <= TOL_R * kbar and np.all(c_len <= friction.EPS_DP):
             return phi, lam, ev
         rhs = np.zeros(6 * phi.size)
         rhs[0::6] = -R

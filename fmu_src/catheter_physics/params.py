@@ -37,7 +37,7 @@ class Params:
     q0: tuple = ()                     # rest angles, rad (empty: all zero)
     R_v: float = 5e-4                  # vessel radius, m (constant part)
     alpha: float = math.radians(5.0)   # bend angle, rad
-    x_bend: float = float("nan")       # kink x, m (nan: n*l, the SPEC 3 formula at R_v=R_c)
+    x_bend: float = float("nan")       # kink x, m (nan: default_x_bend, the SPEC 3 formula)
     geometry: str = "bend"
     fillet_radius: float = 0.0         # m, for geometry 'arc'
     polyline: tuple = ()               # ((x, y), ...) m, for geometry 'polyline'
@@ -89,8 +89,13 @@ FRICTION_LAWS = {1: "ikuta", 2: "coulomb"}
 
 
 def default_x_bend(p: Params) -> float:
-    """SPEC 3: the straight catheter's tip touches the inclined wall at t = 0."""
-    return p.n_links * p.link_length - (p.R_v - p.R_c) / math.sin(p.alpha)
+    """SPEC 3: the straight catheter's tip touches the inclined wall at t = 0, i.e.
+    n l - (R_v - R_c)/sin|alpha|; n l where that is undefined (alpha = 0, no bend) or the
+    same (R_v = R_c). The FMU takes x_bend as given instead (SPEC 7)."""
+    nl = p.n_links * p.link_length
+    if p.alpha == 0 or p.R_v == p.R_c:
+        return nl
+    return nl - (p.R_v - p.R_c) / math.sin(abs(p.alpha))
 
 
 def apply(params: Params, inputs: Inputs, values: dict) -> tuple[Params, Inputs]:
@@ -138,10 +143,19 @@ def check_params(p: Params) -> None:
         v = getattr(p, NAMES[fmi][1])
         if v <= 0:
             raise ModelError(fmi, v, "must be > 0")
-    for fmi in ("catheter.damping", "friction.k_t"):
-        v = getattr(p, NAMES[fmi][1])
-        if v < 0:
-            raise ModelError(fmi, v, "must be >= 0")
+    if p.damping < 0:
+        raise ModelError("catheter.damping", p.damping, "must be >= 0")
+    if p.k_t <= 0:   # the coulomb law's spring elongation is -f_t/k_t
+        raise ModelError("friction.k_t", p.k_t, "must be > 0")
+    for name in ("max_substep", "paper_substep"):
+        v = getattr(p, name)
+        _finite(name, v)
+        if v <= 0:
+            raise ModelError(name, v, "must be > 0")
+    _finite("vessel.fillet_radius", p.fillet_radius)
+    for name, arr in (("catheter.q0", p.q0), ("vessel.polyline", p.polyline), ("vessel.radius_table", p.radius_table)):
+        if len(arr) and not np.all(np.isfinite(np.asarray(arr, float))):
+            raise ModelError(name, arr, "must be finite numbers")
     if p.R_v < p.R_c:
         raise ModelError("vessel.R_v", p.R_v, f"must be >= catheter.R_c = {p.R_c!r}")
     if not abs(p.alpha) < math.pi / 2:
