@@ -42,21 +42,21 @@ class Target:
 TARGETS = {
     "CatheterVessel": Target(
         script=FMU_SRC / "catheter_vessel_fmu.py",
-        project_files=[FMU_SRC / "catheter_physics", FMU_SRC / "fmi_face.py"],
+        project_files=[FMU_SRC / "catheter_physics", FMU_SRC / "fmi_face.py", FMU_SRC / "fmi_bootstrap.py"],
         config_file="catheter_vessel_build.json",
         requirements=["numpy", "scipy"],
         default_out=ROOT / "build" / "CatheterVessel.fmu",
     ),
     "CatheterDrive": Target(  # issue 7: the insertion stage (python build_fmu.py --drive)
         script=FMU_SRC / "catheter_drive_fmu.py",
-        project_files=[FMU_SRC / "drive_physics", FMU_SRC / "fmi_face.py"],
+        project_files=[FMU_SRC / "drive_physics", FMU_SRC / "fmi_face.py", FMU_SRC / "fmi_bootstrap.py"],
         config_file="catheter_drive_build.json",
         requirements=["numpy", "scipy"],
         default_out=ROOT / "build" / "CatheterDrive.fmu",
     ),
     "InsertionProfile": Target(  # issue 7: the speed command source (--profile)
         script=FMU_SRC / "insertion_profile_fmu.py",
-        project_files=[FMU_SRC / "drive_physics", FMU_SRC / "fmi_face.py"],
+        project_files=[FMU_SRC / "drive_physics", FMU_SRC / "fmi_face.py", FMU_SRC / "fmi_bootstrap.py"],
         config_file="insertion_profile_build.json",
         requirements=["numpy", "scipy"],
         default_out=ROOT / "build" / "InsertionProfile.fmu",

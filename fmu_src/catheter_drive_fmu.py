@@ -6,29 +6,13 @@ and Coulomb friction, velocity PI controller tracking `v_command`, loaded by `F_
 values to drive_physics.Params, the state hooks. Everything generic is in fmi_face.py,
 all physics in drive_physics. Built by `python build_fmu.py --drive`.
 """
-import hashlib
-import importlib.util
-import sys
-from pathlib import Path
 
 import drive_physics as dp
+import fmi_bootstrap
 from pythonfmu.default_experiment import DefaultExperiment
 
 
-def load_face():
-    """Import fmi_face.py (beside this file) under a name derived from its content: module
-    names are global in the host process, and another FMU may ship another version."""
-    path = Path(__file__).with_name("fmi_face.py")
-    name = "fmi_face_" + hashlib.sha256(path.read_bytes()).hexdigest()[:12]
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-_face = load_face()
+_face = globals().get("_face") or fmi_bootstrap.load_face(__file__)   # fmi_bootstrap.py
 FmiFace, Var, Unit = _face.FmiFace, _face.Var, _face.Unit
 
 _P = dp.resolve(dp.Params())   # defaults, with the designed PI gains

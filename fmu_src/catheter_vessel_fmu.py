@@ -8,33 +8,15 @@ n_links, to resources/catheter_vessel_build.json; read per instance).
 `python build_fmu.py --vessel models/vessels/NAME.csv` builds it with a polyline vessel
 instead of the bend: the CSV ships in resources/ (its name in the build settings).
 """
-import hashlib
-import importlib.util
 import math
-import sys
 from pathlib import Path
 
 import catheter_physics as cp
+import fmi_bootstrap
 from pythonfmu.default_experiment import DefaultExperiment
 
 
-def load_face():
-    """Import fmi_face.py (beside this file) under a name derived from its content: module
-    names are global in the host process, and another FMU may ship another version."""
-    path = Path(__file__).with_name("fmi_face.py")
-    name = "fmi_face_" + hashlib.sha256(path.read_bytes()).hexdigest()[:12]
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-# pythonfmu re-executes this file's code in the already imported module's namespace at
-# every instantiation, with __file__ still naming the first FMU's (maybe deleted) unzip
-# folder: keep the face loaded the first time.
-_face = globals().get("_face") or load_face()
+_face = globals().get("_face") or fmi_bootstrap.load_face(__file__)   # fmi_bootstrap.py
 FmiFace, Var = _face.FmiFace, _face.Var
 
 _P, _I = cp.Params(), cp.Inputs()

@@ -32,8 +32,8 @@ Hooks of a slave (see catheter_vessel_fmu.py for a complete one):
 Values of inputs and parameters are in `self.values` (by FMI name); `self.outputs` holds
 the latest outputs (by base name; arrays as numpy arrays).
 
-This module is imported by the slave under a content-derived name (see `load_face` in the
-slave scripts) so that two FMUs shipping different versions of it can run in one process.
+This module is imported by the slave under a content-derived name (fmi_bootstrap.py)
+so that two FMUs shipping different versions of it can run in one process.
 """
 from __future__ import annotations
 

@@ -5,28 +5,13 @@ drives CatheterDrive.v_command, so that the scenario lives in the SSP (breakpoin
 parameters) and any SSP tool runs it without master-side inputs. Built by
 `python build_fmu.py --profile`.
 """
-import hashlib
-import importlib.util
-import sys
-from pathlib import Path
 
 from drive_physics import profile as prof
+import fmi_bootstrap
 from pythonfmu.default_experiment import DefaultExperiment
 
 
-def load_face():
-    """Import fmi_face.py (beside this file) under a name derived from its content."""
-    path = Path(__file__).with_name("fmi_face.py")
-    name = "fmi_face_" + hashlib.sha256(path.read_bytes()).hexdigest()[:12]
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-_face = load_face()
+_face = globals().get("_face") or fmi_bootstrap.load_face(__file__)   # fmi_bootstrap.py
 FmiFace, Var = _face.FmiFace, _face.Var
 
 

@@ -282,3 +282,16 @@ def test_fmu_refuses_bad_parameters_without_crashing(drive_fmu):
         cosim_engines.run_child("drive_alone", fmu=str(drive_fmu),
                                 start={"stage.F_s": 0.01}, steps=[(1e-3, 1e-3, 0.0)])
     assert "stage.F_s" in str(e.value)
+
+
+def test_fmu_instantiates_again_after_fmpy_removed_its_first_unzip(drive_fmu):
+    """pythonfmu re-executes the slave script at every instantiation with the first FMU's
+    (by then deleted) folder in __file__; the script must keep the face it loaded first."""
+    from fmu_util import run_py
+    rows = run_py(f"""
+        import fmpy
+        from fmu_util import emit
+        emit([len(fmpy.simulate_fmu({str(drive_fmu)!r}, stop_time=0.01, output_interval=1e-3))
+              for _ in range(2)])
+    """)
+    assert rows == [11, 11]
