@@ -111,7 +111,7 @@ def test_paper_scheme_free_chain_energy_converges_with_step():
         model = cp.build_model(cp.Params(n_links=n, damping=0.0, solver="paper", paper_substep=h,
                                          q0=tuple(np.zeros(n))))
         s = cp.initial_state(model)
-        s = cp.model.with_state(s, q=q0.copy())
+        s = cp.state.with_state(s, q=q0.copy())
         E0 = _energy(np.concatenate((s.q, s.qd)), n, model.m, model.I, 8.9e-3)
         s, _ = cp.step(model, s, cp.Inputs(v_proximal=0.0, K_v=0.0), 2e-5)
         drift.append(abs(_energy(np.concatenate((s.q, s.qd)), n, model.m, model.I, 8.9e-3) - E0) / E0)

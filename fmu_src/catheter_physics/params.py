@@ -13,15 +13,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import ModelError
+
 N_PER_MM15 = 1e3 ** 1.5  # 1 N/mm^1.5 in N/m^1.5 (31622.78)
-
-
-class ModelError(ValueError):
-    """Bad parameter or input: names the variable and the offending value."""
-
-    def __init__(self, name: str, value, reason: str):
-        self.name, self.value, self.reason = name, value, reason
-        super().__init__(f"{name} = {value!r}: {reason}")
 
 
 @dataclass(frozen=True)
@@ -164,6 +158,9 @@ def check_params(p: Params) -> None:
         raise ModelError("friction.law", p.friction_law, "must be 'ikuta' or 'coulomb'")
     if p.solver not in ("implicit", "paper"):
         raise ModelError("solver", p.solver, "must be 'implicit' or 'paper'")
+    if p.solver == "paper" and p.friction_law != "ikuta":
+        raise ModelError("friction.law", p.friction_law, "the paper's explicit solver has "
+                         "only Appendix A's law: use 'ikuta', or solver 'implicit'")
     if p.q0 and len(p.q0) != p.n_links:
         raise ModelError("catheter.q0", len(p.q0), f"needs {p.n_links} rest angles")
     if not math.isnan(p.x_bend):

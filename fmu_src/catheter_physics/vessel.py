@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import ModelError
+from .errors import ModelError
 
 FAR = 1.0  # m: length of the end rays, far beyond any catheter here
 

@@ -10,8 +10,9 @@ reference the default solver is checked against, not for production use.
 """
 import numpy as np
 
-from . import contact, friction, kinematics
-from .model import State
+from .. import friction, kinematics
+from ..forces import wall
+from ..state import State
 
 
 def advance(model, s: State, u, dt: float) -> State:
@@ -29,12 +30,10 @@ def advance(model, s: State, u, dt: float) -> State:
                                   kinematics.base_coupling(pts, m) * (v_b - s.v_b))
     for _ in range(k):
         phi = kinematics.link_angles(q)
-        pts = kinematics.points(x_b, phi, l)
+        pts, fr, f, _ = wall(model, u, x_b, phi)
         J = kinematics.point_jacobians(pts)
         vel = np.einsum("kai,i->ka", J, qd)
         vel[:, 0] += v_b
-        fr = contact.frame(model.centerline, pts[1:], phi, p.R_c, p.R_v)
-        f, _ = contact.normal_magnitude(fr.delta, u.K_v)
         mu_s, mu_d = friction.coefficients(fr.theta, u.mu_s0, u.mu_d0, u.mu_s_slope, u.mu_d_slope)
         g = np.where(fr.delta > 0, friction.ikuta_velocity(f, fr, vel, mu_s, mu_d), 0.0)
         F = -f[:, None] * fr.n + g[:, None] * fr.t

@@ -24,8 +24,10 @@ import functools
 import numpy as np
 from scipy.linalg import solve_banded
 
-from . import friction, kinematics
-from .model import SolverError, State, evaluate
+from .. import friction, kinematics
+from ..errors import SolverError
+from ..forces import evaluate
+from ..state import State
 
 NEWTON_MAX = 40
 MODE_ROUNDS_MAX = 12
@@ -85,19 +87,19 @@ def _solve(model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h):
         ev = evaluate(model, u, x_b1, phi, dp_of, mode, lam, u_t)
         q = kinematics.joint_angles(phi)
         tau = p.K_c * (q - model.q0) + p.damping * (q - q_old) / h
-        N = np.cumsum(ev["F"][::-1], axis=0)[::-1]
+        N = np.cumsum(ev.F[::-1], axis=0)[::-1]
         uvec = np.stack((np.cos(phi), np.sin(phi)), axis=1)
         du = np.stack((-uvec[:, 1], uvec[:, 0]), axis=1)
         R = tau - np.append(tau[1:], 0.0) - l * np.einsum("ij,ij->i", du, N)
-        mult = ev["mult"]
+        mult = ev.mult
         # static constraints |f_n| v_t + lam v_n are forces x displacement: per |f_n| they are m
-        c_len = np.abs(ev["c"][mult]) / np.where(ev["dcl"][mult] != 0, ev["f"][mult], 1.0)
+        c_len = np.abs(ev.c[mult]) / np.where(ev.dcl[mult] != 0, ev.f[mult], 1.0)
         if np.max(np.abs(R)) <= TOL_R * kbar and np.all(c_len <= friction.EPS_DP):
             return phi, lam, ev
         rhs = np.zeros(6 * phi.size)
         rhs[0::6] = -R
-        rhs[5::6] = np.where(mult, -ev["c"], -lam)
-        ab = _newton_matrix(kbar, l, uvec, du, N, ev["A"], ev["frame"].t, mult, ev["dc"], ev["dcl"])
+        rhs[5::6] = np.where(mult, -ev.c, -lam)
+        ab = _newton_matrix(kbar, l, uvec, du, N, ev.A, ev.frame.t, mult, ev.dc, ev.dcl)
         try:
             x = solve_banded((6, 6), ab, rhs, check_finite=False)
         except (np.linalg.LinAlgError, ValueError):
@@ -119,8 +121,8 @@ def _multiplier(mode):
 
 
 def _next_modes(mode, lam, ev):
-    return friction.ikuta_next_modes(mode, ev["active"], ev["f"], ev["frame"], ev["dp"], lam,
-                                     ev["mu_s"], ev["mu_d"])
+    return friction.ikuta_next_modes(mode, ev.active, ev.f, ev.frame, ev.dp, lam,
+                                     ev.mu_s, ev.mu_d)
 
 
 def _substep(model, s: State, u, h):
@@ -151,13 +153,13 @@ def _substep(model, s: State, u, h):
             return None
         phi, lam, ev = sol
         if p.friction_law == "coulomb":
-            stick = ev["stick"]
-            new_mode = np.where(ev["active"], np.where(stick, friction.STICK, friction.SLIDE), friction.FREE)
+            stick = ev.stick
+            new_mode = np.where(ev.active, np.where(stick, friction.STICK, friction.SLIDE), friction.FREE)
             break
         new_mode = _next_modes(mode, lam, ev)
         if np.array_equal(new_mode, mode):
             break
-        lam = np.where(_multiplier(mode), ev["g"], 0.0)
+        lam = np.where(_multiplier(mode), ev.g, 0.0)
         mode = new_mode
     else:
         # the modes cycle (near rest the law is degenerate: displacements of 1e-15 m flip
@@ -169,8 +171,8 @@ def _substep(model, s: State, u, h):
             if sol is None:
                 return None
             phi, lam, ev = sol
-            limit = np.where(mode == friction.STATIC, ev["mu_s"], ev["mu_d"]) * ev["f"]
-            out = _multiplier(mode) & ev["active"] & (np.abs(lam) > limit * (1 + 1e-9))
+            limit = np.where(mode == friction.STATIC, ev.mu_s, ev.mu_d) * ev.f
+            out = _multiplier(mode) & ev.active & (np.abs(lam) > limit * (1 + 1e-9))
             if not np.any(out):
                 break
             mode = np.where(out, np.where(lam < 0, friction.KINETIC_POS, friction.KINETIC_NEG), mode).astype(np.int8)
@@ -178,13 +180,13 @@ def _substep(model, s: State, u, h):
         jammed = int(np.sum(_next_modes(mode, lam, ev) != mode))
         new_mode = mode
     q = kinematics.joint_angles(phi)
-    active = ev["active"]
-    g = ev["g"]
+    active = ev.active
+    g = ev.g
     u_t = np.where(active, -g / p.k_t, 0.0) if p.friction_law == "coulomb" else s.u_t
     return State(t=s.t + h, x_b=x_b1, v_b=u.v_proximal, q=q, qd=(q - s.q) / h,
                  mode=new_mode.astype(np.int8), u_t=u_t,
                  lam=np.where(_multiplier(new_mode), g, 0.0), g=g,
-                 F_x=float(-ev["F"][:, 0].sum()), jammed=jammed)
+                 F_x=float(-ev.F[:, 0].sum()), jammed=jammed)
 
 
 def _advance_interval(model, s, u, h, depth):

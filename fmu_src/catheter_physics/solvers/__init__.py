@@ -1,0 +1,1 @@
+"""Stage 4: the solvers that advance a State over a communication step (model.SOLVERS)."""
