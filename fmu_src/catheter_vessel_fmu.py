@@ -8,6 +8,7 @@ n_links, to resources/catheter_vessel_build.json; read per instance).
 `python build_fmu.py --vessel models/vessels/NAME.csv` builds it with a polyline vessel
 instead of the bend: the CSV ships in resources/ (its name in the build settings).
 """
+import dataclasses
 import math
 from pathlib import Path
 
@@ -104,7 +105,16 @@ def variable_table(n: int, vessel: str = None, radius_table: bool = False) -> li
         Var("contact.f_t", R, "output", "continuous", "Friction force at point i, signed "
             "(+ along the centerline's forward tangent)", "N", initial="calculated",
             display_unit="mN", size=n),
+        # appended by issue 11 part 3 / issue 13 (new value references after the above)
+        Var("vessel.beyond_end", I, "output", "discrete", "Points past the end of the "
+            "modelled centerline (a polyline's last or first point): there the wall is the "
+            "end segment's straight extension (a warning is logged when this becomes > 0)",
+            min=0, max=n, initial="calculated"),
     ]
+    # the geometric parameters' ranges are the physics' (catheter_physics.params.RANGES)
+    ranges = {fmi: (lo, hi) for fmi, lo, hi in cp.params.RANGES.values()}
+    rows = [dataclasses.replace(r, min=ranges[r.name][0], max=ranges[r.name][1])
+            if r.name in ranges else r for r in rows]
     if vessel is not None:
         drop = {"vessel.alpha", "vessel.x_bend"} | ({"vessel.R_v"} if radius_table else set())
         rows = [r for r in rows if r.name not in drop]

@@ -103,3 +103,72 @@ def test_points_on_the_centerline_are_not_in_contact_at_literal_radius():
     model = cp.build_model(cp.Params(alpha=0.2))
     out = cp.outputs(model, cp.initial_state(model), cp.Inputs())
     assert out["contact.count"] == 0 and out["contact.max_penetration"] == 0
+
+
+# ---- issue 11 part 3: unbounded end rays, beyond-the-end flag, geometric ranges --------
+def test_end_rays_are_unbounded():
+    """Far along an end ray (2 m, beyond the segments' 1 m direction vectors) a point on
+    the ray's line is on the centerline: no penetration, nearest point on the line."""
+    pts = np.array([[0, 0], [2e-3, 0], [3e-3, 1e-4]])
+    cl = vessel.polyline(pts)
+    e = (pts[2] - pts[1]) / np.hypot(*(pts[2] - pts[1]))
+    P = np.array([pts[2] + 2.0 * e + 3e-5 * np.array([-e[1], e[0]]),   # 2 m past the end
+                  [-2.0, -3e-5]])                                        # 2 m before the start
+    c, s, t, inv_rho = vessel.nearest(cl, P)
+    assert np.allclose(np.hypot(*(P - c).T), 3e-5, rtol=1e-9)
+    assert np.allclose(t, [e, [1.0, 0.0]]) and np.all(inv_rho == 0)
+    L = 2e-3 + np.hypot(1e-3, 1e-4)
+    assert s[0] == pytest.approx(L + 2.0, rel=1e-12) and s[1] == pytest.approx(-2.0, rel=1e-12)
+    assert (cl.s_lo, cl.s_hi) == (0.0, pytest.approx(L, rel=1e-15))
+
+
+def test_catheter_beyond_the_polyline_end_is_flagged_and_not_pushed():
+    """A catheter lying along the end ray, 1.5 m past the last point: no penetration (with
+    1 m end segments it was 0.5 m, an unbounded force), and every point counted."""
+    params = cp.Params(geometry="polyline", polyline=((0.0, 0.0), (3e-3, 0.0)))
+    model = cp.build_model(params)
+    s = cp.initial_state(model)
+    assert cp.outputs(model, s, cp.Inputs())["vessel.beyond_end"] == 0
+    s = cp.state.with_state(s, x_b=1.5)
+    out = cp.outputs(model, s, cp.Inputs())
+    assert out["contact.max_penetration"] == 0 and out["vessel.beyond_end"] == params.n_links
+    # partly past: the points beyond x = 3 mm
+    s = cp.state.with_state(s, x_b=1.55e-3)
+    assert cp.outputs(model, s, cp.Inputs())["vessel.beyond_end"] == 6   # x = 3.05 .. 3.55 mm
+
+
+def test_bends_are_modelled_to_infinity_unless_a_radius_table_ends():
+    model = cp.build_model(cp.Params(alpha=0.1))
+    s = cp.state.with_state(cp.initial_state(model), x_b=-5e-4)          # retracted
+    assert cp.outputs(model, s, cp.Inputs())["vessel.beyond_end"] == 0
+    model = cp.build_model(cp.Params(alpha=0.0, radius_table=((0.0, 6e-4), (1.5e-3, 6e-4))))
+    out = cp.outputs(model, cp.initial_state(model), cp.Inputs())
+    assert out["vessel.beyond_end"] == 5                                  # x = 1.6 .. 2.0 mm
+
+
+@pytest.mark.parametrize("kw, name", [
+    ({"x_bend": 1e20}, "vessel.x_bend"), ({"x_bend": -11.0}, "vessel.x_bend"),
+    ({"R_v": 1e20}, "vessel.R_v"), ({"R_c": 1e-9, "R_v": 1e-9}, "catheter.R_c"),
+    ({"link_length": 2.0}, "catheter.link_length"), ({"link_length": 1e-9}, "catheter.link_length"),
+    ({"link_length": 0.9, "n_links": 20}, "catheter.link_length"),        # 18 m of catheter
+    ({"geometry": "arc", "fillet_radius": 1e3}, "vessel.fillet_radius"),
+    ({"fillet_radius": -1e-3}, "vessel.fillet_radius"),
+    ({"geometry": "polyline", "polyline": ((0, 0), (3e-3, 0), (1e3, 0))}, "vessel.polyline"),
+    ({"radius_table": ((0.0, 6e-4), (0.0, 7e-4))}, "vessel.radius_table"),
+    ({"radius_table": ((0.0, 6e-4), (1.0, 0.5))}, "vessel.radius_table"),
+    # the straight catheter of t = 0 would lie outside the vessel (0.087 m from its axis)
+    ({"x_bend": -1.0, "alpha": 0.0873}, "vessel.x_bend"),
+])
+def test_geometric_parameters_out_of_range_are_model_errors(kw, name):
+    with pytest.raises(cp.ModelError) as e:
+        cp.build_model(cp.Params(**kw))
+    assert e.value.name == name
+
+
+def test_geometric_ranges_hold_at_their_limits():
+    """The declared limits themselves build and step to finite outputs."""
+    for kw in ({"x_bend": 10.0}, {"R_v": 0.1}, {"R_c": 1e-6, "R_v": 1e-6}, {"link_length": 1e-6},
+               {"link_length": 1.0, "n_links": 10}, {"x_bend": 0.0}):
+        model = cp.build_model(cp.Params(**kw))
+        s, out = cp.step(model, cp.initial_state(model), cp.Inputs(K_v=32 * cp.N_PER_MM15), 1e-3)
+        assert all(np.all(np.isfinite(v)) for v in out.values()), kw

@@ -142,9 +142,12 @@ def test_spec7_variables(md):
     assert b["vessel.K_v"] == ("0.0", None) and b["vessel.mu_s0"][0] == "0.0"
     assert [float(x) for x in b["vessel.alpha"]] == [-math.pi / 2, math.pi / 2]
     assert b["friction.law"] == ("1", "2") and b["contact.count"] == ("0", "20")
-    for n in ("catheter.K_c", "catheter.R_c", "catheter.link_length", "catheter.density",
-              "vessel.R_v", "contact.F_n", "contact.f_n[3]"):
+    for n in ("catheter.K_c", "catheter.density", "contact.F_n", "contact.f_n[3]"):
         assert b[n][0] == "0.0", n
+    # the geometric ranges are the physics' own (catheter_physics.params.RANGES, issue 11)
+    assert float(b["vessel.x_bend"][1]) == 10.0 and float(b["catheter.R_c"][0]) == 1e-6
+    for n in ("catheter.R_c", "catheter.link_length", "vessel.R_v", "vessel.x_bend"):
+        assert None not in b[n], n
 
 
 def test_units_structure_experiment_capabilities(md):

@@ -204,3 +204,16 @@ def test_coming_to_rest_keeps_friction_in_the_cone():
         worst = max(worst, float(np.max(np.abs(ft[on]) / (0.08 * fn[on]))))
         assert 0 <= out["proximal.F_x"] < 1e-3
     assert worst <= 1 + 1e-6
+
+
+def test_escape_past_the_polyline_end_follows_the_ray_and_is_counted():
+    """Issue 11: pushed 1 mm past a polyline's last point (8 deg bend at 2.5 mm, last point
+    at 3 mm), the catheter follows the end ray: forces stay those of a bend, and the points
+    past the last point are counted, from the tip backwards."""
+    p = cp.Params(geometry="polyline", polyline=((0.0, 0.0), (2.5e-3, 0.0), (3e-3, 0.5e-3 * math.tan(8 * DEG))),
+                  R_v=6e-4)
+    _, s, outs = run(p, cp.Inputs(K_v=32 * N, v_proximal=0.1), 0.02)
+    beyond = [o["vessel.beyond_end"] for o in outs]
+    assert beyond[0] == 0 and beyond[-1] >= 9 and all(np.diff(beyond) >= 0)
+    assert max(o["contact.max_penetration"] for o in outs) < 2e-5      # m: no runaway
+    assert max(o["proximal.F_x"] for o in outs) < 0.05                  # N

@@ -19,6 +19,7 @@ class Frame:
     t: np.ndarray        # unit forward tangent of the wall
     inv_rho: np.ndarray  # turning rate of n per tangential motion, 1/m (vessel.nearest)
     theta: np.ndarray    # contact angle between link and wall tangent, in [0, pi/2], rad
+    s: np.ndarray        # arclength of the nearest centerline point, m
 
 
 def frame(cl, P, phi, R_c, R_v):
@@ -33,7 +34,7 @@ def frame(cl, P, phi, R_c, R_v):
     delta = dist + R_c - vessel.radius(cl, s, R_v)
     cos_th = np.abs(np.cos(phi) * t[:, 0] + np.sin(phi) * t[:, 1])
     theta = np.arccos(np.minimum(cos_th, 1.0))
-    return Frame(delta, n, t, np.where(on, 0.0, inv_rho), theta)
+    return Frame(delta, n, t, np.where(on, 0.0, inv_rho), theta, s)
 
 
 def normal_magnitude(delta, K_v):

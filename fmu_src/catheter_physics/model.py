@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import forces, kinematics, vessel
+from . import contact, forces, kinematics, vessel
 from .errors import ModelError
 from .params import Inputs, Params, check_inputs, check_params, default_x_bend
 from .solvers import explicit, implicit
@@ -47,6 +47,19 @@ def build_model(p: Params) -> Model:
         raise ModelError("vessel.geometry", p.geometry, "must be 'bend', 'arc' or 'polyline'")
     if cl.radius_R.size and np.any(cl.radius_R < p.R_c):
         raise ModelError("vessel.radius_table", float(cl.radius_R.min()), f"radius below catheter.R_c = {p.R_c!r}")
+    # the straight catheter of t = 0 must lie in the vessel: its axis inside the lumen
+    # (|p_i - c_i| <= R_v, i.e. delta_i <= R_c); else the first step starts from a
+    # penetration of the order of the vessel's size
+    phi0 = np.zeros(p.n_links)
+    delta0 = contact.frame(cl, kinematics.points(0.0, phi0, p.link_length), np.append(phi0, 0.0),
+                           p.R_c, p.R_v).delta
+    if np.max(delta0) > p.R_c:
+        i = int(np.argmax(delta0))
+        name = "vessel.polyline" if p.geometry == "polyline" else "vessel.x_bend"
+        raise ModelError(name, x_bend if name == "vessel.x_bend" else "(points)",
+                         f"the straight catheter at t = 0 leaves the vessel: point p_{i} (x = "
+                         f"{i * p.link_length:.6g} m) is {delta0[i] + p.R_v - p.R_c:.6g} m from the "
+                         f"centerline, more than vessel.R_v; move the bend distally")
     q0 = np.asarray(p.q0, float) if p.q0 else np.zeros(p.n_links)
     m, I = kinematics.link_mass(p.R_c, p.link_length, p.density)
     return Model(p, cl, q0, m, I, x_bend)
@@ -76,4 +89,5 @@ def outputs(model: Model, s: State, u: Inputs) -> dict:
         "contact.max_penetration": float(max(fr.delta.max(), 0.0)),
         "contact.jammed": int(s.jammed),
         "joint.q": s.q.copy(), "contact.f_n": f, "contact.f_t": g,
+        "vessel.beyond_end": int(np.sum((fr.s < model.centerline.s_lo) | (fr.s > model.centerline.s_hi))),
     }

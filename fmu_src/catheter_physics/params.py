@@ -17,6 +17,20 @@ from .errors import ModelError
 
 N_PER_MM15 = 1e3 ** 1.5  # 1 N/mm^1.5 in N/m^1.5 (31622.78)
 
+# The geometric domain (m). The vessel queries work in absolute coordinates in float64,
+# against penetrations of um and below: within 10 m of the insertion point one ulp is
+# < 2e-15 m. Radii and links below 1 um are outside what the contact law describes.
+LENGTH_MIN, LENGTH_MAX, RADIUS_MAX = 1e-6, 10.0, 0.1
+# Params field -> (FMI name, min, max), inclusive: check_params enforces these, and the
+# FMU declares them as the variables' min/max.
+RANGES = {
+    "link_length": ("catheter.link_length", LENGTH_MIN, 1.0),
+    "R_c": ("catheter.R_c", LENGTH_MIN, RADIUS_MAX),
+    "R_v": ("vessel.R_v", LENGTH_MIN, RADIUS_MAX),
+    "x_bend": ("vessel.x_bend", -LENGTH_MAX, LENGTH_MAX),
+    "fillet_radius": ("vessel.fillet_radius", 0.0, LENGTH_MAX),
+}
+
 
 @dataclass(frozen=True)
 class Params:
@@ -133,10 +147,20 @@ def check_params(p: Params) -> None:
             _finite(fmi, getattr(p, fld))
     if not (isinstance(p.n_links, (int, np.integer)) and p.n_links >= 1):
         raise ModelError("catheter.n_links", p.n_links, "must be an integer >= 1")
-    for fmi in ("catheter.K_c", "catheter.R_c", "catheter.link_length", "catheter.density", "vessel.R_v"):
+    for fmi in ("catheter.K_c", "catheter.density"):
         v = getattr(p, NAMES[fmi][1])
         if v <= 0:
             raise ModelError(fmi, v, "must be > 0")
+    if not math.isnan(p.x_bend):
+        _finite("vessel.x_bend", p.x_bend)
+    _finite("vessel.fillet_radius", p.fillet_radius)
+    for fld, (fmi, lo, hi) in RANGES.items():
+        v = getattr(p, fld)
+        if not lo <= v <= hi and not (fld == "x_bend" and math.isnan(v)):
+            raise ModelError(fmi, v, f"must be in [{lo!r}, {hi!r}] m")
+    if p.n_links * p.link_length > LENGTH_MAX:
+        raise ModelError("catheter.link_length", p.link_length,
+                         f"the catheter (n l, n = {p.n_links}) must be at most {LENGTH_MAX!r} m long")
     if p.damping < 0:
         raise ModelError("catheter.damping", p.damping, "must be >= 0")
     if p.k_t <= 0:   # the coulomb law's spring elongation is -f_t/k_t
@@ -146,7 +170,6 @@ def check_params(p: Params) -> None:
         _finite(name, v)
         if v <= 0:
             raise ModelError(name, v, "must be > 0")
-    _finite("vessel.fillet_radius", p.fillet_radius)
     for name, arr in (("catheter.q0", p.q0), ("vessel.polyline", p.polyline), ("vessel.radius_table", p.radius_table)):
         if len(arr) and not np.all(np.isfinite(np.asarray(arr, float))):
             raise ModelError(name, arr, "must be finite numbers")
@@ -163,8 +186,14 @@ def check_params(p: Params) -> None:
                          "only Appendix A's law: use 'ikuta', or solver 'implicit'")
     if p.q0 and len(p.q0) != p.n_links:
         raise ModelError("catheter.q0", len(p.q0), f"needs {p.n_links} rest angles")
-    if not math.isnan(p.x_bend):
-        _finite("vessel.x_bend", p.x_bend)
+    if len(p.polyline) and not np.all(np.abs(np.asarray(p.polyline, float)) <= LENGTH_MAX):
+        raise ModelError("vessel.polyline", p.polyline, f"coordinates must be within +-{LENGTH_MAX!r} m")
+    if len(p.radius_table):
+        tab = np.asarray(p.radius_table, float)
+        if tab.ndim != 2 or tab.shape[1] != 2 or not np.all(np.abs(tab[:, 0]) <= 10 * LENGTH_MAX) \
+                or not np.all(tab[:, 1] <= RADIUS_MAX) or np.any(np.diff(tab[:, 0]) <= 0):
+            raise ModelError("vessel.radius_table", p.radius_table, "must be (s, R_v) rows with "
+                             f"increasing s (m) and R_v <= {RADIUS_MAX!r} m")
 
 
 # ---- SSP parameter sets (.ssv) -------------------------------------------------------

@@ -1,10 +1,15 @@
 """Stage 2a, geometry: vessel centerlines and nearest-point queries (SPEC 3).
 
 A centerline is a chain of primitives (straight segments, circular arcs) from the
-proximal end on. Its first and last segments continue as straight rays (`FAR` long),
-so no point is ever "past the end". The radius is constant or a table R_v(s) over the
-centerline's arclength s, which is 0 at x = 0 for the bends (the insertion point) and at
-the first given point for a polyline. All lengths m, angles rad.
+proximal end on. Its first and last segments continue as unbounded straight rays, so
+every point has a nearest centerline point and a finite penetration. The radius is
+constant or a table R_v(s) over the centerline's arclength s, which is 0 at x = 0 for the
+bends (the insertion point) and at the first given point for a polyline. The modelled
+part of the centerline is the arclength range [s_lo, s_hi]: a polyline's given points
+(and a radius table's range); a point whose nearest centerline point lies outside it is
+"beyond the end" (the rays extrapolate the data: model.outputs counts such points). The
+bends' two straight legs are themselves unbounded, so only a radius table limits them.
+All lengths m, angles rad.
 """
 import csv
 import math
@@ -14,7 +19,7 @@ import numpy as np
 
 from .errors import ModelError
 
-FAR = 1.0  # m: length of the end rays, far beyond any catheter here
+FAR = 1.0  # m: length of the end segments' direction vectors (the rays are unbounded)
 
 
 @dataclass(frozen=True)
@@ -29,11 +34,14 @@ class Centerline:
     arc_s0: np.ndarray     # (ma,) arclength at the start
     radius_s: np.ndarray   # (k,) table arclengths (empty: constant R_v)
     radius_R: np.ndarray   # (k,) table radii
+    s_lo: float            # modelled arclength range, m (module docstring)
+    s_hi: float
 
 
-def _build(pieces, R_v_table=(), s_start=0.0):
+def _build(pieces, R_v_table=(), s_start=0.0, s_range=(-math.inf, math.inf)):
     """pieces: ('seg', a, b) and ('arc', c, r, a0, sweep) in order along the centerline;
-    s_start is the arclength at the first piece's start."""
+    s_start is the arclength at the first piece's start, s_range the modelled range
+    (narrowed to a radius table's)."""
     segs, arcs, s = [], [], s_start
     for pc in pieces:
         if pc[0] == "seg":
@@ -51,7 +59,9 @@ def _build(pieces, R_v_table=(), s_start=0.0):
         seg_s0=np.array([x[2] for x in segs]),
         arc_c=np.array([x[0] for x in arcs]).reshape(-1, 2), arc_r=col(arcs, 1), arc_a0=col(arcs, 2),
         arc_sweep=col(arcs, 3), arc_s0=col(arcs, 4),
-        radius_s=tab[:, 0].copy(), radius_R=tab[:, 1].copy())
+        radius_s=tab[:, 0].copy(), radius_R=tab[:, 1].copy(),
+        s_lo=max(s_range[0], float(tab[:, 0].min())) if tab.size else s_range[0],
+        s_hi=min(s_range[1], float(tab[:, 0].max())) if tab.size else s_range[1])
 
 
 def bend(x_bend, alpha, radius_table=()):
@@ -92,7 +102,8 @@ def polyline(points, radius_table=()):
     P = P.copy()
     P[0] -= FAR * d[0] / L[0]
     P[-1] += FAR * d[-1] / L[-1]
-    return _build([("seg", P[i], P[i + 1]) for i in range(len(P) - 1)], radius_table, -FAR)
+    return _build([("seg", P[i], P[i + 1]) for i in range(len(P) - 1)], radius_table, -FAR,
+                  (0.0, float(L.sum())))
 
 
 def load_polyline_csv(path):
@@ -123,9 +134,9 @@ def nearest(cl: Centerline, P):
 
     Returns c (n, 2) the nearest points, s (n,) their arclength, t (n, 2) the unit forward
     tangent of the wall there, and inv_rho (n,) the rate (1/m) at which the direction
-    (P - c)/|P - c| turns per unit tangential motion of P: 0 on a straight segment,
-    1/|P - C| on an arc of centre C, 1/|P - c| where c is a vertex (a kink or an end),
-    whose wall tangent is taken perpendicular to P - c.
+    (P - c)/|P - c| turns per unit tangential motion of P: 0 on a straight segment or
+    ray, 1/|P - C| on an arc of centre C, 1/|P - c| where c is a vertex (a kink), whose
+    wall tangent is taken perpendicular to P - c.
     """
     best = np.full(P.shape[0], np.inf)
     c = np.zeros_like(P); s = np.zeros(P.shape[0]); t = np.zeros_like(P); inv_rho = np.zeros(P.shape[0])
@@ -133,7 +144,9 @@ def nearest(cl: Centerline, P):
         L2 = np.einsum("ij,ij->i", cl.seg_d, cl.seg_d)
         rel = P[:, None, :] - cl.seg_a[None]                              # (n, m, 2)
         tau_raw = np.einsum("nmj,mj->nm", rel, cl.seg_d) / L2
-        tau = np.clip(tau_raw, 0.0, 1.0)
+        lo = np.zeros(L2.size); lo[0] = -np.inf        # the end segments are rays
+        hi = np.ones(L2.size); hi[-1] = np.inf
+        tau = np.clip(tau_raw, lo, hi)
         # off a segment's interior the distance is the perpendicular one, taken as a cross
         # product so that a point on the line is at exactly 0 (no round-off "contact" when
         # R_v = R_c); past its ends it is the distance to the end point
