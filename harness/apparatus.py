@@ -45,8 +45,9 @@ F_s = F_n cos a (tan a - mu_d), which the soft spring (L k = 1.6 N) only gives w
 swung by degrees: d_t of mm, d_n of tens of um.
 
 Recording: samples at `rate` Hz from y = 0 plus the breakaway instant(s) (as a peak-hold
-would), so noise-free data carries mu_s exactly. Optional noise: relative Gaussian error
-(std = noise * reading) on y, theta, F_a and F_v, independently per sample.
+would), so noise-free data carries mu_s exactly. Optional noise, Gaussian, independent per
+sample: relative (std = noise * reading) on F_a and F_v, and on y and theta unless absolute
+sensor noise is given for them (std in mm and deg: a displacement sensor and an encoder).
 
 CLI: python -m harness apparatus --kv 32 --mu-s 0.144,-0.0047 --mu-d 0.094,-0.0034 --out DIR
 """
@@ -157,27 +158,59 @@ def simulate_trial(alpha_deg: float, K_v: float, mu_s: float, mu_d: float, kt_ra
     return np.array(rows, SAMPLE_DTYPE)
 
 
-def add_noise(samples: np.ndarray, noise: float, rng: np.random.Generator) -> np.ndarray:
-    """Relative Gaussian measurement error on y, theta, F_a, F_v (t is the clock)."""
+def add_noise(samples: np.ndarray, noise: float, rng: np.random.Generator,
+              noise_y_mm: float | None = None, noise_theta_deg: float | None = None) -> np.ndarray:
+    """Gaussian measurement error, independent per sample (t is the clock): relative
+    (std = noise * reading) on F_a and F_v, and on y and theta unless their absolute sensor
+    noise is given (std noise_y_mm in mm, noise_theta_deg in deg; 0 = exact)."""
     out = samples.copy()
-    for c in ("y_mm", "theta_deg", "F_a_N", "F_v_N"):
-        out[c] = samples[c] * (1 + noise * rng.standard_normal(len(samples)))
+    n = len(samples)
+    for c, absolute in (("y_mm", noise_y_mm), ("theta_deg", noise_theta_deg), ("F_a_N", None), ("F_v_N", None)):
+        if absolute is None:
+            out[c] = samples[c] * (1 + noise * rng.standard_normal(n))
+        else:
+            out[c] = samples[c] + absolute * rng.standard_normal(n)
     return out
+
+
+def _check_noise(noise, noise_y_mm, noise_theta_deg) -> None:
+    for name, v in (("noise", noise), ("noise_y_mm", noise_y_mm), ("noise_theta_deg", noise_theta_deg)):
+        if v is not None and not (v >= 0 and math.isfinite(v)):
+            raise ValueError(f"{name} = {v!r}: must be >= 0")
+
+
+def simulate_set(K_v: float, mu_s, mu_d, alphas=PAPER_ALPHAS, kt_ratio: float = KT_RATIO,
+                 depth: float = 1.0, speed: float = 1.0, rate: float = 1000.0) -> dict:
+    """Noise-free trials {alpha_deg: samples} for mu lines mu_s, mu_d ((a, b) each)."""
+    return {al: simulate_trial(al, K_v, mu_at(mu_s, al), mu_at(mu_d, al), kt_ratio, depth=depth,
+                               speed=speed, rate=rate) for al in alphas}
+
+
+def noisy_set(clean: dict, specimens: int, rng: np.random.Generator, noise: float = 0.0,
+              noise_y_mm: float | None = None, noise_theta_deg: float | None = None) -> list:
+    """`specimens` measurements of each clean trial, noise as `add_noise` (the specimens of
+    one alpha differ by their noise only): [(meta, samples), ...]."""
+    noisy = noise or noise_y_mm or noise_theta_deg
+    return [({"file": f"a{al:g}_s{sp}.csv", "alpha_deg": al, "specimen": str(sp)},
+             add_noise(c, noise, rng, noise_y_mm, noise_theta_deg) if noisy else c)
+            for al, c in clean.items() for sp in range(1, specimens + 1)]
 
 
 def generate(out, K_v: float, mu_s, mu_d, alphas=PAPER_ALPHAS, specimens: int = 3, noise: float = 0.0,
              seed: int = 0, kt_ratio: float = KT_RATIO, depth: float = 1.0, speed: float = 1.0,
-             rate: float = 1000.0, command: str | None = None) -> list:
+             rate: float = 1000.0, command: str | None = None, noise_y_mm: float | None = None,
+             noise_theta_deg: float | None = None) -> list:
     """Write a trial folder: `specimens` trials per alpha, plus apparatus.json (the truth)
-    and README.md (labelled SYNTHETIC, with the command and seed). mu_s, mu_d: (a, b) lines.
-    Returns [(meta, samples), ...]."""
+    and README.md (labelled SYNTHETIC, with the command and seed). mu_s, mu_d: (a, b) lines;
+    noise as `add_noise`. Returns [(meta, samples), ...]."""
     if not (K_v > 0 and math.isfinite(K_v)):
         raise ValueError(f"K_v = {K_v!r}: must be a positive number (N/mm^1.5)")
     for name, v in (("kt_ratio", kt_ratio), ("depth", depth), ("speed", speed), ("rate", rate)):
         if not (v > 0 and math.isfinite(v)):
             raise ValueError(f"{name} = {v!r}: must be > 0")
-    if not (noise >= 0 and math.isfinite(noise)) or specimens < 1:
-        raise ValueError(f"noise = {noise!r} must be >= 0 and specimens = {specimens!r} >= 1")
+    _check_noise(noise, noise_y_mm, noise_theta_deg)
+    if specimens < 1:
+        raise ValueError(f"specimens = {specimens!r}: must be >= 1")
     for al in alphas:
         ms, md = mu_at(mu_s, al), mu_at(mu_d, al)
         if not 0 < al < 90:
@@ -185,18 +218,13 @@ def generate(out, K_v: float, mu_s, mu_d, alphas=PAPER_ALPHAS, specimens: int = 
         if not 0 <= md <= ms:
             raise ValueError(f"at alpha = {al:g} deg mu_s = {ms:.4g}, mu_d = {md:.4g}: "
                              f"need 0 <= mu_d <= mu_s")
-    rng = np.random.default_rng(seed)
-    trials = []
-    for al in alphas:
-        clean = simulate_trial(al, K_v, mu_at(mu_s, al), mu_at(mu_d, al), kt_ratio,
-                               depth=depth, speed=speed, rate=rate)
-        for sp in range(1, specimens + 1):
-            meta = {"file": f"a{al:g}_s{sp}.csv", "alpha_deg": al, "specimen": str(sp)}
-            trials.append((meta, add_noise(clean, noise, rng) if noise else clean))
+    clean = simulate_set(K_v, mu_s, mu_d, alphas, kt_ratio, depth, speed, rate)
+    trials = noisy_set(clean, specimens, np.random.default_rng(seed), noise, noise_y_mm, noise_theta_deg)
     write_trials(out, trials)
     truth = {"K_v_N_per_mm1.5": K_v, "mu_s_line": list(mu_s), "mu_d_line": list(mu_d),
              "mu_line_form": "a + b*alpha_deg", "alphas_deg": list(alphas), "specimens": specimens,
-             "noise_rel": noise, "seed": seed, "kt_ratio": kt_ratio, "depth_mm": depth,
+             "noise_rel": noise, "noise_y_mm": noise_y_mm, "noise_theta_deg": noise_theta_deg,
+             "seed": seed, "kt_ratio": kt_ratio, "depth_mm": depth,
              "speed_mm_per_s": speed, "rate_Hz": rate, "L_mm": L_MM, "k_N_per_mm": K_N_PER_MM,
              "command": command}
     out = Path(out)
@@ -207,12 +235,21 @@ def generate(out, K_v: float, mu_s, mu_d, alphas=PAPER_ALPHAS, specimens: int = 
         f"- K_v = {K_v:g} N/mm^1.5; mu_s = {mu_s[0]:g} + ({mu_s[1]:g})*alpha_deg; "
         f"mu_d = {mu_d[0]:g} + ({mu_d[1]:g})*alpha_deg\n"
         f"- alphas {', '.join(f'{x:g}' for x in alphas)} deg, {specimens} specimen(s) each; "
-        f"tangential compliance c_t = {kt_ratio:g}; relative noise {noise:g}; seed {seed}\n"
+        f"tangential compliance c_t = {kt_ratio:g}; {noise_text(noise, noise_y_mm, noise_theta_deg)}; seed {seed}\n"
         f"- descent {depth:g} mm at {speed:g} mm/s, sampled at {rate:g} Hz plus the breakaway instant\n\n"
         + (f"Command:\n\n    {command}\n\n" if command else "")
         + "Files: `trials.csv` (file,alpha_deg,specimen), one CSV per trial "
           "(t_s,y_mm,theta_deg,F_a_N,F_v_N), `apparatus.json` (the parameters given).\n")
     return trials
+
+
+def noise_text(noise, noise_y_mm=None, noise_theta_deg=None) -> str:
+    """E.g. 'relative noise 0.03 on F_a, F_v; absolute y 0.02 mm, theta 0.2 deg'."""
+    rel = ["F_a", "F_v"] + [c for c, v in (("y", noise_y_mm), ("theta", noise_theta_deg)) if v is None]
+    text = f"relative noise {noise:g} on {', '.join(rel)}"
+    ab = [f"{c} {v:g} {u}" for c, v, u in (("y", noise_y_mm, "mm"), ("theta", noise_theta_deg, "deg"))
+          if v is not None]
+    return text + ("; absolute " + ", ".join(ab) if ab else "")
 
 
 def _run(args) -> int:
@@ -222,11 +259,15 @@ def _run(args) -> int:
         command = shlex.join(["python", "-m", "harness", "apparatus", "--kv", f"{args.kv:g}",
                               "--mu-s", args.mu_s, "--mu-d", args.mu_d, "--alphas", args.alphas,
                               "--specimens", str(args.specimens), "--noise", f"{args.noise:g}",
+                              *(["--noise-y-mm", f"{args.noise_y_mm:g}"] if args.noise_y_mm is not None else []),
+                              *(["--noise-theta-deg", f"{args.noise_theta_deg:g}"]
+                                if args.noise_theta_deg is not None else []),
                               "--seed", str(args.seed), "--kt-ratio", f"{args.kt_ratio:g}",
                               "--depth", f"{args.depth:g}", "--speed", f"{args.speed:g}",
                               "--rate", f"{args.rate:g}", "--out", str(args.out)])
         generate(args.out, args.kv, mu_s, mu_d, alphas, args.specimens, args.noise, args.seed,
-                 args.kt_ratio, args.depth, args.speed, args.rate, command)
+                 args.kt_ratio, args.depth, args.speed, args.rate, command, args.noise_y_mm,
+                 args.noise_theta_deg)
     except (ValueError, TrialDataError) as e:
         print(f"error: {e}")
         return 2
@@ -247,7 +288,12 @@ def register(subparsers) -> None:
                    help="specimen slopes, deg (default the paper's 5,8,12,15,20,25)")
     p.add_argument("--specimens", type=int, default=3, help="trials per alpha (default 3)")
     p.add_argument("--noise", type=float, default=0.0, metavar="REL",
-                   help="relative measurement noise (std/reading) on y, theta, F_a, F_v (default 0)")
+                   help="relative measurement noise (std/reading) on F_a, F_v, and on y, theta "
+                        "unless --noise-y-mm / --noise-theta-deg are given (default 0)")
+    p.add_argument("--noise-y-mm", type=float, default=None, metavar="MM",
+                   help="absolute sensor noise (std) on y, mm, instead of the relative one")
+    p.add_argument("--noise-theta-deg", type=float, default=None, metavar="DEG",
+                   help="absolute sensor noise (std) on theta, deg, instead of the relative one")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     p.add_argument("--kt-ratio", type=float, default=KT_RATIO, metavar="C_T",
                    help=f"tangential specimen stiffness c_t*K_v*sqrt(d_n) (1 = Mindlin half-space; "
