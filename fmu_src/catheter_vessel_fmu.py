@@ -110,6 +110,21 @@ def variable_table(n: int, vessel: str = None, radius_table: bool = False) -> li
             "modelled centerline (a polyline's last or first point): there the wall is the "
             "end segment's straight extension (a warning is logged when this becomes > 0)",
             min=0, max=n, initial="calculated"),
+        Var("contact.model", I, O, "fixed", "Contact model: 1 = points at the link ends with "
+            "f_n = K_v delta^1.5 each (the paper's); 2 = line contact along each link, "
+            "(K_v / contact.l_ref) delta(s)^1.5 per unit length", start=_P.contact_model,
+            min=1, max=2, initial="exact"),
+        Var("contact.l_ref", R, O, "fixed", "Line contact (contact.model = 2): the length "
+            "over which the wall stiffness K_v acts (the paper's link length: line and point "
+            "models carry the same stiffness at n = 20)", "m", _P.l_ref, initial="exact",
+            display_unit="mm"),
+        Var("catheter.EI", R, O, "fixed", "Bending stiffness: 0 = catheter.K_c at every "
+            "joint (the paper's chain); > 0 = joint stiffnesses EI/l, 2 EI/l at the base "
+            "(the chain converges to an Euler-Bernoulli beam)", "N.m2", _P.EI, min=0.0,
+            initial="exact"),
+        Var("vessel.fillet_radius", R, O, "fixed", "Radius of the circular arc that rounds "
+            "the centerline's kink (a polyline vessel: each corner); 0 = the paper's kink",
+            "m", _P.fillet_radius, initial="exact", display_unit="mm"),
     ]
     # the geometric parameters' ranges are the physics' (catheter_physics.params.RANGES)
     ranges = {fmi: (lo, hi) for fmi, lo, hi in cp.params.RANGES.values()}

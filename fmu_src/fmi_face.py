@@ -115,6 +115,7 @@ UNITS = {
     "N.m": Unit({"kg": 1, "m": 2, "s": -2}, (("N.mm", 1e3, 0.0),)),
     "N.m/rad": Unit({"kg": 1, "m": 2, "s": -2, "rad": -1}, (("N.mm/rad", 1e3, 0.0),)),
     "N.m.s/rad": Unit({"kg": 1, "m": 2, "s": -1, "rad": -1}),
+    "N.m2": Unit({"kg": 1, "m": 3, "s": -2}),                 # bending stiffness EI
     "kg": Unit({"kg": 1}),
     "kg/m3": Unit({"kg": 1, "m": -3}),
     "kg.m2": Unit({"kg": 1, "m": 2}),

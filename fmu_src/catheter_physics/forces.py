@@ -1,8 +1,20 @@
 """Stages 2-3 together: the wall's forces on the chain at given link angles (SPEC 4).
 
-`wall` gives the contact geometry and the normal forces of Eq. 10; `evaluate` adds the
-friction law at fixed friction modes and the local force Jacobian that the implicit
-solver's Newton iteration needs. Plain arrays in, a frozen `Forces` out.
+`wall` gives the contact geometry and the normal forces of Eq. 10 at the link ends;
+`evaluate` adds the friction law at fixed friction modes and the local force Jacobian
+that the implicit solver's Newton iteration needs. Plain arrays in, a frozen `Forces` out.
+
+Two contact models (Params.contact_model):
+1. points at link ends (the paper's): the wall acts at p_k with |f_n| = K_v delta^1.5.
+2. line: the wall acts along link k's whole length with force per unit length
+   (K_v / l_ref) delta(s)^1.5 along -n(s), integrated by LINE_NODES-point Gauss-Legendre
+   quadrature (its error: tests/test_physics_line_contact.py). Friction stays one mode
+   and multiplier per link: it acts at the link's centre of pressure x_c (the normal
+   forces' centroid, at arm a_c l behind p_k) along the wall tangent there, with the
+   link's resultant normal force |f_n,k| = the sum of the nodes' |f_n|, and the step's
+   displacement of the material point at x_c. The link's force is returned as its
+   resultant F_k and its first moment H_k = sum a F (the arm a l measured back from p_k),
+   so that its moment about p_{k-1} is l u_k x (F_k - H_k).
 """
 from __future__ import annotations
 
@@ -11,6 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import contact, friction, kinematics
+
+LINE_NODES = 4
+_XI, _W = np.polynomial.legendre.leggauss(LINE_NODES)
+LINE_ARM = (1 - _XI) / 2       # a_j: node j lies at p_k - a_j l u_k
+LINE_WEIGHT = _W / 2           # sums to 1
 
 
 @dataclass(frozen=True)
@@ -30,7 +47,11 @@ class Forces:
     dcl: np.ndarray
     stick: np.ndarray | None  # coulomb: the spring sticks (None for ikuta)
     F: np.ndarray         # total force -|f_n| n + g t, N
-    A: np.ndarray         # dF/dP (n, 2, 2) at fixed modes, N/m
+    A: np.ndarray         # dF/dP (n, 2, 2) at fixed modes, N/m; line: dF/dz (n, 2, 3), z = (p_k, phi_k)
+    H: np.ndarray | None = None    # line: first moment of the link's forces, N (module docstring)
+    dH: np.ndarray | None = None   # line: dH/dz (n, 2, 3)
+    arm: np.ndarray | None = None  # line: a_c, the centre of pressure's arm (x_c = p_k - a_c l u_k)
+    max_delta: float | None = None # line: largest penetration over the nodes, m
 
 
 def wall(model, u, x_b, phi):
@@ -42,17 +63,19 @@ def wall(model, u, x_b, phi):
     return pts, fr, f, fp
 
 
-def evaluate(model, u, x_b, phi, dp_of, mode, lam, u_t) -> Forces:
+def evaluate(model, u, x_b, phi, P_old, phi_old, mode, lam, u_t) -> Forces:
     """Contact and friction forces of the chain at link angles phi (SPEC 4).
 
-    dp_of(P) gives each point's displacement over the step (or its velocity: both laws
-    only use its direction); mode, lam, u_t are the friction modes, multipliers and
-    coulomb spring elongations of the points (State)."""
+    P_old, phi_old: the points p_1..p_n and link angles at the start of the step (the
+    friction laws use the displacement over the step); mode, lam, u_t are the friction
+    modes, multipliers and coulomb spring elongations of the points or links (State)."""
+    if model.p.contact_model == 2:
+        return _evaluate_line(model, u, x_b, phi, P_old, phi_old, mode, lam, u_t)
     p = model.p
     pts, fr, f, fp = wall(model, u, x_b, phi)
     active = fr.delta > 0
     mu_s, mu_d = friction.coefficients(fr.theta, u.mu_s0, u.mu_d0, u.mu_s_slope, u.mu_d_slope)
-    dp = dp_of(pts[1:])
+    dp = pts[1:] - P_old
     if p.friction_law == "ikuta":
         g, dg, mult, c, dc, dcl = friction.ikuta(mode, f, fp, fr, dp, lam, mu_s, mu_d)
         mult = mult & active
@@ -72,3 +95,97 @@ def evaluate(model, u, x_b, phi, dp_of, mode, lam, u_t) -> Forces:
          - (g * k)[:, None, None] * n[:, :, None] * t[:, None, :]
          + t[:, :, None] * dg[:, None, :])
     return Forces(fr, f, active, mu_s, mu_d, dp, g, mult, c, dc, dcl, stick, F, A)
+
+
+def line_nodes(model, u, x_b, phi):
+    """Quadrature nodes of the line model: (points p_0..p_n, nodes X (n, m, 2), their
+    contact Frame (flat, n*m), the nodes' |f_n| weighted for the integral (n, m), N, and
+    its derivative along delta (n, m), N/m)."""
+    p = model.p
+    l = p.link_length
+    pts = kinematics.points(x_b, phi, l)
+    U = np.stack((np.cos(phi), np.sin(phi)), axis=1)
+    X = pts[1:, None, :] - (LINE_ARM * l)[None, :, None] * U[:, None, :]
+    fr = contact.frame(model.centerline, X.reshape(-1, 2), np.repeat(phi, LINE_NODES), p.R_c, p.R_v)
+    f, fp = contact.normal_magnitude(fr.delta, u.K_v)
+    Wn = LINE_WEIGHT * (l / p.l_ref)
+    n = phi.size
+    return pts, X, fr, f.reshape(n, -1) * Wn, fp.reshape(n, -1) * Wn
+
+
+def line_energy(model, u, x_b, phi):
+    """Elastic energy stored in the wall, J: the integral of 0.4 (K_v / l_ref) delta^2.5
+    along the catheter (contact.model 2; same quadrature), or the sum of 0.4 K_v
+    delta_i^2.5 over the link ends (contact.model 1)."""
+    p = model.p
+    if p.contact_model == 2:
+        _, _, fr, _, _ = line_nodes(model, u, x_b, phi)
+        d = np.maximum(fr.delta, 0.0).reshape(phi.size, -1)
+        return float(np.sum(0.4 * u.K_v * d ** 2.5 * LINE_WEIGHT * (p.link_length / p.l_ref)))
+    _, fr, _, _ = wall(model, u, x_b, phi)
+    return float(np.sum(0.4 * u.K_v * np.maximum(fr.delta, 0.0) ** 2.5))
+
+
+def _evaluate_line(model, u, x_b, phi, P_old, phi_old, mode, lam, u_t) -> Forces:
+    """evaluate for the line model (module docstring). Derivatives are with respect to
+    each link's own pose z = (p_k (2), phi_k): the node at arm a lies at p_k - a l u_k."""
+    p = model.p
+    l = p.link_length
+    n = phi.size
+    pts, X, fr, fw, fpw = line_nodes(model, u, x_b, phi)
+    P = pts[1:]
+    U = np.stack((np.cos(phi), np.sin(phi)), axis=1)
+    dU = np.stack((-U[:, 1], U[:, 0]), axis=1)
+    a = LINE_ARM[None, :]
+    nn = fr.n.reshape(n, -1, 2); tt = fr.t.reshape(n, -1, 2); kk = fr.inv_rho.reshape(n, -1)
+    # nodes: force -fw n, its derivative along the node's position, and d x_node/d phi_k
+    An = (-fpw[..., None, None] * nn[..., :, None] * nn[..., None, :]
+          - (fw * kk)[..., None, None] * tt[..., :, None] * tt[..., None, :])     # (n, m, 2, 2)
+    dx_phi = -(a * l)[..., None] * dU[:, None, :]                                # (n, m, 2)
+    dFn = np.concatenate((An, np.einsum("kjab,kjb->kja", An, dx_phi)[..., None]), axis=3)
+    Fn = -(fw[..., None] * nn)
+    F_n, H_n = Fn.sum(axis=1), (a[..., None] * Fn).sum(axis=1)
+    dF_n, dH_n = dFn.sum(axis=1), (a[..., None, None] * dFn).sum(axis=1)
+    # resultant normal force and the centre of pressure's arm
+    dfj = np.concatenate((nn, np.einsum("kja,kja->kj", nn, dx_phi)[..., None]), axis=2) * fpw[..., None]
+    f, df = fw.sum(axis=1), dfj.sum(axis=1)                                      # (n,), (n, 3)
+    S, dS = (a * fw).sum(axis=1), (a[..., None] * dfj).sum(axis=1)
+    on = f > 0
+    fs = np.where(on, f, 1.0)
+    arm = np.where(on, S / fs, 0.5)
+    darm = np.where(on[:, None], (dS - arm[:, None] * df) / fs[:, None], 0.0)
+    # the friction point and its displacement over the step (the material point at x_c)
+    xc = P - (arm * l)[:, None] * U
+    Dxc = np.concatenate((np.broadcast_to(np.eye(2), (n, 2, 2)), (-(arm * l)[:, None] * dU)[..., None]), axis=2)
+    Dxc = Dxc - l * U[:, :, None] * darm[:, None, :]
+    U_old = np.stack((np.cos(phi_old), np.sin(phi_old)), axis=1)
+    dp = P - P_old - (arm * l)[:, None] * (U - U_old)
+    Ddp = Dxc + l * U_old[:, :, None] * darm[:, None, :]
+    frc = contact.frame(model.centerline, xc, phi, p.R_c, p.R_v)
+    nc, tc, kc = frc.n, frc.t, frc.inv_rho
+    active = on
+    mu_s, mu_d = friction.coefficients(frc.theta, u.mu_s0, u.mu_d0, u.mu_s_slope, u.mu_d_slope)
+    vn, vt = np.einsum("ij,ij->i", nc, dp), np.einsum("ij,ij->i", tc, dp)
+    tDx = np.einsum("ia,iaz->iz", tc, Dxc)              # tangential motion of x_c per dz
+    dvn = np.einsum("ia,iaz->iz", nc, Ddp) + (kc * vt)[:, None] * tDx
+    dvt = np.einsum("ia,iaz->iz", tc, Ddp) - (kc * vn)[:, None] * tDx
+    if p.friction_law == "ikuta":
+        g, mult, c, (g_f, c_f, c_vt, c_vn), dcl = friction.ikuta_law(mode, f, vn, vt, lam, mu_s, mu_d)
+        mult = mult & active
+        g = np.where(active, g, 0.0)
+        dg = np.where(active[:, None], g_f[:, None] * df, 0.0)
+        dc = c_f[:, None] * df + c_vt[:, None] * dvt + c_vn[:, None] * dvn
+        stick = None
+    else:
+        g, stick, g_f, g_vt = friction.coulomb_law(mode != friction.SLIDE, f, vt, u_t, p.k_t, mu_s, mu_d)
+        dg = g_f[:, None] * df + g_vt[:, None] * dvt
+        mult = np.zeros_like(active)
+        c = dcl = np.zeros_like(f)
+        dc = np.zeros((n, 3))
+    Ft = g[:, None] * tc
+    dFt = tc[:, :, None] * dg[:, None, :] - (g * kc)[:, None, None] * nc[:, :, None] * tDx[:, None, :]
+    F = F_n + Ft
+    H = H_n + arm[:, None] * Ft
+    dH = dH_n + arm[:, None, None] * dFt + Ft[:, :, None] * darm[:, None, :]
+    return Forces(frc, f, active, mu_s, mu_d, dp, g, mult, c, dc, dcl, stick, F, dF_n + dFt,
+                  H, dH, arm, float(max(fr.delta.max(), 0.0)))

@@ -43,8 +43,9 @@ def ikuta_velocity(f, fr, v, mu_s, mu_d):
     return np.where(in_cone, -f * vt / np.where(vn > 0, vn, 1.0), -mu_d * f * np.sign(vt))
 
 
-def ikuta(mode, f, fp, fr, dp, lam, mu_s, mu_d):
-    """Appendix A (SPEC 4) at the end of an implicit step, for points in fixed modes.
+def ikuta_law(mode, f, vn, vt, lam, mu_s, mu_d):
+    """Appendix A (SPEC 4) at the end of an implicit step, for points in fixed modes, in
+    terms of |f_n| and the normal and tangential displacements vn, vt of the step.
 
     KINETIC_POS/NEG: g = -/+ mu_d|f_n| (sliding forward/backward).
     STATIC: g = lam, a multiplier with the constraint |f_n| v_t + lam v_n = 0, i.e. the
@@ -52,19 +53,28 @@ def ikuta(mode, f, fp, fr, dp, lam, mu_s, mu_d):
     as v -> 0, where it holds the point (v_t = 0) instead of dividing by v_n.
     HOLD: g = lam with the constraint v_t = 0 (SPEC 4's reversal while unloading).
     FREE: no friction.
-    Returns g, dg/dp, the multiplier mask, and the constraint c with dc/dp and dc/dlam.
+    Returns g, the multiplier mask, the constraint c, the partials (dg/d|f_n|, dc/d|f_n|,
+    dc/dvt, dc/dvn) and dc/dlam.
     """
-    vn, vt, dvn, dvt = _rates(fr, dp)
     kin = (mode == KINETIC_POS) | (mode == KINETIC_NEG)
     s = np.where(mode == KINETIC_POS, 1.0, -1.0)
     st, hold = mode == STATIC, mode == HOLD
     mult = st | hold
     g = np.where(kin, -s * mu_d * f, np.where(mult, lam, 0.0))
-    dg = np.where(kin[:, None], (-s * mu_d * fp)[:, None] * fr.n, 0.0)
+    g_f = np.where(kin, -s * mu_d, 0.0)
     c = np.where(st, f * vt + lam * vn, np.where(hold, vt, 0.0))
-    dc = np.where(st[:, None], (fp * vt)[:, None] * fr.n + f[:, None] * dvt + lam[:, None] * dvn,
-                  np.where(hold[:, None], dvt, 0.0))
-    dcl = np.where(st, vn, 0.0)
+    c_f, c_vn = np.where(st, vt, 0.0), np.where(st, lam, 0.0)
+    c_vt = np.where(st, f, np.where(hold, 1.0, 0.0))
+    return g, mult, c, (g_f, c_f, c_vt, c_vn), np.where(st, vn, 0.0)
+
+
+def ikuta(mode, f, fp, fr, dp, lam, mu_s, mu_d):
+    """ikuta_law at points (displacement dp over the step, d|f_n|/dP = fp n): returns g,
+    dg/dp, the multiplier mask, and the constraint c with dc/dp and dc/dlam."""
+    vn, vt, dvn, dvt = _rates(fr, dp)
+    g, mult, c, (g_f, c_f, c_vt, c_vn), dcl = ikuta_law(mode, f, vn, vt, lam, mu_s, mu_d)
+    dg = (g_f * fp)[:, None] * fr.n
+    dc = (c_f * fp)[:, None] * fr.n + c_vt[:, None] * dvt + c_vn[:, None] * dvn
     return g, dg, mult, c, dc, dcl
 
 
@@ -96,16 +106,23 @@ def ikuta_next_modes(mode, active, f, fr, dp, lam, mu_s, mu_d):
     return np.where(active, new, FREE).astype(np.int8)
 
 
-def coulomb(stuck, f, fp, fr, dp, u_old, k_t, mu_s, mu_d):
+def coulomb_law(stuck, f, vt, u_old, k_t, mu_s, mu_d):
     """Regularised stick-slip (SPEC 4): a tangential spring k_t (N/m) with elongation u
     (m) sticks while |k_t u| <= mu_lim |f_n| and slides at mu_lim |f_n| otherwise, with
-    mu_lim = mu_s for a point stuck at the start of the step, mu_d for a sliding one."""
-    _, vt, _, dvt = _rates(fr, dp)
+    mu_lim = mu_s for a point stuck at the start of the step, mu_d for a sliding one.
+    Returns g, the stick mask and the partials dg/d|f_n|, dg/dvt."""
     mu_lim = np.where(stuck, mu_s, mu_d)
     trial = -k_t * (u_old + vt)
     lim = mu_lim * f
     stick = np.abs(trial) <= lim
     sg = np.sign(trial)
     g = np.where(stick, trial, sg * lim)
-    dg = np.where(stick[:, None], -k_t * dvt, (sg * mu_lim * fp)[:, None] * fr.n)
+    return g, stick, np.where(stick, 0.0, sg * mu_lim), np.where(stick, -k_t, 0.0)
+
+
+def coulomb(stuck, f, fp, fr, dp, u_old, k_t, mu_s, mu_d):
+    """coulomb_law at points (as ikuta): returns g, dg/dp and the stick mask."""
+    _, vt, _, dvt = _rates(fr, dp)
+    g, stick, g_f, g_vt = coulomb_law(stuck, f, vt, u_old, k_t, mu_s, mu_d)
+    dg = (g_f * fp)[:, None] * fr.n + g_vt[:, None] * dvt
     return g, dg, stick

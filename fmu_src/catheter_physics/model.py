@@ -32,16 +32,20 @@ class Model:
     m: float            # link mass, kg
     I: float            # link inertia about its centre, kg m^2
     x_bend: float       # m
+    K: np.ndarray       # joint stiffnesses, N m/rad (joint_stiffness)
 
 
 def build_model(p: Params) -> Model:
     check_params(p)
     x_bend = default_x_bend(p) if math.isnan(p.x_bend) else p.x_bend
-    if p.geometry == "bend":
+    if p.geometry == "bend" and p.fillet_radius == 0:
         cl = vessel.bend(x_bend, p.alpha, p.radius_table)
-    elif p.geometry == "arc":
+    elif p.geometry in ("bend", "arc"):
         cl = vessel.arc_bend(x_bend, p.alpha, p.fillet_radius, p.radius_table)
     elif p.geometry == "polyline":
+        if p.fillet_radius != 0:
+            raise ModelError("vessel.fillet_radius", p.fillet_radius, "rounding a polyline "
+                             "vessel's corners is not implemented: use 0")
         cl = vessel.polyline(p.polyline, p.radius_table)
     else:
         raise ModelError("vessel.geometry", p.geometry, "must be 'bend', 'arc' or 'polyline'")
@@ -62,7 +66,33 @@ def build_model(p: Params) -> Model:
                          f"centerline, more than vessel.R_v; move the bend distally")
     q0 = np.asarray(p.q0, float) if p.q0 else np.zeros(p.n_links)
     m, I = kinematics.link_mass(p.R_c, p.link_length, p.density)
-    return Model(p, cl, q0, m, I, x_bend)
+    return Model(p, cl, q0, m, I, x_bend, joint_stiffness(p))
+
+
+def joint_stiffness(p: Params) -> np.ndarray:
+    """Stiffness of joints 1..n (N m/rad): catheter.K_c each where catheter.EI = 0 (the
+    paper's chain), else the Euler-Bernoulli beam of bending stiffness EI, lumped.
+
+    The beam's bending energy is the integral of EI kappa^2 / 2 over its length. The chain
+    concentrates the curvature at its joints: joint k (at p_{k-1}) turns by q_k, the
+    curvature integrated over the joint's dual cell (the points nearer to it than to any
+    other joint). An interior joint's cell runs from the middle of link k-1 to the middle
+    of link k, length l: kappa = q_k / l there, energy EI q_k^2 / (2 l), so K_k = EI / l.
+    Joint 1 is the clamp at the base: its cell is only the half link [0, l/2] (nothing lies
+    proximal of the base), kappa = 2 q_1 / l, energy EI q_1^2 / l, so K_1 = 2 EI / l. The
+    distal half of link n has no joint: the free end carries no moment, as the beam's.
+    Check (tests/test_physics_beam.py): a small tip load P on the cantilever of length
+    L = n l gives joint moments P (L - s_k), s_k = (k - 1) l, and the tip deflection
+    sum_k P (L - s_k)^2 / K_k = P l^3 / EI (n^2/2 + (n - 1) n (2n - 1)/6)
+    = (P L^3 / 3 EI)(1 + 1/(2 n^2)): second order in n, against (n + 1)(2n + 1)/(2 n^2),
+    first order, for K_c = EI / l at every joint including the base.
+    """
+    n, l = p.n_links, p.link_length
+    if p.EI == 0:
+        return np.full(n, float(p.K_c))
+    K = np.full(n, p.EI / l)
+    K[0] = 2 * p.EI / l
+    return K
 
 
 def step(model: Model, state: State, u: Inputs, dt: float):
@@ -78,7 +108,13 @@ def outputs(model: Model, s: State, u: Inputs) -> dict:
     """The FMU's outputs (SPEC 7) for state s; friction and F_x are those of its last step."""
     phi = kinematics.link_angles(s.q)
     pts, fr, f, _ = forces.wall(model, u, s.x_b, phi)
-    active = fr.delta > 0
+    max_delta = fr.delta.max()
+    if model.p.contact_model == 2:   # per link: the resultant of its nodes
+        _, _, fr_nodes, fw, _ = forces.line_nodes(model, u, s.x_b, phi)
+        f, max_delta = fw.sum(axis=1), fr_nodes.delta.max()
+        active = f > 0
+    else:
+        active = fr.delta > 0
     g = np.where(active, s.g, 0.0)
     return {
         "time": s.t,
@@ -86,7 +122,7 @@ def outputs(model: Model, s: State, u: Inputs) -> dict:
         "proximal.x": s.x_b, "proximal.F_x": s.F_x,
         "contact.F_n": float(f.sum()), "contact.F_t": float(np.abs(g).sum()),
         "contact.count": int(active.sum()),
-        "contact.max_penetration": float(max(fr.delta.max(), 0.0)),
+        "contact.max_penetration": float(max(max_delta, 0.0)),
         "contact.jammed": int(s.jammed),
         "joint.q": s.q.copy(), "contact.f_n": f, "contact.f_t": g,
         "vessel.beyond_end": int(np.sum((fr.s < model.centerline.s_lo) | (fr.s > model.centerline.s_hi))),

@@ -29,6 +29,7 @@ RANGES = {
     "R_v": ("vessel.R_v", LENGTH_MIN, RADIUS_MAX),
     "x_bend": ("vessel.x_bend", -LENGTH_MAX, LENGTH_MAX),
     "fillet_radius": ("vessel.fillet_radius", 0.0, LENGTH_MAX),
+    "l_ref": ("contact.l_ref", LENGTH_MIN, 1.0),
 }
 
 
@@ -55,6 +56,9 @@ class Params:
     solver: str = "implicit"           # 'implicit' (default) | 'paper' (explicit Eq. 12-14)
     max_substep: float = 1e-3          # implicit solver's largest internal step, s
     paper_substep: float = 1e-7        # explicit scheme's step, s (stable below ~1e-6 at Table 1)
+    EI: float = 0.0                    # bending stiffness, N m^2 (0: K_c per joint; model.joint_stiffness)
+    contact_model: int = 1             # 1: points at link ends (the paper's); 2: line contact
+    l_ref: float = 1e-4                # line contact: K_v acts per l_ref of length, m
 
     def replace(self, **kw) -> "Params":
         return dataclasses.replace(self, **kw)
@@ -92,8 +96,13 @@ NAMES = {
     "catheter.damping": ("params", "damping"),
     "friction.law": ("params", "friction_law"),
     "friction.k_t": ("params", "k_t"),
+    "vessel.fillet_radius": ("params", "fillet_radius"),
+    "contact.model": ("params", "contact_model"),
+    "contact.l_ref": ("params", "l_ref"),
+    "catheter.EI": ("params", "EI"),
 }
 FRICTION_LAWS = {1: "ikuta", 2: "coulomb"}
+CONTACT_MODELS = {1: "points at link ends", 2: "line"}
 
 
 def default_x_bend(p: Params) -> float:
@@ -151,6 +160,10 @@ def check_params(p: Params) -> None:
         v = getattr(p, NAMES[fmi][1])
         if v <= 0:
             raise ModelError(fmi, v, "must be > 0")
+    if p.EI < 0:
+        raise ModelError("catheter.EI", p.EI, "must be >= 0 (0: catheter.K_c per joint)")
+    if p.contact_model not in CONTACT_MODELS:
+        raise ModelError("contact.model", p.contact_model, "must be 1 (points at link ends) or 2 (line)")
     if not math.isnan(p.x_bend):
         _finite("vessel.x_bend", p.x_bend)
     _finite("vessel.fillet_radius", p.fillet_radius)
@@ -184,6 +197,9 @@ def check_params(p: Params) -> None:
     if p.solver == "paper" and p.friction_law != "ikuta":
         raise ModelError("friction.law", p.friction_law, "the paper's explicit solver has "
                          "only Appendix A's law: use 'ikuta', or solver 'implicit'")
+    if p.solver == "paper" and p.contact_model != 1:
+        raise ModelError("contact.model", p.contact_model, "the paper's explicit solver has "
+                         "only the paper's contact points: use 1, or solver 'implicit'")
     if p.q0 and len(p.q0) != p.n_links:
         raise ModelError("catheter.q0", len(p.q0), f"needs {p.n_links} rest angles")
     if len(p.polyline) and not np.all(np.abs(np.asarray(p.polyline, float)) <= LENGTH_MAX):

@@ -37,7 +37,7 @@ def advance(model, s: State, u, dt: float) -> State:
         mu_s, mu_d = friction.coefficients(fr.theta, u.mu_s0, u.mu_d0, u.mu_s_slope, u.mu_d_slope)
         g = np.where(fr.delta > 0, friction.ikuta_velocity(f, fr, vel, mu_s, mu_d), 0.0)
         F = -f[:, None] * fr.n + g[:, None] * fr.t
-        tau = np.einsum("kai,ka->i", J, F) - p.K_c * (q - model.q0) - p.damping * qd
+        tau = np.einsum("kai,ka->i", J, F) - model.K * (q - model.q0) - p.damping * qd
         Jc = kinematics.point_jacobians(pts, kinematics.centres(pts))
         a0 = kinematics.centre_accelerations(pts, phi, qd, l)
         M = kinematics.mass_matrix(pts, m, I)

@@ -3,7 +3,7 @@
 Insertion at mm/s is quasi-static: the joints ring at ~1e6 rad/s, so inertia is left out
 and each step solves, at the end of the step, the equilibrium of the damped chain
 
-    K_c (q - q0) + c_j (q - q_old)/h = sum_i J_i^T F_i(q)          (Eq. 9 with qdd = 0)
+    K (q - q0) + c_j (q - q_old)/h = sum_i J_i^T F_i(q)            (Eq. 9 with qdd = 0)
 
 with the friction law evaluated with v_i = (p_i(t+h) - p_i(t))/h and normals, tangents
 and forces taken at t+h (SPEC 4). It is backward Euler for the damping term, so stable at
@@ -39,10 +39,12 @@ SPLIT_MAX = 8          # a failed step is halved up to this many times
 
 
 @functools.lru_cache(maxsize=16)
-def _pattern(n):
+def _pattern(n, line=False):
     """The banded layout for n links: the constant entries already in place, and the
     (row, column) storage indices of the variable ones in the order _newton_matrix fills
-    them. Block k = [phi, w(2), N(2), lam]; rows: moment balance, dw, dN, friction."""
+    them. Block k = [phi, w(2), N(2), lam]; rows: moment balance, dw, dN, friction. The
+    line contact model adds the dependence of link k's force on phi_k (not only through
+    p_k) and of its moment on p_k, phi_k and lam_k: all inside block k."""
     b = 6 * np.arange(n)
     const, var = [], []
     for a in range(2):
@@ -54,6 +56,9 @@ def _pattern(n):
     var += [(b + 3 + a, b + 1 + c) for a in range(2) for c in range(2)]      # -A_k dw_k
     var += [(b + 3 + a, b + 5) for a in range(2)]                            # -t_k dlam_k
     var += [(b + 5, b + 1 + a) for a in range(2)] + [(b + 5, b + 5)]         # c = 0, or lam -> 0
+    if line:
+        var += [(b, b + 1 + a) for a in range(2)] + [(b, b + 5)]             # l u'_k . dH_k
+        var += [(b + 3 + a, b) for a in range(2)] + [(b + 5, b)]             # -dF_k/dphi_k, dc/dphi_k
     ab = np.zeros((13, 6 * n))
     for r, c, v in const:
         ab[6 + r - c, c] = v
@@ -61,47 +66,69 @@ def _pattern(n):
     return ab, (6 + r - c, c)
 
 
-def _newton_matrix(kbar, l, u, du, N, A, t, mult, dc, dcl):
-    """Banded (6, 6) matrix of the augmented Newton system (layout: _pattern)."""
+def _newton_matrix(kbar, l, u, du, N, A, t, mult, dc, dcl, ev=None):
+    """Banded (6, 6) matrix of the augmented Newton system (layout: _pattern); ev: the
+    line model's Forces (its H, dH and arm enter the moment rows)."""
     n = u.shape[0]
-    ab0, idx = _pattern(n)
+    ab0, idx = _pattern(n, ev is not None)
     ab = ab0.copy()
-    diag = np.full(n, 2 * kbar); diag[-1] = kbar
-    off = np.full(n - 1, -kbar)
+    diag = kbar + np.append(kbar[1:], 0.0)     # joint k's and k+1's stiffness
+    off = -kbar[1:]
+    if ev is None:
+        moment = l * np.einsum("ij,ij->i", u, N)
+        extra = ()
+    else:
+        # R_k = ... - l u'_k . (N_k - H_k): d/dphi_k of u'_k, and of H_k through z_k
+        lduH = l * np.einsum("ia,iaz->iz", du, ev.dH)
+        moment = l * np.einsum("ij,ij->i", u, N - ev.H) + lduH[:, 2]
+        extra = (lduH[:, 0], lduH[:, 1], np.where(mult, l * ev.arm * np.einsum("ij,ij->i", du, t), 0.0),
+                 -A[:, 0, 2], -A[:, 1, 2], np.where(mult, dc[:, 2], 0.0))
     ab[idx] = np.concatenate((
-        diag + l * np.einsum("ij,ij->i", u, N), off, off,
+        diag + moment, off, off,
         -l * du[:, 0], -l * du[:, 1], -l * du[:, 0], -l * du[:, 1],
         -A[:, 0, 0], -A[:, 0, 1], -A[:, 1, 0], -A[:, 1, 1],
         np.where(mult, -t[:, 0], 0.0), np.where(mult, -t[:, 1], 0.0),
-        np.where(mult, dc[:, 0], 0.0), np.where(mult, dc[:, 1], 0.0), np.where(mult, dcl, 1.0)))
+        np.where(mult, dc[:, 0], 0.0), np.where(mult, dc[:, 1], 0.0), np.where(mult, dcl, 1.0))
+        + extra)
     return ab
+
+
+def residual(model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h):
+    """The moment balance R (n,) of the chain at link angles phi at the end of a step of
+    size h from (P_old, q_old), at fixed friction modes, and (Forces, the force sums N_k,
+    the Newton matrix) at phi (the matrix: tests/test_physics_line_contact.py checks it
+    against finite differences of R and of the friction constraints)."""
+    p = model.p
+    l = p.link_length
+    line = p.contact_model == 2
+    kbar = model.K + p.damping / h
+    ev = evaluate(model, u, x_b1, phi, P_old, kinematics.link_angles(q_old), mode, lam, u_t)
+    q = kinematics.joint_angles(phi)
+    tau = model.K * (q - model.q0) + p.damping * (q - q_old) / h
+    N = np.cumsum(ev.F[::-1], axis=0)[::-1]
+    uvec = np.stack((np.cos(phi), np.sin(phi)), axis=1)
+    du = np.stack((-uvec[:, 1], uvec[:, 0]), axis=1)
+    R = tau - np.append(tau[1:], 0.0) - l * np.einsum("ij,ij->i", du, N - ev.H if line else N)
+    ab = lambda: _newton_matrix(kbar, l, uvec, du, N, ev.A, ev.frame.t, ev.mult, ev.dc, ev.dcl,
+                                ev if line else None)
+    return R, ev, N, ab
 
 
 def _solve(model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h):
     """Newton at fixed modes. Returns (phi, lam, ev) or None if it does not converge."""
-    p = model.p
-    l = p.link_length
-    kbar = p.K_c + p.damping / h
-    dp_of = lambda P: P - P_old
+    kbar = model.K + model.p.damping / h
     for _ in range(NEWTON_MAX):
-        ev = evaluate(model, u, x_b1, phi, dp_of, mode, lam, u_t)
-        q = kinematics.joint_angles(phi)
-        tau = p.K_c * (q - model.q0) + p.damping * (q - q_old) / h
-        N = np.cumsum(ev.F[::-1], axis=0)[::-1]
-        uvec = np.stack((np.cos(phi), np.sin(phi)), axis=1)
-        du = np.stack((-uvec[:, 1], uvec[:, 0]), axis=1)
-        R = tau - np.append(tau[1:], 0.0) - l * np.einsum("ij,ij->i", du, N)
+        R, ev, _, matrix = residual(model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h)
         mult = ev.mult
         # static constraints |f_n| v_t + lam v_n are forces x displacement: per |f_n| they are m
         c_len = np.abs(ev.c[mult]) / np.where(ev.dcl[mult] != 0, ev.f[mult], 1.0)
-        if np.max(np.abs(R)) <= TOL_R * kbar and np.all(c_len <= friction.EPS_DP):
+        if np.all(np.abs(R) <= TOL_R * kbar) and np.all(c_len <= friction.EPS_DP):
             return phi, lam, ev
         rhs = np.zeros(6 * phi.size)
         rhs[0::6] = -R
         rhs[5::6] = np.where(mult, -ev.c, -lam)
-        ab = _newton_matrix(kbar, l, uvec, du, N, ev.A, ev.frame.t, mult, ev.dc, ev.dcl)
         try:
-            x = solve_banded((6, 6), ab, rhs, check_finite=False)
+            x = solve_banded((6, 6), matrix(), rhs, check_finite=False)
         except (np.linalg.LinAlgError, ValueError):
             return None
         dphi = x[0::6]
@@ -112,7 +139,7 @@ def _solve(model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h):
         phi = phi + scale * dphi
         lam = lam + scale * x[5::6]
         if big < TOL_PHI:
-            return phi, lam, evaluate(model, u, x_b1, phi, dp_of, mode, lam, u_t)
+            return phi, lam, residual(model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h)[1]
     return None
 
 
