@@ -107,7 +107,7 @@ def _reference_line_force(model, u, x_b, phi, k, nodes=20001):
 
 
 def test_quadrature_error_on_straight_wall_front_and_kink():
-    """LINE_NODES-point Gauss-Legendre against a dense trapezoidal sum (20001 nodes), for
+    """2 x LINE_NODES-point Gauss-Legendre against a dense trapezoidal sum (20001 nodes), for
     one 0.5 mm link: on the inclined straight wall with delta linear and > 0 (10 -> 19
     um), across the contact front (10 -> -7 um) and across the kink. Bounds are the
     measured errors rounded up (printed with -s)."""
@@ -116,15 +116,18 @@ def test_quadrature_error_on_straight_wall_front_and_kink():
                                      link_length=5e-4))
     u = cp.Inputs(K_v=32 * N)
     x_wall = 2e-3 + 1e-5 / math.sin(alpha)            # base 10 um into the inclined wall
-    cases = {"straight": (x_wall, alpha - 1 * DEG, 1e-8), "front": (x_wall, alpha + 2 * DEG, 1),
-             "kink": (1.8e-3, 0.05, 1)}
+    # measured (force, moment): straight 7e-11, 8e-10; front 9e-4, 4e-4; kink 5e-3, 3e-2
+    # (this link crosses the centerline itself beyond the kink, where delta = |side| has
+    # a corner that no split removes)
+    cases = {"straight": (x_wall, alpha - 1 * DEG, 1e-8), "front": (x_wall, alpha + 2 * DEG, 2e-3),
+             "kink": (1.8e-3, 0.05, 5e-2)}
     errors = {}
     for name, (x_b, phi, tol) in cases.items():
         phi = np.array([phi])
         F_ref, H_ref = _reference_line_force(model, u, x_b, phi, 0)
-        _, _, fr, fw, _ = forces.line_nodes(model, u, x_b, phi)
+        _, fr, fw, _, arm, _ = forces.line_nodes(model, u, x_b, phi)
         Fv = -(fw[0][:, None] * fr.n)
-        F, H = Fv.sum(axis=0), (forces.LINE_ARM[:, None] * Fv).sum(axis=0)
+        F, H = Fv.sum(axis=0), (arm[0][:, None] * Fv).sum(axis=0)
         assert np.linalg.norm(F_ref) > 0, name
         errors[name] = (float(np.linalg.norm(F - F_ref) / np.linalg.norm(F_ref)),
                         float(np.linalg.norm(H - H_ref) / np.linalg.norm(H_ref)))

@@ -8,7 +8,12 @@ Two contact models (Params.contact_model):
 1. points at link ends (the paper's): the wall acts at p_k with |f_n| = K_v delta^1.5.
 2. line: the wall acts along link k's whole length with force per unit length
    (K_v / l_ref) delta(s)^1.5 along -n(s), integrated by LINE_NODES-point Gauss-Legendre
-   quadrature (its error: tests/test_physics_line_contact.py). Friction stays one mode
+   quadrature on each of two pieces of the link, split where it crosses a kink's inner
+   bisector (the wall's normal jumps there: a node crossing it would make the force jump;
+   split there, the rule integrates each smooth side, and the force stays continuous).
+   Links that cross no bisector are split in the middle; one split per link (links much
+   shorter than the vessel's bends). Its error: tests/test_physics_line_contact.py.
+   Friction stays one mode
    and multiplier per link: it acts at the link's centre of pressure x_c (the normal
    forces' centroid, at arm a_c l behind p_k) along the wall tangent there, with the
    link's resultant normal force |f_n,k| = the sum of the nodes' |f_n|, and the step's
@@ -24,10 +29,9 @@ import numpy as np
 
 from . import contact, friction, kinematics
 
-LINE_NODES = 4
+LINE_NODES = 4                 # per piece: two pieces per link
 _XI, _W = np.polynomial.legendre.leggauss(LINE_NODES)
-LINE_ARM = (1 - _XI) / 2       # a_j: node j lies at p_k - a_j l u_k
-LINE_WEIGHT = _W / 2           # sums to 1
+_A, _WA = (1 - _XI) / 2, _W / 2   # on [0, 1] (a = 0 at p_k), weights sum to 1
 
 
 @dataclass(frozen=True)
@@ -97,20 +101,56 @@ def evaluate(model, u, x_b, phi, P_old, phi_old, mode, lam, u_t) -> Forces:
     return Forces(fr, f, active, mu_s, mu_d, dp, g, mult, c, dc, dcl, stick, F, A)
 
 
+def line_split(model, P, U):
+    """Arm a_s (n,) where each link (from p_k = P back along -U, length l) crosses a kink's
+    inner bisector (0.5 where it crosses none), and its derivative (n, 3) with respect to
+    z = (p_k, phi_k)."""
+    l = model.p.link_length
+    n = P.shape[0]
+    a_s, da = np.full(n, 0.5), np.zeros((n, 3))
+    V, b = model.kinks
+    if V.shape[0] == 0:
+        return a_s, da
+    bp = np.stack((-b[:, 1], b[:, 0]), axis=1)                           # (k, 2)
+    rel = P[:, None, :] - V[None]                                        # (n, k, 2)
+    ub = U @ bp.T                                                        # (n, k)
+    ubs = np.where(ub != 0, ub, 1.0)
+    a = np.einsum("nkj,kj->nk", rel, bp) / (l * ubs)
+    t = np.einsum("nkj,kj->nk", rel, b) - a * l * (U @ b.T)
+    ok = (ub != 0) & (a > 0) & (a < 1) & (t > 0)
+    hit = ok.any(axis=1)
+    kk = np.argmax(ok, axis=1)
+    r = np.arange(n)
+    if np.any(hit):
+        a_s = np.where(hit, a[r, kk], 0.5)
+        dU = np.stack((-U[:, 1], U[:, 0]), axis=1)
+        bpk = bp[kk]
+        dP = bpk / (l * ubs[r, kk])[:, None]
+        dphi = -a[r, kk] * np.einsum("ij,ij->i", dU, bpk) / ubs[r, kk]
+        da = np.where(hit[:, None], np.concatenate((dP, dphi[:, None]), axis=1), 0.0)
+    return a_s, da
+
+
 def line_nodes(model, u, x_b, phi):
-    """Quadrature nodes of the line model: (points p_0..p_n, nodes X (n, m, 2), their
-    contact Frame (flat, n*m), the nodes' |f_n| weighted for the integral (n, m), N, and
-    its derivative along delta (n, m), N/m)."""
+    """Quadrature nodes of the line model. Returns (points p_0..p_n, their contact Frame
+    (flat, n*m), the nodes' |f_n| weighted for the integral (n, m), N, its derivative
+    along delta (n, m), N/m, the nodes' arms a_j (n, m), and for the Jacobian: the split's
+    d a_s/dz (n, 3), d a_j/d a_s (m,) and d W_j/d a_s (m,), W_j = the weight / (l / l_ref))."""
     p = model.p
     l = p.link_length
     pts = kinematics.points(x_b, phi, l)
     U = np.stack((np.cos(phi), np.sin(phi)), axis=1)
-    X = pts[1:, None, :] - (LINE_ARM * l)[None, :, None] * U[:, None, :]
-    fr = contact.frame(model.centerline, X.reshape(-1, 2), np.repeat(phi, LINE_NODES), p.R_c, p.R_v)
+    a_s, da_s = line_split(model, pts[1:], U)
+    s = a_s[:, None]
+    arm = np.concatenate((s * _A, s + (1 - s) * _A), axis=1)             # (n, 2m)
+    W = np.concatenate((s * _WA, (1 - s) * _WA), axis=1)
+    X = pts[1:, None, :] - (arm * l)[..., None] * U[:, None, :]
+    fr = contact.frame(model.centerline, X.reshape(-1, 2), np.repeat(phi, arm.shape[1]), p.R_c, p.R_v)
     f, fp = contact.normal_magnitude(fr.delta, u.K_v)
-    Wn = LINE_WEIGHT * (l / p.l_ref)
     n = phi.size
-    return pts, X, fr, f.reshape(n, -1) * Wn, fp.reshape(n, -1) * Wn
+    Wn = W * (l / p.l_ref)
+    return (pts, fr, f.reshape(n, -1) * Wn, fp.reshape(n, -1) * Wn, arm,
+            (da_s, np.concatenate((_A, 1 - _A)), np.concatenate((_WA, -_WA)), f.reshape(n, -1) * (l / p.l_ref)))
 
 
 def line_energy(model, u, x_b, phi):
@@ -119,9 +159,10 @@ def line_energy(model, u, x_b, phi):
     delta_i^2.5 over the link ends (contact.model 1)."""
     p = model.p
     if p.contact_model == 2:
-        _, _, fr, _, _ = line_nodes(model, u, x_b, phi)
+        _, fr, fw, _, _, _ = line_nodes(model, u, x_b, phi)
         d = np.maximum(fr.delta, 0.0).reshape(phi.size, -1)
-        return float(np.sum(0.4 * u.K_v * d ** 2.5 * LINE_WEIGHT * (p.link_length / p.l_ref)))
+        # fw = W K_v delta^1.5 (l / l_ref): the energy density is 0.4 K_v delta^2.5
+        return float(np.sum(0.4 * fw * d))
     _, fr, _, _ = wall(model, u, x_b, phi)
     return float(np.sum(0.4 * u.K_v * np.maximum(fr.delta, 0.0) ** 2.5))
 
@@ -132,24 +173,29 @@ def _evaluate_line(model, u, x_b, phi, P_old, phi_old, mode, lam, u_t) -> Forces
     p = model.p
     l = p.link_length
     n = phi.size
-    pts, X, fr, fw, fpw = line_nodes(model, u, x_b, phi)
+    pts, fr, fw, fpw, a, (da_s, darm_ds, dW_ds, f_unit) = line_nodes(model, u, x_b, phi)
     P = pts[1:]
     U = np.stack((np.cos(phi), np.sin(phi)), axis=1)
     dU = np.stack((-U[:, 1], U[:, 0]), axis=1)
-    a = LINE_ARM[None, :]
     nn = fr.n.reshape(n, -1, 2); tt = fr.t.reshape(n, -1, 2); kk = fr.inv_rho.reshape(n, -1)
-    # nodes: force -fw n, its derivative along the node's position, and d x_node/d phi_k
-    An = (-fpw[..., None, None] * nn[..., :, None] * nn[..., None, :]
-          - (fw * kk)[..., None, None] * tt[..., :, None] * tt[..., None, :])     # (n, m, 2, 2)
-    dx_phi = -(a * l)[..., None] * dU[:, None, :]                                # (n, m, 2)
-    dFn = np.concatenate((An, np.einsum("kjab,kjb->kja", An, dx_phi)[..., None]), axis=3)
+    # nodes x_j = p_k - a_j l u_k: dx_j/dz, with a_j moving with the split a_s(z)
+    da = darm_ds[None, :, None] * da_s[:, None, :]                               # (n, m, 3)
+    Dx = np.zeros(a.shape + (2, 3))
+    Dx[..., 0, 0] = Dx[..., 1, 1] = 1.0
+    Dx[..., :, 2] = -(a * l)[..., None] * dU[:, None, :]
+    Dx -= l * U[:, None, :, None] * da[:, :, None, :]
+    # weighted |f_n| of the nodes: along their motion, and with their weights W_j(a_s)
+    dfj = (fpw[..., None] * np.einsum("kja,kjaz->kjz", nn, Dx)
+           + (f_unit * dW_ds[None, :])[..., None] * da_s[:, None, :])         # (n, m, 3)
+    tDx_j = np.einsum("kja,kjaz->kjz", tt, Dx)
+    dFn = -(nn[..., :, None] * dfj[..., None, :]) - (fw * kk)[..., None, None] * tt[..., :, None] * tDx_j[..., None, :]
     Fn = -(fw[..., None] * nn)
     F_n, H_n = Fn.sum(axis=1), (a[..., None] * Fn).sum(axis=1)
-    dF_n, dH_n = dFn.sum(axis=1), (a[..., None, None] * dFn).sum(axis=1)
+    dF_n = dFn.sum(axis=1)
+    dH_n = (a[..., None, None] * dFn + Fn[..., :, None] * da[..., None, :]).sum(axis=1)
     # resultant normal force and the centre of pressure's arm
-    dfj = np.concatenate((nn, np.einsum("kja,kja->kj", nn, dx_phi)[..., None]), axis=2) * fpw[..., None]
     f, df = fw.sum(axis=1), dfj.sum(axis=1)                                      # (n,), (n, 3)
-    S, dS = (a * fw).sum(axis=1), (a[..., None] * dfj).sum(axis=1)
+    S, dS = (a * fw).sum(axis=1), (a[..., None] * dfj + fw[..., None] * da).sum(axis=1)
     on = f > 0
     fs = np.where(on, f, 1.0)
     arm = np.where(on, S / fs, 0.5)

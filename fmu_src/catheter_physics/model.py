@@ -33,6 +33,7 @@ class Model:
     I: float            # link inertia about its centre, kg m^2
     x_bend: float       # m
     K: np.ndarray       # joint stiffnesses, N m/rad (joint_stiffness)
+    kinks: tuple        # (vertices, inner bisectors) of the centerline (vessel.kinks)
 
 
 def build_model(p: Params) -> Model:
@@ -66,7 +67,7 @@ def build_model(p: Params) -> Model:
                          f"centerline, more than vessel.R_v; move the bend distally")
     q0 = np.asarray(p.q0, float) if p.q0 else np.zeros(p.n_links)
     m, I = kinematics.link_mass(p.R_c, p.link_length, p.density)
-    return Model(p, cl, q0, m, I, x_bend, joint_stiffness(p))
+    return Model(p, cl, q0, m, I, x_bend, joint_stiffness(p), vessel.kinks(cl))
 
 
 def joint_stiffness(p: Params) -> np.ndarray:
@@ -110,7 +111,7 @@ def outputs(model: Model, s: State, u: Inputs) -> dict:
     pts, fr, f, _ = forces.wall(model, u, s.x_b, phi)
     max_delta = fr.delta.max()
     if model.p.contact_model == 2:   # per link: the resultant of its nodes
-        _, _, fr_nodes, fw, _ = forces.line_nodes(model, u, s.x_b, phi)
+        _, fr_nodes, fw, _, _, _ = forces.line_nodes(model, u, s.x_b, phi)
         f, max_delta = fw.sum(axis=1), fr_nodes.delta.max()
         active = f > 0
     else:

@@ -192,3 +192,18 @@ def nearest(cl: Centerline, P):
             # n = (P - c)/|P - c| is +rhat outside the arc, -rhat inside
             inv_rho[i] = np.sign(rn[i, kk] - cl.arc_r[kk]) / rn[i, kk]
     return c, s, t, inv_rho
+
+
+def kinks(cl: Centerline):
+    """The vertices where two straight segments meet at an angle, and the unit direction
+    of each one's inner bisector (into the concave side): (V (k, 2), b (k, 2)). On that
+    half-line the nearest segment switches, so the wall's normal jumps there."""
+    if cl.seg_a.shape[0] < 2:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    end = cl.seg_a[:-1] + cl.seg_d[:-1]
+    d = cl.seg_d / np.hypot(cl.seg_d[:, 0], cl.seg_d[:, 1])[:, None]
+    b = d[1:] - d[:-1]
+    nb = np.hypot(b[:, 0], b[:, 1])
+    # consecutive segments meet (up to the round-off of the 1 m end segments) at an angle
+    keep = np.all(np.abs(end - cl.seg_a[1:]) <= 1e-12, axis=1) & (nb > 1e-12)
+    return cl.seg_a[1:][keep].copy(), (b[keep] / nb[keep, None])
