@@ -172,3 +172,47 @@ def test_geometric_ranges_hold_at_their_limits():
         model = cp.build_model(cp.Params(**kw))
         s, out = cp.step(model, cp.initial_state(model), cp.Inputs(K_v=32 * cp.N_PER_MM15), 1e-3)
         assert all(np.all(np.isfinite(v)) for v in out.values()), kw
+
+
+# ---- issue 13: rounded polyline corners ------------------------------------------------
+def test_rounded_polyline_bend_is_the_arc_bend():
+    """A three-point polyline with fillet_radius is the bend's arc geometry (distances,
+    tangents, turning rates), an independent construction of the same curve."""
+    alpha, r, xb = math.radians(25), 1e-3, 2e-3
+    cl_arc = vessel.arc_bend(xb, alpha, r)
+    pts = np.array([[0.0, 0.0], [xb, 0.0], [xb + 3e-3 * math.cos(alpha), 3e-3 * math.sin(alpha)]])
+    cl_poly = vessel.polyline(pts, fillet_radius=r)
+    rng = np.random.default_rng(5)
+    P = np.column_stack((rng.uniform(1e-3, 3.5e-3, 400), rng.uniform(-4e-4, 1e-3, 400)))
+    ca, sa, ta, ka = vessel.nearest(cl_arc, P)
+    cpl, sp, tp, kp = vessel.nearest(cl_poly, P)
+    assert np.allclose(cpl, ca, atol=1e-15) and np.allclose(tp, ta, atol=1e-12)
+    assert np.allclose(kp, ka, rtol=1e-9)
+    # the arclength stays the polyline's: continuous, and s_V -/+ d at the tangent points
+    d = r * math.tan(alpha / 2)
+    T = np.array([[xb - d, 0.0], [xb + d * math.cos(alpha), d * math.sin(alpha)]])
+    assert np.allclose(vessel.nearest(cl_poly, T)[1], [xb - d, xb + d], atol=1e-15)
+    assert cl_poly.s_hi == pytest.approx(xb + 3e-3)
+
+
+def test_rounded_polyline_nearest_matches_brute_force():
+    pts = np.array([[0, 0], [2e-3, 0], [3e-3, 1e-3], [5e-3, 1.2e-3], [6e-3, 0.5e-3]])
+    r = 5e-4
+    cl = vessel.polyline(pts, fillet_radius=r)
+    # the dense curve: straight pieces and arcs from the centerline's own pieces
+    a0, d0 = cl.seg_a.copy(), cl.seg_d.copy()                      # end rays: 1 cm of them
+    a0[0] += d0[0] * (1 - 1e-2 / np.hypot(*d0[0])); d0[0] *= 1e-2 / np.hypot(*d0[0])
+    d0[-1] *= 1e-2 / np.hypot(*d0[-1])
+    curve = [a + np.linspace(0, 1, 4001)[:, None] * dd for a, dd in zip(a0, d0)]
+    for c, rr, a0, sw in zip(cl.arc_c, cl.arc_r, cl.arc_a0, cl.arc_sweep):
+        th = a0 + np.linspace(0, sw, 4001)
+        curve.append(c + rr * np.column_stack((np.cos(th), np.sin(th))))
+    curve = np.concatenate(curve)
+    rng = np.random.default_rng(6)
+    P = np.column_stack((rng.uniform(0.5e-3, 5.5e-3, 300), rng.uniform(-1e-3, 2e-3, 300)))
+    c, s, t, _ = vessel.nearest(cl, P)
+    db = np.hypot(*(P[:, None, :] - curve[None]).transpose(2, 0, 1)).min(axis=1)
+    assert np.allclose(np.hypot(*(P - c).T), db, atol=2e-7)
+    assert np.all(np.hypot(*(P - c).T) <= db + 1e-12)
+    # the rounded curve has no kinks left for the line contact to split at
+    assert vessel.kinks(cl)[0].shape == (0, 2) and vessel.kinks(vessel.polyline(pts))[0].shape == (3, 2)

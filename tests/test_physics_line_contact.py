@@ -181,8 +181,9 @@ def test_line_contact_on_a_straight_wall_matches_the_integral_by_hand():
 def test_line_contact_refuses_the_explicit_solver_and_bad_values():
     for kw, name in [({"contact_model": 2, "solver": "paper"}, "contact.model"),
                      ({"contact_model": 3}, "contact.model"), ({"l_ref": 0.0}, "contact.l_ref"),
-                     ({"geometry": "polyline", "polyline": ((0, 0), (3e-3, 0)), "fillet_radius": 1e-3},
-                      "vessel.fillet_radius")]:
+                     # corners 1 mm apart cannot both be rounded with 5 mm arcs at 30 deg
+                     ({"geometry": "polyline", "polyline": ((0, 0), (3e-3, 0), (4e-3, 0.5e-3), (5e-3, 0.5e-3)),
+                       "fillet_radius": 5e-3}, "vessel.fillet_radius")]:
         with pytest.raises(cp.ModelError) as e:
             cp.build_model(cp.Params(**kw))
         assert e.value.name == name

@@ -44,10 +44,7 @@ def build_model(p: Params) -> Model:
     elif p.geometry in ("bend", "arc"):
         cl = vessel.arc_bend(x_bend, p.alpha, p.fillet_radius, p.radius_table)
     elif p.geometry == "polyline":
-        if p.fillet_radius != 0:
-            raise ModelError("vessel.fillet_radius", p.fillet_radius, "rounding a polyline "
-                             "vessel's corners is not implemented: use 0")
-        cl = vessel.polyline(p.polyline, p.radius_table)
+        cl = vessel.polyline(p.polyline, p.radius_table, p.fillet_radius)
     else:
         raise ModelError("vessel.geometry", p.geometry, "must be 'bend', 'arc' or 'polyline'")
     if cl.radius_R.size and np.any(cl.radius_R < p.R_c):

@@ -32,6 +32,8 @@ class Centerline:
     arc_a0: np.ndarray     # (ma,) polar angle of the start point about the centre
     arc_sweep: np.ndarray  # (ma,) signed swept angle (+ counter-clockwise)
     arc_s0: np.ndarray     # (ma,) arclength at the start
+    arc_sl: np.ndarray     # (ma,) arclength per radian of sweep (r; a rounded polyline
+                           # corner keeps the polyline's arclength: 2 d / |sweep|)
     radius_s: np.ndarray   # (k,) table arclengths (empty: constant R_v)
     radius_R: np.ndarray   # (k,) table radii
     s_lo: float            # modelled arclength range, m (module docstring)
@@ -49,16 +51,17 @@ def _build(pieces, R_v_table=(), s_start=0.0, s_range=(-math.inf, math.inf)):
             segs.append((a, b - a, s))
             s += float(np.hypot(*(b - a)))
         else:
-            _, c, r, a0, sw = pc
-            arcs.append((np.asarray(c, float), r, a0, sw, s))
-            s += abs(sw) * r
+            _, c, r, a0, sw = pc[:5]
+            length = pc[5] if len(pc) > 5 else abs(sw) * r
+            arcs.append((np.asarray(c, float), r, a0, sw, s, length / abs(sw)))
+            s += length
     tab = np.asarray(R_v_table, float).reshape(-1, 2)
     col = lambda rows, i: np.array([r[i] for r in rows]) if rows else np.zeros((0,) if i else (0, 2))
     return Centerline(
         seg_a=np.array([x[0] for x in segs]).reshape(-1, 2), seg_d=np.array([x[1] for x in segs]).reshape(-1, 2),
         seg_s0=np.array([x[2] for x in segs]),
         arc_c=np.array([x[0] for x in arcs]).reshape(-1, 2), arc_r=col(arcs, 1), arc_a0=col(arcs, 2),
-        arc_sweep=col(arcs, 3), arc_s0=col(arcs, 4),
+        arc_sweep=col(arcs, 3), arc_s0=col(arcs, 4), arc_sl=col(arcs, 5),
         radius_s=tab[:, 0].copy(), radius_R=tab[:, 1].copy(),
         s_lo=max(s_range[0], float(tab[:, 0].min())) if tab.size else s_range[0],
         s_hi=min(s_range[1], float(tab[:, 0].max())) if tab.size else s_range[1])
@@ -90,8 +93,12 @@ def arc_bend(x_bend, alpha, fillet_radius, radius_table=()):
                    ("seg", t1, t1 + FAR * e)], radius_table, t0[0] - FAR)
 
 
-def polyline(points, radius_table=()):
-    """Straight segments through `points` ((k, 2), m); the end segments continue as rays."""
+def polyline(points, radius_table=(), fillet_radius=0.0):
+    """Straight segments through `points` ((k, 2), m); the end segments continue as rays.
+    fillet_radius > 0 rounds each corner by a circular arc of that radius tangent to both
+    segments (tangent length d = r tan(turn/2)); the arclength s stays the polyline's (on
+    a rounded corner it runs evenly with the angle from s_V - d to s_V + d), so a radius
+    table given at the points keeps its meaning."""
     P = np.asarray(points, float)
     if P.ndim != 2 or P.shape[1] != 2 or len(P) < 2:
         raise ModelError("vessel.polyline", P.shape, "needs at least 2 points (x, y)")
@@ -99,11 +106,29 @@ def polyline(points, radius_table=()):
     L = np.hypot(d[:, 0], d[:, 1])
     if np.any(L <= 0) or not np.all(np.isfinite(P)):
         raise ModelError("vessel.polyline", P.tolist(), "points must be finite and distinct")
-    P = P.copy()
-    P[0] -= FAR * d[0] / L[0]
-    P[-1] += FAR * d[-1] / L[-1]
-    return _build([("seg", P[i], P[i + 1]) for i in range(len(P) - 1)], radius_table, -FAR,
-                  (0.0, float(L.sum())))
+    e = d / L[:, None]
+    turn = np.arctan2(e[:-1, 0] * e[1:, 1] - e[:-1, 1] * e[1:, 0], np.einsum("ij,ij->i", e[:-1], e[1:]))
+    tan_len = fillet_radius * np.tan(np.abs(turn) / 2)                    # per corner, m
+    room = L - np.concatenate(([0.0], tan_len)) - np.concatenate((tan_len, [0.0]))
+    if fillet_radius > 0 and np.any(room < 0):
+        i = int(np.argmin(room))
+        raise ModelError("vessel.fillet_radius", fillet_radius, f"the rounded corners overlap on "
+                         f"segment {i + 1} of the polyline ({L[i]:.6g} m long): use a smaller radius")
+    start = P[0] - FAR * e[0]
+    pieces = []
+    for i in range(len(P) - 2):
+        if fillet_radius == 0 or turn[i] == 0:
+            pieces.append(("seg", start, P[i + 1]))
+            start = P[i + 1]
+            continue
+        t_in, t_out = P[i + 1] - tan_len[i] * e[i], P[i + 1] + tan_len[i] * e[i + 1]
+        sg = math.copysign(1.0, turn[i])
+        c = t_in + sg * fillet_radius * np.array([-e[i, 1], e[i, 0]])
+        pieces.append(("seg", start, t_in))
+        pieces.append(("arc", c, fillet_radius, math.atan2(*(t_in - c)[::-1]), float(turn[i]), 2 * tan_len[i]))
+        start = t_out
+    pieces.append(("seg", start, P[-1] + FAR * e[-1]))
+    return _build(pieces, radius_table, -FAR, (0.0, float(L.sum())))
 
 
 def load_polyline_csv(path):
@@ -187,7 +212,7 @@ def nearest(cl: Centerline, P):
             rhat = rv[i, kk] / rn[i, kk, None]
             best[i] = dist[i, kk]
             c[i] = cl.arc_c[kk] + cl.arc_r[kk, None] * rhat
-            s[i] = cl.arc_s0[kk] + rel[i, kk] * cl.arc_r[kk]
+            s[i] = cl.arc_s0[kk] + rel[i, kk] * cl.arc_sl[kk]
             t[i] = sg[kk, None] * np.stack((-rhat[:, 1], rhat[:, 0]), axis=1)
             # n = (P - c)/|P - c| is +rhat outside the arc, -rhat inside
             inv_rho[i] = np.sign(rn[i, kk] - cl.arc_r[kk]) / rn[i, kk]
