@@ -6,7 +6,7 @@ from catheter_physics import contact, friction as fr_
 
 # one point on a flat wall below the centerline: n = -y (into the wall), t = +x
 FRAME = contact.Frame(delta=np.array([1e-5]), n=np.array([[0.0, -1.0]]), t=np.array([[1.0, 0.0]]),
-                      inv_rho=np.zeros(1), theta=np.zeros(1), s=np.zeros(1))
+                      inv_rho=np.zeros(1), theta=np.zeros(1), s=np.zeros(1), tc=np.array([[1.0, 0.0]]))
 F_N = np.array([0.02])          # |f_n|, N
 FP = np.array([3.0])            # d|f_n|/d delta, N/m
 MU_S, MU_D = np.array([0.08]), np.array([0.04])

@@ -32,10 +32,14 @@ def _dense(ab):
     return M
 
 
-def _case(contact_model, law, stop):
+TAPERED = dict(geometry="polyline", polyline=((0.0, 0.0), (2.0e-3, 0.0), (4.0e-3, 4e-4)), R_v=5.0e-4,
+               radius_table=((0.0, 5.3e-4), (2.0e-3, 5.0e-4), (4.04e-3, 5.2e-4)))
+
+
+def _case(contact_model, law, stop, **geometry):
     """A state in contact and the next step's inputs: (model, u, x_b1, P_old, q_old, phi,
     mode, lam, u_t, h) at a point near, not at, the solution."""
-    p = cp.Params(alpha=15 * DEG, x_bend=2e-3, contact_model=contact_model, friction_law=law)
+    p = cp.Params(alpha=15 * DEG, x_bend=2e-3, contact_model=contact_model, friction_law=law, **geometry)
     u = cp.Inputs(K_v=32 * N)
     v = (lambda i: 1e-3 if i < 60 else 0.0) if stop else None
     model, s0, _ = run(p, u, 64 if stop else 60, v=v)
@@ -49,17 +53,19 @@ def _case(contact_model, law, stop):
     return model, uu, s1.x_b, P_old, s0.q, phi, s1.mode, lam, s0.u_t, 1e-3
 
 
-@pytest.mark.parametrize("contact_model, law, stop", [
-    (2, "ikuta", False), (2, "ikuta", True), (2, "coulomb", False), (2, "coulomb", True),
-    (1, "ikuta", False), (1, "ikuta", True)])
-def test_newton_matrix_matches_finite_differences(contact_model, law, stop):
+@pytest.mark.parametrize("contact_model, law, stop, geometry", [
+    (2, "ikuta", False, {}), (2, "ikuta", True, {}), (2, "coulomb", False, {}), (2, "coulomb", True, {}),
+    (1, "ikuta", False, {}), (1, "ikuta", True, {}),
+    (2, "ikuta", False, TAPERED), (1, "ikuta", False, TAPERED), (2, "ikuta", True, TAPERED)])
+def test_newton_matrix_matches_finite_differences(contact_model, law, stop, geometry):
     """The banded Newton matrix times a direction (dphi, dlam) and the displacements and
     force sums it implies reproduces the central differences of the moment balance and of
-    the friction constraints; its kinematic and force-sum rows close to round-off."""
-    model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h = _case(contact_model, law, stop)
+    the friction constraints; its kinematic and force-sum rows close to round-off. Cases:
+    the paper's kink, and a tapered polyline (radius table: the wall normal tilts)."""
+    model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h = _case(contact_model, law, stop, **geometry)
     n, l = phi.size, model.p.link_length
     R, ev, N0, matrix = implicit.residual(model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h)
-    assert np.sum(ev.active) >= 5
+    assert np.sum(ev.active) >= 3
     if stop and law == "ikuta":
         assert np.sum(ev.mult) >= 3                       # multiplier rows are exercised
     rng = np.random.default_rng(1)
@@ -195,3 +201,24 @@ def test_fillet_radius_on_the_bend_is_the_arc_geometry():
     c = run(cp.Params(alpha=15 * DEG), cp.Inputs(K_v=32 * N), 50)[2]
     assert a["tip.y"] == b["tip.y"] and a["proximal.F_x"] == b["proximal.F_x"]
     assert abs(a["proximal.F_x"] - c["proximal.F_x"]) > 1e-3 * abs(c["proximal.F_x"])
+
+
+def test_tapered_wall_normal_and_penetration_by_hand():
+    """A straight vessel whose radius grows linearly (slope 0.05): the wall is the line
+    y = R(x); the penetration is measured perpendicular to it and the force is along its
+    normal, the gradient of the penetration (finite differences)."""
+    m = 0.05
+    cl = vessel.bend(5e-3, 0.0, radius_table=((0.0, 6e-4), (4e-3, 6e-4 + 4e-3 * m)))
+    R_c = 5e-4
+    P = np.array([[2e-3, 6e-4 + 2e-3 * m - R_c + 1e-5]])                  # radially 10 um in
+    fr = cp.contact.frame(cl, P, np.zeros(1), R_c, 6e-4)
+    c = 1 / math.sqrt(1 + m * m)
+    # the axis is (R - y) c from the wall line, perpendicularly: delta = R_c - that
+    assert fr.delta[0] == pytest.approx(R_c - (R_c - 1e-5) * c, rel=1e-12)
+    assert np.allclose(fr.n[0], c * np.array([-m, 1.0]), atol=1e-15)
+    assert np.allclose(fr.t[0], c * np.array([1.0, m]), atol=1e-15)
+    e = 1e-9
+    grad = [(cp.contact.frame(cl, P + e * d, np.zeros(1), R_c, 6e-4).delta[0]
+             - cp.contact.frame(cl, P - e * d, np.zeros(1), R_c, 6e-4).delta[0]) / (2 * e)
+            for d in (np.array([[1.0, 0.0]]), np.array([[0.0, 1.0]]))]
+    assert np.allclose(grad, fr.n[0], atol=1e-7)

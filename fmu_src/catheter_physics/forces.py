@@ -91,12 +91,13 @@ def evaluate(model, u, x_b, phi, P_old, phi_old, mode, lam, u_t) -> Forces:
         mult = np.zeros_like(active)
         c = dcl = np.zeros_like(f)
         dc = np.zeros_like(dp)
-    n, t, k = fr.n, fr.t, fr.inv_rho
+    n, t, k, tc = fr.n, fr.t, fr.inv_rho, fr.tc
     F = -f[:, None] * n + g[:, None] * t
     # dF/dP at fixed mode: |f_n| grows along n, the frame (n, t) turns at rate inv_rho
+    # with motion along tc
     A = (-fp[:, None, None] * n[:, :, None] * n[:, None, :]
-         - (f * k)[:, None, None] * t[:, :, None] * t[:, None, :]
-         - (g * k)[:, None, None] * n[:, :, None] * t[:, None, :]
+         - (f * k)[:, None, None] * t[:, :, None] * tc[:, None, :]
+         - (g * k)[:, None, None] * n[:, :, None] * tc[:, None, :]
          + t[:, :, None] * dg[:, None, :])
     return Forces(fr, f, active, mu_s, mu_d, dp, g, mult, c, dc, dcl, stick, F, A)
 
@@ -187,7 +188,7 @@ def _evaluate_line(model, u, x_b, phi, P_old, phi_old, mode, lam, u_t) -> Forces
     # weighted |f_n| of the nodes: along their motion, and with their weights W_j(a_s)
     dfj = (fpw[..., None] * np.einsum("kja,kjaz->kjz", nn, Dx)
            + (f_unit * dW_ds[None, :])[..., None] * da_s[:, None, :])         # (n, m, 3)
-    tDx_j = np.einsum("kja,kjaz->kjz", tt, Dx)
+    tDx_j = np.einsum("kja,kjaz->kjz", fr.tc.reshape(n, -1, 2), Dx)   # motion along the centerline
     dFn = -(nn[..., :, None] * dfj[..., None, :]) - (fw * kk)[..., None, None] * tt[..., :, None] * tDx_j[..., None, :]
     Fn = -(fw[..., None] * nn)
     F_n, H_n = Fn.sum(axis=1), (a[..., None] * Fn).sum(axis=1)
@@ -212,7 +213,7 @@ def _evaluate_line(model, u, x_b, phi, P_old, phi_old, mode, lam, u_t) -> Forces
     active = on
     mu_s, mu_d = friction.coefficients(frc.theta, u.mu_s0, u.mu_d0, u.mu_s_slope, u.mu_d_slope)
     vn, vt = np.einsum("ij,ij->i", nc, dp), np.einsum("ij,ij->i", tc, dp)
-    tDx = np.einsum("ia,iaz->iz", tc, Dxc)              # tangential motion of x_c per dz
+    tDx = np.einsum("ia,iaz->iz", frc.tc, Dxc)          # motion of x_c along the centerline per dz
     dvn = np.einsum("ia,iaz->iz", nc, Ddp) + (kc * vt)[:, None] * tDx
     dvt = np.einsum("ia,iaz->iz", tc, Ddp) - (kc * vn)[:, None] * tDx
     if p.friction_law == "ikuta":

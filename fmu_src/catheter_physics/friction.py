@@ -28,8 +28,8 @@ def _rates(fr, dp):
     vn = np.einsum("ij,ij->i", fr.n, dp)
     vt = np.einsum("ij,ij->i", fr.t, dp)
     k = fr.inv_rho
-    dvn = fr.n + (k * vt)[:, None] * fr.t       # the frame turns as the point moves
-    dvt = (1.0 - k * vn)[:, None] * fr.t
+    dvn = fr.n + (k * vt)[:, None] * fr.tc      # the frame turns as the point moves along tc
+    dvt = (1.0 - k * vn)[:, None] * fr.t + (k * vn)[:, None] * (fr.t - fr.tc)
     return vn, vt, dvn, dvt
 
 

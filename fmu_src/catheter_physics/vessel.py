@@ -154,7 +154,16 @@ def radius(cl: Centerline, s, R_v):
     return np.interp(s, cl.radius_s, cl.radius_R)
 
 
-def nearest(cl: Centerline, P):
+def radius_slope(cl: Centerline, s):
+    """dR_v/ds at arclength s: the table's slope (piecewise linear; 0 outside it)."""
+    if cl.radius_s.size < 2:
+        return np.zeros_like(s)
+    i = np.clip(np.searchsorted(cl.radius_s, s, side="right"), 1, cl.radius_s.size - 1)
+    k = np.diff(cl.radius_R) / np.diff(cl.radius_s)
+    return np.where((s >= cl.radius_s[0]) & (s <= cl.radius_s[-1]), k[i - 1], 0.0)
+
+
+def nearest(cl: Centerline, P, rate=False):
     """Nearest centerline points of P (n, 2).
 
     Returns c (n, 2) the nearest points, s (n,) their arclength, t (n, 2) the unit forward
@@ -165,6 +174,7 @@ def nearest(cl: Centerline, P):
     """
     best = np.full(P.shape[0], np.inf)
     c = np.zeros_like(P); s = np.zeros(P.shape[0]); t = np.zeros_like(P); inv_rho = np.zeros(P.shape[0])
+    s_rate = np.ones(P.shape[0])
     if cl.seg_a.size:
         L2 = np.einsum("ij,ij->i", cl.seg_d, cl.seg_d)
         rel = P[:, None, :] - cl.seg_a[None]                              # (n, m, 2)
@@ -196,6 +206,7 @@ def nearest(cl: Centerline, P):
             tv *= np.sign(np.einsum("ij,ij->i", tv, t[vertex]) + 1e-300)[:, None]
             t[vertex] = tv
             inv_rho[vertex] = 1.0 / best[vertex]
+            s_rate[vertex] = 0.0
     if cl.arc_c.size:
         rv = P[:, None, :] - cl.arc_c[None]
         rn = np.hypot(rv[..., 0], rv[..., 1])
@@ -216,7 +227,8 @@ def nearest(cl: Centerline, P):
             t[i] = sg[kk, None] * np.stack((-rhat[:, 1], rhat[:, 0]), axis=1)
             # n = (P - c)/|P - c| is +rhat outside the arc, -rhat inside
             inv_rho[i] = np.sign(rn[i, kk] - cl.arc_r[kk]) / rn[i, kk]
-    return c, s, t, inv_rho
+            s_rate[i] = cl.arc_sl[kk] / rn[i, kk]
+    return (c, s, t, inv_rho, s_rate) if rate else (c, s, t, inv_rho)
 
 
 def kinks(cl: Centerline):
