@@ -140,15 +140,16 @@ def report(a, res, build_s, dt) -> str:
          f"steps ({sim:g} s simulated), refused steps {res['bad'] or 'none'}, first NaN/inf "
          f"output: {res['nan_at'] or 'none'}.",
          f"- Wall time: {res['wall_s']:.1f} s ({res['wall_s'] / res['steps'] * 1e3:.2f} ms per "
-         f"communication step, {res['wall_s'] / sim:.1f} x real time).",
+         f"communication step; {res['wall_s'] / sim:.1f} x slower than real time: "
+         f"{res['wall_s']:.1f} s of wall time for {sim:g} s simulated).",
          f"- Forces: max |proximal.F_x| {m['F_x'] * 1e3:.3g} mN, max contact.F_n "
          f"{m['F_n'] * 1e3:.3g} mN, max contact.F_t {m['F_t'] * 1e3:.3g} mN; up to "
-         f"{m['count']} points in contact, max penetration {m['pen'] * 1e6:.3g} um, "
+         f"{m['count']} points in contact, max penetration {m['pen'] * 1e6:.3g} µm, "
          f"jammed points (max) {m['jammed']}.",
-         f"- Energy: elastic energy 0.5 K_c sum(q^2) max {m['E'] * 1e6:.4g} uJ, at the end "
-         f"{(res['E_end'] or 0) * 1e6:.4g} uJ; base work sum(F_x v dt) {res['W'] * 1e6:.4g} uJ "
+         f"- Energy: elastic energy 0.5 K_c sum(q^2) max {m['E'] * 1e6:.4g} µJ, at the end "
+         f"{(res['E_end'] or 0) * 1e6:.4g} µJ; base work sum(F_x v dt) {res['W'] * 1e6:.4g} µJ "
          f"({'>' if res['W'] > 0 else '<='} 0); min over the run of W - E (the dissipated "
-         f"energy, >= 0 for a passive model): {m['W_minus_E'] * 1e6:.3g} uJ.",
+         f"energy, >= 0 for a passive model): {m['W_minus_E'] * 1e6:.3g} µJ.",
          ("- Escape: the tip went up to "
           f"{res['past_end'] * 1e3:.3g} mm past the vessel's last point, along the end ray "
           f"(max lateral offset {m['lat'] * 1e3:.3g} mm, clearance {clearance * 1e3:g} mm): "
@@ -156,7 +157,7 @@ def report(a, res, build_s, dt) -> str:
           "the catheter simply follows it; no crash, no NaN."
           if res["past_end"] else "- Escape: the tip stayed inside the polyline."), "",
          f"Every {max(1, len(res['rows']) // 30)} mm of base travel:", "",
-         "| t s | x_b mm | tip x mm | tip y mm | F_x mN | F_n mN | contacts | E uJ | W uJ |",
+         "| t s | x_b mm | tip x mm | tip y mm | F_x mN | F_n mN | contacts | E µJ | W µJ |",
          "|---|---|---|---|---|---|---|---|---|"]
     for r in res["rows"][::max(1, len(res["rows"]) // 30)]:
         L.append(f"| {r['t']:.3f} | {r['x_b'] * 1e3:.2f} | {r['tip_x'] * 1e3:.3f} | "

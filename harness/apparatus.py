@@ -54,14 +54,13 @@ from __future__ import annotations
 
 import json
 import math
-import shlex
 from pathlib import Path
 
 import numpy as np
 from scipy.optimize import brentq
 
 from .identify import K_N_PER_MM, L_MM, displacements
-from .trials import SAMPLE_DTYPE, TrialDataError, write_trials
+from .trials import SAMPLE_DTYPE, write_trials
 
 PAPER_ALPHAS = (5.0, 8.0, 12.0, 15.0, 20.0, 25.0)
 KT_RATIO = 0.01
@@ -213,47 +212,3 @@ def generate(out, K_v: float, mu_s, mu_d, alphas=PAPER_ALPHAS, specimens: int = 
         + "Files: `trials.csv` (file,alpha_deg,specimen), one CSV per trial "
           "(t_s,y_mm,theta_deg,F_a_N,F_v_N), `apparatus.json` (the parameters given).\n")
     return trials
-
-
-def _run(args) -> int:
-    try:
-        mu_s, mu_d = parse_mu(args.mu_s), parse_mu(args.mu_d)
-        alphas = [float(x) for x in args.alphas.split(",")]
-        command = shlex.join(["python", "-m", "harness", "apparatus", "--kv", f"{args.kv:g}",
-                              "--mu-s", args.mu_s, "--mu-d", args.mu_d, "--alphas", args.alphas,
-                              "--specimens", str(args.specimens), "--noise", f"{args.noise:g}",
-                              "--seed", str(args.seed), "--kt-ratio", f"{args.kt_ratio:g}",
-                              "--depth", f"{args.depth:g}", "--speed", f"{args.speed:g}",
-                              "--rate", f"{args.rate:g}", "--out", str(args.out)])
-        generate(args.out, args.kv, mu_s, mu_d, alphas, args.specimens, args.noise, args.seed,
-                 args.kt_ratio, args.depth, args.speed, args.rate, command)
-    except (ValueError, TrialDataError) as e:
-        print(f"error: {e}")
-        return 2
-    print(f"wrote {len(alphas) * args.specimens} trials to {args.out}")
-    return 0
-
-
-def register(subparsers) -> None:
-    p = subparsers.add_parser("apparatus", help="virtual friction apparatus: write synthetic trials",
-                              description=__doc__.split("\n\n")[0])
-    p.add_argument("--kv", type=float, required=True, metavar="N_PER_MM1.5",
-                   help="contact stiffness K_v of F_n = K_v d_n^1.5, N/mm^1.5 (1 N/mm^1.5 = 31622.78 N/m^1.5)")
-    p.add_argument("--mu-s", required=True, metavar="A[,B]",
-                   help="static friction: constant A or line A + B*alpha_deg")
-    p.add_argument("--mu-d", required=True, metavar="A[,B]",
-                   help="kinetic friction: constant A or line A + B*alpha_deg (<= mu_s)")
-    p.add_argument("--alphas", default=",".join(f"{a:g}" for a in PAPER_ALPHAS), metavar="DEG,...",
-                   help="specimen slopes, deg (default the paper's 5,8,12,15,20,25)")
-    p.add_argument("--specimens", type=int, default=3, help="trials per alpha (default 3)")
-    p.add_argument("--noise", type=float, default=0.0, metavar="REL",
-                   help="relative measurement noise (std/reading) on y, theta, F_a, F_v (default 0)")
-    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    p.add_argument("--kt-ratio", type=float, default=KT_RATIO, metavar="C_T",
-                   help=f"tangential specimen stiffness c_t*K_v*sqrt(d_n) (1 = Mindlin half-space; "
-                        f"default {KT_RATIO:g})")
-    p.add_argument("--depth", type=float, default=1.0, metavar="MM", help="descent, mm (default 1)")
-    p.add_argument("--speed", type=float, default=1.0, metavar="MM_PER_S", help="descent speed (default 1)")
-    p.add_argument("--rate", type=float, default=1000.0, metavar="HZ", help="sampling rate (default 1000)")
-    p.add_argument("--out", required=True, help="trial folder to write")
-    p.set_defaults(func=_run)

@@ -1,4 +1,4 @@
-"""`python -m harness crosscheck --out DIR`: the FMU as an FMI Cross-Check submission
+"""The `crosscheck` command (harness/cli.py): the FMU as an FMI Cross-Check submission
 (rules 4.1, github.com/modelica/fmi-cross-check), checked with fmpy's validator.
 
 Writes, from one scenario with a reference (default paper_EE_a05):
@@ -22,7 +22,6 @@ from __future__ import annotations
 import dataclasses
 import importlib.metadata
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -31,17 +30,6 @@ from . import compare, scenario, simulate
 
 MODEL = "CatheterVessel"
 MAX_REF_VARIABLES = 10  # the rules recommend at most 10 variables in _ref.csv
-
-
-def register(subparsers):
-    p = subparsers.add_parser("crosscheck", help="write the FMI cross-check layout for the "
-                                                 "FMU and validate it with fmpy",
-                              description=__doc__.split("\n\n")[0])
-    p.add_argument("--out", type=Path, required=True, help="cross-check repository root")
-    p.add_argument("--scenario", default="paper_EE_a05",
-                   help="scenario with a reference (default paper_EE_a05)")
-    p.add_argument("--fmu", help="FMU to export (default: build/CatheterVessel.fmu)")
-    p.set_defaults(func=main)
 
 
 def input_table(scn, model_description) -> np.ndarray:
@@ -85,7 +73,11 @@ need libpython preloaded (e.g. LD_PRELOAD on Linux).
 """
 
 
-def main(args) -> int:
+def export(out, scenario_arg="paper_EE_a05", fmu=None) -> list[str]:
+    """Write the cross-check layout under `out` for the scenario `scenario_arg` (a file or
+    a name) on `fmu` (default: the built one), run the importer's side and validate;
+    prints the comparison and returns the problems found ([] if it passed). A scenario
+    that cannot be exported raises ScenarioError."""
     from fmpy import __version__ as fmpy_version, platform, read_model_description
     try:
         from fmpy.cross_check import validate_result
@@ -93,10 +85,10 @@ def main(args) -> int:
     except ImportError:  # an fmpy without its cross-check tools: write, compare, no validation
         validate_result = validate_repo = None
 
-    fmu = simulate.fmu_path(args.fmu)
+    fmu = simulate.fmu_path(fmu)
     md = read_model_description(str(fmu))
     try:
-        (path,) = scenario.resolve(args.scenario)
+        (path,) = scenario.resolve(scenario_arg)
         scn = scenario.load(path)
         scenario.check_variables(scn, md)
         if scn.reference is None:
@@ -107,13 +99,12 @@ def main(args) -> int:
                                          f"recommend at most {MAX_REF_VARIABLES}")
         reference = scenario.read_reference(scn)
         inputs = input_table(scn, md)
-    except (ValueError, scenario.ScenarioError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    except ValueError as e:  # ScenarioError is one
+        raise scenario.ScenarioError(str(e)) from None
 
     pfmu = importlib.metadata.version("pythonfmu")
-    exp = Path(args.out) / "fmus" / "2.0" / "cs" / platform / "pythonfmu" / pfmu / MODEL
-    res = (Path(args.out) / "results" / "2.0" / "cs" / platform / "FMPy" / fmpy_version
+    exp = Path(out) / "fmus" / "2.0" / "cs" / platform / "pythonfmu" / pfmu / MODEL
+    res = (Path(out) / "results" / "2.0" / "cs" / platform / "FMPy" / fmpy_version
            / "pythonfmu" / pfmu / MODEL)
     for d in (exp, res):
         if d.exists():
@@ -151,7 +142,7 @@ def main(args) -> int:
         print("fmpy.cross_check is not available: the layout is written but not validated")
         repo_problems = []
     else:
-        n_fmus, n_results, repo_problems = validate_repo(str(Path(args.out)))
+        n_fmus, n_results, repo_problems = validate_repo(str(Path(out)))
     problems += repo_problems
 
     units = {v.name: v.unit or "" for v in md.modelVariables}
@@ -165,4 +156,4 @@ def main(args) -> int:
     for p in problems:
         print(f"problem: {p}")
     print(f"{'passed' if not problems else 'FAILED'}: {exp}\n  and {res}")
-    return 1 if problems else 0
+    return problems

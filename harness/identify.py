@@ -233,39 +233,3 @@ def write_outputs(result: dict, out, E_MPa: float, R_c_mm: float) -> dict:
     paths["fit"].write_text(json.dumps(fit, indent=2) + "\n")
     write_ssv(paths["ssv"], "identified", values, FMU_UNITS)
     return paths
-
-
-def _run(args) -> int:
-    try:
-        result = identify(args.trials_dir, args.d_window)
-    except TrialDataError as e:
-        print(f"error: {e}")
-        return 2
-    from . import identify_report  # matplotlib: only when there is something to plot
-    paths = write_outputs(result, args.out, args.E, args.R_c)
-    paths["report"] = identify_report.write_report(result, args.out, args.E, args.R_c)
-    k, s, d = result["K_v"], result["mu_s"], result["mu_d"]
-    print(f"K_v = {k['K_v']:.4g} N/mm^1.5 (95% CI {k['ci'][0]:.4g}..{k['ci'][1]:.4g}; "
-          f"rms residual {k['rms_N']:.3g} N); Eq. 11: {hertz_K_v(args.E, args.R_c):.4g} N/mm^1.5")
-    for name, f in (("mu_s", s), ("mu_d", d)):
-        print(f"{name} = {f['a']:.4g} + ({f['b_per_deg']:.4g})*alpha_deg  ({f['n']} trials)")
-    never = result["table"][~result["table"]["slides"]]
-    for r in never:
-        print(f"never slides: {r['file']} (alpha {r['alpha_deg']:g}): mu_s >= {r['mu_max']:.4g}")
-    for p in paths.values():
-        print(f"wrote {p}")
-    return 0
-
-
-def register(subparsers) -> None:
-    p = subparsers.add_parser("identify", help="reduce friction-apparatus trials to K_v, mu_s, mu_d",
-                              description=__doc__.split("\n\n")[0])
-    p.add_argument("trials_dir", help="folder with trials.csv and one CSV per trial (SPEC 5)")
-    p.add_argument("--out", required=True, help="output folder (tables, fit.json, .ssv, plots, report.md)")
-    p.add_argument("--E", type=float, default=0.4, metavar="MPA",
-                   help="Young's modulus for the Eq. 11 comparison, MPa (default 0.4)")
-    p.add_argument("--R-c", type=float, default=BALL_RADIUS_MM, metavar="MM",
-                   help="contact radius R_c for Eq. 11, mm (default 0.5, the ball)")
-    p.add_argument("--d-window", type=float, default=D_WINDOW_MM, metavar="MM",
-                   help="max d_n, d_t also up to this descent y, mm (Figs. 10-11: 0.2)")
-    p.set_defaults(func=_run)

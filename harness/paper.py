@@ -44,23 +44,6 @@ STYLE = {"TT": dict(color="k", ls="-"), "TE": dict(color="tab:blue", ls="--"),
          "ET": dict(color="tab:red", ls="-"), "EE": dict(color="tab:orange", ls="--")}
 
 
-def register(subparsers):
-    p = subparsers.add_parser("paper", help="reproduce the paper (Fig. 14, shapes, variants) "
-                                            "through the FMU; writes DIR/report.md",
-                              description=__doc__.split("\n\n")[0])
-    p.add_argument("--out", type=Path, required=True, help="report directory")
-    p.add_argument("--alphas", type=int, nargs="+", default=list(ALPHAS), metavar="DEG",
-                   help=f"bend angles to run (default {' '.join(map(str, ALPHAS))})")
-    p.add_argument("--variants", nargs="*", default=[v for v in VARIANTS if v != "baseline"],
-                   choices=[v for v in VARIANTS if v != "baseline"],
-                   help="SPEC 6 variants besides the baseline (default: all)")
-    p.add_argument("--fmu", help="FMU to run (default: build/CatheterVessel.fmu)")
-    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: one "
-                                                          "per core)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=main)
-
-
 # ---- the runs ----------------------------------------------------------------------------
 def family(alphas) -> dict:
     """{(set, alpha_deg): Scenario} of the paper family in models/scenarios/."""

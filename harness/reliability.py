@@ -1,9 +1,5 @@
 """`python -m harness reliability`: docs/reliability.json (written by
 tests/test_robustness.py) -> docs/reliability.md, the README "Reliability" section."""
-import json
-from pathlib import Path
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def render(doc: dict) -> str:
@@ -62,17 +58,3 @@ def render(doc: dict) -> str:
         lines.append(f"- Hypothesis fuzz: {f['examples']} input sequences ({f['ops']} operations, "
                      f"{f['refused_steps']} refused steps) through {f['instances']} instance.")
     return "\n".join(lines) + "\n"
-
-
-def cmd(args) -> int:
-    src, dst = Path(args.json), Path(args.out)
-    dst.write_text(render(json.loads(src.read_text())))
-    print(f"wrote {dst}")
-    return 0
-
-
-def register(subparsers) -> None:
-    p = subparsers.add_parser("reliability", help="docs/reliability.json -> docs/reliability.md")
-    p.add_argument("--json", default=str(ROOT / "docs" / "reliability.json"))
-    p.add_argument("--out", default=str(ROOT / "docs" / "reliability.md"))
-    p.set_defaults(func=cmd)

@@ -30,8 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-SCENARIO_DIR = ROOT / "models" / "scenarios"
+from . import paths
+
+SCENARIO_DIR = paths.SCENARIOS
 
 KEYS = {"description", "n_links", "parameter_sets", "start_values", "inputs", "stop_time",
         "output_interval", "outputs", "tolerances", "max_outlier_fraction", "reference"}
@@ -72,7 +73,15 @@ def resolve(arg) -> list[Path]:
     named = SCENARIO_DIR / f"{arg}.json"
     if named.is_file():
         return [named]
-    raise ScenarioError(f"{arg}: no such scenario file (nor {named.relative_to(ROOT)})")
+    raise ScenarioError(f"{arg}: no such scenario file, nor a scenario name in "
+                        f"{paths.shown(SCENARIO_DIR)}"
+                        + did_you_mean(p.stem, [f.stem for f in SCENARIO_DIR.glob("*.json")], 3))
+
+
+def did_you_mean(name: str, known, n: int = 1) -> str:
+    """' (did you mean 'x'?)' naming the closest (up to n) of `known`, or ''."""
+    hint = difflib.get_close_matches(name, sorted(known), n=n)
+    return f" (did you mean {' or '.join(map(repr, hint))}?)" if hint else ""
 
 
 def _err(path, msg):
@@ -279,10 +288,8 @@ def read_reference(scn: Scenario) -> np.ndarray:
     return table[names]
 
 
-def _unknown(path, where, name, known):
-    hint = difflib.get_close_matches(name, known, n=1)
-    return _err(path, f"{where}: unknown variable {name!r}"
-                      + (f" (did you mean {hint[0]!r}?)" if hint else ""))
+def unknown_variable(path, where, name, known):
+    return _err(path, f"{where}: unknown variable {name!r}" + did_you_mean(name, known))
 
 
 def check_variables(scn: Scenario, model_description) -> None:
@@ -294,7 +301,7 @@ def check_variables(scn: Scenario, model_description) -> None:
     for name in scn.start_values:
         v = md_vars.get(name)
         if v is None:
-            raise _unknown(scn.path, "start value", name, known)
+            raise unknown_variable(scn.path, "start value", name, known)
         if v.causality not in ("parameter", "input"):
             raise _err(scn.path, f"start value {name!r}: {v.causality} variables cannot be "
                                  "set (only parameters and inputs)")
@@ -303,12 +310,12 @@ def check_variables(scn: Scenario, model_description) -> None:
             continue
         v = md_vars.get(name)
         if v is None:
-            raise _unknown(scn.path, "input signal", name, known)
+            raise unknown_variable(scn.path, "input signal", name, known)
         if v.causality != "input":
             raise _err(scn.path, f"input signal {name!r} is a {v.causality}, not an input")
     for name in scn.outputs:
         if name not in md_vars:
-            raise _unknown(scn.path, "output", name, known)
+            raise unknown_variable(scn.path, "output", name, known)
     if scn.n_links is not None:
         built = int(md_vars["catheter.n_links"].start)
         if built != scn.n_links:

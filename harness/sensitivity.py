@@ -1,4 +1,4 @@
-"""Sensitivity of a sweep's output (harness/sweep.py): first-order indices and plots.
+"""Sensitivity of a sweep's output (harness/sweep): first-order indices and plots.
 
 Indices, over the sweep's points (role "point", status ok), for each numeric axis x_i
 (log10 x_i for log-scaled axes):
@@ -17,14 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from . import sweep as sweep_mod
+from . import plotstyle
+from .plotstyle import format_si
+from .sweep.spec import PSET, STATUS_FAILED, STATUS_OK
+from .sweep.table import read_results
 
-
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
+# unit of an output column "<variable>@<t>" by its variable (the FMU's units)
+OUTPUT_UNITS = {"tip_dev": "m", "tip.x": "m", "tip.y": "m", "proximal.F_x": "N",
+                "contact.F_n": "N", "contact.F_t": "N"}
 
 
 def output_name(sw) -> str:
@@ -33,17 +33,25 @@ def output_name(sw) -> str:
                          f"{sw.outputs[0]}@{t:g}")
 
 
+def output_label(name: str) -> tuple[str, str]:
+    """(quantity, SI unit) of an output column: 'tip_dev@0.4' -> ('tip deviation at
+    0.4 s', 'm')."""
+    var, _, t = name.partition("@")
+    quantity = "tip deviation" if var == "tip_dev" else var
+    return quantity + (f" at {t} s" if t else ""), OUTPUT_UNITS.get(var, "")
+
+
 def data(sw, table):
     """(rows of the ok points, {axis: values in the axis' unit}, y, failed rows)."""
-    rows = sweep_mod.read_results(table)
+    rows = read_results(table)
     pts = [r for r in rows if r["role"] == "point"]
-    ok = [r for r in pts if r["status"] == sweep_mod.STATUS_OK]
-    failed = [r for r in pts if r["status"] == sweep_mod.STATUS_FAILED]
+    ok = [r for r in pts if r["status"] == STATUS_OK]
+    failed = [r for r in pts if r["status"] == STATUS_FAILED]
     y = np.array([float(r[output_name(sw)]) for r in ok])
     cols = {}
     for a in sw.axes:
         vals = [r[a.name] for r in ok]
-        cols[a.name] = vals if a.name == sweep_mod.PSET else np.array(vals, dtype=float)
+        cols[a.name] = vals if a.name == PSET else np.array(vals, dtype=float)
     return ok, cols, y, failed
 
 
@@ -83,7 +91,7 @@ def noise_floor(x, n: int) -> float:
 
 
 def indices(sw, cols, y) -> list[dict]:
-    axes = [a for a in sw.axes if a.name != sweep_mod.PSET and len(np.unique(cols[a.name])) > 1]
+    axes = [a for a in sw.axes if a.name != PSET and len(np.unique(cols[a.name])) > 1]
     out = []
     if not axes or len(y) < len(axes) + 2:
         return out
@@ -94,10 +102,10 @@ def indices(sw, cols, y) -> list[dict]:
         out.append({"axis": a.name, "log": a.log, "src": float(b[k]), "src_log": float(blog[k]),
                     "s1": first_order(X[:, k], y), "floor": noise_floor(X[:, k], len(y)),
                     "r2": r2, "r2_log": r2log})
-    if sweep_mod.PSET in cols and len(set(cols[sweep_mod.PSET])) > 1:
-        out.append({"axis": sweep_mod.PSET, "log": False, "src": math.nan, "src_log": math.nan,
-                    "s1": first_order(np.array(cols[sweep_mod.PSET]), y),
-                    "floor": noise_floor(np.array(cols[sweep_mod.PSET]), len(y)), "r2": r2,
+    if PSET in cols and len(set(cols[PSET])) > 1:
+        out.append({"axis": PSET, "log": False, "src": math.nan, "src_log": math.nan,
+                    "s1": first_order(np.array(cols[PSET]), y),
+                    "floor": noise_floor(np.array(cols[PSET]), len(y)), "r2": r2,
                     "r2_log": r2log})
     return out
 
@@ -106,32 +114,34 @@ def _label(a):
     return f"{a.name} ({a.unit})" if a.unit else a.name
 
 
-def plot_axes(sw, cols, y, ylabel, path) -> None:
-    plt = _plt()
-    num = [a for a in sw.axes if a.name != sweep_mod.PSET and len(np.unique(cols[a.name])) > 1]
-    groups = cols.get(sweep_mod.PSET)
+def plot_axes(sw, cols, y, ylabel, path) -> list[Path]:
+    """The output (already scaled to its prefixed unit) against each numeric axis; one
+    series per parameter set. Writes path.png and path.svg."""
+    plt = plotstyle.pyplot()
+    num = [a for a in sw.axes if a.name != PSET and len(np.unique(cols[a.name])) > 1]
+    groups = cols.get(PSET)
     fig, axs = plt.subplots(1, len(num), figsize=(3.6 * len(num), 3.2), squeeze=False)
     for ax, a in zip(axs[0], num):
         x = cols[a.name]
         if groups is None:
-            ax.plot(x, y, ".", ms=4, alpha=0.7)
+            ax.plot(x, y, **{**plotstyle.series(0), "linestyle": "none"}, alpha=0.8)
         else:
-            for g in dict.fromkeys(groups):
+            for i, g in enumerate(dict.fromkeys(groups)):
                 m = np.array([v == g for v in groups])
                 order = np.argsort(x[m])
-                ax.plot(x[m][order], y[m][order], ".-" if sw.design == "factorial" else ".",
-                        label=g)
-            ax.legend(fontsize=7)
+                st = plotstyle.series(i)
+                if sw.design != "factorial":
+                    st["linestyle"] = "none"
+                ax.plot(x[m][order], y[m][order], label=g, **st)
+            ax.legend()
         if a.log:
             ax.set_xscale("log")
         if np.all(y > 0):
             ax.set_yscale("log")
         ax.set_xlabel(_label(a))
         ax.set_ylabel(ylabel)
-        ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return plotstyle.save(fig, path)
 
 
 def map_axes(sw):
@@ -144,11 +154,12 @@ def map_axes(sw):
     return None
 
 
-def plot_map(sw, cols, y, ylabel, path) -> bool:
+def plot_map(sw, cols, y, quantity, unit, path) -> bool:
+    """The output over two axes (log10 of it if all positive), path.png and path.svg."""
     pair = map_axes(sw)
     if not pair:
         return False
-    plt = _plt()
+    plt = plotstyle.pyplot()
     ax_by = {a.name: a for a in sw.axes}
     a, b = ax_by[pair[0]], ax_by[pair[1]]
     x1, x2 = cols[a.name], cols[b.name]
@@ -170,14 +181,14 @@ def plot_map(sw, cols, y, ylabel, path) -> bool:
             ax.set_xlim(t1.min(), t1.max())
     if a.log and sw.design == "factorial":
         ax.set_xscale("log")
-    fig.colorbar(m, ax=ax, label=("log10 " if z is not y else "") + ylabel)
+    fig.colorbar(m, ax=ax, label=f"log10({quantity} / {unit})" if z is not y and unit
+                 else ("log10 " if z is not y else "") + plotstyle.axis_label(quantity, unit))
     ax.set_xlabel(_label(a))
     ax.set_ylabel(_label(b))
     others = [n for n in cols if n not in pair and len(set(cols[n])) > 1]
-    ax.set_title(f"{ylabel}" + (f" (over {', '.join(others)})" if others else ""), fontsize=8)
+    ax.set_title(quantity + (f" (over {', '.join(others)})" if others else ""))
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    plotstyle.save(fig, path)
     return True
 
 
@@ -190,7 +201,8 @@ def report(sw, table, out) -> Path:
     out = Path(out)
     ok, cols, y, failed = data(sw, table)
     name = output_name(sw)
-    ylabel = name.replace("tip_dev", "tip deviation (m)")
+    quantity, si_unit = output_label(name)
+    k, unit = plotstyle.si_prefix(y, si_unit) if si_unit else (1.0, "")
     lines = [f"# Sweep `{sw.name}`", "", sw.description, "",
              f"- design: {sw.design}" + (f", {sw.samples} samples (seed {sw.seed})"
                                         if sw.design != "factorial" else ""),
@@ -201,17 +213,19 @@ def report(sw, table, out) -> Path:
                                    if a.kind == "distribution" else
                                    f"{len(a.values)} values " + (
                                        ", ".join(Path(v).stem for v in a.values)
-                                       if a.name == sweep_mod.PSET else
+                                       if a.name == PSET else
                                        f"{a.display(min(a.values)):.4g}..{a.display(max(a.values)):.4g}"))
                  + (f" {a.unit}" if a.unit else "") + (" (log)" if a.log else "")
                  for a in sw.axes),
              ]
     if sw.baseline:
         lines.append("- baseline (each point's base run): " + ", ".join(
-            f"`{k}` = {Path(v).stem if k == sweep_mod.PSET else v}" for k, v in sw.baseline.items()))
+            f"`{k}` = {Path(v).stem if k == PSET else v}" for k, v in sw.baseline.items()))
     lines += [f"- points: {len(ok)} ok, {len(failed)} failed; output `{name}`", ""]
     if len(y):
-        lines += [f"`{name}`: min {y.min():.4g}, median {np.median(y):.4g}, max {y.max():.4g}", ""]
+        lines += [f"`{name}`: min {format_si(y.min(), si_unit, 4)}, median "
+                  f"{format_si(float(np.median(y)), si_unit, 4)}, max {format_si(y.max(), si_unit, 4)}",
+                  ""]
     ind = indices(sw, cols, y) if len(y) > 2 else []
     if ind:
         lines += ["## First-order sensitivity indices", "",
@@ -230,10 +244,12 @@ def report(sw, table, out) -> Path:
                   + (f" Not distinguishable from no effect (S1 < 2x its noise floor): "
                      f"{', '.join(f'`{w}`' for w in weak)}." if weak else ""), ""]
     if len(y):
-        plot_axes(sw, cols, y, ylabel, out / "sens_axes.png")
-        lines += ["## Output against each axis", "", "![](sens_axes.png)", ""]
-        if len(y) > 3 and plot_map(sw, cols, y, ylabel, out / "sens_map.png"):
-            lines += [f"## Map over {' x '.join(map_axes(sw))}", "", "![](sens_map.png)", ""]
+        plot_axes(sw, cols, k * y, plotstyle.axis_label(quantity, unit), out / "sens_axes")
+        lines += ["## Output against each axis", "",
+                  "![](sens_axes.png) ([SVG](sens_axes.svg))", ""]
+        if len(y) > 3 and plot_map(sw, cols, k * y, quantity, unit, out / "sens_map"):
+            lines += [f"## Map over {' x '.join(map_axes(sw))}", "",
+                      "![](sens_map.png) ([SVG](sens_map.svg))", ""]
     if failed:
         lines += ["## Failed points", "", "| id | message |", "|---|---|"]
         lines += [f"| {r['id']} | {r['message'][:300].replace('|', '/')} |" for r in failed[:20]]

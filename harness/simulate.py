@@ -2,7 +2,7 @@
 
 A process that loaded a numpy-using pythonfmu FMU often aborts at exit (SPEC 8), so no
 FMU is ever loaded in the calling process: `simulate` starts worker subprocesses
-(`python -m harness.simulate FMU`, one per core), each of which extracts the FMU once,
+(`python -m harness.simulate FMU`, one per core, harness.child), each of which extracts the FMU once,
 takes jobs from its stdin one at a time, runs each with `fmpy.simulate_fmu`, writes its
 result CSV (the FMI cross-check format), reports it on stdout, and at the end of its
 stdin ends with os._exit(0). The caller reads the CSVs back as structured arrays.
@@ -14,26 +14,28 @@ import json
 import os
 import queue
 import shutil
-import subprocess
 import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_FMU = ROOT / "build" / "CatheterVessel.fmu"
-_MARK = "@@HARNESS_JOB@@"
+from . import child, paths
+
+DEFAULT_FMU = paths.DEFAULT_FMU
 
 
 class SimulationError(RuntimeError):
     pass
 
 
-def _build_fmu_module():
-    """build_fmu.py (repo root, not a package) as a module."""
+def build_fmu_module():
+    """The build code: build_fmu.py of the checkout, else the installed `build_fmu`."""
     if "build_fmu" not in sys.modules:
-        spec = importlib.util.spec_from_file_location("build_fmu", ROOT / "build_fmu.py")
+        if not paths.CHECKOUT:
+            import build_fmu  # installed beside the harness (py-modules)
+            return build_fmu
+        spec = importlib.util.spec_from_file_location("build_fmu", paths.ROOT / "build_fmu.py")
         module = importlib.util.module_from_spec(spec)
         sys.modules["build_fmu"] = module  # dataclasses look their module up there
         spec.loader.exec_module(module)
@@ -41,21 +43,22 @@ def _build_fmu_module():
 
 
 def fmu_path(fmu=None) -> Path:
-    """The FMU to run: `fmu` if given (must exist), else build/CatheterVessel.fmu, built
+    """The FMU to run: `fmu` if given (must exist), else the default build
+    (paths.DEFAULT_FMU: build/CatheterVessel.fmu in a checkout), built
     (build_fmu.build_catheter_vessel, 20 links) if missing or older than its sources."""
     if fmu is not None:
         fmu = Path(fmu)
         if not fmu.is_file():
-            raise SimulationError(f"{fmu}: no such FMU")
+            raise SimulationError(f"{fmu}: no such FMU file")
         return fmu
-    bf = _build_fmu_module()
+    bf = build_fmu_module()
     target = bf.TARGETS["CatheterVessel"]
-    sources = [ROOT / "build_fmu.py", target.script]
+    sources = [Path(bf.__file__), Path(target.script)]
     for f in target.project_files:
         sources += sorted(Path(f).rglob("*.py")) if Path(f).is_dir() else [Path(f)]
     newest = max(f.stat().st_mtime for f in sources)
     if not DEFAULT_FMU.is_file() or DEFAULT_FMU.stat().st_mtime < newest:
-        print(f"building {DEFAULT_FMU.relative_to(ROOT)} (build_fmu.py)", file=sys.stderr)
+        print(f"building {paths.shown(DEFAULT_FMU)} (build_fmu.py)", file=sys.stderr)
         DEFAULT_FMU.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=DEFAULT_FMU.parent) as tmp:
             built = bf.build_catheter_vessel(20, Path(tmp) / DEFAULT_FMU.name)
@@ -96,9 +99,7 @@ def simulate(fmu, jobs: list, workers: int | None = None, progress: bool = True,
         pool = []
         for k in range(max(1, min(len(jobs), workers or default_workers()))):
             err = open(Path(tmp) / f"stderr{k}.txt", "w+")
-            p = subprocess.Popen([sys.executable, "-m", "harness.simulate",
-                                  str(Path(fmu).resolve())], stdin=subprocess.PIPE,
-                                 stdout=subprocess.PIPE, stderr=err, text=True, cwd=ROOT)
+            p = child.start_worker("harness.simulate", [Path(fmu).resolve()], stderr=err)
             threading.Thread(target=_read_reports, args=(k, p, done), daemon=True).start()
             pool.append({"proc": p, "err": err, "running": None})
             _feed(pool[k], pending)
@@ -143,9 +144,8 @@ def _feed(w, pending) -> None:
 
 
 def _read_reports(k, proc, done):
-    for line in proc.stdout:
-        if line.startswith(_MARK):
-            done.put((k, json.loads(line[len(_MARK):])))
+    for rep in child.reports(proc):
+        done.put((k, rep))
     done.put((k, None))
 
 
@@ -207,11 +207,9 @@ def worker(fmu) -> None:
                 msg += "\nFMU log:\n  " + "\n  ".join(log[-5:])
             report = {"ok": False, "error": msg}
         report.update(name=j["name"], seconds=time.perf_counter() - t0)
-        sys.stdout.write(_MARK + json.dumps(report) + "\n")
-        sys.stdout.flush()
+        child.report(report)
     shutil.rmtree(unzipdir, ignore_errors=True)
-    sys.stderr.flush()
-    os._exit(0)
+    child.exit_now()
 
 
 if __name__ == "__main__":

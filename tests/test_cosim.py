@@ -1,8 +1,8 @@
 """The co-simulation system (issue 7): the SSP package validates and loads in libcosim and
 fmpy, the two engines agree, the drive's force balance holds with the catheter's load, and
 the coupling does what the connections say. FMU runs happen in child processes
-(harness.cosim_engines)."""
-import sys
+(harness.cosim.engines)."""
+import csv
 import zipfile
 from pathlib import Path
 
@@ -10,9 +10,8 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from harness import cosim, cosim_engines
+from harness.cosim import analysis, engines, ssp as ssp_mod
 
-ROOT = Path(__file__).resolve().parents[1]
 DT = 1e-3
 
 
@@ -22,17 +21,18 @@ def _schema(name):
 
 
 @pytest.fixture(scope="module")
-def ssp(tmp_path_factory):
+def ssp(tmp_path_factory, fmu, drive_fmu, profile_fmu):
     # with the overrides given, build_ssp packs the generated bindings and leaves
     # models/cosim alone (test_committed_sources_are_in_sync checks those)
-    return cosim.build_ssp(tmp_path_factory.mktemp("ssp") / "CatheterCosim.ssp",
-                           overrides=cosim.CATHETER_OVERRIDES)
+    fmus = {"CatheterVessel": fmu, "CatheterDrive": drive_fmu, "InsertionProfile": profile_fmu}
+    return ssp_mod.build_ssp(tmp_path_factory.mktemp("ssp") / "CatheterCosim.ssp", fmus,
+                             overrides=ssp_mod.CATHETER_OVERRIDES)
 
 
 @pytest.fixture(scope="module")
 def et_runs(ssp):
     """The whole scenario, set ET, dt = 1 ms, in both engines."""
-    return {e: cosim_engines.run(e, ssp, "ET", DT, cosim.T_END) for e in ("libcosim", "fmpy")}
+    return {e: engines.run(e, ssp, "ET", DT, ssp_mod.T_END) for e in ("libcosim", "fmpy")}
 
 
 # ---- the package -----------------------------------------------------------------------
@@ -52,37 +52,36 @@ def test_ssp_contents_validate_against_the_ssp_1_0_schemas(ssp):
         for n in [n for n in names if n.endswith(".ssd")]:
             text = z.read(n).decode()
             # every binding and FMU it references is in the package, one binding each
-            for comp, source in cosim_engines.bindings(text):
+            for comp, source in engines.bindings(text):
                 assert source in names, (n, source)
-            comps = [c for c, *_ in cosim_engines.connectors(text)]
-            assert len(cosim_engines.bindings(text)) == len(set(comps)) == 3
+            comps = [c for c, *_ in engines.connectors(text)]
+            assert len(engines.bindings(text)) == len(set(comps)) == 3
 
 
 def test_variants_bind_the_table_2_sets_and_differ_only_there(ssp):
     with zipfile.ZipFile(ssp) as z:
         default = z.read("SystemStructure.ssd").decode()
-        for s in cosim.SETS:
+        for s in ssp_mod.SETS:
             text = z.read(f"{s}.ssd").decode()
             assert text.replace(f'"resources/catheter_{s}.ssv"',
                                 '"resources/catheter_TT.ssv"') == default
-            assert ("catheter", f"resources/catheter_{s}.ssv") in cosim_engines.bindings(text)
-            vals = {n: v for n, _, v, _ in cosim.read_ssv(z.open(f"resources/catheter_{s}.ssv"))}
-            table2 = {n: v for n, _, v, _ in cosim.read_ssv(cosim.PARAMETERS / f"{s}.ssv")}
-            assert vals == {**table2, **cosim.CATHETER_OVERRIDES}
-    k = {s: {n: v for n, _, v, _ in cosim.read_ssv(cosim.COSIM / f"catheter_{s}.ssv")}
-         for s in cosim.SETS}
+            assert ("catheter", f"resources/catheter_{s}.ssv") in engines.bindings(text)
+            vals = ssp_mod.ssv_values(z.open(f"resources/catheter_{s}.ssv"))
+            table2 = ssp_mod.ssv_values(ssp_mod.PARAMETERS / f"{s}.ssv")
+            assert vals == {**table2, **ssp_mod.CATHETER_OVERRIDES}
+    k = {s: ssp_mod.ssv_values(ssp_mod.COSIM / f"catheter_{s}.ssv") for s in ssp_mod.SETS}
     assert k["ET"]["vessel.K_v"] / k["TT"]["vessel.K_v"] == pytest.approx(64.0)
 
 
 def test_committed_sources_are_in_sync():
-    for name, text in cosim.source_texts().items():
-        assert (cosim.COSIM / name).read_text() == text, f"models/cosim/{name}: run --build-ssp"
+    for name, text in ssp_mod.source_texts().items():
+        assert (ssp_mod.COSIM / name).read_text() == text, f"models/cosim/{name}: run --build-ssp"
 
 
 def test_drive_binding_is_the_design():
-    sys.path.insert(0, str(ROOT / "fmu_src"))
+    ssp_mod.fmu_src()
     import drive_physics as dp
-    vals = cosim.ssv_values("drive")
+    vals = ssp_mod.ssv_values(ssp_mod.COSIM / "drive.ssv")
     Kp, Ki = dp.design_pi(dp.Params())
     assert vals["controller.Kp"] == Kp and vals["controller.Ki"] == Ki
     assert vals["drive.v_max"] == 0.02
@@ -91,8 +90,8 @@ def test_drive_binding_is_the_design():
 # ---- running it --------------------------------------------------------------------------
 def test_engines_agree(et_runs):
     a, b = et_runs["libcosim"], et_runs["fmpy"]
-    assert len(a["time"]) == len(b["time"]) == round(cosim.T_END / DT)
-    d = cosim.engine_difference(a, b)
+    assert len(a["time"]) == len(b["time"]) == round(ssp_mod.T_END / DT)
+    d = analysis.engine_difference(a, b)
     # stated tolerances (docs/cosim/report.md): the engines pass the same values but form
     # the communication times differently (ns integers vs float sums, ~1e-16 s)
     F_peak = np.abs(np.asarray(a["catheter.proximal.F_x"])).max()
@@ -103,13 +102,13 @@ def test_engines_agree(et_runs):
 
 def test_force_balance_of_the_coupled_run(et_runs):
     for res in et_runs.values():
-        f = cosim.force_balance(res, DT)
+        f = analysis.force_balance(res, DT)
         # M dv/dt = mean F_motor - mean F_friction - catheter load, every step
         assert f["max_residual_N"] < 1e-8 * f["force_scale_N"]
         # the drive was loaded with what the catheter output at the previous point
         assert f["max_load_transfer_N"] == 0.0
         # friction is viscous + Coulomb while sliding, at most F_s while stuck
-        c = cosim.drive_constants()
+        c = analysis.drive_constants()
         assert f["sliding_steps"] > 600 and f["max_friction_law_dev_N"] < 1e-9
         assert f["stuck_steps"] > 50 and f["max_stuck_friction_N"] <= c["F_s"]
         # holding 1 mm/s the motor supplies friction + the catheter's load (no inertia
@@ -119,7 +118,7 @@ def test_force_balance_of_the_coupled_run(et_runs):
 
 
 def test_the_coupling_moves_the_catheter_with_the_stage(et_runs):
-    R = cosim.arrays(et_runs["libcosim"])
+    R = analysis.arrays(et_runs["libcosim"])
     v = R["drive.v_stage"]
     # Jacobi: the catheter integrates the stage speed of the previous point, held
     xb = DT * np.cumsum(np.concatenate([[0.0], v[:-1]]))
@@ -136,7 +135,7 @@ def test_the_coupling_moves_the_catheter_with_the_stage(et_runs):
 
 
 def test_load_on_the_drive_follows_the_motion(et_runs):
-    R = cosim.arrays(et_runs["libcosim"])
+    R = analysis.arrays(et_runs["libcosim"])
     t, F = R["time"], R["catheter.proximal.F_x"]
     ins = (t > 0.05) & (t <= 0.4)
     assert np.all(F[ins] > 0)                      # pushing the catheter in
@@ -149,9 +148,9 @@ def test_catheter_friction_stays_in_the_cone(et_runs):
     """Static friction bounds the friction force by mu_s |f_n| at every point, so the sums
     obey sum|f_t| <= mu_s sum|f_n| (ET: constant mu_s = 0.08), also at the stop and the
     reversal; sliding contacts carry mu_d/mu_s = 0.5 of it."""
-    mu_s = cosim.ssv_values("catheter_ET")["vessel.mu_s0"]
+    mu_s = ssp_mod.ssv_values(ssp_mod.COSIM / "catheter_ET.ssv")["vessel.mu_s0"]
     for res in et_runs.values():
-        R = cosim.arrays(res)
+        R = analysis.arrays(res)
         m = R["catheter.contact.F_n"] > 0
         ratio = R["catheter.contact.F_t"][m] / (mu_s * R["catheter.contact.F_n"][m])
         assert ratio.max() <= 1.0 + 1e-9
@@ -162,8 +161,36 @@ def test_catheter_friction_stays_in_the_cone(et_runs):
 def test_stiffer_wall_loads_the_drive_more(ssp, et_runs):
     """Table 2: ET has a 64x stiffer wall than TT. The catheter then has to bend around
     the bend instead of indenting the wall: larger contact and proximal forces."""
-    tt = cosim.arrays(cosim_engines.run("libcosim", ssp, "TT", 2e-3, 0.4))
-    et = cosim.arrays(et_runs["libcosim"])
+    tt = analysis.arrays(engines.run("libcosim", ssp, "TT", 2e-3, 0.4))
+    et = analysis.arrays(et_runs["libcosim"])
     F_tt = tt["catheter.proximal.F_x"][-1]
     F_et = et["catheter.proximal.F_x"][round(0.4 / DT) - 1]
     assert F_et > 5 * F_tt > 0
+
+
+# ---- what the command and the report print -------------------------------------------------
+def test_cosim_table_and_csv(et_runs, tmp_path):
+    rows = analysis.summary_table(et_runs, DT)
+    text = analysis.format_table(rows)
+    assert text.splitlines()[0].split() == ["quantity", "libcosim", "fmpy", "difference"]
+    assert "proximal F_x, max during insertion" in text and " mN" in text
+    path = analysis.write_csv(tmp_path / "table.csv", rows)
+    back = list(csv.DictReader(open(path)))
+    peak = next(r for r in back if r["quantity"] == "proximal F_x, max during insertion")
+    assert peak["unit"] == "N"
+    assert float(peak["libcosim"]) == max(et_runs["libcosim"]["catheter.proximal.F_x"][:400])
+    run_csv = analysis.write_run_csv(tmp_path / "run.csv", et_runs["fmpy"])
+    head = open(run_csv).readline().strip().split(",")
+    assert head[0] == "time" and "catheter.tip.x" in head
+
+
+def test_report_describes_the_bound_drive_parameters(tmp_path):
+    """The report's drive paragraph is generated from drive.ssv: change a value there and
+    the text follows."""
+    from harness.cosim import report
+    values = report.drive_values()
+    units = {"motor.R": "Ohm", "stage.F_c": "N"}
+    text = report._parameters_text(values, units)
+    assert f"motor.R = {values['motor.R']:g} Ohm" in text
+    assert "stage.F_c = 50 mN" in text
+    assert report._parameters_text({**values, "stage.F_c": 0.07}, units).count("70 mN") == 1

@@ -2,7 +2,6 @@
 hybrid step (friction modes, saturation), and the FMU (build, fmpy validate, the step
 response of the FMU alone in a child process)."""
 import math
-import subprocess
 import sys
 import xml.etree.ElementTree as ET
 import zipfile
@@ -222,15 +221,6 @@ def test_profile_ramps_jumps_and_tolerates_float_times():
 
 
 # ---- the FMU ---------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def drive_fmu(tmp_path_factory):
-    out = tmp_path_factory.mktemp("drive") / "CatheterDrive.fmu"
-    p = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--drive", "--out",
-                        str(out)], capture_output=True, text=True, timeout=300, cwd=ROOT)
-    assert p.returncode == 0, p.stdout + p.stderr
-    return out
-
-
 def test_fmu_passes_fmpy_validate(drive_fmu):
     from fmpy.validation import validate_fmu   # what `fmpy validate` runs; reads XML only
     assert validate_fmu(str(drive_fmu)) == []
@@ -259,16 +249,15 @@ def test_fmu_model_description_units_and_structure(drive_fmu):
 
 
 def test_fmu_alone_tracks_a_step_with_the_designed_response(drive_fmu):
-    from harness import cosim_engines
-    r = cosim_engines.run_child("drive_alone", fmu=str(drive_fmu),
-                                start={"stage.F_c": 0.0, "stage.F_s": 0.0},
-                                steps=[(2e-4, 1e-3, 0.0)] * 100)
+    from harness.cosim import engines
+    r = engines.drive_alone(drive_fmu, start={"stage.F_c": 0.0, "stage.F_s": 0.0},
+                            steps=[(2e-4, 1e-3, 0.0)] * 100)
     t = np.array(r["time"])
     v = np.array(r["v_stage"])
     assert np.max(np.abs(v - dp.step_response(t, P, dr=1e-3))) < 1e-9 * 1e-3
     # with the default stage friction and a 5 mN load: steady, then a step to 5 mm/s
-    r = cosim_engines.run_child("drive_alone", fmu=str(drive_fmu), start={},
-                                steps=[(1e-3, 1e-3, 5e-3)] * 300 + [(2e-4, 5e-3, 5e-3)] * 100)
+    r = engines.drive_alone(drive_fmu, start={},
+                            steps=[(1e-3, 1e-3, 5e-3)] * 300 + [(2e-4, 5e-3, 5e-3)] * 100)
     t = np.array(r["time"][300:])
     v = np.array(r["v_stage"][300:])
     assert np.max(np.abs(v - dp.step_response(t - 0.3, P, v0=1e-3, dr=4e-3))) < 1e-9 * 4e-3
@@ -277,10 +266,9 @@ def test_fmu_alone_tracks_a_step_with_the_designed_response(drive_fmu):
 
 
 def test_fmu_refuses_bad_parameters_without_crashing(drive_fmu):
-    from harness import cosim_engines
-    with pytest.raises(cosim_engines.EngineFailed) as e:
-        cosim_engines.run_child("drive_alone", fmu=str(drive_fmu),
-                                start={"stage.F_s": 0.01}, steps=[(1e-3, 1e-3, 0.0)])
+    from harness.cosim import engines
+    with pytest.raises(engines.EngineFailed) as e:
+        engines.drive_alone(drive_fmu, start={"stage.F_s": 0.01}, steps=[(1e-3, 1e-3, 0.0)])
     assert "stage.F_s" in str(e.value)
 
 

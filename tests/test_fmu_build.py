@@ -53,11 +53,6 @@ STARTS = {"v_proximal": 1e-3, "vessel.K_v": 0.5 * 1e3 ** 1.5, "vessel.mu_s0": 0.
 
 
 @pytest.fixture(scope="module")
-def fmu():
-    return built_fmu(20)
-
-
-@pytest.fixture(scope="module")
 def md(fmu):
     with zipfile.ZipFile(fmu) as z:
         return ET.fromstring(z.read("modelDescription.xml"))

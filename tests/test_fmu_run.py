@@ -35,11 +35,6 @@ def all_outputs(n=20):
                       for i in range(1, n + 1)]
 
 
-@pytest.fixture(scope="module")
-def fmu():
-    return built_fmu(20)
-
-
 FMPY_PAPER = """
     from fmu_util import simulate, emit
     res = {{}}

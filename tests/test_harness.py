@@ -9,8 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from fmu_util import ROOT, built_fmu
-from harness import compare, paper, scenario
+from fmu_util import ROOT
+from harness import cli, compare, paper, run, scenario
 
 SCENARIOS = ROOT / "models" / "scenarios"
 
@@ -34,11 +34,6 @@ def scenario_file(tmp_path, name="scn", base="paper_TT_a05", **changes):
     path = tmp_path / f"{name}.json"
     path.write_text(json.dumps(raw))
     return path
-
-
-@pytest.fixture(scope="module")
-def fmu():
-    return built_fmu(20)
 
 
 @pytest.fixture(scope="module")
@@ -169,7 +164,8 @@ def test_run_passes_the_reference_and_catches_kv_off_by_10_percent(tmp_path, fmu
     assert summary["kv_off"]["status"] == "FAIL", p.stdout
     failing = {r["variable"] for r in summary["kv_off"]["rows"] if not r["passed"]}
     assert {"tip.y", "proximal.F_x", "contact.F_n"} <= failing
-    assert "FAIL" in p.stdout and "1/3 scenarios passed, 1 failed, 1 could not" in p.stdout
+    assert "FAIL" in p.stdout
+    assert "1 of 2 compared scenarios passed, 1 failed; 1 could not be simulated" in p.stdout
     # a parameter the FMU refuses: reported with the FMU's message, not compared
     assert summary["refused"]["status"] == "ERROR"
     assert "before stop_time" in summary["refused"]["error"]
@@ -221,3 +217,89 @@ def test_crosscheck_layout_validates(tmp_path, fmu):
     assert names == ("time", "v_proximal", "vessel.K_v", "vessel.mu_s0", "vessel.mu_d0",
                      "vessel.mu_s_slope", "vessel.mu_d_slope")
     assert "0 problem(s)" in p.stdout
+
+
+# ---- the command line ----------------------------------------------------------------------
+def test_scenario_without_reference_is_not_counted_as_failed(tmp_path, fmu):
+    noref = scenario_file(tmp_path, "noref", reference=None, tolerances=None)
+    p = harness("run", noref, "--fmu", fmu, "--out", tmp_path / "res", "--no-progress")
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "NO REF" in p.stdout and "passed" not in p.stdout
+    assert "no scenario compared; 1 had no reference (run, not compared)" in p.stdout
+
+
+def test_count_line():
+    rows = [{"status": s} for s in ("PASS", "PASS", "FAIL", "NO REF", "ERROR")]
+    assert run.count_line(rows) == ("2 of 3 compared scenarios passed, 1 failed; 1 could not "
+                                    "be simulated; 1 had no reference (run, not compared)")
+    assert run.count_line([{"status": "UPDATED"}]) == "no scenario compared; 1 reference written"
+
+
+def test_misspelled_names_get_a_suggestion_and_exit_2(capsys):
+    assert cli.main(["run", "paper_TT_a5"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: paper_TT_a5: no such scenario file") and "paper_TT_a05" in err
+    assert cli.main(["sweep", "fig41", "--out", "x"]) == 2
+    assert "(did you mean 'fig14'?)" in capsys.readouterr().err
+
+
+def test_bad_fmu_path_is_an_error_line(tmp_path):
+    p = harness("run", "paper_TT_a05", "--fmu", tmp_path / "nope.fmu")
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert f"error: argument --fmu: {tmp_path / 'nope.fmu'}: no such FMU file" in p.stderr
+
+
+def test_help_texts():
+    p = harness("--help")
+    assert p.returncode == 0
+    assert cli.DESCRIPTION.split()[0] in p.stdout and "exit codes" in p.stdout
+    for name in cli.COMMANDS:
+        q = harness(name, "--help")
+        assert q.returncode == 0, (name, q.stderr)
+        assert "issue" not in q.stdout.lower(), name  # no internal numbers
+    q = harness("reliability", "--help")
+    assert "robustness figures" in q.stdout and "--json JSON" in q.stdout
+
+
+def test_missing_extra_names_it(tmp_path, monkeypatch, capsys):
+    from harness.apparatus import generate
+
+    generate(tmp_path / "t", 32.0, (0.13, 0.0), (0.05, 0.0), alphas=(12,), specimens=1,
+             rate=50)
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib raises
+    monkeypatch.delitem(sys.modules, "harness.identify_report", raising=False)
+    assert cli.main(["identify", str(tmp_path / "t"), "--out", str(tmp_path / "o")]) == 3
+    assert capsys.readouterr().err == (
+        "error: matplotlib is not installed; `identify` needs the 'plots' extra: "
+        "pip install 'catheter-vessel[plots]'\n")
+
+
+# ---- the plotting style ----------------------------------------------------------------------
+def test_si_prefixes_and_formatting():
+    from harness import plotstyle as ps
+    assert ps.si_prefix([2.5e-5, -1e-6], "m") == (1e6, "µm")
+    assert ps.si_prefix(0.3, "N") == (1e3, "mN")
+    assert ps.si_prefix(1500.0, "Pa") == (1e-3, "kPa")
+    assert ps.si_prefix([0.0, np.nan], "m") == (1.0, "m")
+    assert ps.format_si(2.53e-5, "m") == "25.3 µm"
+    assert ps.format_si(-0.0042, "N", 2) == "-4.2 mN"
+    assert ps.format_si(4.3e-19, "m") == "4.3e-19 m"
+    assert ps.axis_label("tip y", "µm") == "tip y (µm)" and ps.axis_label("mu_s", "") == "mu_s"
+
+
+def test_figures_are_150_dpi_png_and_svg_with_distinct_series(tmp_path):
+    from PIL import Image
+
+    from harness import plotstyle as ps
+    styles = [ps.series(i) for i in range(8)]
+    for key in ("color", "marker", "linestyle"):
+        assert len({str(s[key]) for s in styles}) == 8, key
+    plt = ps.pyplot()
+    fig, ax = plt.subplots(figsize=(4, 3))
+    ax.plot([0, 1], [0, 1], **ps.series(0))
+    png, svg = ps.save(fig, tmp_path / "f")
+    assert Image.open(png).info["dpi"][0] == pytest.approx(150, abs=0.5)
+    assert Image.open(png).size == (600, 450)
+    assert svg.read_text().lstrip().startswith("<?xml")
+    with pytest.raises(ValueError, match="150 dpi"):
+        ps.save(plt.figure(), tmp_path / "g", dpi=80)

@@ -1,7 +1,6 @@
 """Friction-apparatus data reduction (harness.identify, SPEC 5): Eqs. 1-5 on hand-computed
 samples, Eq. 11, the fits' confidence intervals, round trips through the virtual apparatus,
 the committed Table 2 E dataset, and clear errors for bad data."""
-import argparse
 import json
 import math
 import shlex
@@ -11,7 +10,7 @@ import numpy as np
 import pytest
 
 from catheter_physics.params import Inputs, Params, apply, check_inputs, read_ssv
-from harness import apparatus, identify
+from harness import identify
 from harness.apparatus import generate
 from harness.identify import fit_K_v, fit_line, hertz_K_v, reduce_samples, reduce_trial
 from harness.trials import CHANNELS, SAMPLE_DTYPE, TrialDataError, read_trials, write_trials
@@ -227,13 +226,9 @@ def test_table2_E_dataset_is_reproducible_from_its_command(tmp_path):
 # ---- bad data ------------------------------------------------------------------------
 
 def run_cli(argv):
-    """The two commands on their own parser (as harness/__main__ registers them)."""
-    p = argparse.ArgumentParser()
-    sub = p.add_subparsers(dest="command", required=True)
-    identify.register(sub)
-    apparatus.register(sub)
-    args = p.parse_args(argv)
-    return args.func(args)
+    """The commands as `python -m harness` runs them (harness/cli.py)."""
+    from harness import cli
+    return cli.main(argv)
 
 
 @pytest.fixture
@@ -301,7 +296,7 @@ def test_error_fewer_than_two_alphas(tmp_path):
 def test_cli_reports_error_and_exit_code(folder, tmp_path, capsys):
     (folder / "trials.csv").write_text("file,alpha_deg,specimen\nnope.csv,8,1\n")
     assert run_cli(["identify", str(folder), "--out", str(tmp_path / "o")]) == 2
-    assert "nope.csv: file not found" in capsys.readouterr().out
+    assert "nope.csv: file not found" in capsys.readouterr().err
 
 
 def test_cli_end_to_end(tmp_path, capsys):

@@ -37,16 +37,6 @@ def record(section: str, data: dict) -> None:
     RELIABILITY.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
 
 
-@pytest.fixture(scope="module")
-def fmu():
-    return built_fmu(N)
-
-
-@pytest.fixture(scope="module")
-def fmu5():
-    return built_fmu(5)
-
-
 # Child-side helpers, prepended to every child script.
 CHILD = textwrap.dedent('''
     import math

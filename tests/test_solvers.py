@@ -105,13 +105,19 @@ def test_friction_dissipates_base_work_exceeds_stored_energy():
 
 
 def test_results_converge_as_the_step_is_halved():
-    p, u = cp.Params(alpha=20 * DEG), cp.Inputs(K_v=32 * N)
-    ref = run(p, u, 0.04, dt=1.25e-4)[2][-1]
+    """With sub-stepping off (max_substep above every step) the step is the solver's own:
+    the tip's error against a 1/16 ms run halves with the step (first order; measured
+    orders 1.05, 1.08, 1.10 from 4 ms down to 0.5 ms). With the default max_substep (1 ms)
+    every communication step is solved in sub-steps of 1 ms or less, so runs at 1-4 ms
+    steps agree by construction and would not test anything."""
+    p, u = cp.Params(alpha=20 * DEG, max_substep=1.0), cp.Inputs(K_v=32 * N)
+    ref = run(p, u, 0.04, dt=6.25e-5)[2][-1]
     err = []
-    for dt in (4e-3, 2e-3, 1e-3):
+    for dt in (4e-3, 2e-3, 1e-3, 5e-4):
         o = run(p, u, 0.04, dt=dt)[2][-1]
         err.append(math.hypot(o["tip.x"] - ref["tip.x"], o["tip.y"] - ref["tip.y"]))
-    assert err[2] < err[1] < err[0] or err[0] < 1e-12
+    order = [math.log2(err[k] / err[k + 1]) for k in range(3)]
+    assert all(0.8 < q < 1.4 for q in order), (err, order)
     assert err[2] < 1e-7          # 1e-4 mm at the FMU's default 1 ms step
 
 

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from harness import scenario, simulate, sweep
+from harness import paths, scenario, simulate, sweep
 
 SCN = str(scenario.SCENARIO_DIR / "paper_TT_a05.json")
 KV = 15811.388300841896
@@ -23,15 +23,10 @@ def _write(tmp_path, axes, name="s", **extra):
 
 
 @pytest.fixture(scope="module")
-def fmu():
-    return simulate.fmu_path()
-
-
-@pytest.fixture(scope="module")
 def client():
     c = sweep.client_for(workers=2)
     yield c
-    sweep._close(c)
+    sweep.close(c)
 
 
 @pytest.fixture(scope="module")
@@ -136,8 +131,8 @@ def test_designs(tmp_path):
     axes = {"vessel.K_v": {"distribution": "loguniform", "low": 0.5, "high": 32,
                            "unit": "N/mm1.5"},
             "vessel.mu_s0": {"distribution": "normal", "mean": 0.1, "std": 0.01},
-            "parameter_set": {"values": [str(scenario.ROOT / "models/parameters/TT.ssv"),
-                                         str(scenario.ROOT / "models/parameters/TE.ssv")]}}
+            "parameter_set": {"values": [str(paths.PARAMETERS / "TT.ssv"),
+                                         str(paths.PARAMETERS / "TE.ssv")]}}
     lhs = sweep.design(_write(tmp_path, axes, design="lhs", samples=20, seed=3))
     assert len(lhs) == 20
     kv = np.log(sorted(p["vessel.K_v"] for p in lhs) / np.float64(0.5 * 1e3 ** 1.5))

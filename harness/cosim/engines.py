@@ -1,10 +1,8 @@
 """Run the co-simulation SSP (models/cosim) in one engine, in a child process.
 
-A process that loaded a numpy-using pythonfmu FMU often aborts at exit (SPEC 8), so each
-run is a child: `run(engine, ssp, variant, dt, t_end)` starts
-`python -m harness.cosim_engines '<json>'`, which prints one JSON line (marked) and ends
-with os._exit(0). The result is {"time": [...], "<component>.<variable>": [...], ...} at
-the communication points t_k = k dt, k = 1..N (after each step), for every connector of
+A process that loaded a numpy-using pythonfmu FMU often aborts at exit, so each run is a
+child process (harness.child.call): `run(engine, ssp, variant, dt, t_end)`. The result is
+{"time": [...], "<component>.<variable>": [...], ...} at the communication points t_k = k dt, k = 1..N (after each step), for every connector of
 the variant's SSD, plus "wall_s".
 
 Engines (both use the SSP as it is, both are Jacobi masters: every component steps from
@@ -18,18 +16,14 @@ the outputs of the others at t_k):
 """
 from __future__ import annotations
 
-import json
-import os
-import subprocess
-import sys
 import tempfile
 import time
 import zipfile
 from pathlib import Path
 import xml.etree.ElementTree as ET
 
-ROOT = Path(__file__).resolve().parents[1]
-MARK = "@@COSIM_RESULT@@"
+from .. import child
+
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon"}
 
@@ -39,24 +33,27 @@ class EngineFailed(RuntimeError):
 
 
 # ---- parent side -----------------------------------------------------------------------
+def _in_child(what: str, target: str, timeout: float, **kw) -> dict:
+    try:
+        return child.call(f"harness.cosim.engines:{target}", timeout=timeout, **kw)
+    except child.ChildFailed as e:
+        raise EngineFailed(f"{what}: {e}") from None
+
+
 def run(engine: str, ssp, variant: str = "SystemStructure", dt: float = 1e-3,
         t_end: float = 1.0, timeout: float = 900) -> dict:
     """Run `variant` (an .ssd name in the .ssp, without extension) of `ssp` in `engine`
     ('libcosim' | 'fmpy') with communication step dt up to t_end, in a child process."""
-    args = json.dumps({"engine": engine, "ssp": str(ssp), "variant": variant, "dt": dt,
-                       "t_end": t_end})
-    env = dict(os.environ)
-    env.pop("PYTHONPATH", None)
-    try:
-        p = subprocess.run([sys.executable, "-m", "harness.cosim_engines", args], cwd=ROOT,
-                           capture_output=True, text=True, timeout=timeout, env=env)
-    except subprocess.TimeoutExpired as e:
-        raise EngineFailed(f"{engine} {variant} dt={dt}: timed out after {timeout} s") from None
-    for line in reversed(p.stdout.splitlines()):
-        if line.startswith(MARK):
-            return json.loads(line[len(MARK):])
-    raise EngineFailed(f"{engine} {variant} dt={dt}: no result (rc {p.returncode})\n"
-                       f"--- stdout\n{p.stdout[-3000:]}\n--- stderr\n{p.stderr[-3000:]}")
+    if engine not in ENGINES:
+        raise ValueError(f"unknown engine {engine!r} (known: {', '.join(ENGINES)})")
+    return _in_child(f"{engine} {variant} dt={dt}", "run_engine", timeout, engine=engine,
+                     ssp=str(ssp), variant=variant, dt=dt, t_end=t_end)
+
+
+def drive_alone(fmu, start: dict, steps: list, timeout: float = 600) -> dict:
+    """run_drive_alone in a child process."""
+    return _in_child(f"drive alone {fmu}", "run_drive_alone", timeout, fmu=str(fmu),
+                     start=start, steps=steps)
 
 
 # ---- child side ------------------------------------------------------------------------
@@ -67,8 +64,8 @@ def connectors(ssd_text: str) -> list:
     for comp in root.iter(f"{{{NS['ssd']}}}Component"):
         for c in comp.iter(f"{{{NS['ssd']}}}Connector"):
             typ = "Real"
-            for child in c:
-                typ = child.tag.split("}")[1]
+            for el in c:
+                typ = el.tag.split("}")[1]
             out.append((comp.get("name"), c.get("name"), c.get("kind"), typ))
     return out
 
@@ -89,7 +86,6 @@ def _steps(dt, t_end) -> int:
 
 
 def run_libcosim(ssp: str, variant: str, dt: float, t_end: float) -> dict:
-    from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
@@ -171,70 +167,25 @@ def run_fmpy(ssp: str, variant: str, dt: float, t_end: float) -> dict:
 def run_drive_alone(fmu: str, start: dict, steps: list) -> dict:
     """The CatheterDrive FMU alone in fmpy (FMU2Slave): `start` values, then `steps` =
     [(dt, v_command, F_load), ...]; returns the outputs after each step."""
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
-    md = read_model_description(fmu)
-    var = {v.name: v for v in md.modelVariables}
-    outs = [v.name for v in md.modelVariables if v.causality == "output"]
-    fmu2 = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu),
-                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName="drive")
-    fmu2.instantiate()
-    fmu2.setupExperiment(startTime=0.0)
-    fmu2.enterInitializationMode()
-    for name, x in start.items():
-        fmu2.setReal([var[name].valueReference], [float(x)])
-    fmu2.exitInitializationMode()
-    vr_v, vr_F = var["v_command"].valueReference, var["F_load"].valueReference
+    s = child.Slave(fmu, start=start, instance_name="drive")
+    outs = s.outputs()
     res = {"time": []}
     res.update({n: [] for n in outs})
     t = 0.0
-    for k, (dt, v, F) in enumerate(steps):
-        fmu2.setReal([vr_v, vr_F], [float(v), float(F)])
-        fmu2.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
+    for dt, v, F in steps:
+        s.set({"v_command": v, "F_load": F})
+        s.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
         t += dt
         res["time"].append(t)
-        for n in outs:
-            vr = [var[n].valueReference]
-            res[n].append(fmu2.getInteger(vr)[0] if var[n].type == "Integer"
-                          else fmu2.getReal(vr)[0])
+        for n, x in s.get(outs).items():
+            res[n].append(x)
     return res
 
 
-def run_child(kind: str, timeout: float = 600, **kw) -> dict:
-    """Run one of the child-side functions (CHILD) in a child process."""
-    args = json.dumps({"kind": kind, **kw})
-    env = dict(os.environ)
-    env.pop("PYTHONPATH", None)
-    try:
-        p = subprocess.run([sys.executable, "-m", "harness.cosim_engines", args], cwd=ROOT,
-                           capture_output=True, text=True, timeout=timeout, env=env)
-    except subprocess.TimeoutExpired:
-        raise EngineFailed(f"{kind}: timed out after {timeout} s") from None
-    for line in reversed(p.stdout.splitlines()):
-        if line.startswith(MARK):
-            return json.loads(line[len(MARK):])
-    raise EngineFailed(f"{kind} {kw}: no result (rc {p.returncode})\n--- stdout\n"
-                       f"{p.stdout[-3000:]}\n--- stderr\n{p.stderr[-3000:]}")
+def run_engine(engine: str, ssp: str, variant: str, dt: float, t_end: float) -> dict:
+    res = ENGINES[engine](ssp, variant, float(dt), float(t_end))
+    res.update(engine=engine, variant=variant, dt=dt)
+    return res
 
 
-CHILD = {"drive_alone": run_drive_alone}
-
-
-def _child(argv) -> None:
-    a = json.loads(argv[0])
-    if "kind" in a:
-        kind = a.pop("kind")
-        res = CHILD[kind](**a)
-    else:
-        fn = {"libcosim": run_libcosim, "fmpy": run_fmpy}[a["engine"]]
-        res = fn(a["ssp"], a["variant"], float(a["dt"]), float(a["t_end"]))
-        res.update(engine=a["engine"], variant=a["variant"], dt=a["dt"])
-    sys.stdout.write(MARK + json.dumps(res) + "\n")
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0)
-
-
-if __name__ == "__main__":
-    _child(sys.argv[1:])
+ENGINES = {"libcosim": run_libcosim, "fmpy": run_fmpy}

@@ -1,0 +1,453 @@
+"""The command line of the CatheterVessel project: every command's arguments, in one place.
+
+    catheter-vessel COMMAND ...      (console script; also `harness COMMAND ...`)
+    python -m harness COMMAND ...    (the same)
+
+Each command is two functions here, `_args_<name>(parser)` adding its arguments and
+`cmd_<name>(args)` calling the library (harness.* modules, which hold no command-line
+code) and printing; the COMMANDS table lists them. Adding a command: write the two
+functions and add a row.
+
+Messages: results go to stdout; errors go to stderr as one line `error: ...` (warnings
+`warning: ...`), never as a traceback for a mistake of the user's.
+
+Exit codes:
+  0  done; every check the command makes passed
+  1  the command ran but something failed: a scenario outside its tolerances, a run the
+     FMU refused or that crashed, a cross-check problem
+  2  bad input: a usage error, a bad scenario/sweep/trial file, an unknown name, a missing
+     file or FMU
+  3  an optional dependency is missing (the message names the extra to install)
+"""
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+from . import paths
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_MISSING = 0, 1, 2, 3
+
+# optional packages -> the extra that installs them (pyproject.toml)
+EXTRA_OF_MODULE = {"matplotlib": "plots", "PIL": "plots", "libcosimpy": "cosim",
+                   "dask": "sweep", "distributed": "sweep", "pyarrow": "sweep"}
+# exception classes meaning "bad input" (exit 2), by module: looked up only in modules
+# that the command imported, so that this module imports nothing heavy
+USER_ERRORS = {"harness.scenario": ["ScenarioError"], "harness.sweep.spec": ["SweepError"],
+               "harness.simulate": ["SimulationError"], "harness.trials": ["TrialDataError"],
+               "harness.cosim.engines": ["EngineFailed"]}
+
+
+class UsageError(ValueError):
+    """A command-line mistake found after parsing (exit 2)."""
+
+
+def _error(msg: str) -> None:
+    print(f"error: {msg}", file=sys.stderr)
+
+
+def _fmu_arg(value) -> Path:
+    """--fmu: must name an existing file (checked before any work starts)."""
+    p = Path(value)
+    if not p.is_file():
+        raise argparse.ArgumentTypeError(f"{value}: no such FMU file")
+    return p
+
+
+def _add_fmu(p, what="FMU to run") -> None:
+    p.add_argument("--fmu", type=_fmu_arg, metavar="FILE",
+                   help=f"{what} (default: {paths.shown(paths.DEFAULT_FMU)}, built if missing "
+                        "or older than its sources)")
+
+
+def _add_jobs(p) -> None:
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="worker processes (default: one per core)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _default_in_checkout(rel: str):
+    """A default output path inside the checkout, or None (then the option is required)."""
+    return None if paths.ROOT is None else paths.ROOT / rel
+
+
+# ---- build ---------------------------------------------------------------------------
+def _args_build(p) -> None:
+    p.add_argument("build_args", nargs="*", metavar="OPTION",
+                   help="build_fmu.py's options, passed on: --links N, --out PATH, --vessel "
+                        "CSV, --drive, --profile, --doc (`build --help` lists them); default "
+                        f"output {paths.shown(paths.BUILD)}/")
+
+
+def cmd_build(a) -> int:
+    import build_fmu
+
+    argv = list(a.build_args)
+    if "--out" not in argv and not any(x.startswith("--out=") for x in argv) \
+            and "--help" not in argv and "-h" not in argv:
+        name = ("CatheterDrive" if "--drive" in argv else
+                "InsertionProfile" if "--profile" in argv else "CatheterVessel")
+        argv += ["--out", str(paths.BUILD / f"{name}.fmu")]
+    sys.argv[0] = "catheter-vessel build"  # build_fmu's usage line
+    return int(build_fmu.main(argv) or 0)
+
+
+# ---- run -------------------------------------------------------------------------------
+def _args_run(p) -> None:
+    p.add_argument("scenarios", nargs="+", metavar="SCENARIO",
+                   help="scenario file (docs/scenarios.md), folder of them, or the name of "
+                        "one of the project's (e.g. paper_TT_a05)")
+    _add_fmu(p)
+    p.add_argument("--out", type=Path, default=paths.BUILD / "results",
+                   help=f"folder for the result CSVs and summary.json "
+                        f"(default {paths.shown(paths.BUILD / 'results')})")
+    _add_jobs(p)
+    p.add_argument("--update-reference", action="store_true",
+                   help="write each result as the scenario's regression golden instead of "
+                        "comparing (models/reference/README.md)")
+
+
+def cmd_run(a) -> int:
+    from . import compare, run
+
+    summary = run.run(a.scenarios, a.fmu, a.out, a.jobs, not a.no_progress,
+                      a.update_reference)
+    rows = summary["scenarios"]
+    print(compare.format_table(rows, summary["units"]))
+    for s in rows:
+        if s["status"] == "ERROR":
+            print(f"\n{s['scenario']}: {s['error']}")
+    print("\n" + run.count_line(rows) + f"; results in {a.out}")
+    return EXIT_FAILED if any(s["status"] in ("FAIL", "ERROR") for s in rows) else EXIT_OK
+
+
+# ---- paper -----------------------------------------------------------------------------
+def _args_paper(p) -> None:
+    from . import paper
+
+    p.add_argument("--out", type=Path, required=True, help="report folder")
+    p.add_argument("--alphas", type=int, nargs="+", default=list(paper.ALPHAS), metavar="DEG",
+                   help=f"bend angles to run (default {' '.join(map(str, paper.ALPHAS))})")
+    variants = [v for v in paper.VARIANTS if v != "baseline"]
+    p.add_argument("--variants", nargs="*", default=variants, choices=variants,
+                   help="variants besides the baseline (default: all)")
+    _add_fmu(p)
+    _add_jobs(p)
+
+
+def cmd_paper(a) -> int:
+    from . import paper
+
+    return paper.main(a)
+
+
+# ---- identify / apparatus ----------------------------------------------------------------
+def _args_identify(p) -> None:
+    from .identify import BALL_RADIUS_MM, D_WINDOW_MM
+
+    p.add_argument("trials_dir", help="folder with trials.csv and one CSV per trial "
+                                      "(models/trials/README.md)")
+    p.add_argument("--out", required=True, type=Path,
+                   help="output folder (tables, fit.json, .ssv, plots, report.md)")
+    p.add_argument("--E", type=float, default=0.4, metavar="MPA",
+                   help="Young's modulus for the Eq. 11 comparison, MPa (default 0.4)")
+    p.add_argument("--R-c", type=float, default=BALL_RADIUS_MM, metavar="MM",
+                   help="contact radius R_c for Eq. 11, mm (default 0.5, the ball)")
+    p.add_argument("--d-window", type=float, default=D_WINDOW_MM, metavar="MM",
+                   help="max d_n, d_t also up to this descent y, mm (Figs. 10-11: 0.2)")
+
+
+def cmd_identify(a) -> int:
+    from . import identify, identify_report
+
+    result = identify.identify(a.trials_dir, a.d_window)
+    paths_ = identify.write_outputs(result, a.out, a.E, a.R_c)
+    paths_["report"] = identify_report.write_report(result, a.out, a.E, a.R_c)
+    k, s, d = result["K_v"], result["mu_s"], result["mu_d"]
+    print(f"K_v = {k['K_v']:.4g} N/mm^1.5 (95% CI {k['ci'][0]:.4g}..{k['ci'][1]:.4g}; "
+          f"rms residual {k['rms_N']:.3g} N); Eq. 11: "
+          f"{identify.hertz_K_v(a.E, a.R_c):.4g} N/mm^1.5")
+    for name, f in (("mu_s", s), ("mu_d", d)):
+        print(f"{name} = {f['a']:.4g} + ({f['b_per_deg']:.4g})*alpha_deg  ({f['n']} trials)")
+    for r in result["table"][~result["table"]["slides"]]:
+        print(f"never slides: {r['file']} (alpha {r['alpha_deg']:g}): mu_s >= {r['mu_max']:.4g}")
+    for p in paths_.values():
+        print(f"wrote {p}")
+    return EXIT_OK
+
+
+def _args_apparatus(p) -> None:
+    from .apparatus import KT_RATIO, PAPER_ALPHAS
+
+    p.add_argument("--kv", type=float, required=True, metavar="N_PER_MM1.5",
+                   help="contact stiffness K_v of F_n = K_v d_n^1.5, N/mm^1.5 "
+                        "(1 N/mm^1.5 = 31622.78 N/m^1.5)")
+    p.add_argument("--mu-s", required=True, metavar="A[,B]",
+                   help="static friction: constant A or line A + B*alpha_deg")
+    p.add_argument("--mu-d", required=True, metavar="A[,B]",
+                   help="kinetic friction: constant A or line A + B*alpha_deg (<= mu_s)")
+    p.add_argument("--alphas", default=",".join(f"{x:g}" for x in PAPER_ALPHAS),
+                   metavar="DEG,...", help="specimen slopes, deg (default the paper's "
+                                           "5,8,12,15,20,25)")
+    p.add_argument("--specimens", type=int, default=3, help="trials per alpha (default 3)")
+    p.add_argument("--noise", type=float, default=0.0, metavar="REL",
+                   help="relative measurement noise (std/reading) on y, theta, F_a, F_v "
+                        "(default 0)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--kt-ratio", type=float, default=KT_RATIO, metavar="C_T",
+                   help=f"tangential specimen stiffness c_t*K_v*sqrt(d_n) (1 = Mindlin "
+                        f"half-space; default {KT_RATIO:g})")
+    p.add_argument("--depth", type=float, default=1.0, metavar="MM", help="descent, mm (default 1)")
+    p.add_argument("--speed", type=float, default=1.0, metavar="MM_PER_S",
+                   help="descent speed, mm/s (default 1)")
+    p.add_argument("--rate", type=float, default=1000.0, metavar="HZ",
+                   help="sampling rate (default 1000)")
+    p.add_argument("--out", required=True, help="trial folder to write")
+
+
+def cmd_apparatus(a) -> int:
+    from . import apparatus
+
+    try:
+        mu_s, mu_d = apparatus.parse_mu(a.mu_s), apparatus.parse_mu(a.mu_d)
+        alphas = [float(x) for x in a.alphas.split(",")]
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    command = shlex.join(["python", "-m", "harness", "apparatus", "--kv", f"{a.kv:g}",
+                          "--mu-s", a.mu_s, "--mu-d", a.mu_d, "--alphas", a.alphas,
+                          "--specimens", str(a.specimens), "--noise", f"{a.noise:g}",
+                          "--seed", str(a.seed), "--kt-ratio", f"{a.kt_ratio:g}",
+                          "--depth", f"{a.depth:g}", "--speed", f"{a.speed:g}",
+                          "--rate", f"{a.rate:g}", "--out", str(a.out)])
+    try:
+        apparatus.generate(a.out, a.kv, mu_s, mu_d, alphas, a.specimens, a.noise, a.seed,
+                           a.kt_ratio, a.depth, a.speed, a.rate, command)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    print(f"wrote {len(alphas) * a.specimens} trials to {a.out}")
+    return EXIT_OK
+
+
+# ---- crosscheck ----------------------------------------------------------------------------
+def _args_crosscheck(p) -> None:
+    p.add_argument("--out", type=Path, required=True, help="cross-check repository root")
+    p.add_argument("--scenario", default="paper_EE_a05",
+                   help="scenario with a regression golden (default paper_EE_a05)")
+    _add_fmu(p, "FMU to export")
+
+
+def cmd_crosscheck(a) -> int:
+    from . import crosscheck
+
+    problems = crosscheck.export(a.out, a.scenario, a.fmu)
+    return EXIT_FAILED if problems else EXIT_OK
+
+
+# ---- cosim ---------------------------------------------------------------------------------
+def _args_cosim(p) -> None:
+    from .cosim import ssp
+
+    p.add_argument("--build-ssp", action="store_true",
+                   help="(re)build the three FMUs and the .ssp (also done when it is missing)")
+    p.add_argument("--ssp", type=Path, default=ssp.SSP,
+                   help=f"the SSP file (default {paths.shown(ssp.SSP)})")
+    p.add_argument("--set", default="TT", choices=ssp.SETS, help="Table 2 set (default TT)")
+    p.add_argument("--engine", default="libcosim", choices=["libcosim", "fmpy", "both"],
+                   help="co-simulation master (default libcosim)")
+    p.add_argument("--dt", type=float, default=1e-3, help="communication step, s (default 1e-3)")
+    p.add_argument("--t-end", type=float, default=ssp.T_END,
+                   help=f"stop time, s (default {ssp.T_END:g})")
+    p.add_argument("--out", type=Path, default=paths.BUILD / "cosim",
+                   help="folder for the results (CSV per engine, table.csv, the figure; "
+                        f"default {paths.shown(paths.BUILD / 'cosim')}); with --report: the "
+                        "report folder")
+    p.add_argument("--run", action="store_true", help="with --build-ssp: also run")
+    p.add_argument("--report", action="store_true",
+                   help="sets TT/ET in both engines, the force balance, the drive alone and "
+                        "the communication-step study -> OUT/report.md with its figures "
+                        "(the committed one is docs/cosim/: --out docs/cosim)")
+
+
+def cmd_cosim(a) -> int:
+    from .cosim import analysis, engines, report, ssp
+
+    if a.build_ssp or not Path(a.ssp).is_file():
+        print(f"building {a.ssp} (FMUs via build_fmu.py)", file=sys.stderr)
+        ssp.build_ssp(a.ssp)
+        print(f"wrote {a.ssp}")
+        if a.build_ssp and not (a.report or a.run):
+            return EXIT_OK
+    if a.report:
+        path = report.make_report(a.ssp, a.out)
+        print(f"wrote {path}")
+        return EXIT_OK
+    runs = {e: engines.run(e, a.ssp, a.set, a.dt, a.t_end)
+            for e in (["libcosim", "fmpy"] if a.engine == "both" else [a.engine])}
+    table = analysis.summary_table(runs, a.dt, full=a.t_end >= ssp.T_END)
+    print(analysis.format_table(table))
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = [analysis.write_csv(out / "table.csv", table)]
+    for e, res in runs.items():
+        written.append(analysis.write_run_csv(out / f"cosim_{a.set}_{e}.csv", res))
+    written += report.plot_runs({f"{a.set} {e}": r for e, r in runs.items()},
+                                out / f"cosim_{a.set}", f"set {a.set}, dt = {a.dt:g} s")
+    for p in written:
+        print(f"wrote {p}")
+    return EXIT_OK
+
+
+# ---- reliability ---------------------------------------------------------------------------
+def _args_reliability(p) -> None:
+    src = _default_in_checkout("docs/reliability.json")
+    p.add_argument("--json", type=Path, default=src, required=src is None,
+                   help="robustness figures written by tests/test_robustness.py "
+                        f"(default {paths.shown(src) if src else 'required'})")
+    p.add_argument("--out", type=Path, default=_default_in_checkout("docs/reliability.md"),
+                   required=src is None,
+                   help="markdown to write (default docs/reliability.md)")
+
+
+def cmd_reliability(a) -> int:
+    import json
+
+    from . import reliability
+
+    if not a.json.is_file():
+        raise UsageError(f"{a.json}: no such file (written by pytest tests/test_robustness.py)")
+    a.out.write_text(reliability.render(json.loads(a.json.read_text())))
+    print(f"wrote {a.out}")
+    return EXIT_OK
+
+
+# ---- sweep ---------------------------------------------------------------------------------
+def _args_sweep(p) -> None:
+    p.add_argument("sweep_file", help="sweep JSON file (docs/sweep/README_section.md), or the "
+                                      "name of one of the project's (e.g. fig14)")
+    p.add_argument("--out", required=True, type=Path, help="output folder (results.csv, report)")
+    p.add_argument("--scheduler", help="address of a running dask scheduler "
+                                       "(default: a LocalCluster on this machine)")
+    p.add_argument("--workers", type=int, help="LocalCluster worker processes (default: cores)")
+    _add_fmu(p)
+    p.add_argument("--retry-failed", action="store_true", help="rerun the failed points")
+    p.add_argument("--no-report", action="store_true", help="skip the sensitivity report")
+
+
+def cmd_sweep(a) -> int:
+    from . import sensitivity
+    from .sweep import driver, spec
+
+    sw = spec.load(spec.resolve(a.sweep_file))
+    summary = driver.run(sw, a.out, scheduler=a.scheduler, workers=a.workers,
+                         retry_failed=a.retry_failed, fmu=a.fmu)
+    print(f"{summary['ran']} runs in {summary['seconds']:.1f} s ({summary['failed']} failed, "
+          f"{summary['skipped']} skipped) -> {summary['table']}")
+    if not a.no_report:
+        print(f"report: {sensitivity.report(sw, summary['table'], a.out)}")
+    return EXIT_FAILED if summary["failed"] else EXIT_OK
+
+
+# ---- the table -----------------------------------------------------------------------------
+# name: (help, extra needed beyond the base install or None, add arguments, run)
+COMMANDS = {
+    "build": ("build an FMU (CatheterVessel, or --drive / --profile) like python build_fmu.py",
+              None, _args_build, cmd_build),
+    "run": ("simulate scenarios through the FMU and compare them with their regression "
+            "goldens", None, _args_run, cmd_run),
+    "paper": ("reproduce the paper's simulation results (Fig. 14, shapes, variants) through "
+              "the FMU: OUT/report.md", "plots", _args_paper, cmd_paper),
+    "identify": ("reduce friction-apparatus trials to K_v, mu_s, mu_d with plots and a report",
+                 "plots", _args_identify, cmd_identify),
+    "apparatus": ("virtual friction apparatus: write synthetic trials for identify", None,
+                  _args_apparatus, cmd_apparatus),
+    "crosscheck": ("write the FMI cross-check layout for the FMU and validate it with fmpy",
+                   None, _args_crosscheck, cmd_crosscheck),
+    "cosim": ("co-simulate CatheterVessel with its insertion drive (SSP; libcosim and fmpy): "
+              "a table, CSVs and a figure", "cosim", _args_cosim, cmd_cosim),
+    "reliability": ("render the robustness figures (docs/reliability.json) as markdown", None,
+                    _args_reliability, cmd_reliability),
+    "sweep": ("parameter sweep / sensitivity study of the FMU on dask", "sweep", _args_sweep,
+              cmd_sweep),
+}
+
+DESCRIPTION = ("CatheterVessel: a catheter-vessel contact and friction FMU (FMI 2.0 "
+               "co-simulation) and its validation harness. Builds the FMU, runs scenarios and "
+               "the paper's simulations through it, reduces friction-apparatus trials, "
+               "co-simulates it with an insertion drive and runs parameter sweeps.")
+EPILOG = ("exit codes: 0 done, every check passed; 1 something the command checked failed; "
+          "2 bad input (usage, files, names); 3 an optional dependency is missing. "
+          "`COMMAND --help` describes a command.")
+
+
+def build_parser(prog: str = "catheter-vessel", only: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every command; with `only`, only that command's arguments are added
+    (the others' defaults import their modules, which takes seconds)."""
+    parser = argparse.ArgumentParser(prog=prog, description=DESCRIPTION, epilog=EPILOG)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (help_, extra, add, run) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_, description=help_[0].upper() + help_[1:] + ".",
+                           epilog=None if extra is None else
+                           f"needs the '{extra}' extra: pip install 'catheter-vessel[{extra}]'")
+        p.set_defaults(func=run, extra=extra)
+        if only is None or only == name:
+            add(p)
+    return parser
+
+
+def _user_error_types() -> tuple:
+    types = [UsageError]
+    for mod, names in USER_ERRORS.items():
+        m = sys.modules.get(mod)
+        types += [getattr(m, n) for n in names if m is not None and hasattr(m, n)]
+    return tuple(types)
+
+
+def _missing_module(e: ImportError) -> str | None:
+    """The optional top-level module an ImportError is about, if it is one of the extras'."""
+    from .plotstyle import MissingExtra
+
+    name = e.module if isinstance(e, MissingExtra) else (getattr(e, "name", None) or "")
+    top = name.split(".")[0]
+    return top if top in EXTRA_OF_MODULE else None
+
+
+def main(argv=None, prog: str | None = None) -> int:
+    prog = prog or Path(sys.argv[0]).name
+    if prog in ("__main__.py", "-c", ""):
+        prog = "python -m harness"
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(prog, only=argv[0] if argv and argv[0] in COMMANDS else "")
+    if argv[:1] == ["build"]:  # build_fmu.py parses its own options (and its --help)
+        args = argparse.Namespace(command="build", func=cmd_build, extra=None,
+                                  build_args=argv[1:])
+    else:
+        args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ImportError as e:
+        top = _missing_module(e)
+        if top is None:
+            raise
+        extra = args.extra or EXTRA_OF_MODULE[top]
+        _error(f"{top} is not installed; `{args.command}` needs the '{extra}' extra: "
+               f"pip install 'catheter-vessel[{extra}]'")
+        return EXIT_MISSING
+    except SystemExit as e:  # build_fmu and argparse-style exits with a message
+        if isinstance(e.code, str):
+            _error(e.code)
+            return EXIT_USAGE
+        raise
+    except KeyboardInterrupt:
+        _error("interrupted")
+        return 130
+    except Exception as e:
+        if isinstance(e, _user_error_types()):
+            _error(str(e))
+            return EXIT_USAGE
+        raise
+
+
+if __name__ == "__main__":
+    sys.exit(main())

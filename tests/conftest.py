@@ -1,0 +1,56 @@
+"""Session fixtures for the built FMUs and the test markers.
+
+Fixtures (built once per test session into a temp folder, never into the repository):
+`fmu` (CatheterVessel, 20 links), `fmu5` (5 links), `drive_fmu` (CatheterDrive),
+`profile_fmu` (InsertionProfile), `repo_clean` (checks that a test left `git status`
+as it found it).
+
+Markers (pyproject.toml): `unit` (fast, no FMU), `fmu` (builds or runs FMUs), `slow`.
+A test gets `fmu` if it uses an FMU fixture or lives in an FMU module (FMU_MODULES),
+`unit` otherwise, unless it is marked already; `pytest -m unit` takes < 30 s.
+"""
+from __future__ import annotations
+
+import pytest
+
+from fmu_util import built_fmu, built_target
+
+FMU_FIXTURES = {"fmu", "fmu5", "drive_fmu", "profile_fmu", "md", "ssp", "et_runs", "client",
+                "small", "paper_runs", "paper_fmpy", "bad_runs", "fuzz_server", "installed"}
+# modules whose tests run FMUs (child processes) without taking one of the fixtures
+FMU_MODULES = {"test_fmu_build", "test_fmu_run", "test_robustness", "test_hosts",
+               "test_fmi_adversarial", "test_cosim", "test_sweep", "test_install"}
+MARKS = {"unit", "fmu", "slow"}
+
+
+@pytest.fixture(scope="session")
+def fmu():
+    """CatheterVessel.fmu with 20 links (the default build)."""
+    return built_fmu(20)
+
+
+@pytest.fixture(scope="session")
+def fmu5():
+    """CatheterVessel.fmu with 5 links."""
+    return built_fmu(5)
+
+
+@pytest.fixture(scope="session")
+def drive_fmu():
+    """CatheterDrive.fmu."""
+    return built_target("--drive")
+
+
+@pytest.fixture(scope="session")
+def profile_fmu():
+    """InsertionProfile.fmu."""
+    return built_target("--profile")
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if MARKS & {m.name for m in item.iter_markers()}:
+            continue
+        module = item.module.__name__.rpartition(".")[2] if item.module else ""
+        uses = FMU_FIXTURES & set(getattr(item, "fixturenames", ()))
+        item.add_marker(pytest.mark.fmu if uses or module in FMU_MODULES else pytest.mark.unit)
