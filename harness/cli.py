@@ -193,8 +193,12 @@ def _args_apparatus(p) -> None:
                                            "5,8,12,15,20,25)")
     p.add_argument("--specimens", type=int, default=3, help="trials per alpha (default 3)")
     p.add_argument("--noise", type=float, default=0.0, metavar="REL",
-                   help="relative measurement noise (std/reading) on y, theta, F_a, F_v "
-                        "(default 0)")
+                   help="relative measurement noise (std/reading) on F_a, F_v, and on y, theta "
+                        "unless --noise-y-mm / --noise-theta-deg are given (default 0)")
+    p.add_argument("--noise-y-mm", type=float, default=None, metavar="MM",
+                   help="absolute sensor noise (std) on y, mm, instead of the relative one")
+    p.add_argument("--noise-theta-deg", type=float, default=None, metavar="DEG",
+                   help="absolute sensor noise (std) on theta, deg, instead of the relative one")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     p.add_argument("--kt-ratio", type=float, default=KT_RATIO, metavar="C_T",
                    help=f"tangential specimen stiffness c_t*K_v*sqrt(d_n) (1 = Mindlin "
@@ -218,12 +222,17 @@ def cmd_apparatus(a) -> int:
     command = shlex.join(["python", "-m", "harness", "apparatus", "--kv", f"{a.kv:g}",
                           "--mu-s", a.mu_s, "--mu-d", a.mu_d, "--alphas", a.alphas,
                           "--specimens", str(a.specimens), "--noise", f"{a.noise:g}",
+                          *(["--noise-y-mm", f"{a.noise_y_mm:g}"] if a.noise_y_mm is not None
+                            else []),
+                          *(["--noise-theta-deg", f"{a.noise_theta_deg:g}"]
+                            if a.noise_theta_deg is not None else []),
                           "--seed", str(a.seed), "--kt-ratio", f"{a.kt_ratio:g}",
                           "--depth", f"{a.depth:g}", "--speed", f"{a.speed:g}",
                           "--rate", f"{a.rate:g}", "--out", str(a.out)])
     try:
         apparatus.generate(a.out, a.kv, mu_s, mu_d, alphas, a.specimens, a.noise, a.seed,
-                           a.kt_ratio, a.depth, a.speed, a.rate, command)
+                           a.kt_ratio, a.depth, a.speed, a.rate, command, a.noise_y_mm,
+                           a.noise_theta_deg)
     except ValueError as e:
         raise UsageError(str(e)) from None
     print(f"wrote {len(alphas) * a.specimens} trials to {a.out}")
