@@ -20,6 +20,9 @@ FMU_FIXTURES = {"fmu", "fmu5", "drive_fmu", "profile_fmu", "md", "ssp", "et_runs
 # modules whose tests run FMUs (child processes) without taking one of the fixtures
 FMU_MODULES = {"test_fmu_build", "test_fmu_run", "test_robustness", "test_hosts",
                "test_fmi_adversarial", "test_cosim", "test_sweep", "test_install"}
+# long tests without an FMU: `slow`, so that -m unit stays short (their owners may mark
+# them in their files instead)
+SLOW = {"test_solvers.py::test_explicit_proximal_force_is_minus_the_x_sum_of_contact_forces"}
 MARKS = {"unit", "fmu", "slow"}
 
 
@@ -50,6 +53,9 @@ def profile_fmu():
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if MARKS & {m.name for m in item.iter_markers()}:
+            continue
+        if item.nodeid.rpartition("/")[2] in SLOW:
+            item.add_marker(pytest.mark.slow)
             continue
         module = item.module.__name__.rpartition(".")[2] if item.module else ""
         uses = FMU_FIXTURES & set(getattr(item, "fixturenames", ()))

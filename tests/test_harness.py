@@ -249,16 +249,23 @@ def test_bad_fmu_path_is_an_error_line(tmp_path):
     assert f"error: argument --fmu: {tmp_path / 'nope.fmu'}: no such FMU file" in p.stderr
 
 
-def test_help_texts():
-    p = harness("--help")
-    assert p.returncode == 0
-    assert cli.DESCRIPTION.split()[0] in p.stdout and "exit codes" in p.stdout
+def _help(capsys, *argv) -> str:
+    with pytest.raises(SystemExit) as e:
+        cli.main([*argv, "--help"])
+    assert e.value.code == 0
+    return capsys.readouterr().out
+
+
+def test_help_texts(capsys):
+    text = _help(capsys)
+    assert " ".join(cli.DESCRIPTION.split()[-6:]) in " ".join(text.split())  # not cut off
+    assert "exit codes" in text
     for name in cli.COMMANDS:
-        q = harness(name, "--help")
-        assert q.returncode == 0, (name, q.stderr)
-        assert "issue" not in q.stdout.lower(), name  # no internal numbers
-    q = harness("reliability", "--help")
-    assert "robustness figures" in q.stdout and "--json JSON" in q.stdout
+        if name != "build":  # build_fmu.py's own help
+            assert "issue" not in _help(capsys, name).lower(), name  # no internal numbers
+    text = _help(capsys, "reliability")
+    assert "robustness figures" in text and "--json JSON" in text
+    assert "communication step" in _help(capsys, "cosim")
 
 
 def test_missing_extra_names_it(tmp_path, monkeypatch, capsys):
