@@ -148,30 +148,43 @@ def test_compare_tolerance_and_outlier_fraction(tmp_path):
 
 
 # ---- runs through the FMU -------------------------------------------------------------
-def test_run_passes_the_reference_and_catches_kv_off_by_10_percent(tmp_path, fmu):
+def test_run_passes_the_golden_and_catches_kv_off_by_10_percent_and_by_1e4(tmp_path, fmu):
     start = json.loads((SCENARIOS / "paper_TT_a05.json").read_text())["start_values"]
     from catheter_physics import read_ssv
     kv = read_ssv(ROOT / "models" / "parameters" / "TT.ssv")["vessel.K_v"]
     bad = scenario_file(tmp_path, "kv_off", start_values={**start, "vessel.K_v": 1.1 * kv})
+    # 1e-4 relative moves tip.y by 4e-10 m: the old tolerances (1e-7 m) let that pass
+    tiny = scenario_file(tmp_path, "kv_tiny", start_values={**start,
+                                                            "vessel.K_v": (1 + 1e-4) * kv})
     refused = scenario_file(tmp_path, "refused", start_values={**start, "vessel.R_v": 4e-4})
     out = tmp_path / "res"
-    p = harness("run", "paper_TT_a05", bad, refused, "--fmu", fmu, "--out", out,
+    p = harness("run", "paper_TT_a05", bad, tiny, refused, "--fmu", fmu, "--out", out,
                 "--no-progress")
     assert p.returncode == 1, p.stdout + p.stderr
     summary = {s["scenario"]: s for s in json.loads((out / "summary.json").read_text())
                ["scenarios"]}
     assert summary["paper_TT_a05"]["status"] == "PASS", p.stdout
     assert summary["kv_off"]["status"] == "FAIL", p.stdout
+    assert summary["kv_tiny"]["status"] == "FAIL", p.stdout
     failing = {r["variable"] for r in summary["kv_off"]["rows"] if not r["passed"]}
     assert {"tip.y", "proximal.F_x", "contact.F_n"} <= failing
     assert "FAIL" in p.stdout
-    assert "1 of 2 compared scenarios passed, 1 failed; 1 could not be simulated" in p.stdout
+    assert "1 of 3 compared scenarios passed, 2 failed; 1 could not be simulated" in p.stdout
     # a parameter the FMU refuses: reported with the FMU's message, not compared
     assert summary["refused"]["status"] == "ERROR"
     assert "before stop_time" in summary["refused"]["error"]
     assert "vessel.R_v = 0.0004" in summary["refused"]["error"]
     res = scenario.read_table(out / "kv_off.csv")
     assert res["time"][-1] == pytest.approx(0.4) and len(res) == 401
+
+
+def test_regression_goldens_reproduce(tmp_path, fmu):
+    """Every shipped scenario against its golden (models/reference/README.md): a
+    regression check of the whole FMU, not a validation."""
+    p = harness("run", SCENARIOS, "--fmu", fmu, "--out", tmp_path / "res", "--no-progress")
+    assert p.returncode == 0, p.stdout + p.stderr
+    n = len(list(SCENARIOS.glob("*.json")))
+    assert f"{n} of {n} compared scenarios passed, 0 failed" in p.stdout
 
 
 def test_variant_values_clearance_sets_x_bend_by_the_spec_formula(md):
