@@ -5,7 +5,7 @@ A scenario is a JSON file (one scenario per file, in models/scenarios/ for the p
     {
       "description": "paper: TT, alpha = 5 deg",
       "n_links": 20,
-      "parameter_sets": ["../parameters/TT.ssv"],
+      "parameter_sets": ["catheter_table1", "TT"],
       "start_values": {"vessel.alpha": 0.0872664626, "vessel.x_bend": 0.002},
       "inputs": {"time": [0.0, 0.4], "v_proximal": [0.001, 0.001]},
       "stop_time": 0.4,
@@ -16,7 +16,8 @@ A scenario is a JSON file (one scenario per file, in models/scenarios/ for the p
       "reference": "../reference/paper_TT_a05.csv"
     }
 
-Paths are relative to the scenario file. `load` checks the file on its own (types,
+Paths are relative to the scenario file; a parameter set given by bare name ("TT" or
+"TT.ssv") is the project's (models/parameters/), so a scenario saved anywhere can use them. `load` checks the file on its own (types,
 tables, the reference's columns); `check_variables` checks the names against an FMU's
 modelDescription. Both raise ScenarioError with a message naming the file and the entry.
 """
@@ -86,6 +87,25 @@ def did_you_mean(name: str, known, n: int = 1) -> str:
 
 def _err(path, msg):
     return ScenarioError(f"{path}: {msg}")
+
+
+def data_file(path, what: str, rel, folder: Path, suffix: str, error=ScenarioError) -> Path:
+    """A file named in the file `path`: relative to that file's folder, or, given by bare
+    name ('TT' or 'TT.ssv'), the project's in `folder` (so that a file saved anywhere can
+    name the shipped parameter sets and scenarios)."""
+    if not isinstance(rel, str) or not rel:
+        raise error(f"{path}: {what} must be a file name, got {rel!r}")
+    p = (Path(path).parent / rel).resolve()
+    if p.is_file():
+        return p
+    bare = "/" not in rel and "\\" not in rel
+    named = folder / (rel if rel.endswith(suffix) else rel + suffix)
+    if bare and named.is_file():
+        return named
+    known = [f.stem for f in folder.glob(f"*{suffix}")] if bare else []
+    raise error(f"{path}: {what} {rel!r} not found ({p}"
+                + (f", nor {paths.shown(named)}" if bare else "") + ")"
+                + did_you_mean(Path(rel).stem, known))
 
 
 def _number(path, where, x, positive=False) -> float:
@@ -235,10 +255,7 @@ def load(path) -> Scenario:
 
     values = {}
     for rel in raw.get("parameter_sets", []):
-        ssv = (path.parent / rel).resolve()
-        if not ssv.is_file():
-            raise _err(path, f"parameter set {rel!r} not found ({ssv})")
-        values.update(read_ssv(ssv))
+        values.update(read_ssv(data_file(path, "parameter set", rel, paths.PARAMETERS, ".ssv")))
     start = raw.get("start_values", {})
     if not isinstance(start, dict):
         raise _err(path, "start_values must be an object {FMI name: value}")

@@ -165,6 +165,7 @@ def plot_map(sw, cols, y, quantity, unit, path) -> bool:
     x1, x2 = cols[a.name], cols[b.name]
     z = np.log10(y) if np.all(y > 0) else y
     fig, ax = plt.subplots(figsize=(5.2, 4))
+    ax.grid(False)  # a map: no grid lines over the colours
     u1, u2 = np.unique(x1), np.unique(x2)
     if sw.design == "factorial" and len(u1) * len(u2) == len(y):
         grid = np.full((len(u2), len(u1)), np.nan)

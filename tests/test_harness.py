@@ -5,6 +5,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -323,3 +324,26 @@ def test_figures_are_150_dpi_png_and_svg_with_distinct_series(tmp_path):
     assert svg.read_text().lstrip().startswith("<?xml")
     with pytest.raises(ValueError, match="150 dpi"):
         ps.save(plt.figure(), tmp_path / "g", dpi=80)
+
+
+def test_files_saved_anywhere_name_the_shipped_data(tmp_path):
+    """A scenario or sweep file outside the repository names parameter sets and the base
+    scenario by name; a misspelled name gets a suggestion."""
+    raw = json.loads((SCENARIOS / "paper_TT_a05.json").read_text())
+    raw["parameter_sets"] = ["catheter_table1", "TT.ssv"]
+    raw.pop("reference"), raw.pop("tolerances")
+    (tmp_path / "mine.json").write_text(json.dumps(raw))
+    scn = scenario.load(tmp_path / "mine.json")
+    assert scn.start_values == scenario.load(SCENARIOS / "paper_TT_a05.json").start_values
+    raw["parameter_sets"] = ["TTT"]
+    (tmp_path / "bad.json").write_text(json.dumps(raw))
+    with pytest.raises(scenario.ScenarioError, match=r"parameter set 'TTT' not found .* "
+                                                     r"\(did you mean 'TT'\?\)"):
+        scenario.load(tmp_path / "bad.json")
+    from harness import sweep
+    (tmp_path / "sw.json").write_text(json.dumps({
+        "scenario": "paper_TT_a05", "axes": {"parameter_set": {"values": ["TT", "EE"]}},
+        "baseline": {"parameter_set": "TT"}}))
+    sw = sweep.load(tmp_path / "sw.json")
+    assert [Path(v).name for v in sw.axes[0].values] == ["TT.ssv", "EE.ssv"]
+    assert sw.scenario.name == "paper_TT_a05"

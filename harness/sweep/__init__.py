@@ -7,16 +7,16 @@ and ranges, a Latin hypercube or Monte Carlo samples of distributions:
 
     {
       "description": "Fig. 14 as a sweep",
-      "scenario": "../scenarios/paper_TT_a05.json",
+      "scenario": "paper_TT_a05",                  # a name, or a path relative to this file
       "design": "factorial",                       # or "lhs" / "monte_carlo"
       "samples": 100, "seed": 1,                   # lhs / monte_carlo
       "axes": {
-        "parameter_set": {"values": ["../parameters/TT.ssv", "../parameters/EE.ssv"]},
+        "parameter_set": {"values": ["TT", "EE"]},   # names, or .ssv paths
         "vessel.alpha": {"values": [5, 15, 25], "unit": "deg"},
         "vessel.K_v": {"range": [0.5, 32, 7], "scale": "log", "unit": "N/mm1.5"},
         "vessel.mu_s0": {"distribution": "uniform", "low": 0.06, "high": 0.16}
       },
-      "baseline": {"parameter_set": "../parameters/TT.ssv"},
+      "baseline": {"parameter_set": "TT"},
       "outputs": ["tip.x", "tip.y"],
       "times": [0.4]
     }

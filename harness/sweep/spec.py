@@ -83,10 +83,8 @@ def _num(path, where, x):
 def _ssv(path, where, rel):
     if not isinstance(rel, str):
         raise _err(path, f"{where}: a parameter set is the path of an .ssv file, got {rel!r}")
-    p = (path.parent / rel).resolve()
-    if not p.is_file():
-        raise _err(path, f"{where}: parameter set {rel!r} not found ({p})")
-    return str(p)
+    return str(scenario_mod.data_file(path, f"{where}: parameter set", rel, paths.PARAMETERS,
+                                      ".ssv", SweepError))
 
 
 def _axis(path, name, raw) -> Axis:
@@ -148,8 +146,8 @@ def load(path) -> Sweep:
     """Read and check a sweep file and its scenario (variable names: check_variables)."""
     path = Path(path)
     raw = scenario_mod.read_object(path, KEYS, ("scenario", "axes"), SweepError)
-    scn_path = (path.parent / raw["scenario"]).resolve()
-    scn = scenario_mod.load(scn_path)
+    scn = scenario_mod.load(scenario_mod.data_file(path, "scenario", raw["scenario"],
+                                                   paths.SCENARIOS, ".json", SweepError))
     if "stop_time" in raw:
         stop = _num(path, "stop_time", raw["stop_time"])
         if stop <= 0 or scn.output_interval > stop:
