@@ -4,7 +4,7 @@
                                   [--insert 0.05] [--retract 0.01] [--speed 5e-3] [--dt 1e-3]
 
 Builds CatheterVessel with `build_fmu.py --links N --vessel CSV` (temp dir), then runs it in
-fmpy in a child process (SPEC 8: FMU processes may abort at exit): insertion of `--insert`
+fmpy in a child process (docs/model.md §8: FMU processes may abort at exit): insertion of `--insert`
 m at `--speed` m/s, then retraction of `--retract` m at the same speed, communication step
 `--dt` (the FMU sub-steps at <= 1 ms). Every step checks the outputs for NaN/inf and
 collects: max forces, contact count and penetration, the elastic energy

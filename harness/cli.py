@@ -18,6 +18,7 @@ Exit codes:
   2  bad input: a usage error, a bad scenario/sweep/trial file, an unknown name, a missing
      file or FMU
   3  an optional dependency is missing (the message names the extra to install)
+  130 interrupted (Ctrl-C)
 """
 from __future__ import annotations
 
@@ -33,11 +34,11 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_MISSING = 0, 1, 2, 3
 # optional packages -> the extra that installs them (pyproject.toml)
 EXTRA_OF_MODULE = {"matplotlib": "plots", "PIL": "plots", "libcosimpy": "cosim",
                    "dask": "sweep", "distributed": "sweep", "pyarrow": "sweep"}
-# exception classes meaning "bad input" (exit 2), by module: looked up only in modules
-# that the command imported, so that this module imports nothing heavy
+# exception classes meaning "bad input" (exit 2) and "a run failed" (exit 1), by module:
+# looked up only in modules that the command imported, so that this one imports nothing
 USER_ERRORS = {"harness.scenario": ["ScenarioError"], "harness.sweep.spec": ["SweepError"],
-               "harness.simulate": ["SimulationError"], "harness.trials": ["TrialDataError"],
-               "harness.cosim.engines": ["EngineFailed"]}
+               "harness.simulate": ["SimulationError"], "harness.trials": ["TrialDataError"]}
+RUN_ERRORS = {"harness.cosim.engines": ["EngineFailed"], "harness.child": ["ChildFailed"]}
 
 
 class UsageError(ValueError):
@@ -405,9 +406,9 @@ def build_parser(prog: str = "catheter-vessel", only: str | None = None) -> argp
     return parser
 
 
-def _user_error_types() -> tuple:
-    types = [UsageError]
-    for mod, names in USER_ERRORS.items():
+def _error_types(table: dict, *extra) -> tuple:
+    types = list(extra)
+    for mod, names in table.items():
         m = sys.modules.get(mod)
         types += [getattr(m, n) for n in names if m is not None and hasattr(m, n)]
     return tuple(types)
@@ -452,9 +453,12 @@ def main(argv=None, prog: str | None = None) -> int:
         _error("interrupted")
         return 130
     except Exception as e:
-        if isinstance(e, _user_error_types()):
+        if isinstance(e, _error_types(USER_ERRORS, UsageError)):
             _error(str(e))
             return EXIT_USAGE
+        if isinstance(e, _error_types(RUN_ERRORS)):
+            _error(str(e))
+            return EXIT_FAILED
         raise
 
 

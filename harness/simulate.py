@@ -1,6 +1,6 @@
 """Run scenarios through the FMU with fmpy, in worker processes.
 
-A process that loaded a numpy-using pythonfmu FMU often aborts at exit (SPEC 8), so no
+A process that loaded a numpy-using pythonfmu FMU often aborts at exit (docs/model.md §8), so no
 FMU is ever loaded in the calling process: `simulate` starts worker subprocesses
 (`python -m harness.simulate FMU`, one per core, harness.child), each of which extracts the FMU once,
 takes jobs from its stdin one at a time, runs each with `fmpy.simulate_fmu`, writes its
@@ -187,7 +187,7 @@ def _run_job(unzipdir, md, spec, log, fmu_instance=None) -> "np.ndarray":
 
 def worker(fmu) -> None:
     """Run the jobs read from stdin (one JSON line each) on `fmu`, report each on stdout,
-    and at the end of stdin os._exit(0) (SPEC 8)."""
+    and at the end of stdin os._exit(0) (docs/model.md §8)."""
     from fmpy import extract, read_model_description
 
     from .scenario import write_table

@@ -205,7 +205,7 @@ def test_paper_report_on_two_alphas(tmp_path, fmu):
     assert p.returncode == 0, p.stdout + p.stderr
     rows = scenario.read_table(out / "fig14.csv")
     assert list(rows["alpha_deg"]) == [5, 20]
-    # SPEC 6's qualitative claim: the K_v effect exceeds the mu effect by > 100
+    # the paper's qualitative claim (docs/model.md §6): the K_v effect exceeds the mu effect by > 100
     assert np.all(rows["ratio_Kv_mu"] > 100), rows
     assert np.all(np.minimum(rows["d_ET_mm"], rows["d_EE_mm"]) > 100 * rows["d_TE_mm"])
     for png in ("fig14.png", "shapes.png", "shapes_zoom.png", "tip_trajectories.png"):

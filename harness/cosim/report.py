@@ -487,7 +487,7 @@ def findings_scenario(S, a, b) -> str:
            f"and {_mm(B['tip_y_max_m'])} mm ({b}); the tips are "
            f"{1e3 * d04:.4f} mm apart at t = 0.4 s and at most "
            f"{1e3 * S['tt_et_path_distance_m']:.4f} mm apart at equal times (the paper, Fig. "
-           "14, reports > 0.076 mm between ET and TT at t = 0.4 s; our vessel is the SPEC 3 "
+           "14, reports > 0.076 mm between ET and TT at t = 0.4 s; our vessel is the docs/model.md §3.1 "
            "reconstruction at alpha = 5 deg, and the stage travels 0.35 mm, not 0.4 mm). "
            "Both return to the start: the retraction undoes the insertion.",
            ""]
@@ -548,7 +548,7 @@ def findings_law(S, sets) -> str:
     k = [S["ikuta"][s][e] for s in sets for e in S["ikuta"][s]]
     ph = max(max(x["F_phase_diff_N"]["insertion"], x["F_phase_diff_N"]["retraction"]) for x in k)
     out = [f"- In the sliding phases (insertion, retraction) the two laws give the same "
-           f"proximal force to {ph:.1e} N (SPEC 4 says the same of the end state); they "
+           f"proximal force to {ph:.1e} N (docs/model.md §4.4 says the same of the end state); they "
            "differ where the base comes to rest (the stop, the reversal):"]
     for s in sets:
         for eng, x in S["ikuta"][s].items():

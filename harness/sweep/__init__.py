@@ -1,7 +1,7 @@
 """Parameter sweeps on dask.distributed (the `sweep` command, harness/cli.py).
 
 A sweep file (JSON, the project's in models/sweeps/; docs/sweep/README_section.md) names a
-base scenario (a scenario file, harness/scenario.py), the axes (FMU variables of SPEC 7,
+base scenario (a scenario file, harness/scenario.py), the axes (FMU variables, docs/model.md §7,
 or `parameter_set`: which .ssv to apply) and the design: a full factorial of value lists
 and ranges, a Latin hypercube or Monte Carlo samples of distributions:
 
@@ -30,7 +30,7 @@ with the TT set); the table then has `tip_dev@t`, the tip's distance from its ba
 The runs go to dask.distributed workers (a LocalCluster of single-threaded processes, or
 the scheduler at --scheduler). The calling process never loads the FMU: each worker
 extracts it once, instantiates one FMU2Slave per FMU path (module-level cache) and resets
-it between runs; the worker process ends with os._exit at interpreter exit (SPEC 8: a
+it between runs; the worker process ends with os._exit at interpreter exit (docs/model.md §8: a
 process that loaded the FMU can abort at exit).
 
 Modules by job, imports one way: spec (the file) <- design (the points) <- worker (a

@@ -98,7 +98,7 @@ def _has_bokeh() -> bool:
 
 
 def close(client) -> None:
-    """Close the client and its LocalCluster; a worker that aborts at exit (SPEC 8) does
+    """Close the client and its LocalCluster; a worker that aborts at exit (docs/model.md §8) does
     not fail the sweep (the workers end with os._exit, see _instance)."""
     cluster = client.cluster
     try:
