@@ -133,7 +133,8 @@ def format_si(value: float, unit: str, digits: int = 3) -> str:
         return f"{value} {unit}".strip()
     if value == 0:
         return f"0 {unit}".strip()
-    if abs(value) < _PREFIXES[-1][0]:  # below the smallest prefix: plain exponent
+    if abs(value) < _PREFIXES[-1][0] or unit.startswith("kg"):
+        # below the smallest prefix, or kilogram-based (prefixes go on the gram): as it is
         return f"{value:.{digits}g} {unit}".strip()
     k, u = si_prefix(value, unit)
     return f"{value * k:.{digits}g} {u}".strip()

@@ -347,3 +347,8 @@ def test_files_saved_anywhere_name_the_shipped_data(tmp_path):
     sw = sweep.load(tmp_path / "sw.json")
     assert [Path(v).name for v in sw.axes[0].values] == ["TT.ssv", "EE.ssv"]
     assert sw.scenario.name == "paper_TT_a05"
+
+
+def test_kilogram_units_are_not_prefixed():
+    from harness.plotstyle import format_si
+    assert format_si(0.2, "kg") == "0.2 kg" and format_si(1e-7, "kg.m2") == "1e-07 kg.m2"

@@ -423,7 +423,7 @@ def report_text(S: dict, sets) -> str:
     w("![step study](step_study.png) ([SVG](step_study.svg))\n")
     for s in sets:
         w(f"**{s}**\n")
-        w("| dt (ms) | tip error max / at 1 s (um) | stage x after the stop (um) | base drift (um) | F_x error max (mN) | F_x error in the phases, max (mN): insertion / standstill / retraction | relative to peak | reversal delay (ms) | TV ratio | wall (s) |\n|---|---|---|---|---|---|---|---|---|---|")
+        w("| dt (ms) | tip error max / at 1 s (µm) | stage x after the stop (µm) | base drift (µm) | F_x error max (mN) | F_x error in the phases, max (mN): insertion / standstill / retraction | relative to peak | reversal delay (ms) | TV ratio | wall (s) |\n|---|---|---|---|---|---|---|---|---|---|")
         for r in S["study"][s]:
             ph = r["F_phase_err_N"]
             w(f"| {r['dt'] * 1e3:g} | {r['tip_err_m'] * 1e6:.3f} / {r['tip_end_err_m'] * 1e6:.3f} | "
@@ -438,7 +438,7 @@ def report_text(S: dict, sets) -> str:
         w("Same .ssp with `friction.law = 1` (ikuta), dt = 1 ms, against the coulomb runs of "
           "the same engine. Friction cone: max over the run of sum|f_t| / (mu_s sum|f_n|) "
           "(contact.F_t, contact.F_n; <= 1 for a law that respects static friction).\n")
-        w("| set | engine | max tip difference (um) | max proximal force difference (mN), at t (s) | within the phases: insertion / standstill / retraction (N) | max |F_x| with ikuta (mN) | friction cone: coulomb / ikuta | wall ikuta (s) |\n|---|---|---|---|---|---|---|---|")
+        w("| set | engine | max tip difference (µm) | max proximal force difference (mN), at t (s) | within the phases: insertion / standstill / retraction (N) | max |F_x| with ikuta (mN) | friction cone: coulomb / ikuta | wall ikuta (s) |\n|---|---|---|---|---|---|---|---|")
         for s in sets:
             for eng, k in S["ikuta"][s].items():
                 ph = k["F_phase_diff_N"]
@@ -506,10 +506,10 @@ def findings_study(S, sets) -> str:
         fin = all(r["finite"] for r in rows)
         out.append(
             f"- {s}: the errors are first order in dt. At 1 ms the tip is within "
-            f"{r1['tip_err_m'] * 1e6:.2f} um of the 0.1 ms run: the commanded ramp is sampled "
-            f"(stage {r1['x_stop_err_m'] * 1e6:+.2f} um after the stop) and the catheter "
-            f"integrates the held stage speed (base drift {r1['base_drift_m'] * 1e6:.2f} um). "
-            f"Tip within 1 um: dt <= {max(ok_tip) * 1e3:g} ms; proximal force within 1 % of its "
+            f"{r1['tip_err_m'] * 1e6:.2f} µm of the 0.1 ms run: the commanded ramp is sampled "
+            f"(stage {r1['x_stop_err_m'] * 1e6:+.2f} µm after the stop) and the catheter "
+            f"integrates the held stage speed (base drift {r1['base_drift_m'] * 1e6:.2f} µm). "
+            f"Tip within 1 µm: dt <= {max(ok_tip) * 1e3:g} ms; proximal force within 1 % of its "
             f"peak inside the phases: dt <= {max(ok_F) * 1e3:g} ms"
             + (f"; the force reversal at the retraction comes "
                f"{_delay(by[max(ok_F)]['reversal_delay_s'])} ms late at that step"
@@ -525,7 +525,7 @@ def findings_study(S, sets) -> str:
         f"move the stage speed by at most {d['load_admittance_max'] * 1e3:.3f} mm/s per N "
         f"(|v/F_load| of the design, at {d['load_admittance_w']:.0f} rad/s), so the "
         f"catheter's peak load of {_mN(F_pk)} mN moves it by at most "
-        f"{d['load_admittance_max'] * F_pk * 1e6:.1f} um/s against the commanded 1000 um/s. "
+        f"{d['load_admittance_max'] * F_pk * 1e6:.1f} µm/s against the commanded 1000 µm/s. "
         f"The stage's own friction (F_c = {_mN(c['F_c'])} mN, static "
         f"{_mN(c['F_s'])} mN) is larger than that load.")
     need_tip = min(max([r["dt"] for r in S["study"][s] if r["tip_err_m"] <= 1e-6])
@@ -534,10 +534,10 @@ def findings_study(S, sets) -> str:
                  for s in sets)
     slope = max(r["tip_err_m"] / r["dt"] for s in sets for r in S["study"][s][1:])
     out.append(
-        f"- **Step needed:** tip within 1 um of the converged co-simulation: dt <= "
+        f"- **Step needed:** tip within 1 µm of the converged co-simulation: dt <= "
         f"{need_tip * 1e3:g} ms; proximal force within 1 % of its peak inside the phases: "
         f"dt <= {need_F * 1e3:g} ms (both sets). Larger steps up to 10 ms stay stable but "
-        f"misplace the tip by up to {slope * 1e-3 * 1e6:.2f} um per ms of step and shift the "
+        f"misplace the tip by up to {slope * 1e-3 * 1e6:.2f} µm per ms of step and shift the "
         "transients of the load (stop, reversal) by about a step. The drive itself is "
         "exact at any step (it sub-steps and locates its friction switches internally), so "
         "the communication step only sets how often speed, command and load are exchanged.")
