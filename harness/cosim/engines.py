@@ -11,8 +11,9 @@ the outputs of the others at t_k):
   extracted .ssp (fixed-step algorithm, step in integer ns), last-value observer read
   after each step.
 - "fmpy": `fmpy.ssp.simulation.simulate_ssp`. It reads only SystemStructure.ssd and
-  ignores ParameterBindings, so the variant's bindings are read here (fmpy.ssp.ssd.read_ssv)
-  and passed as its `parameter_set`, prefixed with the component names.
+  ignores ParameterBindings, so the variant's bindings are read here (the project's SSV
+  reader, catheter_physics.read_ssv) and passed as its `parameter_set`, prefixed with the
+  component names.
 """
 from __future__ import annotations
 
@@ -132,8 +133,9 @@ def run_libcosim(ssp: str, variant: str, dt: float, t_end: float) -> dict:
 
 
 def run_fmpy(ssp: str, variant: str, dt: float, t_end: float) -> dict:
+    from catheter_physics import read_ssv
     from fmpy.ssp.simulation import simulate_ssp
-    from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssv
+    from fmpy.ssp.ssd import Parameter, ParameterSet
 
     n = _steps(dt, t_end)
     with zipfile.ZipFile(ssp) as z:
@@ -144,10 +146,12 @@ def run_fmpy(ssp: str, variant: str, dt: float, t_end: float) -> dict:
         raise ValueError(f"variant {variant} differs from SystemStructure.ssd in more than "
                          "its parameter bindings: fmpy.ssp cannot run it")
     ps = ParameterSet(name=variant)
-    for comp, source in bindings(text):
-        for par in read_ssv(ssp, resource=source).parameters:
-            ps.parameters.append(Parameter(name=f"{comp}.{par.name}", type=par.type,
-                                           value=par.value))
+    with zipfile.ZipFile(ssp) as z:
+        for comp, source in bindings(text):
+            for name, v in read_ssv(z.open(source)).items():  # values as fmpy's reader gives
+                ps.parameters.append(Parameter(
+                    name=f"{comp}.{name}", type="Integer" if isinstance(v, int) else "Real",
+                    value=str(v) if isinstance(v, int) else repr(v)))
     t0 = time.time()
     # simulate_ssp steps while time < stop_time with time += dt: stop half a step early
     res = simulate_ssp(ssp, start_time=0.0, stop_time=(n - 0.5) * dt, step_size=dt,
