@@ -352,3 +352,53 @@ def test_files_saved_anywhere_name_the_shipped_data(tmp_path):
 def test_kilogram_units_are_not_prefixed():
     from harness.plotstyle import format_si
     assert format_si(0.2, "kg") == "0.2 kg" and format_si(1e-7, "kg.m2") == "1e-07 kg.m2"
+
+
+# ---- the house: imports one way, command-line code in one place ------------------------------
+def _harness_imports() -> dict:
+    """{module: {harness modules it imports, at module level or inside functions}}."""
+    import ast
+    files = {".".join(p.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__"): p
+             for p in (ROOT / "harness").rglob("*.py")}
+    graph = {}
+    for mod, path in files.items():
+        pkg = mod if path.name == "__init__.py" else mod.rpartition(".")[0]
+        edges = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    up = pkg.split(".")[:len(pkg.split(".")) - node.level + 1]
+                    base = ".".join(up + ([node.module] if node.module else []))
+                for a in node.names:
+                    edges.add(f"{base}.{a.name}" if f"{base}.{a.name}" in files else base)
+            elif isinstance(node, ast.Import):
+                edges.update(a.name for a in node.names)
+        graph[mod] = {e for e in edges if e in files and e != mod}
+    return graph
+
+
+def test_harness_imports_run_one_way():
+    graph = _harness_imports()
+    assert "harness.cli" in graph and graph["harness.cosim.report"] >= {"harness.cosim.engines"}
+    state = {}
+
+    def visit(m, path):
+        state[m] = "open"
+        for n in sorted(graph[m]):
+            assert state.get(n) != "open", f"import circle: {' -> '.join(path + [n])}"
+            if n not in state:
+                visit(n, path + [n])
+        state[m] = "done"
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])
+    # nothing imports the command line but python -m harness
+    assert [m for m, e in graph.items() if "harness.cli" in e] == ["harness.__main__"]
+
+
+def test_only_the_command_line_parses_arguments():
+    users = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "harness").rglob("*.py")
+                   if "argparse" in p.read_text())
+    assert users == ["harness/cli.py"], users
