@@ -22,7 +22,9 @@ FMU_MODULES = {"test_fmu_build", "test_fmu_run", "test_robustness", "test_hosts"
                "test_fmi_adversarial", "test_cosim", "test_sweep", "test_install"}
 # long tests without an FMU: `slow`, so that -m unit stays short (their owners may mark
 # them in their files instead)
-SLOW = {"test_solvers.py::test_explicit_proximal_force_is_minus_the_x_sum_of_contact_forces"}
+SLOW = {"test_solvers.py::test_explicit_proximal_force_is_minus_the_x_sum_of_contact_forces",
+        "test_solvers.py::test_default_solver_agrees_with_paper_explicit_scheme"}  # 10-15 s,
+# the paper's explicit scheme at 1e-7 s sub-steps (one cached run shared by the two)
 MARKS = {"unit", "fmu", "slow"}
 
 
