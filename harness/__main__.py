@@ -9,6 +9,7 @@ import sys
 COMMAND_MODULES = [
     "harness.identify",
     "harness.apparatus",
+    "harness.coverage",
     "harness.run",
     "harness.paper",
     "harness.crosscheck",

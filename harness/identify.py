@@ -6,16 +6,66 @@ Per sample (paper units: mm, N, deg; the apparatus constants L = 47 mm, k = 0.03
     mu  = F_v / F_n                                       Eq. 3
     d_n = y cos(alpha) - L (cos(alpha) - cos(alpha + theta))   Eq. 4 (mm)
     d_t = y sin(alpha) + L (sin(alpha + theta) - sin(alpha))   Eq. 5 (mm; the paper's v is y)
-Samples with F_n > 0 count. Per trial: breakaway is the maximum of mu; the trial slides if mu
-then drops clearly below it (noise-aware test in `reduce_trial`); mu_s = that maximum,
-mu_d = mean mu after it (the sliding phase). A trial that never slides gives only a lower
-bound on mu_s and no mu_d: it is reported and left out of both lines. The maximum of a noisy
-mu is biased upward (by about the noise's largest excursion near the peak).
-Over all trials: K_v by least squares on F_n = K_v d_n^1.5 (Eq. 6), and straight lines
-mu_s(alpha), mu_d(alpha) (Eqs. 15-16), each with a 95 % confidence interval. Eq. 11 gives
-the Hertz value K_v = 16 sqrt(R_c) E / 9 to compare with.
+Over all trials: K_v of F_n = K_v d_n^1.5 (Eq. 6), and straight lines mu_s(alpha),
+mu_d(alpha) (Eqs. 15-16), each with a 95 % confidence interval. Eq. 11 gives the Hertz value
+K_v = 16 sqrt(R_c) E / 9 to compare with. Two methods:
 
-CLI: python -m harness identify TRIALS_DIR --out DIR
+"ls", the earlier reduction, kept for comparison. Samples with F_n > 0; breakaway is the
+maximum of mu, mu_s that maximum (biased upward: the largest noise excursion near the peak),
+mu_d the mean of mu after it; K_v by least squares on the raw samples (attenuated: noise on
+y and theta enters d_n through Eq. 4, errors in the regressor), interval clustered by trial.
+
+"eiv" (default), errors in variables:
+1. Noise per channel from the data (`estimate_noise`). The signals are smooth at the
+   sampling rate, so a third difference D (weights annihilating any quadratic in t, unit
+   norm) is noise: E[D^2] = sum_j w_j^2 sigma^2(x_j), with sigma^2(x) = sigma_abs^2 +
+   (rel x)^2 per channel (a sensor floor plus a part proportional to the reading), fitted
+   by non-negative least squares pooled over the trials, outliers (breakaway) trimmed.
+2. Breakaway (`reduce_trial_eiv`, `find_breakaway`): the largest drop of mu, mu taken as a
+   ratio of summed forces over 5 samples either side (a ratio of sums stays bounded where
+   F_n is near 0 and noisy), measured in standard errors. mu_s = F_v/F_n at the last stick
+   sample, F_v and F_n each from a local quadratic in t over the 15 stick samples before
+   it: a value at a place chosen by the drop, not by its own noise, so not the max bias.
+   mu_d = sum F_v / sum F_n over the sliding phase (a ratio of sums: unbiased to O(1/n),
+   where a mean of ratios with noisy F_n is biased by ~ var(F_n)/F_n^2). Variances by the
+   delta method from step 1. A trial slides if mu drops by > 5 standard errors and > 2 %;
+   if no drop shows, it never slid when mu rises over the trial (a sticking ball's ratio
+   grows with the load: mu_s >= a one-sided 95 % lower bound of mu at the end, left out of
+   both lines), else it slid from its first samples with the stick phase too short or too
+   lightly loaded to see (mu_d only; the virtual apparatus breaks away within 1 um of
+   descent at 20-25 deg).
+3. Smoothing (`local_quadratic_matrix`): y, theta and F_a per phase (stick, sliding) by
+   local quadratics in t over 21 samples, at most (samples since contact)/4 either side
+   near first contact (F ~ d^1.5 has unbounded derivatives there); a smoothed value
+   x_i = sum_j S_ij x_j has variance sum_j S_ij^2 sigma_j^2. This cuts the noise of d_n
+   (tens of um from 20 um on y and 0.2 deg on theta, L sin(alpha + theta) = 8-22 mm/rad)
+   by ~3 before the fit, so that the second-order (curvature) bias of step 4, which
+   scales with var(d_n)/d_n^2, is small.
+4. K_v by orthogonal distance regression in the metric of the noise (`odr_objective`,
+   `fit_K_v_eiv`). Functional model: each smoothed point i observes the true (d_i,
+   K_v d_i^1.5) with Gaussian error of covariance C_i,
+       var d_n = cos^2(a) var y + (L sin(a + theta))^2 var theta          (Eq. 4)
+       var F_n = cos^2(a) var F_a + (L k sin(a) / cos^2 theta)^2 var theta (Eqs. 1-2)
+       cov     = -L sin(a + theta) L k sin(a) / cos^2(theta) var theta     (theta in both)
+   The log-likelihood is -1/2 sum_i r_i' C_i^-1 r_i with r_i = (d_obs - d_i, F_obs - K d_i^1.5);
+   maximising over the nuisance d_i (Gauss-Newton per point) leaves the profile
+   Q(K) = sum_i min_d r' C^-1 r, the squared Mahalanobis distance of each point from the
+   curve, minimised over K (bounded Brent). To first order in the noise its estimating
+   equation has zero mean at the true K whatever the noise in d_n, which least squares
+   (the case C_dd = 0) lacks: that is the attenuation removed. var F_n is taken at the
+   fitted force K d^1.5 (two passes), not at the point's own noisy force, whose
+   correlation with the weight would bias K by ~ -2 rel^2 (noise gain of the smoother).
+   Interval: bootstrap over whole trials (samples of a trial are correlated through the
+   smoothing and the specimen), each resample refitted exactly from tabulated Q_g(K), the
+   95 % interval K +- t(G-1) sqrt(G/(G-1)) sd_boot (G trials).
+5. Lines: per-trial values with their variances v_i plus a between-trial variance tau^2
+   (specimens differ), weights 1/(v_i + tau^2), tau^2 by the method of moments,
+   Knapp-Hartung intervals (t with n-2 dof, residual scale floored at 1) (`fit_line_wls`).
+
+How well this works, measured (bias, RMSE, coverage of each interval over five noise
+models, beside "ls"): `python -m harness identify-coverage` (harness/coverage.py).
+
+CLI: python -m harness identify TRIALS_DIR --out DIR [--method eiv|ls]
 """
 from __future__ import annotations
 
@@ -250,14 +300,15 @@ def noise_variance(noise: np.ndarray, channel: str, level) -> np.ndarray:
     return r["sigma_abs"] ** 2 + (r["rel"] * np.asarray(level, float)) ** 2
 
 
-def local_quadratic_matrix(t, window: int = SMOOTH_WINDOW, from_contact: bool = False) -> np.ndarray:
+def local_quadratic_matrix(t, window: int = SMOOTH_WINDOW, from_contact: int | None = None) -> np.ndarray:
     """The linear smoother S (n x n) of a local quadratic regression in t: row i fits
     a + b (t - t_i) + c (t - t_i)^2 by least squares to the `window` samples nearest i
     (centred, shifted inward at the ends) and returns a. Exact for quadratics in t whatever
     the spacing; a smoothed channel is S x with variance sum_j S_ij^2 sigma_j^2.
-    from_contact: sample 0 is first contact, where F ~ d^1.5 has unbounded derivatives;
-    row i then uses at most i/4 samples either side (the relative bias of a local
-    quadratic on a power law scales as (half-width / distance from its origin)^4)."""
+    from_contact: the number of samples since first contact at sample 0 (F ~ d^1.5 has
+    unbounded derivatives there); row i then uses at most (from_contact + i)/4 samples
+    either side (the relative bias of a local quadratic on a power law scales as
+    (half-width / distance from its origin)^4)."""
     t = np.asarray(t, float)
     n = len(t)
     w = min(window, n)
@@ -266,8 +317,8 @@ def local_quadratic_matrix(t, window: int = SMOOTH_WINDOW, from_contact: bool = 
     start = np.clip(np.arange(n) - w // 2, 0, n - w)
     idx = start[:, None] + np.arange(w)
     mask = np.ones((n, w))
-    if from_contact:
-        half = np.minimum(w // 2, np.arange(n) // 4)
+    if from_contact is not None:
+        half = np.minimum(w // 2, (from_contact + np.arange(n)) // 4)
         mask = (np.abs(idx - np.arange(n)[:, None]) <= half[:, None]).astype(float)
     scale = max(float(t[-1] - t[0]), 1e-300) / n
     tau = (t[idx] - t[:, None]) / scale
@@ -282,72 +333,73 @@ def local_quadratic_matrix(t, window: int = SMOOTH_WINDOW, from_contact: bool = 
     return S
 
 
-def _mu_var(alpha_rad, F_v, F_n, theta_rad, noise):
-    """Variance of mu = F_v / F_n per sample at the given true levels (delta method):
-    F_n = F_a cos a + L k tan(theta) sin a carries F_a's and theta's noise."""
+def _force_var(alpha_rad, F_v, F_n, theta_rad, noise):
+    """Variances of F_v and F_n per sample at the given true levels: F_n = F_a cos a +
+    L k tan(theta) sin a (Eqs. 1-2) carries F_a's and theta's noise (delta method)."""
     F_a = (F_n - spring_force(theta_rad) * math.sin(alpha_rad)) / math.cos(alpha_rad)
     v_Fn = (math.cos(alpha_rad) ** 2 * noise_variance(noise, "F_a_N", F_a)
             + (L_MM * K_N_PER_MM * math.sin(alpha_rad) / np.cos(theta_rad) ** 2) ** 2
             * noise_variance(noise, "theta_deg", np.degrees(theta_rad)) * (math.pi / 180) ** 2)
+    return noise_variance(noise, "F_v_N", F_v), v_Fn
+
+
+def _ratio(Fv, Fn, vFv, vFn):
+    """mu = sum F_v / sum F_n over a set of samples (sums given) and its variance (delta
+    method). A ratio of sums, not a mean of ratios: a sample with F_n near 0 (light load,
+    noisy theta) adds little to the sums instead of an unbounded F_v / F_n."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        mu = F_v / F_n
-        v = (noise_variance(noise, "F_v_N", F_v) + mu ** 2 * v_Fn) / F_n ** 2
-    v = np.where(F_n > 0, v, np.inf)
-    pos = v[(v > 0) & np.isfinite(v)]
-    return (np.maximum(v, 1e-12 * np.median(pos)) if len(pos) else v), v_Fn
+        m = Fv / Fn
+        v = (vFv + m ** 2 * vFn) / Fn ** 2
+    bad = ~(np.asarray(Fn) > 0)
+    return np.where(bad, np.nan, m), np.where(bad, np.inf, v)
 
 
-def _poly_wls(t, yv, var, deg):
-    """Weighted least squares polynomial (weights 1/var, the variances known): coefficients
-    in powers of (t - t[-1]) and their covariance."""
-    tau = t - t[-1]
-    X = np.vander(tau, deg + 1, increasing=True)
-    w = 1 / var
-    A = X.T @ (X * w[:, None])
-    cov = np.linalg.pinv(A)
-    return cov @ (X.T @ (w * yv)), cov
-
-
-def find_breakaway(t, mu, var, min_slide: int = MIN_SLIDE_SAMPLES, k: int = 5):
-    """The breakaway as the largest drop of mu: the sample b maximising the drop from the
-    weighted mean of mu over samples (b-k, b] to that over (b, b+k], in standard errors
-    (weights 1/var; samples without a finite variance weigh 0; noise-free data: equal
-    weights, the drop itself). A local statistic: the curved rise of the stick phase does
-    not move it. None if no b leaves `min_slide` sliding samples."""
-    n = len(mu)
+def find_breakaway(t, F_v, F_n, vFv, vFn, min_slide: int = MIN_SLIDE_SAMPLES, k: int = 5):
+    """The breakaway as the largest drop of mu: the sample b maximising the drop from mu
+    over samples (b-k, b] to mu over (b, b+k] (each a ratio of sums, `_ratio`), in
+    standard errors of the drop (noise-free data: the drop itself). A local statistic: the
+    curved rise of the stick phase does not move it. None if no b leaves `min_slide`
+    sliding samples."""
+    n = len(F_v)
     if n - min_slide <= 1:
         return None
-    ok = np.isfinite(var)
-    noisy = bool((var[ok] > 0).any())
-    w = np.where(ok, 1 / np.where(ok & (var > 0), var, 1), 0.0) if noisy else ok.astype(float)
-    cw, cm = np.concatenate([[0], np.cumsum(w)]), np.concatenate([[0], np.cumsum(w * np.where(ok, mu, 0))])
+    c = [np.concatenate([[0], np.cumsum(x)]) for x in (F_v, F_n, vFv, vFn)]
     b = np.arange(1, n - min_slide)
     lo, hi = np.maximum(b - k + 1, 0), np.minimum(b + k + 1, n)
-    wb, wa = cw[b + 1] - cw[lo], cw[hi] - cw[b + 1]
+    before = _ratio(*[x[b + 1] - x[lo] for x in c])
+    after = _ratio(*[x[hi] - x[b + 1] for x in c])
+    drop, var = before[0] - after[0], before[1] + after[1]
+    noisy = bool((var[np.isfinite(var)] > 0).any())
     with np.errstate(divide="ignore", invalid="ignore"):
-        drop = (cm[b + 1] - cm[lo]) / wb - (cm[hi] - cm[b + 1]) / wa
-        z = drop * np.sqrt(wb * wa / (wb + wa)) if noisy else drop
+        z = drop / np.sqrt(var) if noisy else drop
     z = np.where(np.isfinite(z), z, -np.inf)
-    return int(b[np.argmax(z)])
+    return int(b[np.argmax(z)]) if np.isfinite(z).any() else None
 
 
-def _still_rising(t, mu, var, noisy: bool) -> bool:
+def _end_value(t, x, var, deg: int = 2):
+    """A channel's value at the last sample from an (unweighted) local polynomial of
+    degree `deg` over the samples given, and its variance sum_j c_j^2 var_j."""
+    deg = min(deg, len(t) - 1)
+    X = np.vander(t - t[-1], deg + 1, increasing=True)
+    c = np.linalg.pinv(X)[0]
+    return float(c @ x), float(c ** 2 @ var)
+
+
+def _still_rising(F_v, F_n, vFv, vFn, noisy: bool) -> bool:
     """A sticking ball's mu rises with the load; a sliding one's stays at mu_d: True if mu
-    rises over the trial by more than DROP_REL of its level and (noisy data) by more than
-    SLIDE_SIGMAS standard errors (weighted straight line through the samples in contact)."""
-    ok = np.isfinite(var)
-    tt, m, v = t[ok], mu[ok], var[ok]
-    if len(tt) < 3:
+    over the second half of the samples in contact exceeds mu over the first half by more
+    than DROP_REL of it and (noisy data) by more than SLIDE_SIGMAS standard errors."""
+    n = len(F_v)
+    if n < 6:
         return False
-    if not noisy:
-        slope, level = np.polyfit(tt, m, 1)[0], abs(m).mean()
-        return bool(slope * (tt[-1] - tt[0]) > DROP_REL * level)
-    coef, cov = _poly_wls(tt, m, v, 1)
-    rise, se = coef[1] * (tt[-1] - tt[0]), math.sqrt(cov[1, 1]) * (tt[-1] - tt[0])
-    return bool(rise > SLIDE_SIGMAS * se and rise > DROP_REL * abs(coef[0]))
+    h = n // 2
+    m1, v1 = _ratio(F_v[:h].sum(), F_n[:h].sum(), vFv[:h].sum(), vFn[:h].sum())
+    m2, v2 = _ratio(F_v[h:].sum(), F_n[h:].sum(), vFv[h:].sum(), vFn[h:].sum())
+    rise = float(m2 - m1)
+    return bool(rise > DROP_REL * abs(float(m2)) and (not noisy or rise > SLIDE_SIGMAS * math.sqrt(v1 + v2)))
 
 
-def _smooth_phase(t, x, noise, channel, smooth: bool, window: int, from_contact: bool):
+def _smooth_phase(t, x, noise, channel, smooth: bool, window: int, from_contact: int):
     """A channel over one phase: smoothed values, their variances and the noise gain
     sum_j S_ij^2 of each (`local_quadratic_matrix`)."""
     S = local_quadratic_matrix(t, window, from_contact) if smooth else np.eye(len(t))
@@ -371,44 +423,37 @@ def reduce_trial_eiv(meta: dict, samples: np.ndarray, noise: np.ndarray, window:
            for c in NOISE_CHANNELS}
     th_lev = np.radians(lev["theta_deg"])
     Fn_lev = lev["F_a_N"] * math.cos(a) + spring_force(th_lev) * math.sin(a)
-    v_mu, v_Fn = _mu_var(a, lev["F_v_N"], Fn_lev, th_lev, noise)
-    mu = np.where(np.isfinite(r["mu"]) & np.isfinite(v_mu), r["mu"], 0.0)
-    v_mu = np.where(np.isfinite(r["mu"]), v_mu, np.inf)
-    b = find_breakaway(t, mu, v_mu)
+    vFv, vFn = _force_var(a, lev["F_v_N"], Fn_lev, th_lev, noise)
+    F_v, F_n = samples["F_v_N"], r["F_n"]
+    contact = np.flatnonzero(samples["y_mm"] > 0)
+    c0 = int(contact[0]) if len(contact) else 0       # first sample past first contact
+    mu_noisy = bool((vFv > 0).any() or (vFn > 0).any())
+    b = find_breakaway(t[c0:], F_v[c0:], F_n[c0:], vFv[c0:], vFn[c0:])
+    b = None if b is None else b + c0
 
-    def end_fit(lo, hi):
-        """mu at sample hi-1 from a local quadratic over the stick samples before it."""
-        sl = slice(max(lo, hi - MU_S_WINDOW), hi)
-        ok = np.isfinite(v_mu[sl])
-        if not noisy:
+    def stick_end(hi):
+        """mu at sample hi-1 (the last stick sample): F_v and F_n each from a local
+        quadratic in t over the MU_S_WINDOW stick samples before it, their ratio."""
+        if not mu_noisy:
             return float(r["mu"][hi - 1]), 0.0
-        if ok.sum() == 0:
-            return math.nan, math.inf
-        coef, cov = _poly_wls(t[sl][ok], mu[sl][ok], v_mu[sl][ok], min(2, ok.sum() - 1))
-        return float(coef[0]), float(cov[0, 0])
+        sl = slice(max(c0, hi - MU_S_WINDOW), hi)
+        fv, v_fv = _end_value(t[sl], F_v[sl], vFv[sl])
+        fn, v_fn = _end_value(t[sl], F_n[sl], vFn[sl])
+        if not fn > 3 * math.sqrt(v_fn):
+            return math.nan, math.inf        # the load there is lost in the noise
+        m, v = _ratio(fv, fn, v_fv, v_fn)
+        return float(m), float(v)
 
     def slide_mean(lo):
-        """mu_d over samples [lo, n): ratio of sums (unbiased to O(1/n), unlike a mean of
-        ratios with noisy F_n) and its variance (delta method)."""
-        sl = slice(lo, n)
-        F_n = r["F_n"][sl].sum()
-        m = float(samples["F_v_N"][sl].sum() / F_n)
-        v = float((noise_variance(noise, "F_v_N", lev["F_v_N"][sl]).sum() + m ** 2 * v_Fn[sl].sum()) / F_n ** 2)
-        return m, v
+        """mu_d over samples [lo, n): a ratio of sums (unbiased to O(1/n), unlike a mean
+        of ratios with noisy F_n) and its variance."""
+        m, v = _ratio(F_v[lo:].sum(), F_n[lo:].sum(), vFv[lo:].sum(), vFn[lo:].sum())
+        return float(m), float(v)
 
     observed = False
     if b is not None:
-        mu_s, v_s = end_fit(0, b + 1)
+        mu_s, v_s = stick_end(b + 1)
         mu_d, v_d = slide_mean(b + 1)
-        # snap to the drop: the last sample near b clearly above halfway between the stick
-        # and sliding levels is the last stick sample (the change point of a curved stick
-        # phase can miss it by a few samples; a sample within 3 sd of halfway decides nothing)
-        near = np.arange(max(1, b - MU_S_WINDOW), min(n - MIN_SLIDE_SAMPLES, b + MU_S_WINDOW + 1))
-        high = near[(mu[near] - 0.5 * (mu_s + mu_d)) > 3 * np.sqrt(v_mu[near])]
-        if len(high) and high[-1] != b and mu_s > mu_d:
-            b = int(high[-1])
-            mu_s, v_s = end_fit(0, b + 1)
-            mu_d, v_d = slide_mean(b + 1)
         drop = mu_s - mu_d
         observed = bool(drop > SLIDE_SIGMAS * math.sqrt(v_s + v_d) and drop > DROP_REL * abs(mu_s))
     rec = np.zeros((), TRIAL_DTYPE)
@@ -420,15 +465,14 @@ def reduce_trial_eiv(meta: dict, samples: np.ndarray, noise: np.ndarray, window:
         rec["mu_s"], rec["mu_d"], rec["mu_s_se"], rec["mu_d_se"] = mu_s, mu_d, math.sqrt(v_s), math.sqrt(v_d)
         rec["mu_max"], rec["y_break_mm"], rec["n_slide"] = mu_s, samples["y_mm"][b], n - b - 1
         phases = [(0, b + 1), (b + 1, n)]
-    elif _still_rising(t, mu, v_mu, noisy):
-        m_end, v_end = end_fit(0, n)       # never slid: mu_s >= mu at the end of the descent
+    elif _still_rising(F_v[c0:], F_n[c0:], vFv[c0:], vFn[c0:], mu_noisy):
+        m_end, v_end = stick_end(n)        # never slid: mu_s >= mu at the end of the descent
         rec["mu_max"] = m_end - 1.645 * math.sqrt(v_end)
     else:
         # kinetic from the first samples on: the stick phase (if any) is too short or too
         # lightly loaded to show; mu_d from all samples in contact, mu_s unobserved
-        first = int(np.argmax(np.isfinite(v_mu)))
-        mu_d, v_d = slide_mean(first)
-        rec["slides"], rec["mu_d"], rec["mu_d_se"], rec["n_slide"] = True, mu_d, math.sqrt(v_d), n - first
+        mu_d, v_d = slide_mean(c0)
+        rec["slides"], rec["mu_d"], rec["mu_d_se"], rec["n_slide"] = True, mu_d, math.sqrt(v_d), n - c0
     win = samples["y_mm"] <= d_window_mm
     rec["max_d_n_mm"], rec["max_d_t_mm"] = r["d_n"].max(), r["d_t"].max()
     rec["max_d_n_win_mm"] = r["d_n"][win].max() if win.any() else np.nan
@@ -439,9 +483,9 @@ def reduce_trial_eiv(meta: dict, samples: np.ndarray, noise: np.ndarray, window:
     ca, sa = math.cos(a), math.sin(a)
     for lo, hi in phases:
         tt = t[lo:hi]
-        y, vy, _ = _smooth_phase(tt, samples["y_mm"][lo:hi], noise, "y_mm", noisy, window, lo == 0)
-        th, vth, _ = _smooth_phase(tt, samples["theta_deg"][lo:hi], noise, "theta_deg", noisy, window, lo == 0)
-        Fa, _, gain = _smooth_phase(tt, samples["F_a_N"][lo:hi], noise, "F_a_N", noisy, window, lo == 0)
+        y, vy, _ = _smooth_phase(tt, samples["y_mm"][lo:hi], noise, "y_mm", noisy, window, lo)
+        th, vth, _ = _smooth_phase(tt, samples["theta_deg"][lo:hi], noise, "theta_deg", noisy, window, lo)
+        Fa, _, gain = _smooth_phase(tt, samples["F_a_N"][lo:hi], noise, "F_a_N", noisy, window, lo)
         th, vth = np.radians(th), vth * (math.pi / 180) ** 2
         d_n, _ = displacements(a, y, th)
         dd_dth = -L_MM * np.sin(a + th)                       # d(d_n)/d(theta), Eq. 4
@@ -506,13 +550,17 @@ def fit_K_v_eiv(points: list, noise: np.ndarray, n_boot: int = N_BOOT, seed: int
     smoothed points (one dict per trial, `reduce_trial_eiv`), paper units.
 
     K_v minimises Q(K) = sum over trials g of Q_g(K), Q_g the trial's summed objective,
-    with var(F_n) at the fitted force (`_metric`, two passes). The
-    95 % interval is a percentile bootstrap that resamples whole trials (samples within a
-    trial share their smoothing and are serially correlated, trials are independent):
-    a resample's estimate minimises sum_g n_g Q_g(K) with n_g its multinomial counts. The
-    Q_g are tabulated on a grid of K around the estimate (wide enough for every resample),
-    so each resample is a weighted sum and a parabolic refinement of its minimum. Also
-    returned: the sandwich (trial-clustered) interval of the same estimate."""
+    with var(F_n) at the fitted force (`_metric`, two passes).
+
+    Interval: a bootstrap that resamples whole trials (samples within a trial share their
+    smoothing and are serially correlated; trials are independent). A resample's estimate
+    minimises sum_g n_g Q_g(K), n_g its multinomial counts; the Q_g are tabulated on a grid
+    of K around the estimate (wide enough for every resample), so a resample costs a
+    weighted sum and a parabolic refinement of its minimum. With G trials (18 here) the
+    bootstrap variance is low by (G-1)/G and its percentiles are normal-like rather than
+    t-like, which undercovers; the 95 % interval `ci` is therefore K +- t(0.975, G-1) *
+    sqrt(G/(G-1)) * the bootstrap standard deviation. Also returned: the percentile
+    interval and the trial-clustered sandwich interval of the same estimate."""
     G = len(points)
     raw = {k: np.concatenate([q[k] for q in points]) for k in points[0]}
     starts = np.cumsum([0] + [len(q["d"]) for q in points[:-1]])
@@ -552,11 +600,12 @@ def fit_K_v_eiv(points: list, noise: np.ndarray, n_boot: int = N_BOOT, seed: int
     boot = grid[j] + np.where(den > 0, 0.5 * (lo - hi) / np.where(den > 0, den, 1), 0.0) * (grid[1] - grid[0])
     e = p["F"] - K * d ** 1.5
     t = stats.t.ppf(0.975, G - 1) if G > 1 else math.nan
+    se_boot = math.sqrt(G / (G - 1)) * float(boot.std(ddof=1)) if G > 1 and n_boot > 1 else math.nan
     return {"K_v": K, "n_samples": int(len(e)), "n_trials": G, "rms_N": float(np.sqrt(np.mean(e ** 2))),
             "rms_rel": float(np.sqrt(np.mean(e ** 2) / np.mean(p["F"] ** 2))),
-            "ci": tuple(float(x) for x in np.percentile(boot, [2.5, 97.5])),
-            "ci_sandwich": (K - t * se, K + t * se), "n_boot": n_boot,
-            "boot_se": float(boot.std(ddof=1)) if n_boot > 1 else math.nan}
+            "ci": (K - t * se_boot, K + t * se_boot), "boot_se": se_boot,
+            "ci_percentile": tuple(float(x) for x in np.percentile(boot, [2.5, 97.5])),
+            "ci_sandwich": (K - t * se, K + t * se), "n_boot": n_boot}
 
 
 def fit_line_wls(alpha_deg, mu, var, what: str = "mu") -> dict:
@@ -614,7 +663,7 @@ def identify(folder, d_window_mm: float = D_WINDOW_MM, method: str = "eiv") -> d
     return {**identify_trials(read_trials(folder), d_window_mm, method), "folder": str(folder)}
 
 
-def identify_trials(trials, d_window_mm: float = D_WINDOW_MM, method: str = "eiv") -> dict:
+def identify_trials(trials, d_window_mm: float = D_WINDOW_MM, method: str = "eiv", n_boot: int = N_BOOT) -> dict:
     """Reduce trials [(meta, samples), ...]: per-trial table (TRIAL_DTYPE array), K_v fit and
     the mu_s, mu_d lines (sliding trials only).
 
@@ -628,7 +677,7 @@ def identify_trials(trials, d_window_mm: float = D_WINDOW_MM, method: str = "eiv
         noise = estimate_noise(trials)
         out = [reduce_trial_eiv(m, s, noise, d_window_mm=d_window_mm) for m, s in trials]
         table = np.array([r for r, _ in out], TRIAL_DTYPE)
-        k_v = fit_K_v_eiv([p for _, p in out], noise)
+        k_v = fit_K_v_eiv([p for _, p in out], noise, n_boot)
     else:
         noise = None
         table = np.array([reduce_trial(m, s, d_window_mm) for m, s in trials], TRIAL_DTYPE)
@@ -646,14 +695,22 @@ def identify_trials(trials, d_window_mm: float = D_WINDOW_MM, method: str = "eiv
             f"{sorted(set(never['alpha_deg'].tolist()))})" if len(never) else "")
     try:
         if method == "eiv":
-            obs = sl[np.isfinite(sl["mu_s"])]   # breakaway observed
-            line_s = fit_line_wls(obs["alpha_deg"], obs["mu_s"], obs["mu_s_se"] ** 2, "mu_s (Eq. 15)")
             line_d = fit_line_wls(sl["alpha_deg"], sl["mu_d"], sl["mu_d_se"] ** 2, "mu_d (Eq. 16)")
         else:
             line_s = fit_line(sl["alpha_deg"], sl["mu_s"], "mu_s (Eq. 15)")
             line_d = fit_line(sl["alpha_deg"], sl["mu_d"], "mu_d (Eq. 16)")
     except TrialDataError as e:
         raise TrialDataError(f"{e}{hint}") from None
+    if method == "eiv":
+        obs = sl[np.isfinite(sl["mu_s"])]   # breakaway observed
+        try:
+            line_s = fit_line_wls(obs["alpha_deg"], obs["mu_s"], obs["mu_s_se"] ** 2, "mu_s (Eq. 15)")
+        except TrialDataError as e:   # mu_d and K_v stand without it
+            nan2 = (math.nan, math.nan)
+            line_s = {"a": math.nan, "b_per_deg": math.nan, "ci_a": nan2, "ci_b": nan2, "n": len(obs),
+                      "rms": math.nan, "tau2": math.nan,
+                      "error": f"{e} with the breakaway observed; {len(sl) - len(obs)} sliding trial(s) "
+                               f"break away too early or too lightly loaded to measure mu_s"}
     return {"trials": trials, "table": table, "K_v": k_v, "mu_s": line_s, "mu_d": line_d,
             "noise": noise, "method": method, "d_window_mm": d_window_mm}
 
@@ -661,10 +718,11 @@ def identify_trials(trials, d_window_mm: float = D_WINDOW_MM, method: str = "eiv
 def fmu_values(result: dict) -> dict:
     """The fitted parameters by FMI name, SI (SPEC 7): K_v in N/m^1.5, slopes per rad."""
     deg = 180 / math.pi
-    return {"vessel.K_v": result["K_v"]["K_v"] * N_PER_MM15,
-            "vessel.mu_s0": result["mu_s"]["a"], "vessel.mu_d0": result["mu_d"]["a"],
-            "vessel.mu_s_slope": result["mu_s"]["b_per_deg"] * deg,
-            "vessel.mu_d_slope": result["mu_d"]["b_per_deg"] * deg}
+    values = {"vessel.K_v": result["K_v"]["K_v"] * N_PER_MM15,
+              "vessel.mu_s0": result["mu_s"]["a"], "vessel.mu_d0": result["mu_d"]["a"],
+              "vessel.mu_s_slope": result["mu_s"]["b_per_deg"] * deg,
+              "vessel.mu_d_slope": result["mu_d"]["b_per_deg"] * deg}
+    return {k: v for k, v in values.items() if math.isfinite(v)}   # mu_s may be unidentified
 
 
 FMU_UNITS = {"vessel.K_v": "N/m1.5", "vessel.mu_s0": "1", "vessel.mu_d0": "1",
@@ -680,9 +738,12 @@ def write_outputs(result: dict, out, E_MPa: float, R_c_mm: float) -> dict:
     np.savetxt(paths["table"], np.column_stack([t[c] for c in TRIAL_DTYPE.names]), delimiter=",",
                fmt="%s", header=",".join(TRIAL_DTYPE.names), comments="")
     values = fmu_values(result)
-    fit = {k: result[k] for k in ("folder", "K_v", "mu_s", "mu_d", "d_window_mm")}
+    fit = {k: result[k] for k in ("folder", "method", "K_v", "mu_s", "mu_d", "d_window_mm")}
+    if result["noise"] is not None:
+        fit["noise"] = [{"channel": str(r["channel"]), "sigma_abs": float(r["sigma_abs"]), "rel": float(r["rel"])}
+                        for r in result["noise"]]
     fit["units"] = {"K_v": "N/mm^1.5", "rms_N": "N", "a": "1", "b_per_deg": "1/deg",
-                    "d_window_mm": "mm"}
+                    "d_window_mm": "mm", "sigma_abs": "channel unit (mm, deg, N)"}
     fit["hertz"] = {"E_MPa": E_MPa, "R_c_mm": R_c_mm, "K_v": hertz_K_v(E_MPa, R_c_mm)}
     fit["never_slides"] = t["file"][~t["slides"]].tolist()
     fit["fmu"] = {k: {"value": v, "unit": FMU_UNITS[k]} for k, v in values.items()}
@@ -693,7 +754,7 @@ def write_outputs(result: dict, out, E_MPa: float, R_c_mm: float) -> dict:
 
 def _run(args) -> int:
     try:
-        result = identify(args.trials_dir, args.d_window)
+        result = identify(args.trials_dir, args.d_window, args.method)
     except TrialDataError as e:
         print(f"error: {e}")
         return 2
@@ -704,7 +765,11 @@ def _run(args) -> int:
     print(f"K_v = {k['K_v']:.4g} N/mm^1.5 (95% CI {k['ci'][0]:.4g}..{k['ci'][1]:.4g}; "
           f"rms residual {k['rms_N']:.3g} N); Eq. 11: {hertz_K_v(args.E, args.R_c):.4g} N/mm^1.5")
     for name, f in (("mu_s", s), ("mu_d", d)):
-        print(f"{name} = {f['a']:.4g} + ({f['b_per_deg']:.4g})*alpha_deg  ({f['n']} trials)")
+        if "error" in f:
+            print(f"{name}: not identified: {f['error']}")
+            continue
+        print(f"{name} = {f['a']:.4g} + ({f['b_per_deg']:.4g})*alpha_deg  ({f['n']} trials; intercept 95% CI "
+              f"{f['ci_a'][0]:.4g}..{f['ci_a'][1]:.4g})")
     never = result["table"][~result["table"]["slides"]]
     for r in never:
         print(f"never slides: {r['file']} (alpha {r['alpha_deg']:g}): mu_s >= {r['mu_max']:.4g}")
@@ -724,4 +789,6 @@ def register(subparsers) -> None:
                    help="contact radius R_c for Eq. 11, mm (default 0.5, the ball)")
     p.add_argument("--d-window", type=float, default=D_WINDOW_MM, metavar="MM",
                    help="max d_n, d_t also up to this descent y, mm (Figs. 10-11: 0.2)")
+    p.add_argument("--method", choices=METHODS, default="eiv",
+                   help="eiv: errors-in-variables reduction (default); ls: the earlier least-squares one")
     p.set_defaults(func=_run)

@@ -14,6 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .apparatus import noise_text  # noqa: E402
 from .identify import (D_WINDOW_MM, K_N_PER_MM, L_MM, displacements, fmu_values, hertz_K_v,  # noqa: E402
                        reduce_samples, FMU_UNITS)
 
@@ -73,11 +74,19 @@ def _f(x, fmt=".4g"):
     return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, fmt)
 
 
+def _pm(x, se):
+    """'0.1058 ± 0.00087' (value ± standard error), or the value alone without one."""
+    return _f(x) if not math.isfinite(se) else f"{x:.4g} ± {se:.2g}"
+
+
 def _by_alpha(table, field, mask=None):
     """(alphas, per-alpha mean of `field`) over the rows selected by mask."""
     t = table if mask is None else table[mask]
     al = np.unique(t["alpha_deg"])
-    return al, np.array([t[field][t["alpha_deg"] == a].mean() for a in al])
+    with np.errstate(invalid="ignore"):
+        vals = [t[field][(t["alpha_deg"] == a) & np.isfinite(t[field])] for a in al]
+    keep = [len(v) > 0 for v in vals]
+    return al[keep], np.array([v.mean() for v, k in zip(vals, keep) if k])
 
 
 def _line(ax, fit, alphas, **kw):
@@ -180,20 +189,45 @@ def write_report(result: dict, out, E_MPa: float, R_c_mm: float) -> Path:
                "not measured; they show what the reduction recovers, not what the aorta does.", ""]
     if truth and truth.get("command"):
         md += ["Generated with:", "", f"    {truth['command']}", ""]
-    md += [f"Reduced with `python -m harness identify {folder} --out {out}`. Paper units: mm, N, "
-           "N/mm^1.5, deg; the FMU's SI values are in `identified.ssv`.", "",
-           "Method (SPEC 5): Eqs. 1-5 per sample (samples with F_n > 0). Breakaway = the maximum of "
-           "μ; a trial slides if μ then drops clearly (by > 6 noise σ and > 2 %); μ_s = that maximum, "
-           "μ_d = mean μ over the sliding phase. A trial that never slides gives only a lower bound "
-           "on μ_s; it is left out of both lines. **The maximum of a noisy μ is biased upward** "
-           "(the largest noise excursion near the peak); so is max d_n when d_n is a small "
-           "difference of noisy terms (Eq. 4 while sliding).", ""]
+    eiv = result["method"] == "eiv"
+    cmd = f"python -m harness identify {folder} --out {out}" + ("" if eiv else " --method ls")
+    md += [f"Reduced with `{cmd}`. Paper units: mm, N, N/mm^1.5, deg; the FMU's SI values are in "
+           "`identified.ssv`.", ""]
+    if eiv:
+        md += ["Method (errors in variables; derived in the docstring of `harness/identify.py`): "
+               "Eqs. 1-5 per sample. Each channel's noise is estimated from the data "
+               "(third differences, σ² = σ_abs² + (rel·reading)², table below). Breakaway = the largest drop of "
+               "μ (ratios of summed forces over 5 samples either side, in standard errors); μ_s = F_v/F_n at the "
+               "last stick sample from local quadratic fits of F_v and F_n over the 15 stick samples before it, "
+               "μ_d = ΣF_v/ΣF_n over the sliding phase, each with its standard error. A trial slides if μ drops "
+               "by > 5 standard errors and > 2 %; one whose μ is flat from first contact slides with its "
+               "breakaway too early or too lightly loaded to see (μ_d only); one whose μ keeps rising never "
+               "slides (a lower bound on μ_s, left out of both lines). K_v: orthogonal distance regression of "
+               "F_n = K_v d_n^1.5 on the channels smoothed by local quadratics (21 samples, narrower near first "
+               "contact), in the metric of the propagated noise covariance; interval from a bootstrap over whole "
+               "trials. Lines: weighted by the per-trial variances plus a between-trial variance, Knapp-Hartung "
+               "intervals.", ""]
+        nz = result["noise"]
+        units = {"y_mm": "mm", "theta_deg": "deg", "F_a_N": "N", "F_v_N": "N"}
+        md += ["Noise estimated from the data (pooled over trials):", "",
+               _md_table(["channel", "σ_abs", "relative", "differences used"],
+                         [(r["channel"], f"{r['sigma_abs']:.3g} {units[r['channel']]}", f"{r['rel']:.3g}",
+                           str(r["n"])) for r in nz]), ""]
+    else:
+        md += ["Method (SPEC 5, the earlier reduction): Eqs. 1-5 per sample (samples with F_n > 0). Breakaway "
+               "= the maximum of μ; a trial slides if μ then drops clearly (by > 6 noise σ and > 2 %); μ_s = "
+               "that maximum, μ_d = mean μ over the sliding phase. A trial that never slides gives only a lower "
+               "bound on μ_s; it is left out of both lines. **The maximum of a noisy μ is biased upward** (the "
+               "largest noise excursion near the peak); so is max d_n when d_n is a small difference of noisy "
+               "terms (Eq. 4 while sliding).", ""]
 
     md += ["## Per-trial values", "",
            _md_table(["file", "α (°)", "specimen", "slides", "μ_s", "μ_d", "breakaway y (mm)",
                       "max d_n (mm)", "max d_t (mm)", f"max d_n, y≤{w:g} (mm)", f"max d_t, y≤{w:g} (mm)"],
-                     [(r["file"], f"{r['alpha_deg']:g}", r["specimen"], "yes" if r["slides"] else "**no**",
-                       _f(r["mu_s"]) if r["slides"] else f"≥ {r['mu_max']:.4g}", _f(r["mu_d"]),
+                     [(r["file"], f"{r['alpha_deg']:g}", r["specimen"],
+                       ("yes" if math.isfinite(r["mu_s"]) else "yes, breakaway not seen") if r["slides"] else "**no**",
+                       _pm(r["mu_s"], r["mu_s_se"]) if r["slides"] else f"≥ {r['mu_max']:.4g}",
+                       _pm(r["mu_d"], r["mu_d_se"]),
                        _f(r["y_break_mm"], ".3g"), _f(r["max_d_n_mm"]), _f(r["max_d_t_mm"]),
                        _f(r["max_d_n_win_mm"]), _f(r["max_d_t_win_mm"])) for r in table]), ""]
     never = table[~table["slides"]]
@@ -205,12 +239,15 @@ def write_report(result: dict, out, E_MPa: float, R_c_mm: float) -> Path:
     md += ["## Fitted parameters (95 % confidence intervals)", "",
            _md_table(["parameter", "value", "95 % CI", "note"], [
                ("K_v (N/mm^1.5)", f"{k['K_v']:.4g}", f"{k['ci'][0]:.4g} … {k['ci'][1]:.4g}",
-                f"clustered by trial ({k['n_trials']} trials, {k['n_samples']} samples); "
-                f"iid-sample CI {k['ci_iid'][0]:.4g} … {k['ci_iid'][1]:.4g} is too narrow"),
+                (f"bootstrap over {k['n_trials']} whole trials ({k['n_boot']} resamples; {k['n_samples']} "
+                 f"smoothed points); percentile {k['ci_percentile'][0]:.4g} … {k['ci_percentile'][1]:.4g}, "
+                 f"trial-clustered sandwich {k['ci_sandwich'][0]:.4g} … {k['ci_sandwich'][1]:.4g}") if eiv else
+                (f"clustered by trial ({k['n_trials']} trials, {k['n_samples']} samples); "
+                 f"iid-sample CI {k['ci_iid'][0]:.4g} … {k['ci_iid'][1]:.4g} is too narrow")),
                ("fit residual", f"{k['rms_N']:.3g} N RMS", "", f"{100 * k['rms_rel']:.2g} % of RMS F_n"),
-               ("μ_s intercept a (Eq. 15)", f"{fs['a']:.4g}", f"{fs['ci_a'][0]:.4g} … {fs['ci_a'][1]:.4g}",
-                f"{fs['n']} sliding trials"),
-               ("μ_s slope b (1/deg)", f"{fs['b_per_deg']:.4g}", f"{fs['ci_b'][0]:.4g} … {fs['ci_b'][1]:.4g}", ""),
+               ("μ_s intercept a (Eq. 15)", _f(fs['a']), f"{_f(fs['ci_a'][0])} … {_f(fs['ci_a'][1])}",
+                fs.get("error") or (f"{fs['n']} trials with the breakaway seen" if eiv else f"{fs['n']} sliding trials")),
+               ("μ_s slope b (1/deg)", _f(fs['b_per_deg']), f"{_f(fs['ci_b'][0])} … {_f(fs['ci_b'][1])}", ""),
                ("μ_d intercept a (Eq. 16)", f"{fd['a']:.4g}", f"{fd['ci_a'][0]:.4g} … {fd['ci_a'][1]:.4g}",
                 f"{fd['n']} sliding trials"),
                ("μ_d slope b (1/deg)", f"{fd['b_per_deg']:.4g}", f"{fd['ci_b'][0]:.4g} … {fd['ci_b'][1]:.4g}", ""),
@@ -223,24 +260,25 @@ def write_report(result: dict, out, E_MPa: float, R_c_mm: float) -> Path:
         md += ["**Warning**: the intercepts violate 0 <= mu_d0 <= mu_s0, which the FMU refuses.", ""]
 
     if truth:
-        al = np.array(truth["alphas_deg"], float)
-        rows = [("K_v (N/mm^1.5)", f"{truth['K_v_N_per_mm1.5']:.4g}", f"{k['K_v']:.4g}",
-                 f"{100 * (k['K_v'] / truth['K_v_N_per_mm1.5'] - 1):+.2f} %")]
+        K_t = truth["K_v_N_per_mm1.5"]
+        rows = [("K_v (N/mm^1.5)", f"{K_t:.4g}", f"{k['K_v']:.4g} ({k['ci'][0]:.4g} … {k['ci'][1]:.4g})",
+                 f"{100 * (k['K_v'] / K_t - 1):+.2f} %", "yes" if k["ci"][0] <= K_t <= k["ci"][1] else "**no**")]
         for key in ("mu_s", "mu_d"):
-            ta, tb = truth[f"{key}_line"]
-            err = (result[key]["a"] + result[key]["b_per_deg"] * al) - (ta + tb * al)
-            rows.append((f"{key} = a + b α", f"{ta:g} + ({tb:g}) α",
-                         f"{result[key]['a']:.4g} + ({result[key]['b_per_deg']:.4g}) α",
-                         f"max |Δ{key}| over α = {np.abs(err).max():.2g}"))
+            f = result[key]
+            for name, tv, v, ci in (("a", truth[f"{key}_line"][0], f["a"], f["ci_a"]),
+                                    ("b (1/deg)", truth[f"{key}_line"][1], f["b_per_deg"], f["ci_b"])):
+                rows.append((f"{key} {name}", f"{tv:g}", f"{_f(v)} ({_f(ci[0])} … {_f(ci[1])})",
+                             (f"{100 * (v / tv - 1):+.2f} %" if tv else f"{v - tv:+.3g}") if math.isfinite(v) else "—",
+                             ("yes" if ci[0] <= tv <= ci[1] else "**no**") if math.isfinite(v) else "—"))
         md += ["## Recovered vs the apparatus's input", "",
-               _md_table(["quantity", "given", "recovered", "error"], rows), "",
-               f"Noise {truth['noise_rel']:g} (relative) on y, θ, F_a, F_v; c_t = {truth['kt_ratio']:g}. "
-               "The upward bias of μ_s is the max-of-noise effect; K_v comes out low because noise "
-               "in d_n (errors in the regressor; d_n is a small difference of noisy terms while "
-               "sliding) attenuates a least-squares slope. "
-               + ("The K_v interval covers the given value." if k["ci"][0] <= truth["K_v_N_per_mm1.5"] <= k["ci"][1]
-                  else "The K_v interval measures scatter only, not this bias, and here it does not "
-                       "cover the given value."), ""]
+               _md_table(["quantity", "given", "recovered (95 % CI)", "error", "CI covers"], rows), "",
+               f"Noise of the dataset: {noise_text(truth['noise_rel'], truth.get('noise_y_mm'), truth.get('noise_theta_deg'))}; "
+               f"c_t = {truth['kt_ratio']:g}. "
+               + ("How often such intervals cover the truth, over many datasets and noise models: "
+                  "[coverage/report.md](coverage/report.md)." if eiv else
+                  "The upward bias of μ_s is the max-of-noise effect; K_v comes out low because noise in d_n "
+                  "(errors in the regressor) attenuates a least-squares slope; the K_v interval measures scatter "
+                  "only, not this bias."), ""]
 
     sl = table["slides"]
     al_s, mus = _by_alpha(table, "mu_s", sl)
@@ -300,8 +338,9 @@ def write_report(result: dict, out, E_MPa: float, R_c_mm: float) -> Path:
 
     yb = table["y_break_mm"]
     md += ["## When breakaway happens in this dataset", "",
-           "Breakaway descent y per α (mean over sliding specimens): " + ", ".join(
-               f"{a:g}°: {np.nanmean(yb[table['alpha_deg'] == a]) * 1e3:.3g} µm" for a in al_s) + ". "
+           "Breakaway descent y per α (mean over the sliding specimens whose breakaway is seen): " + ", ".join(
+               f"{a:g}°: {np.mean(yb[(table['alpha_deg'] == a) & np.isfinite(yb)]) * 1e3:.3g} µm"
+               for a in al_s if np.isfinite(yb[table['alpha_deg'] == a]).any()) + ". "
            "In the apparatus the breakaway load scales as (k/K_v)² at fixed α, c_t and μ, and falls "
            "steeply with α through the crossover scale (k/(K_v (sin²α + c_t cos²α)))² (module docstring "
            "of `harness/apparatus.py`). A smaller c_t delays breakaway at steep α, but then the small α "

@@ -150,15 +150,29 @@ def test_noise_free_round_trip_recovers_to_1e_6(tmp_path):
     assert (t["mu_max"][t["alpha_deg"] == 5] < MU_S[0] + 5 * MU_S[1]).all()
 
 
-def test_noisy_round_trip_with_a_never_sliding_alpha(tmp_path):
+@pytest.mark.parametrize("method", identify.METHODS)
+def test_noisy_round_trip_with_a_never_sliding_alpha(tmp_path, method):
     generate(tmp_path, 32.0, MU_S, MU_D, noise=0.01, seed=11, rate=250)
-    r = identify.identify(tmp_path)
+    r = identify.identify(tmp_path, method=method)
     assert r["K_v"]["K_v"] == pytest.approx(32.0, rel=0.03)
     assert line_errors(r["mu_s"], MU_S).max() < 0.005
     assert line_errors(r["mu_d"], MU_D).max() < 0.005
-    assert r["mu_s"]["n"] == 15   # the three 5-deg trials are left out
+    assert r["mu_d"]["n"] == 15   # the three 5-deg trials are left out
     t = r["table"]
-    assert not t["slides"][t["alpha_deg"] == 5].any()
+    assert not t["slides"][t["alpha_deg"] == 5].any() and t["slides"][t["alpha_deg"] > 5].all()
+    if method == "ls":
+        assert r["mu_s"]["n"] == 15
+    else:
+        # breakaway at 20-25 deg comes within the first um of descent (apparatus docstring),
+        # where 1 % noise on y and theta hides the stick phase: they slide, mu_s unseen
+        seen = np.isfinite(t["mu_s"])
+        assert seen[np.isin(t["alpha_deg"], (8, 12))].all() and not seen[t["alpha_deg"] >= 20].any()
+        assert r["mu_s"]["n"] == seen.sum()
+        # every interval of this dataset covers the apparatus's input
+        for key, truth in (("mu_s", MU_S), ("mu_d", MU_D)):
+            assert r[key]["ci_a"][0] <= truth[0] <= r[key]["ci_a"][1], key
+            assert r[key]["ci_b"][0] <= truth[1] <= r[key]["ci_b"][1], key
+        assert r["K_v"]["ci"][0] <= 32.0 <= r["K_v"]["ci"][1]
 
 
 def test_constant_mu_and_other_K_v_round_trip(tmp_path):
@@ -172,12 +186,18 @@ def test_constant_mu_and_other_K_v_round_trip(tmp_path):
     assert line_errors(r["mu_d"], (0.04, 0), (6, 10, 14)).max() < 0.005
 
 
-def test_max_of_noisy_mu_is_biased_upward(tmp_path):
-    # the estimator's known bias (reported): over many noisy trials mu_s comes out high
-    generate(tmp_path, 32.0, MU_S, MU_D, alphas=(8, 12), specimens=8, noise=0.01, seed=5, rate=250)
+def test_max_of_noisy_mu_is_biased_upward_the_breakaway_fit_is_not(tmp_path):
+    # the ls estimator's known bias: over many noisy trials the maximum of mu comes out
+    # high; the eiv breakaway value (F_v, F_n fitted up to the drop) scatters about the truth
+    generate(tmp_path, 32.0, MU_S, MU_D, alphas=(8, 10), specimens=8, noise=0.03, seed=5, rate=250)
+    t = identify.identify(tmp_path, method="ls")["table"]
+    err = t["mu_s"] - (MU_S[0] + MU_S[1] * t["alpha_deg"])
+    assert err.mean() > 3 * err.std(ddof=1) / math.sqrt(len(err))
     t = identify.identify(tmp_path)["table"]
     err = t["mu_s"] - (MU_S[0] + MU_S[1] * t["alpha_deg"])
-    assert err.mean() > 0
+    assert np.isfinite(err).all() and abs(err.mean()) < 3 * err.std(ddof=1) / math.sqrt(len(err))
+    # and its standard errors describe that scatter (within the sampling error of 16 trials)
+    assert np.mean((err / t["mu_s_se"]) ** 2) == pytest.approx(1, abs=0.6)
 
 
 def test_ssv_in_fmu_units(tmp_path):
@@ -293,9 +313,12 @@ def test_error_d_n_never_positive(folder):
 def test_error_fewer_than_two_alphas(tmp_path):
     # 5 deg never slides, so the mu lines have sliding trials at 8 deg only
     generate(tmp_path, 32.0, MU_S, MU_D, alphas=(5, 8), specimens=2, rate=50)
-    with pytest.raises(TrialDataError, match=r"mu_s \(Eq. 15\) line needs trials at >= 2 distinct "
+    with pytest.raises(TrialDataError, match=r"mu_d \(Eq. 16\) line needs trials at >= 2 distinct "
                                              r"alphas, got alpha = \[8.0\]; 2 trial\(s\) never slide"):
         identify.identify(tmp_path)
+    with pytest.raises(TrialDataError, match=r"mu_s \(Eq. 15\) line needs trials at >= 2 distinct "
+                                             r"alphas, got alpha = \[8.0\]; 2 trial\(s\) never slide"):
+        identify.identify(tmp_path, method="ls")
 
 
 def test_cli_reports_error_and_exit_code(folder, tmp_path, capsys):
