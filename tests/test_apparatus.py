@@ -154,3 +154,33 @@ def test_mu_parsing_and_bad_input(tmp_path):
         generate(tmp_path, 32.0, (0.144, -0.0047), (0.0, 0), alphas=(33,))
     with pytest.raises(ValueError, match="K_v = -1"):
         generate(tmp_path, -1.0, (0.1, 0), (0.05, 0))
+
+
+def test_absolute_sensor_noise_on_y_and_theta(tmp_path):
+    # --noise-y-mm / --noise-theta-deg: absolute std whatever the reading (also at y = 0),
+    # the forces keep the relative --noise; 0 makes a channel exact
+    s = simulate_trial(12.0, 32.0, 0.0876, 0.0532, rate=2000)
+    n = add_noise(s, 0.03, np.random.default_rng(4), noise_y_mm=0.02, noise_theta_deg=0.2)
+    assert (n["y_mm"] - s["y_mm"]).std() == pytest.approx(0.02, rel=0.05)
+    assert (n["theta_deg"] - s["theta_deg"]).std() == pytest.approx(0.2, rel=0.05)
+    assert n["y_mm"][0] != 0.0                      # absolute: the first-contact sample too
+    ok = s["F_a_N"] > 0
+    assert (n["F_a_N"][ok] / s["F_a_N"][ok] - 1).std() == pytest.approx(0.03, rel=0.1)
+    exact = add_noise(s, 0.03, np.random.default_rng(4), noise_y_mm=0.0, noise_theta_deg=0.0)
+    np.testing.assert_array_equal(exact["y_mm"], s["y_mm"])
+    np.testing.assert_array_equal(exact["theta_deg"], s["theta_deg"])
+    # through the CLI: recorded in apparatus.json, the command and the README
+    from harness import apparatus
+    import argparse
+    p = argparse.ArgumentParser()
+    apparatus.register(p.add_subparsers(dest="command", required=True))
+    args = p.parse_args(["apparatus", "--kv", "32", "--mu-s", "0.1", "--mu-d", "0.05", "--alphas", "12",
+                         "--specimens", "1", "--noise", "0.03", "--noise-y-mm", "0.02", "--noise-theta-deg", "0.2",
+                         "--rate", "100", "--out", str(tmp_path)])
+    assert args.func(args) == 0
+    truth = json.loads((tmp_path / "apparatus.json").read_text())
+    assert (truth["noise_rel"], truth["noise_y_mm"], truth["noise_theta_deg"]) == (0.03, 0.02, 0.2)
+    assert "--noise-y-mm 0.02 --noise-theta-deg 0.2" in truth["command"]
+    assert "absolute y 0.02 mm, theta 0.2 deg" in (tmp_path / "README.md").read_text()
+    with pytest.raises(ValueError, match="noise_y_mm = -1"):
+        generate(tmp_path, 32.0, (0.1, 0), (0.05, 0), noise_y_mm=-1)

@@ -338,3 +338,122 @@ def test_cli_end_to_end(tmp_path, capsys):
         assert (o / name).is_file(), name
     # all trials slide: d_n of tens of um from noisy terms, so least squares reads K_v low
     assert read_ssv(o / "identified.ssv")["vessel.K_v"] == pytest.approx(20 * 1000 ** 1.5, rel=0.03)
+
+
+# ---- the errors-in-variables reduction's parts ---------------------------------------
+
+def test_noise_estimated_from_the_data():
+    # absolute noise on y and theta, relative on the forces: each recovered within 5 %
+    from harness.apparatus import noisy_set, simulate_set
+    clean = simulate_set(32.0, MU_S, MU_D, alphas=(5, 8, 12), rate=250)
+    trials = noisy_set(clean, 3, np.random.default_rng(21), 0.03, 0.005, 0.05)
+    nz = identify.estimate_noise(trials)
+    for c, level, want in (("y_mm", 0.5, 0.005), ("theta_deg", 2.0, 0.05), ("F_a_N", 1.0, 0.03), ("F_v_N", 0.1, 0.003)):
+        # the split between floor and relative part is loose; the deviation at a typical reading is not
+        assert math.sqrt(identify.noise_variance(nz, c, level)) == pytest.approx(want, rel=0.06), c
+    # noise-free channels (10-digit files are rounding only) count as exact
+    assert (identify.estimate_noise(list(zip([m for m, _ in trials], clean.values())))["rel"] == 0).all()
+
+
+def test_local_quadratic_smoother_is_exact_for_quadratics_and_knows_its_noise():
+    rng = np.random.default_rng(2)
+    t = np.sort(rng.uniform(0, 1, 60))          # irregular spacing
+    S = identify.local_quadratic_matrix(t, 11)
+    q = 3 - 2 * t + 5 * t ** 2
+    np.testing.assert_allclose(S @ q, q, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(S.sum(axis=1), 1, atol=1e-12)
+    # variance of a smoothed value: sum_j S_ij^2 sigma^2, checked by Monte Carlo
+    e = rng.standard_normal((4000, 60)) @ S.T
+    np.testing.assert_allclose(e.var(axis=0), (S ** 2).sum(axis=1), rtol=0.1)
+    # near first contact the window shrinks to samples/4 either side: row 8 uses 8 +- 2
+    S = identify.local_quadratic_matrix(t, 11, from_contact=0)
+    assert np.flatnonzero(S[8]).tolist() == [6, 7, 8, 9, 10]
+
+
+def test_odr_objective_is_the_distance_to_the_curve():
+    # independent check: the profiled objective equals a brute-force minimum over a fine
+    # grid of true d, for correlated errors
+    p = {"d": np.array([0.1, 0.3, 0.02]), "F": np.array([1.2, 5.0, 0.1]),
+         "vdd": np.array([1e-4, 4e-4, 1e-4]), "vFF": np.array([0.01, 0.09, 0.0004]),
+         "vdF": np.array([5e-5, -1e-4, 1e-6])}
+    q = identify.odr_objective(32.0, p)
+    x = np.linspace(0, 0.6, 600001)
+    for i in range(3):
+        C = np.array([[p["vdd"][i], p["vdF"][i]], [p["vdF"][i], p["vFF"][i]]])
+        W = np.linalg.inv(C)
+        r = np.stack([p["d"][i] - x, p["F"][i] - 32.0 * x ** 1.5])
+        assert q[i] == pytest.approx(np.einsum("in,ij,jn->n", r, W, r).min(), rel=1e-5)
+    on_curve = {**p, "F": 32.0 * p["d"] ** 1.5}
+    assert identify.odr_objective(32.0, on_curve).max() < 1e-20
+
+
+def test_odr_is_consistent_where_least_squares_is_attenuated():
+    # noise on d_n (7 % of its range) attenuates least squares; the errors-in-variables fit
+    # is unbiased to well within its scatter over repetitions
+    rng = np.random.default_rng(5)
+    d = np.linspace(0.02, 0.3, 300)
+    sd_d, rel_F = 0.02, 0.02
+    ls, eiv = [], []
+    noise = np.array([("y_mm", 0, 0, 0), ("theta_deg", 0, 0, 0), ("F_a_N", 0, rel_F, 0), ("F_v_N", 0, 0, 0)],
+                     identify.NOISE_DTYPE)
+    for _ in range(12):
+        pts = []
+        for g in range(6):
+            F = 32 * d ** 1.5 * (1 + rel_F * rng.standard_normal(len(d)))
+            dd = d + sd_d * rng.standard_normal(len(d))
+            pts.append({"d": dd, "F": F, "vdd": np.full(len(d), sd_d ** 2), "vFF_th": np.zeros(len(d)),
+                        "vdF": np.zeros(len(d)), "gain": np.ones(len(d)), "Fs_sin": np.zeros(len(d)),
+                        "alpha_rad": np.zeros(len(d))})
+        eiv.append(identify.fit_K_v_eiv(pts, noise, n_boot=49)["K_v"])
+        x = np.concatenate([np.maximum(p["d"], 0) for p in pts]) ** 1.5
+        ls.append(float(x @ np.concatenate([p["F"] for p in pts]) / (x @ x)))
+    eiv, ls = np.array(eiv), np.array(ls)
+    assert np.mean(ls) < 32 * 0.98                       # attenuated by > 2 %
+    assert abs(np.mean(eiv) / 32 - 1) < 3 * eiv.std(ddof=1) / 32 / math.sqrt(len(eiv)) + 1e-3
+
+
+def test_weighted_line_covers_with_known_heteroscedastic_variances():
+    rng = np.random.default_rng(6)
+    x = np.repeat(ALPHAS, 3)
+    sd = 0.001 + 0.0004 * x                               # noisier at steep alpha
+    hits, reps = np.zeros(2), 400
+    for _ in range(reps):
+        f = identify.fit_line_wls(x, 0.1 - 0.003 * x + sd * rng.standard_normal(len(x)), sd ** 2)
+        hits += [f["ci_a"][0] <= 0.1 <= f["ci_a"][1], f["ci_b"][0] <= -0.003 <= f["ci_b"][1]]
+    assert np.all((hits / reps >= 0.92) & (hits / reps <= 0.995)), hits / reps
+    # zero variances (noise-free values): ordinary least squares
+    y = 0.1 - 0.003 * x
+    assert identify.fit_line_wls(x, y, np.zeros(len(x)))["a"] == pytest.approx(0.1, rel=1e-12)
+
+
+def test_eiv_beats_ls_on_a_noisy_dataset(tmp_path):
+    # 20 um on y and 0.2 deg on theta: least squares reads K_v ~6 % low with an interval
+    # that misses; the errors-in-variables interval covers 32
+    generate(tmp_path, 32.0, MU_S, MU_D, noise=0.03, noise_y_mm=0.02, noise_theta_deg=0.2, seed=31, rate=250)
+    ls = identify.identify(tmp_path, method="ls")["K_v"]
+    eiv = identify.identify(tmp_path)
+    assert ls["K_v"] < 32 * 0.96 and ls["ci"][1] < 32
+    k = eiv["K_v"]
+    assert k["ci"][0] <= 32 <= k["ci"][1] and abs(k["K_v"] / 32 - 1) < 0.02
+    assert eiv["mu_d"]["ci_a"][0] <= MU_D[0] <= eiv["mu_d"]["ci_a"][1]
+
+
+def test_coverage_study_small(tmp_path):
+    # a small version of `identify-coverage` (3 datasets per model): the command's files,
+    # and loose bounds that tell the methods apart
+    from harness import coverage
+    res = coverage.run_study(3, seed=99, n_boot=49, workers=1)
+    assert len(res) == 3 * len(coverage.MODELS) * len(identify.METHODS) and res["ok"].all()
+    summ = coverage.summarise(res)
+    row = {(r["model"], r["method"], r["param"]): r for r in summ}
+    for label, *_ in coverage.MODELS:
+        assert abs(row[label, "eiv", "K_v"]["bias_rel"]) < 0.02, label
+        assert abs(row[label, "eiv", "mu_d_a"]["bias_rel"]) < 0.01, label
+    assert row["3 % + 20 µm, 0.2°", "ls", "K_v"]["bias_rel"] < -0.03   # today's attenuation
+    meta = {"command": "test", "datasets": 3, "seed": 99, "n_boot": 49, "workers": 1, "wall_s": 0, "cpu_s": 0,
+            "machine": "test"}
+    path = coverage.write_report(res, summ, tmp_path, meta)
+    text = path.read_text()
+    assert "| forces 1 % | eiv |" in text and "Against the target" in text
+    for name in ("coverage.png", "coverage.svg", "errors.png", "errors.svg"):
+        assert (tmp_path / name).is_file(), name
