@@ -11,8 +11,9 @@ noise on y and theta of (2 um, 0.02 deg), (5 um, 0.05 deg), (20 um, 0.2 deg). Ea
 is reduced by both methods (`identify_trials`, method "ls" = the earlier reduction, "eiv"
 = the errors-in-variables one). Per model and parameter: the relative bias (mean - truth),
 the RMSE, and the empirical coverage of the 95 % interval with its Monte Carlo standard
-error sqrt(p (1 - p) / N). A dataset a method cannot reduce (e.g. too few sliding alphas)
-counts as a miss for every parameter and is reported.
+error sqrt(p (1 - p) / N). A dataset a method cannot reduce (e.g. too few sliding alphas),
+or an estimate it returns as nan (e.g. mu_s with too few breakaways seen), counts as a miss
+and is reported as failed; bias and RMSE are over the estimates returned.
 
 CLI: python -m harness identify-coverage --datasets 200 --out docs/identify/coverage
 """
@@ -23,6 +24,7 @@ import math
 import os
 import platform
 import time
+import warnings
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -76,7 +78,9 @@ def _one(args):
             row[k] = row[f"{k}_lo"] = row[f"{k}_hi"] = np.nan
         t0 = time.process_time()
         try:
-            r = identify_trials(trials, method=method, n_boot=n_boot)
+            with warnings.catch_warnings():   # ls: a sliding phase left empty is a nan mu_d, counted as failed
+                warnings.simplefilter("ignore", RuntimeWarning)
+                r = identify_trials(trials, method=method, n_boot=n_boot)
             row["ok"] = True
             for k, _, _, entry, field, ci in PARAMS:
                 row[k] = r[entry][field]
@@ -107,12 +111,10 @@ def summarise(res: np.ndarray) -> list[dict]:
         for method in METHODS:
             sel = res[(res["model"] == m) & (res["method"] == method)]
             n = len(sel)
-            ok = sel[sel["ok"]]
             for k, plabel, truth, *_ in PARAMS:
+                ok = sel[sel["ok"] & np.isfinite(sel[k])]     # nan: that estimate failed
                 v = ok[k]
-                hit = np.zeros(n, bool)
-                hit[sel["ok"]] = (ok[f"{k}_lo"] <= truth) & (truth <= ok[f"{k}_hi"])
-                cov = float(hit.mean()) if n else math.nan
+                cov = float(((ok[f"{k}_lo"] <= truth) & (truth <= ok[f"{k}_hi"])).sum() / n) if n else math.nan
                 out.append({"model": label, "method": method, "param": k, "label": plabel, "truth": truth,
                             "n": n, "failed": int(n - len(ok)),
                             "bias_rel": float(np.mean(v) / truth - 1) if len(v) else math.nan,
@@ -125,20 +127,17 @@ def summarise(res: np.ndarray) -> list[dict]:
 
 
 def _plots(summary, res, out: Path) -> list[tuple[str, str]]:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from . import plotstyle
+    plt = plotstyle.pyplot()
     figs = []
     labels = [m[0] for m in MODELS]
     x = np.arange(len(MODELS))
-    style = {"ls": dict(marker="o", ls="--", color="C3", label="today's method (ls)"),
-             "eiv": dict(marker="s", ls="-", color="C0", label="errors-in-variables (eiv)")}
+    style = {"eiv": {**plotstyle.series(0), "label": "errors-in-variables (eiv)"},
+             "ls": {**plotstyle.series(1), "label": "today's method (ls)"}}
 
     def save(fig, stem, caption):
         fig.tight_layout()
-        for ext in ("png", "svg"):
-            fig.savefig(out / f"{stem}.{ext}", dpi=150)
-        plt.close(fig)
+        plotstyle.save(fig, out / stem)
         figs.append((f"{stem}.png", caption))
 
     fig, axes = plt.subplots(1, len(PARAMS), figsize=(3.2 * len(PARAMS), 3.6), sharey=True)
@@ -168,7 +167,7 @@ def _plots(summary, res, out: Path) -> list[tuple[str, str]]:
                        boxprops=dict(color=style[method]["color"]), medianprops=dict(color=style[method]["color"]),
                        whiskerprops=dict(color=style[method]["color"]), capprops=dict(color=style[method]["color"]))
             ax.plot(x + (0.18 if method == "eiv" else -0.18), [100 * r["bias_rel"] for r in rows],
-                    ls="none", marker=style[method]["marker"], color=style[method]["color"],
+                    ls="none", marker=style[method]["marker"], color=style[method]["color"], ms=6,
                     label=f"{style[method]['label']}: mean")
         ax.axhline(0, color="k", lw=0.8)
         for lim in (-1, 1):
@@ -245,42 +244,20 @@ def _machine() -> str:
     return f"{platform.machine()}, {os.cpu_count()} cores, load {load:.1f} at start"
 
 
-def _run(args) -> int:
-    if args.datasets < 2:
-        print("error: --datasets must be >= 2")
-        return 2
-    out = Path(args.out)
+def study(n_datasets: int, out, command: str, seed: int = DEFAULT_SEED, n_boot: int = 499,
+          workers: int = 2) -> tuple[Path, list]:
+    """Run the study and write datasets.csv, summary.json, report.md and the plots in
+    `out`; returns the report's path and the summary."""
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     machine = _machine()
     t0, c0 = time.time(), time.process_time()
-    res = run_study(args.datasets, args.seed, args.boot, args.workers)
-    wall = time.time() - t0
-    cmd = (f"python -m harness identify-coverage --datasets {args.datasets} --out {args.out}"
-           + (f" --seed {args.seed}" if args.seed != DEFAULT_SEED else "")
-           + (f" --boot {args.boot}" if args.boot != 499 else "")
-           + (f" --workers {args.workers}" if args.workers != 2 else ""))
-    meta = {"command": cmd, "datasets": args.datasets, "seed": args.seed, "n_boot": args.boot,
-            "workers": args.workers, "wall_s": wall,
-            "cpu_s": float(res["seconds"].sum()) + time.process_time() - c0, "machine": machine}
+    res = run_study(n_datasets, seed, n_boot, workers)
+    meta = {"command": command, "datasets": n_datasets, "seed": seed, "n_boot": n_boot, "workers": workers,
+            "wall_s": time.time() - t0, "cpu_s": float(res["seconds"].sum()) + time.process_time() - c0,
+            "machine": machine}
     summary = summarise(res)
     np.savetxt(out / "datasets.csv", np.column_stack([res[c] for c in RESULT_DTYPE.names]), delimiter=",",
                fmt="%s", header=",".join(RESULT_DTYPE.names), comments="")
     (out / "summary.json").write_text(json.dumps({"meta": meta, "summary": summary}, indent=1) + "\n")
-    path = write_report(res, summary, out, meta)
-    for r in summary:
-        if r["param"] in ("K_v", "mu_d_a"):
-            print(f"{r['model']:>20} {r['method']:>4} {r['param']:>7}: bias {100 * r['bias_rel']:+.3f} %, "
-                  f"coverage {100 * r['coverage']:.1f} ± {100 * r['coverage_mc']:.1f} %")
-    print(f"wrote {path} ({wall:.0f} s)")
-    return 0
-
-
-def register(subparsers) -> None:
-    p = subparsers.add_parser("identify-coverage", help="coverage study of identify's intervals (synthetic)",
-                              description=__doc__.split("\n\n")[0])
-    p.add_argument("--datasets", type=int, required=True, help="datasets per noise model")
-    p.add_argument("--out", required=True, help="output folder (report.md, summary.json, datasets.csv, plots)")
-    p.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"base noise seed (default {DEFAULT_SEED})")
-    p.add_argument("--boot", type=int, default=499, help="bootstrap resamples per K_v interval (default 499)")
-    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
-    p.set_defaults(func=_run)
+    return write_report(res, summary, out, meta), summary

@@ -1,4 +1,4 @@
-"""Friction-apparatus data reduction (paper 2.1.2, 3.1.2; SPEC 5): trials -> K_v, mu lines.
+"""Friction-apparatus data reduction (paper 2.1.2, 3.1.2; docs/model.md §5.2): trials -> K_v, mu lines.
 
 Per sample (paper units: mm, N, deg; the apparatus constants L = 47 mm, k = 0.034 N/mm):
     F_s = L k tan(theta)                                  Eq. 2, spring force (N)
@@ -716,7 +716,7 @@ def identify_trials(trials, d_window_mm: float = D_WINDOW_MM, method: str = "eiv
 
 
 def fmu_values(result: dict) -> dict:
-    """The fitted parameters by FMI name, SI (SPEC 7): K_v in N/m^1.5, slopes per rad."""
+    """The fitted parameters by FMI name, SI (docs/model.md §7): K_v in N/m^1.5, slopes per rad."""
     deg = 180 / math.pi
     values = {"vessel.K_v": result["K_v"]["K_v"] * N_PER_MM15,
               "vessel.mu_s0": result["mu_s"]["a"], "vessel.mu_d0": result["mu_d"]["a"],
@@ -750,45 +750,3 @@ def write_outputs(result: dict, out, E_MPa: float, R_c_mm: float) -> dict:
     paths["fit"].write_text(json.dumps(fit, indent=2) + "\n")
     write_ssv(paths["ssv"], "identified", values, FMU_UNITS)
     return paths
-
-
-def _run(args) -> int:
-    try:
-        result = identify(args.trials_dir, args.d_window, args.method)
-    except TrialDataError as e:
-        print(f"error: {e}")
-        return 2
-    from . import identify_report  # matplotlib: only when there is something to plot
-    paths = write_outputs(result, args.out, args.E, args.R_c)
-    paths["report"] = identify_report.write_report(result, args.out, args.E, args.R_c)
-    k, s, d = result["K_v"], result["mu_s"], result["mu_d"]
-    print(f"K_v = {k['K_v']:.4g} N/mm^1.5 (95% CI {k['ci'][0]:.4g}..{k['ci'][1]:.4g}; "
-          f"rms residual {k['rms_N']:.3g} N); Eq. 11: {hertz_K_v(args.E, args.R_c):.4g} N/mm^1.5")
-    for name, f in (("mu_s", s), ("mu_d", d)):
-        if "error" in f:
-            print(f"{name}: not identified: {f['error']}")
-            continue
-        print(f"{name} = {f['a']:.4g} + ({f['b_per_deg']:.4g})*alpha_deg  ({f['n']} trials; intercept 95% CI "
-              f"{f['ci_a'][0]:.4g}..{f['ci_a'][1]:.4g})")
-    never = result["table"][~result["table"]["slides"]]
-    for r in never:
-        print(f"never slides: {r['file']} (alpha {r['alpha_deg']:g}): mu_s >= {r['mu_max']:.4g}")
-    for p in paths.values():
-        print(f"wrote {p}")
-    return 0
-
-
-def register(subparsers) -> None:
-    p = subparsers.add_parser("identify", help="reduce friction-apparatus trials to K_v, mu_s, mu_d",
-                              description=__doc__.split("\n\n")[0])
-    p.add_argument("trials_dir", help="folder with trials.csv and one CSV per trial (SPEC 5)")
-    p.add_argument("--out", required=True, help="output folder (tables, fit.json, .ssv, plots, report.md)")
-    p.add_argument("--E", type=float, default=0.4, metavar="MPA",
-                   help="Young's modulus for the Eq. 11 comparison, MPa (default 0.4)")
-    p.add_argument("--R-c", type=float, default=BALL_RADIUS_MM, metavar="MM",
-                   help="contact radius R_c for Eq. 11, mm (default 0.5, the ball)")
-    p.add_argument("--d-window", type=float, default=D_WINDOW_MM, metavar="MM",
-                   help="max d_n, d_t also up to this descent y, mm (Figs. 10-11: 0.2)")
-    p.add_argument("--method", choices=METHODS, default="eiv",
-                   help="eiv: errors-in-variables reduction (default); ls: the earlier least-squares one")
-    p.set_defaults(func=_run)

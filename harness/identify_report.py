@@ -8,21 +8,18 @@ import json
 import math
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from . import plotstyle
 
-from .apparatus import noise_text  # noqa: E402
-from .identify import (D_WINDOW_MM, K_N_PER_MM, L_MM, displacements, fmu_values, hertz_K_v,  # noqa: E402
+from .apparatus import noise_text
+from .identify import (D_WINDOW_MM, K_N_PER_MM, L_MM, displacements, fmu_values, hertz_K_v,
                        reduce_samples, FMU_UNITS)
 
 # What the paper reports (3.1, Figs. 7-13, Eqs. 15-16), paper units
 PAPER = {"K_v": 32.0, "mu_s_line": (0.144, -0.0047), "mu_d_line": (0.094, -0.0034),
          "mu_s_max": (0.13, 12.0), "mu_s_min": (0.015, 20.0), "mu_d_mean": 0.046,
          "d_n": 0.38, "d_t_max": (0.36, 20.0)}
-DPI = 80
 
 
 def paper_consistency(alphas, K_v=PAPER["K_v"], d_n=PAPER["d_n"], d_t_max=PAPER["d_t_max"][0],
@@ -99,10 +96,11 @@ def _plots(result, out: Path, truth) -> dict:
     alphas = np.unique(table["alpha_deg"])
     figs = {}
 
+    plt = plotstyle.pyplot()
+
     def save(fig, name, caption):
         fig.tight_layout()
-        fig.savefig(out / name, dpi=DPI)
-        plt.close(fig)
+        plotstyle.save(fig, out / name)          # name.png + name.svg
         figs[name] = caption
 
     # Fig. 7: F_v transition, first specimen of each alpha
@@ -214,7 +212,7 @@ def write_report(result: dict, out, E_MPa: float, R_c_mm: float) -> Path:
                          [(r["channel"], f"{r['sigma_abs']:.3g} {units[r['channel']]}", f"{r['rel']:.3g}",
                            str(r["n"])) for r in nz]), ""]
     else:
-        md += ["Method (SPEC 5, the earlier reduction): Eqs. 1-5 per sample (samples with F_n > 0). Breakaway "
+        md += ["Method (docs/model.md §5.2, the earlier reduction): Eqs. 1-5 per sample (samples with F_n > 0). Breakaway "
                "= the maximum of μ; a trial slides if μ then drops clearly (by > 6 noise σ and > 2 %); μ_s = "
                "that maximum, μ_d = mean μ over the sliding phase. A trial that never slides gives only a lower "
                "bound on μ_s; it is left out of both lines. **The maximum of a noisy μ is biased upward** (the "
@@ -253,7 +251,7 @@ def write_report(result: dict, out, E_MPa: float, R_c_mm: float) -> Path:
                ("μ_d slope b (1/deg)", f"{fd['b_per_deg']:.4g}", f"{fd['ci_b'][0]:.4g} … {fd['ci_b'][1]:.4g}", ""),
                (f"Hertz K_v, Eq. 11 (E = {E_MPa:g} MPa, R_c = {R_c_mm:g} mm)", f"{K_h:.4g}", "",
                 f"fitted / Hertz = {k['K_v'] / K_h:.3g} (paper: 32/0.5 = 64, '65 times')")]), "",
-           "FMU parameter set `identified.ssv` (SI, SPEC 7):", "",
+           "FMU parameter set `identified.ssv` (SI, docs/model.md §7):", "",
            _md_table(["FMI name", "value", "unit"],
                      [(n, f"{v:.6g}", FMU_UNITS[n]) for n, v in fmu_values(result).items()]), ""]
     if fs["a"] < fd["a"] or fd["a"] < 0:

@@ -170,14 +170,10 @@ def test_absolute_sensor_noise_on_y_and_theta(tmp_path):
     np.testing.assert_array_equal(exact["y_mm"], s["y_mm"])
     np.testing.assert_array_equal(exact["theta_deg"], s["theta_deg"])
     # through the CLI: recorded in apparatus.json, the command and the README
-    from harness import apparatus
-    import argparse
-    p = argparse.ArgumentParser()
-    apparatus.register(p.add_subparsers(dest="command", required=True))
-    args = p.parse_args(["apparatus", "--kv", "32", "--mu-s", "0.1", "--mu-d", "0.05", "--alphas", "12",
-                         "--specimens", "1", "--noise", "0.03", "--noise-y-mm", "0.02", "--noise-theta-deg", "0.2",
-                         "--rate", "100", "--out", str(tmp_path)])
-    assert args.func(args) == 0
+    from harness import cli
+    assert cli.main(["apparatus", "--kv", "32", "--mu-s", "0.1", "--mu-d", "0.05", "--alphas", "12",
+                     "--specimens", "1", "--noise", "0.03", "--noise-y-mm", "0.02", "--noise-theta-deg", "0.2",
+                     "--rate", "100", "--out", str(tmp_path)]) == 0
     truth = json.loads((tmp_path / "apparatus.json").read_text())
     assert (truth["noise_rel"], truth["noise_y_mm"], truth["noise_theta_deg"]) == (0.03, 0.02, 0.2)
     assert "--noise-y-mm 0.02 --noise-theta-deg 0.2" in truth["command"]

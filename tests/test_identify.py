@@ -1,7 +1,6 @@
-"""Friction-apparatus data reduction (harness.identify, SPEC 5): Eqs. 1-5 on hand-computed
+"""Friction-apparatus data reduction (harness.identify, docs/model.md §5.2): Eqs. 1-5 on hand-computed
 samples, Eq. 11, the fits' confidence intervals, round trips through the virtual apparatus,
 the committed Table 2 E dataset, and clear errors for bad data."""
-import argparse
 import json
 import math
 import shlex
@@ -11,7 +10,7 @@ import numpy as np
 import pytest
 
 from catheter_physics.params import Inputs, Params, apply, check_inputs, read_ssv
-from harness import apparatus, identify
+from harness import identify
 from harness.apparatus import generate
 from harness.identify import fit_K_v, fit_line, hertz_K_v, reduce_samples, reduce_trial
 from harness.trials import CHANNELS, SAMPLE_DTYPE, TrialDataError, read_trials, write_trials
@@ -247,13 +246,9 @@ def test_table2_E_dataset_is_reproducible_from_its_command(tmp_path):
 # ---- bad data ------------------------------------------------------------------------
 
 def run_cli(argv):
-    """The two commands on their own parser (as harness/__main__ registers them)."""
-    p = argparse.ArgumentParser()
-    sub = p.add_subparsers(dest="command", required=True)
-    identify.register(sub)
-    apparatus.register(sub)
-    args = p.parse_args(argv)
-    return args.func(args)
+    """The commands as `python -m harness` runs them (harness/cli.py)."""
+    from harness import cli
+    return cli.main(argv)
 
 
 @pytest.fixture
@@ -324,7 +319,7 @@ def test_error_fewer_than_two_alphas(tmp_path):
 def test_cli_reports_error_and_exit_code(folder, tmp_path, capsys):
     (folder / "trials.csv").write_text("file,alpha_deg,specimen\nnope.csv,8,1\n")
     assert run_cli(["identify", str(folder), "--out", str(tmp_path / "o")]) == 2
-    assert "nope.csv: file not found" in capsys.readouterr().out
+    assert "nope.csv: file not found" in capsys.readouterr().err
 
 
 def test_cli_end_to_end(tmp_path, capsys):
@@ -442,18 +437,18 @@ def test_coverage_study_small(tmp_path):
     # a small version of `identify-coverage` (3 datasets per model): the command's files,
     # and loose bounds that tell the methods apart
     from harness import coverage
-    res = coverage.run_study(3, seed=99, n_boot=49, workers=1)
+    assert run_cli(["identify-coverage", "--datasets", "3", "--boot", "49", "--workers", "1", "--seed", "99",
+                    "--out", str(tmp_path)]) == 0
+    res = np.genfromtxt(tmp_path / "datasets.csv", delimiter=",", names=True, dtype=None, encoding=None)
     assert len(res) == 3 * len(coverage.MODELS) * len(identify.METHODS) and res["ok"].all()
-    summ = coverage.summarise(res)
-    row = {(r["model"], r["method"], r["param"]): r for r in summ}
+    summary = json.loads((tmp_path / "summary.json").read_text())["summary"]
+    row = {(r["model"], r["method"], r["param"]): r for r in summary}
     for label, *_ in coverage.MODELS:
         assert abs(row[label, "eiv", "K_v"]["bias_rel"]) < 0.02, label
         assert abs(row[label, "eiv", "mu_d_a"]["bias_rel"]) < 0.01, label
     assert row["3 % + 20 µm, 0.2°", "ls", "K_v"]["bias_rel"] < -0.03   # today's attenuation
-    meta = {"command": "test", "datasets": 3, "seed": 99, "n_boot": 49, "workers": 1, "wall_s": 0, "cpu_s": 0,
-            "machine": "test"}
-    path = coverage.write_report(res, summ, tmp_path, meta)
-    text = path.read_text()
+    text = (tmp_path / "report.md").read_text()
     assert "| forces 1 % | eiv |" in text and "Against the target" in text
+    assert "identify-coverage --datasets 3 --out" in text
     for name in ("coverage.png", "coverage.svg", "errors.png", "errors.svg"):
         assert (tmp_path / name).is_file(), name

@@ -105,13 +105,19 @@ def test_friction_dissipates_base_work_exceeds_stored_energy():
 
 
 def test_results_converge_as_the_step_is_halved():
-    p, u = cp.Params(alpha=20 * DEG), cp.Inputs(K_v=32 * N)
-    ref = run(p, u, 0.04, dt=1.25e-4)[2][-1]
+    """With sub-stepping off (max_substep above every step) the step is the solver's own:
+    the tip's error against a 1/16 ms run halves with the step (first order; measured
+    orders 1.05, 1.08, 1.10 from 4 ms down to 0.5 ms). With the default max_substep (1 ms)
+    every communication step is solved in sub-steps of 1 ms or less, so runs at 1-4 ms
+    steps agree by construction and would not test anything."""
+    p, u = cp.Params(alpha=20 * DEG, max_substep=1.0), cp.Inputs(K_v=32 * N)
+    ref = run(p, u, 0.04, dt=6.25e-5)[2][-1]
     err = []
-    for dt in (4e-3, 2e-3, 1e-3):
+    for dt in (4e-3, 2e-3, 1e-3, 5e-4):
         o = run(p, u, 0.04, dt=dt)[2][-1]
         err.append(math.hypot(o["tip.x"] - ref["tip.x"], o["tip.y"] - ref["tip.y"]))
-    assert err[2] < err[1] < err[0] or err[0] < 1e-12
+    order = [math.log2(err[k] / err[k + 1]) for k in range(3)]
+    assert all(0.8 < q < 1.4 for q in order), (err, order)
     assert err[2] < 1e-7          # 1e-4 mm at the FMU's default 1 ms step
 
 
@@ -204,3 +210,16 @@ def test_coming_to_rest_keeps_friction_in_the_cone():
         worst = max(worst, float(np.max(np.abs(ft[on]) / (0.08 * fn[on]))))
         assert 0 <= out["proximal.F_x"] < 1e-3
     assert worst <= 1 + 1e-6
+
+
+def test_escape_past_the_polyline_end_follows_the_ray_and_is_counted():
+    """Issue 11: pushed 1 mm past a polyline's last point (8 deg bend at 2.5 mm, last point
+    at 3 mm), the catheter follows the end ray: forces stay those of a bend, and the points
+    past the last point are counted, from the tip backwards."""
+    p = cp.Params(geometry="polyline", polyline=((0.0, 0.0), (2.5e-3, 0.0), (3e-3, 0.5e-3 * math.tan(8 * DEG))),
+                  R_v=6e-4)
+    _, s, outs = run(p, cp.Inputs(K_v=32 * N, v_proximal=0.1), 0.02)
+    beyond = [o["vessel.beyond_end"] for o in outs]
+    assert beyond[0] == 0 and beyond[-1] >= 9 and all(np.diff(beyond) >= 0)
+    assert max(o["contact.max_penetration"] for o in outs) < 2e-5      # m: no runaway
+    assert max(o["proximal.F_x"] for o in outs) < 0.05                  # N

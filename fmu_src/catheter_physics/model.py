@@ -1,26 +1,27 @@
-"""The model: parameters -> Model (precomputed, immutable), the State that a step
-advances, and the step itself, dispatching to a solver (SPEC 2-4, 6).
+"""The model: parameters -> Model (precomputed, immutable), and the step, dispatching to a
+solver through SOLVERS (SPEC 2-4, 6).
 
     model = build_model(Params())
     state = initial_state(model)
     state, out = step(model, state, Inputs(), 1e-3)
 
 `out` is keyed by the FMU's variable names (SPEC 7); arrays are per point/joint.
+Imports run one way: params, state, forces -> solvers -> model.
 """
 from __future__ import annotations
 
-import io
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from . import contact, friction, kinematics, vessel
-from .params import Inputs, ModelError, Params, check_inputs, check_params, default_x_bend
+from . import contact, forces, kinematics, vessel
+from .errors import ModelError
+from .params import Inputs, Params, check_inputs, check_params, default_x_bend
+from .solvers import explicit, implicit
+from .state import State
 
-
-class SolverError(RuntimeError):
-    """The step could not be solved even after splitting it; the state is unchanged."""
+SOLVERS = {"implicit": implicit.advance, "paper": explicit.advance}
 
 
 @dataclass(frozen=True)
@@ -31,85 +32,67 @@ class Model:
     m: float            # link mass, kg
     I: float            # link inertia about its centre, kg m^2
     x_bend: float       # m
-
-
-@dataclass(frozen=True)
-class State:
-    """Everything that affects the future (SPEC 7: the FMU state)."""
-    t: float
-    x_b: float          # base position, m
-    v_b: float          # base speed over the last step, m/s
-    q: np.ndarray       # joint angles, rad
-    qd: np.ndarray      # joint rates, rad/s
-    mode: np.ndarray    # friction mode per point (friction.py), int8
-    u_t: np.ndarray     # coulomb: tangential spring elongation per point, m
-    lam: np.ndarray     # ikuta HOLD: tangential force per point, N
-    g: np.ndarray       # friction force of the last step along the wall tangent, N
-    F_x: float          # axial force of the base on the catheter over the last step, N
-    jammed: int         # points whose friction mode could not be made consistent
+    K: np.ndarray       # joint stiffnesses, N m/rad (joint_stiffness)
 
 
 def build_model(p: Params) -> Model:
     check_params(p)
     x_bend = default_x_bend(p) if math.isnan(p.x_bend) else p.x_bend
-    if p.geometry == "bend":
+    if p.geometry == "bend" and p.fillet_radius == 0:
         cl = vessel.bend(x_bend, p.alpha, p.radius_table)
-    elif p.geometry == "arc":
+    elif p.geometry in ("bend", "arc"):
         cl = vessel.arc_bend(x_bend, p.alpha, p.fillet_radius, p.radius_table)
     elif p.geometry == "polyline":
+        if p.fillet_radius != 0:
+            raise ModelError("vessel.fillet_radius", p.fillet_radius, "rounding a polyline "
+                             "vessel's corners is not implemented: use 0")
         cl = vessel.polyline(p.polyline, p.radius_table)
     else:
         raise ModelError("vessel.geometry", p.geometry, "must be 'bend', 'arc' or 'polyline'")
     if cl.radius_R.size and np.any(cl.radius_R < p.R_c):
         raise ModelError("vessel.radius_table", float(cl.radius_R.min()), f"radius below catheter.R_c = {p.R_c!r}")
+    # the straight catheter of t = 0 must lie in the vessel: its axis inside the lumen
+    # (|p_i - c_i| <= R_v, i.e. delta_i <= R_c); else the first step starts from a
+    # penetration of the order of the vessel's size
+    phi0 = np.zeros(p.n_links)
+    delta0 = contact.frame(cl, kinematics.points(0.0, phi0, p.link_length), np.append(phi0, 0.0),
+                           p.R_c, p.R_v).delta
+    if np.max(delta0) > p.R_c:
+        i = int(np.argmax(delta0))
+        name = "vessel.polyline" if p.geometry == "polyline" else "vessel.x_bend"
+        raise ModelError(name, x_bend if name == "vessel.x_bend" else "(points)",
+                         f"the straight catheter at t = 0 leaves the vessel: point p_{i} (x = "
+                         f"{i * p.link_length:.6g} m) is {delta0[i] + p.R_v - p.R_c:.6g} m from the "
+                         f"centerline, more than vessel.R_v; move the bend distally")
     q0 = np.asarray(p.q0, float) if p.q0 else np.zeros(p.n_links)
     m, I = kinematics.link_mass(p.R_c, p.link_length, p.density)
-    return Model(p, cl, q0, m, I, x_bend)
+    return Model(p, cl, q0, m, I, x_bend, joint_stiffness(p))
 
 
-def initial_state(model: Model) -> State:
-    """SPEC 2: straight along +x, base at the origin, at rest."""
-    n = model.p.n_links
-    z = np.zeros(n)
-    return State(0.0, 0.0, 0.0, z.copy(), z.copy(), np.zeros(n, np.int8), z.copy(), z.copy(), z.copy(), 0.0, 0)
+def joint_stiffness(p: Params) -> np.ndarray:
+    """Stiffness of joints 1..n (N m/rad): catheter.K_c each where catheter.EI = 0 (the
+    paper's chain), else the Euler-Bernoulli beam of bending stiffness EI, lumped.
 
-
-def evaluate(model: Model, u: Inputs, x_b, phi, dp_of, mode, lam, u_t):
-    """Contact and friction forces of the chain at link angles phi (SPEC 4).
-
-    dp_of(P) gives each point's displacement over the step (or its velocity: both laws
-    only use its direction). Returns a dict of per-point arrays: P, frame, |f_n| and its
-    derivative, g (friction along t), the mask of points whose g is a multiplier with its
-    constraint c (dc/dP, dc/dlam), F (n, 2), and the local force Jacobian A = dF/dP
-    (n, 2, 2) at fixed modes."""
-    p = model.p
-    pts = kinematics.points(x_b, phi, p.link_length)
-    P = pts[1:]
-    fr = contact.frame(model.centerline, P, phi, p.R_c, p.R_v)
-    f, fp = contact.normal_magnitude(fr.delta, u.K_v)
-    active = fr.delta > 0
-    mu_s, mu_d = friction.coefficients(fr.theta, u.mu_s0, u.mu_d0, u.mu_s_slope, u.mu_d_slope)
-    dp = dp_of(P)
-    if p.friction_law == "ikuta":
-        g, dg, mult, c, dc, dcl = friction.ikuta(mode, f, fp, fr, dp, lam, mu_s, mu_d)
-        mult = mult & active
-        g = np.where(active, g, 0.0)
-        stick = None
-    else:
-        stuck = (mode != friction.SLIDE)
-        g, dg, stick = friction.coulomb(stuck, f, fp, fr, dp, u_t, p.k_t, mu_s, mu_d)
-        mult = np.zeros_like(active)
-        c = dcl = np.zeros_like(f)
-        dc = np.zeros_like(dp)
-    n, t, k = fr.n, fr.t, fr.inv_rho
-    F = -f[:, None] * n + g[:, None] * t
-    # dF/dP at fixed mode: |f_n| grows along n, the frame (n, t) turns at rate inv_rho
-    A = (-fp[:, None, None] * n[:, :, None] * n[:, None, :]
-         - (f * k)[:, None, None] * t[:, :, None] * t[:, None, :]
-         - (g * k)[:, None, None] * n[:, :, None] * t[:, None, :]
-         + t[:, :, None] * dg[:, None, :])
-    return dict(pts=pts, P=P, frame=fr, f=f, active=active, mu_s=mu_s, mu_d=mu_d, dp=dp, g=g,
-                mult=mult, c=c, dc=dc, dcl=dcl, stick=stick, F=F, A=A)
+    The beam's bending energy is the integral of EI kappa^2 / 2 over its length. The chain
+    concentrates the curvature at its joints: joint k (at p_{k-1}) turns by q_k, the
+    curvature integrated over the joint's dual cell (the points nearer to it than to any
+    other joint). An interior joint's cell runs from the middle of link k-1 to the middle
+    of link k, length l: kappa = q_k / l there, energy EI q_k^2 / (2 l), so K_k = EI / l.
+    Joint 1 is the clamp at the base: its cell is only the half link [0, l/2] (nothing lies
+    proximal of the base), kappa = 2 q_1 / l, energy EI q_1^2 / l, so K_1 = 2 EI / l. The
+    distal half of link n has no joint: the free end carries no moment, as the beam's.
+    Check (tests/test_physics_beam.py): a small tip load P on the cantilever of length
+    L = n l gives joint moments P (L - s_k), s_k = (k - 1) l, and the tip deflection
+    sum_k P (L - s_k)^2 / K_k = P l^3 / EI (n^2/2 + (n - 1) n (2n - 1)/6)
+    = (P L^3 / 3 EI)(1 + 1/(2 n^2)): second order in n, against (n + 1)(2n + 1)/(2 n^2),
+    first order, for K_c = EI / l at every joint including the base.
+    """
+    n, l = p.n_links, p.link_length
+    if p.EI == 0:
+        return np.full(n, float(p.K_c))
+    K = np.full(n, p.EI / l)
+    K[0] = 2 * p.EI / l
+    return K
 
 
 def step(model: Model, state: State, u: Inputs, dt: float):
@@ -117,22 +100,21 @@ def step(model: Model, state: State, u: Inputs, dt: float):
     if not (isinstance(dt, (float, int, np.floating)) and math.isfinite(dt) and dt > 0):
         raise ModelError("step size", dt, "must be a finite number > 0")
     check_inputs(u)
-    if model.p.solver == "paper":
-        from .explicit import advance
-    else:
-        from .implicit import advance
-    new = advance(model, state, u, float(dt))
+    new = SOLVERS[model.p.solver](model, state, u, float(dt))
     return new, outputs(model, new, u)
 
 
 def outputs(model: Model, s: State, u: Inputs) -> dict:
     """The FMU's outputs (SPEC 7) for state s; friction and F_x are those of its last step."""
-    p = model.p
     phi = kinematics.link_angles(s.q)
-    pts = kinematics.points(s.x_b, phi, p.link_length)
-    fr = contact.frame(model.centerline, pts[1:], phi, p.R_c, p.R_v)
-    f, _ = contact.normal_magnitude(fr.delta, u.K_v)
-    active = fr.delta > 0
+    pts, fr, f, _ = forces.wall(model, u, s.x_b, phi)
+    max_delta = fr.delta.max()
+    if model.p.contact_model == 2:   # per link: the resultant of its nodes
+        _, _, fr_nodes, fw, _ = forces.line_nodes(model, u, s.x_b, phi)
+        f, max_delta = fw.sum(axis=1), fr_nodes.delta.max()
+        active = f > 0
+    else:
+        active = fr.delta > 0
     g = np.where(active, s.g, 0.0)
     return {
         "time": s.t,
@@ -140,26 +122,8 @@ def outputs(model: Model, s: State, u: Inputs) -> dict:
         "proximal.x": s.x_b, "proximal.F_x": s.F_x,
         "contact.F_n": float(f.sum()), "contact.F_t": float(np.abs(g).sum()),
         "contact.count": int(active.sum()),
-        "contact.max_penetration": float(max(fr.delta.max(), 0.0)),
+        "contact.max_penetration": float(max(max_delta, 0.0)),
         "contact.jammed": int(s.jammed),
         "joint.q": s.q.copy(), "contact.f_n": f, "contact.f_t": g,
+        "vessel.beyond_end": int(np.sum((fr.s < model.centerline.s_lo) | (fr.s > model.centerline.s_hi))),
     }
-
-
-def state_to_bytes(s: State) -> bytes:
-    buf = io.BytesIO()
-    np.savez(buf, **{f.name: np.asarray(getattr(s, f.name)) for f in fields(State)})
-    return buf.getvalue()
-
-
-def state_from_bytes(b: bytes) -> State:
-    with np.load(io.BytesIO(b), allow_pickle=False) as z:
-        kw = {f.name: z[f.name] for f in fields(State)}
-    for name in ("t", "x_b", "v_b", "F_x"):
-        kw[name] = float(kw[name])
-    kw["jammed"] = int(kw["jammed"])
-    return State(**kw)
-
-
-def with_state(s: State, **kw) -> State:
-    return replace(s, **kw)

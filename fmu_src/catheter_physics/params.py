@@ -13,15 +13,24 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import ModelError
+
 N_PER_MM15 = 1e3 ** 1.5  # 1 N/mm^1.5 in N/m^1.5 (31622.78)
 
-
-class ModelError(ValueError):
-    """Bad parameter or input: names the variable and the offending value."""
-
-    def __init__(self, name: str, value, reason: str):
-        self.name, self.value, self.reason = name, value, reason
-        super().__init__(f"{name} = {value!r}: {reason}")
+# The geometric domain (m). The vessel queries work in absolute coordinates in float64,
+# against penetrations of um and below: within 10 m of the insertion point one ulp is
+# < 2e-15 m. Radii and links below 1 um are outside what the contact law describes.
+LENGTH_MIN, LENGTH_MAX, RADIUS_MAX = 1e-6, 10.0, 0.1
+# Params field -> (FMI name, min, max), inclusive: check_params enforces these, and the
+# FMU declares them as the variables' min/max.
+RANGES = {
+    "link_length": ("catheter.link_length", LENGTH_MIN, 1.0),
+    "R_c": ("catheter.R_c", LENGTH_MIN, RADIUS_MAX),
+    "R_v": ("vessel.R_v", LENGTH_MIN, RADIUS_MAX),
+    "x_bend": ("vessel.x_bend", -LENGTH_MAX, LENGTH_MAX),
+    "fillet_radius": ("vessel.fillet_radius", 0.0, LENGTH_MAX),
+    "l_ref": ("contact.l_ref", LENGTH_MIN, 1.0),
+}
 
 
 @dataclass(frozen=True)
@@ -47,6 +56,9 @@ class Params:
     solver: str = "implicit"           # 'implicit' (default) | 'paper' (explicit Eq. 12-14)
     max_substep: float = 1e-3          # implicit solver's largest internal step, s
     paper_substep: float = 1e-7        # explicit scheme's step, s (stable below ~1e-6 at Table 1)
+    EI: float = 0.0                    # bending stiffness, N m^2 (0: K_c per joint; model.joint_stiffness)
+    contact_model: int = 1             # 1: points at link ends (the paper's); 2: line contact
+    l_ref: float = 1e-4                # line contact: K_v acts per l_ref of length, m
 
     def replace(self, **kw) -> "Params":
         return dataclasses.replace(self, **kw)
@@ -84,8 +96,13 @@ NAMES = {
     "catheter.damping": ("params", "damping"),
     "friction.law": ("params", "friction_law"),
     "friction.k_t": ("params", "k_t"),
+    "vessel.fillet_radius": ("params", "fillet_radius"),
+    "contact.model": ("params", "contact_model"),
+    "contact.l_ref": ("params", "l_ref"),
+    "catheter.EI": ("params", "EI"),
 }
 FRICTION_LAWS = {1: "ikuta", 2: "coulomb"}
+CONTACT_MODELS = {1: "points at link ends", 2: "line"}
 
 
 def default_x_bend(p: Params) -> float:
@@ -139,10 +156,24 @@ def check_params(p: Params) -> None:
             _finite(fmi, getattr(p, fld))
     if not (isinstance(p.n_links, (int, np.integer)) and p.n_links >= 1):
         raise ModelError("catheter.n_links", p.n_links, "must be an integer >= 1")
-    for fmi in ("catheter.K_c", "catheter.R_c", "catheter.link_length", "catheter.density", "vessel.R_v"):
+    for fmi in ("catheter.K_c", "catheter.density"):
         v = getattr(p, NAMES[fmi][1])
         if v <= 0:
             raise ModelError(fmi, v, "must be > 0")
+    if p.EI < 0:
+        raise ModelError("catheter.EI", p.EI, "must be >= 0 (0: catheter.K_c per joint)")
+    if p.contact_model not in CONTACT_MODELS:
+        raise ModelError("contact.model", p.contact_model, "must be 1 (points at link ends) or 2 (line)")
+    if not math.isnan(p.x_bend):
+        _finite("vessel.x_bend", p.x_bend)
+    _finite("vessel.fillet_radius", p.fillet_radius)
+    for fld, (fmi, lo, hi) in RANGES.items():
+        v = getattr(p, fld)
+        if not lo <= v <= hi and not (fld == "x_bend" and math.isnan(v)):
+            raise ModelError(fmi, v, f"must be in [{lo!r}, {hi!r}] m")
+    if p.n_links * p.link_length > LENGTH_MAX:
+        raise ModelError("catheter.link_length", p.link_length,
+                         f"the catheter (n l, n = {p.n_links}) must be at most {LENGTH_MAX!r} m long")
     if p.damping < 0:
         raise ModelError("catheter.damping", p.damping, "must be >= 0")
     if p.k_t <= 0:   # the coulomb law's spring elongation is -f_t/k_t
@@ -152,7 +183,6 @@ def check_params(p: Params) -> None:
         _finite(name, v)
         if v <= 0:
             raise ModelError(name, v, "must be > 0")
-    _finite("vessel.fillet_radius", p.fillet_radius)
     for name, arr in (("catheter.q0", p.q0), ("vessel.polyline", p.polyline), ("vessel.radius_table", p.radius_table)):
         if len(arr) and not np.all(np.isfinite(np.asarray(arr, float))):
             raise ModelError(name, arr, "must be finite numbers")
@@ -164,10 +194,22 @@ def check_params(p: Params) -> None:
         raise ModelError("friction.law", p.friction_law, "must be 'ikuta' or 'coulomb'")
     if p.solver not in ("implicit", "paper"):
         raise ModelError("solver", p.solver, "must be 'implicit' or 'paper'")
+    if p.solver == "paper" and p.friction_law != "ikuta":
+        raise ModelError("friction.law", p.friction_law, "the paper's explicit solver has "
+                         "only Appendix A's law: use 'ikuta', or solver 'implicit'")
+    if p.solver == "paper" and p.contact_model != 1:
+        raise ModelError("contact.model", p.contact_model, "the paper's explicit solver has "
+                         "only the paper's contact points: use 1, or solver 'implicit'")
     if p.q0 and len(p.q0) != p.n_links:
         raise ModelError("catheter.q0", len(p.q0), f"needs {p.n_links} rest angles")
-    if not math.isnan(p.x_bend):
-        _finite("vessel.x_bend", p.x_bend)
+    if len(p.polyline) and not np.all(np.abs(np.asarray(p.polyline, float)) <= LENGTH_MAX):
+        raise ModelError("vessel.polyline", p.polyline, f"coordinates must be within +-{LENGTH_MAX!r} m")
+    if len(p.radius_table):
+        tab = np.asarray(p.radius_table, float)
+        if tab.ndim != 2 or tab.shape[1] != 2 or not np.all(np.abs(tab[:, 0]) <= 10 * LENGTH_MAX) \
+                or not np.all(tab[:, 1] <= RADIUS_MAX) or np.any(np.diff(tab[:, 0]) <= 0):
+            raise ModelError("vessel.radius_table", p.radius_table, "must be (s, R_v) rows with "
+                             f"increasing s (m) and R_v <= {RADIUS_MAX!r} m")
 
 
 # ---- SSP parameter sets (.ssv) -------------------------------------------------------
