@@ -35,12 +35,14 @@ y and theta enters d_n through Eq. 4, errors in the regressor), interval cluster
    lightly loaded to see (mu_d only; the virtual apparatus breaks away within 1 um of
    descent at 20-25 deg).
 3. Smoothing (`local_quadratic_matrix`): y, theta and F_a per phase (stick, sliding) by
-   local quadratics in t over 21 samples, at most (samples since contact)/4 either side
+   local quadratics in t over 41 samples, at most (samples since contact)/4 either side
    near first contact (F ~ d^1.5 has unbounded derivatives there); a smoothed value
    x_i = sum_j S_ij x_j has variance sum_j S_ij^2 sigma_j^2. This cuts the noise of d_n
    (tens of um from 20 um on y and 0.2 deg on theta, L sin(alpha + theta) = 8-22 mm/rad)
-   by ~3 before the fit, so that the second-order (curvature) bias of step 4, which
-   scales with var(d_n)/d_n^2, is small.
+   by ~4 (interior variance gain 9/(4 * 41)) before the fit, so that the second-order
+   (curvature) bias of step 4, which scales with var(d_n)/d_n^2, is small. The width was
+   chosen on development seeds (not those of the coverage study): at 20 um and 0.2 deg, 21
+   samples left K_v scattering by 1.3 % between datasets, 41 by 0.6 %, 61 no less.
 4. K_v by orthogonal distance regression in the metric of the noise (`odr_objective`,
    `fit_K_v_eiv`). Functional model: each smoothed point i observes the true (d_i,
    K_v d_i^1.5) with Gaussian error of covariance C_i,
@@ -226,9 +228,9 @@ def fit_line(alpha_deg, mu, what: str = "mu") -> dict:
 # ---- errors-in-variables reduction (the default method) -------------------------------
 
 NOISE_CHANNELS = ("y_mm", "theta_deg", "F_a_N", "F_v_N")
-SMOOTH_WINDOW = 21      # samples in each local-quadratic smoothing window
+SMOOTH_WINDOW = 41      # samples in each local-quadratic smoothing window
 MU_S_WINDOW = 15        # stick samples before breakaway that the mu_s fit uses
-POINT_STRIDE = 4        # smoothed points used for K_v: every 4th (windows of 21 overlap)
+POINT_STRIDE = 4        # smoothed points used for K_v: every 4th (windows of 41 overlap)
 SLIDE_SIGMAS = 5.0      # breakaway drop needed, in standard errors of the drop
 N_BOOT = 999            # bootstrap resamples of whole trials
 NOISE_FLOOR = 1e-7      # a channel's noise below this fraction of its RMS counts as none

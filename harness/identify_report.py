@@ -201,7 +201,7 @@ def write_report(result: dict, out, E_MPa: float, R_c_mm: float) -> Path:
                "by > 5 standard errors and > 2 %; one whose μ is flat from first contact slides with its "
                "breakaway too early or too lightly loaded to see (μ_d only); one whose μ keeps rising never "
                "slides (a lower bound on μ_s, left out of both lines). K_v: orthogonal distance regression of "
-               "F_n = K_v d_n^1.5 on the channels smoothed by local quadratics (21 samples, narrower near first "
+               "F_n = K_v d_n^1.5 on the channels smoothed by local quadratics (41 samples, narrower near first "
                "contact), in the metric of the propagated noise covariance; interval from a bootstrap over whole "
                "trials. Lines: weighted by the per-trial variances plus a between-trial variance, Knapp-Hartung "
                "intervals.", ""]
