@@ -410,7 +410,7 @@ COMMANDS = {
                  "plots", _args_identify, cmd_identify),
     "apparatus": ("virtual friction apparatus: write synthetic trials for identify", None,
                   _args_apparatus, cmd_apparatus),
-    "identify-coverage": ("coverage study of identify's estimates and 95 % intervals on "
+    "identify-coverage": ("coverage study of identify's estimates and confidence intervals on "
                           "virtual-apparatus datasets (bias, RMSE, coverage; both methods)",
                           "plots", _args_identify_coverage, cmd_identify_coverage),
     "crosscheck": ("write the FMI cross-check layout for the FMU and validate it with fmpy",

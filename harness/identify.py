@@ -23,7 +23,11 @@ y and theta enters d_n through Eq. 4, errors in the regressor), interval cluster
    by non-negative least squares pooled over the trials, outliers (breakaway) trimmed.
 2. Breakaway (`reduce_trial_eiv`, `find_breakaway`): the largest drop of mu, mu taken as a
    ratio of summed forces over 5 samples either side (a ratio of sums stays bounded where
-   F_n is near 0 and noisy), measured in standard errors. mu_s = F_v/F_n at the last stick
+   F_n is near 0 and noisy), measured in standard errors. The kinematics mark the onset
+   less well: in the virtual apparatus theta jumps by 0.28 deg at breakaway at 8 deg but
+   only bends at 12 deg, and d_t carries L cos(alpha + theta) = 45 mm/rad of theta's noise
+   (160 um per sample at 0.2 deg); they are reported (d_t maxima), the forces locate the
+   onset. mu_s = F_v/F_n at the last stick
    sample, F_v and F_n each from a local quadratic in t over the 15 stick samples before
    it: a value at a place chosen by the drop, not by its own noise, so not the max bias.
    mu_d = sum F_v / sum F_n over the sliding phase (a ratio of sums: unbiased to O(1/n),

@@ -86,9 +86,10 @@ def _by_alpha(table, field, mask=None):
     return al[keep], np.array([v.mean() for v, k in zip(vals, keep) if k])
 
 
-def _line(ax, fit, alphas, **kw):
+def _line(ax, fit, alphas, i, label):
+    """The line a + b alpha over the alphas, in series style i (a marker every 10 points)."""
     x = np.linspace(min(alphas), max(alphas), 50)
-    ax.plot(x, fit[0] + fit[1] * x, **kw)
+    ax.plot(x, fit[0] + fit[1] * x, **plotstyle.series(i, markevery=10), label=label)
 
 
 def _plots(result, out: Path, truth) -> dict:
@@ -108,7 +109,8 @@ def _plots(result, out: Path, truth) -> dict:
     for al in alphas:
         i = int(np.flatnonzero(table["alpha_deg"] == al)[0])
         m, s = trials[i]
-        ax.plot(s["t_s"], s["F_v_N"], lw=0.8, label=f"{al:g}°")
+        ax.plot(s["t_s"], s["F_v_N"], lw=0.8, **plotstyle.series(len(ax.lines), markevery=max(1, len(s) // 10)),
+                label=f"{al:g}°")
     ax.set_yscale("log")  # F_v spans 1e-4..1 N over the alphas; the breakaway drop shows
     ax.set_ylim(bottom=1e-5)
     ax.set(xlabel="t (s)", ylabel="F_v (N)", title="F_v transition (cf. Fig. 7)")
@@ -119,15 +121,15 @@ def _plots(result, out: Path, truth) -> dict:
     for key, fig_no, paper_eq in (("mu_s", 8, 15), ("mu_d", 9, 16)):
         fig, ax = plt.subplots(figsize=(5, 3.3))
         sl = table["slides"]
-        ax.plot(table["alpha_deg"][sl], table[key][sl], "o", ms=4, label="sliding trials")
+        ax.plot(table["alpha_deg"][sl], table[key][sl], "o", ms=5, color=plotstyle.COLORS[0], label="sliding trials")
         if key == "mu_s" and (~sl).any():
-            ax.plot(table["alpha_deg"][~sl], table["mu_max"][~sl], "^", mfc="none", ms=6,
+            ax.plot(table["alpha_deg"][~sl], table["mu_max"][~sl], "^", ms=6, color=plotstyle.COLORS[1],
                     label="never slid: lower bound")
         f = result[key]
-        _line(ax, (f["a"], f["b_per_deg"]), alphas, color="C0", label="fit")
-        _line(ax, PAPER[f"{key}_line"], alphas, color="k", ls="--", lw=0.8, label=f"paper Eq. {paper_eq}")
+        _line(ax, (f["a"], f["b_per_deg"]), alphas, 2, "fit")
+        _line(ax, PAPER[f"{key}_line"], alphas, 6, f"paper Eq. {paper_eq}")
         if truth:
-            _line(ax, truth[f"{key}_line"], alphas, color="C3", ls=":", label="apparatus input")
+            _line(ax, truth[f"{key}_line"], alphas, 3, "apparatus input")
         ax.set(xlabel="α (deg)", ylabel=key, title=f"{key} vs α (cf. Fig. {fig_no})")
         ax.legend(fontsize=7)
         save(fig, f"fig{fig_no:02d}_{key}.png",
@@ -157,11 +159,12 @@ def _plots(result, out: Path, truth) -> dict:
             r = reduce_samples(m["alpha_deg"], s)
             use = (r["d_n"] > 0) & (r["F_n"] > 0)
             step = max(1, use.sum() // 150)
-            ax.plot(r["d_n"][use][::step], r["F_n"][use][::step], ".", ms=2, label=f"{al:g}°")
+            ax.plot(r["d_n"][use][::step], r["F_n"][use][::step], ls="none", ms=2.5,
+                    marker=plotstyle.MARKERS[len(ax.lines)], color=plotstyle.COLORS[len(ax.lines)], label=f"{al:g}°")
             dmax = max(dmax, float(r["d_n"][use].max()))
     x = np.linspace(0, dmax, 100)
     K = result["K_v"]["K_v"]
-    ax.plot(x, K * x ** 1.5, "k-", lw=1, label=f"fit K_v = {K:.3g} N/mm^1.5")
+    ax.plot(x, K * x ** 1.5, "k-", marker="", lw=1, label=f"fit K_v = {K:.3g} N/mm^1.5")
     ax.set(xlabel="d_n (mm)", ylabel="F_n (N)", title="F_n vs d_n (cf. Fig. 13)")
     ax.legend(fontsize=7, ncol=2)
     save(fig, "fig13_Fn_dn.png", "F_n vs d_n (one specimen per α, subsampled) with the Eq. 6 fit (cf. Fig. 13).")
