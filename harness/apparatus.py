@@ -1,5 +1,5 @@
 """Virtual friction apparatus (paper 2.1.1, Figs. 1 and 4): trial folders from known
-K_v, mu_s, mu_d, in the format `identify` reads (SPEC 5).
+K_v, mu_s, mu_d, in the format `identify` reads (docs/model.md §5.2).
 
 Mechanics (paper units mm, N, s; quasi-static: at 1 mm/s the ball's inertia is negligible).
 x horizontal, positive in the specimen's downhill direction; z up. The specimen is a plane
@@ -35,7 +35,7 @@ the contact dominates, F_s << F_n and mu -> tan a. Hence: tan a < mu_s never sli
 then unobservable, only bounded below); c_t tan a >= mu_s slides at first contact; in between
 the ball breaks away where the rising stick ratio meets mu_s. With the Mindlin c_t = 1 the
 stick ratio is tan a from the first touch, so a ball that can slide does so at vanishing load
-and mu_s never shows (SPEC 5). The crossover load scales as
+and mu_s never shows (docs/model.md §5.2). The crossover load scales as
 d_n ~ (k / (K_v (sin^2 a + c_t cos^2 a)))^2 (~1 nm for K_v = 32 N/mm^1.5, c_t = 1); with
 c_t = 0.01 and Table 2's lines breakaway comes after a descent of ~280 um at 8 deg, ~15 um
 at 12 deg, ~4 um at 15 deg and below 1 um at 20-25 deg
