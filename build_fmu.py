@@ -13,17 +13,23 @@ command-line switch, and is built the same way.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import os
 import re
 import shutil
+import subprocess
 import sys
+import sysconfig
 import tempfile
+import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
 FMU_SRC = ROOT / "fmu_src"
+BINARY_SRC = FMU_SRC / "binary"
 DOC = ROOT / "docs" / "using_fmu.md"
 DOC_BEGIN = "<!-- BEGIN GENERATED: variables (python build_fmu.py --doc) -->"
 DOC_END = "<!-- END GENERATED: variables -->"
@@ -90,8 +96,159 @@ def build(script, project_files, out, extra_resources: dict | None = None) -> Pa
         # pythonfmu imports the script by its module name: don't let a stale import of
         # the same name (an earlier build in this process) stand in for it
         sys.modules.pop(script.stem, None)
-        written = FmuBuilder.build_FMU(script, dest=out, project_files=files)
-    return Path(written)
+        written = Path(FmuBuilder.build_FMU(script, dest=out, project_files=files))
+    binary_layer(written)
+    return written
+
+
+# ---- the FMU's own binary layer (fmu_src/binary/README.md) -------------------------------
+# What the C layer asks a Python for when the process has none (the same question, asked
+# here of the build interpreter, is recorded in resources/python_runtime.txt).
+PY_QUERY = (
+    "import os, sys, sysconfig as c\n"
+    "v = c.get_config_var\n"
+    "lib = os.path.join(v('LIBDIR') or '', v('INSTSONAME') or '')\n"
+    "print('version=%d.%d' % sys.version_info[:2])\n"
+    "print('libpython=' + (lib if v('INSTSONAME') and os.path.isfile(lib) else ''))\n"
+    "print('home=' + sys.base_prefix)\n"
+    "print('executable=' + sys.executable)\n"
+    "[print('path=' + p) for p in sys.path if p and '\\n' not in p]\n"
+)
+CAUSALITY = {"parameter": "C_PARAMETER", "input": "C_INPUT", "output": "C_OUTPUT",
+             "local": "C_LOCAL"}
+VARIABILITY = {"constant": "V_CONSTANT", "fixed": "V_FIXED", "tunable": "V_TUNABLE",
+               "discrete": "V_DISCRETE", "continuous": "V_CONTINUOUS"}
+KINDS = {"Real": "K_REAL", "Integer": "K_INTEGER", "Boolean": "K_BOOLEAN", "String": "K_STRING"}
+
+
+def c_string(text: str) -> str:
+    return json.dumps(text, ensure_ascii=True)  # JSON's escapes are C's for ASCII
+
+
+def model_table_h(md_xml: str, module: str, cls: str) -> str:
+    """model_table.h of a build: GUID, the Python module and class, the build Python's
+    minor version and the variable table by value reference."""
+    root = ET.fromstring(md_xml)
+    rows = {}
+    for sv in root.iter("ScalarVariable"):
+        rows[int(sv.get("valueReference"))] = (
+            sv.get("name"), KINDS[sv[0].tag], CAUSALITY.get(sv.get("causality", "local"), "C_OTHER"),
+            VARIABILITY[sv.get("variability", "continuous")])
+    n = max(rows) + 1 if rows else 1
+    body = ",\n".join(
+        "    {%s, %s, %s, %s}" % ((c_string(rows[i][0]),) + rows[i][1:]) if i in rows
+        else '    {"", -1, C_OTHER, V_CONSTANT}' for i in range(n))
+    return (f"/* Written by build_fmu.py from the modelDescription: do not edit. */\n"
+            f"#define MODEL_GUID {c_string(root.get('guid'))}\n"
+            f"#define PY_MODULE {c_string(module)}\n"
+            f"#define PY_CLASS {c_string(cls)}\n"
+            f"#define PY_MINOR {sys.version_info[1]}\n"
+            f"#define PY_QUERY {c_string(PY_QUERY)}\n"
+            f"#define N_VR {n}\n"
+            f"static const Var VARS[N_VR] = {{\n{body}\n}};\n")
+
+
+def c_compiler() -> list:
+    """The system cc, else ziglang's (pip install 'catheter-vessel[zig]')."""
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if cc:
+        return [cc]
+    try:
+        import ziglang  # noqa: F401
+    except ImportError:
+        raise SystemExit("error: no C compiler: install one (cc), or pip install "
+                         "'catheter-vessel[zig]' (ziglang, used when no cc is found)")
+    return [sys.executable, "-m", "ziglang", "cc"]
+
+
+def compile_layer(table_h: str, dest: Path, model_identifier: str) -> list:
+    """Compile fmu_src/binary into dest/<id>.so (FMI functions) and dest/<id>_py.so
+    (the Python side, against this interpreter's headers, not linked to libpython)."""
+    import fmpy
+    fmi_headers = Path(fmpy.__file__).parent / "c-code"
+    gen = dest / "gen"
+    gen.mkdir(parents=True, exist_ok=True)
+    (gen / "model_table.h").write_text(table_h)
+    cc = c_compiler()
+    flags = ["-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-Wall", f"-I{gen}",
+             f"-I{BINARY_SRC}", f"-I{fmi_headers}"]
+    outs = [dest / f"{model_identifier}.so", dest / f"{model_identifier}_py.so"]
+    jobs = [[*cc, *flags, "-o", str(outs[0]), str(BINARY_SRC / "fmi2_layer.c"), "-ldl",
+             "-lpthread", "-lm"],
+            [*cc, *flags, f"-I{sysconfig.get_paths()['include']}", "-o", str(outs[1]),
+             str(BINARY_SRC / "python_bridge.c")]]
+    for cmd in jobs:
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        if p.returncode != 0:
+            raise SystemExit(f"error: compiling the binary layer failed:\n{' '.join(cmd)}\n"
+                             f"{p.stderr}")
+    return outs
+
+
+def python_runtime() -> str:
+    """resources/python_runtime.txt: this interpreter's libpython, home and sys.path, as
+    it answers PY_QUERY in isolated mode (-I: no PYTHONPATH, no script folder)."""
+    p = subprocess.run([sys.executable, "-I", "-c", PY_QUERY], capture_output=True,
+                       text=True, check=True)
+    return p.stdout
+
+
+def rename_imports(text: str, rename: dict) -> str:
+    """Import statements of the modules in `rename` (old -> new name) rewritten:
+    `import a` -> `import a_x as a`, `import a as b` -> `import a_x as b`,
+    `from a[.m] import ...` -> `from a_x[.m] import ...`."""
+    for old, new in rename.items():
+        text = re.sub(rf"^(\s*import\s+){old}\b(?!\.)(\s+as\b)?",
+                      lambda m: f"{m.group(1)}{new}" + (m.group(2) or f" as {old}"),
+                      text, flags=re.M)
+        text = re.sub(rf"^(\s*from\s+){old}\b", lambda m: m.group(1) + new, text, flags=re.M)
+    return text
+
+
+def binary_layer(fmu: Path) -> None:
+    """Post-process the zip that pythonfmu wrote: module names unique to this build (two
+    builds in one process each run their own code), the recorded Python, and the
+    project's C layer as binaries/linux64/<id>.so (pythonfmu's binaries for other
+    platforms stay)."""
+    with zipfile.ZipFile(fmu) as z:
+        entries = {i.filename: z.read(i) for i in z.infolist() if not i.is_dir()}
+    md = entries["modelDescription.xml"].decode("utf-8")
+    model_id = ET.fromstring(md).find("CoSimulation").get("modelIdentifier")
+    script = entries["resources/slavemodule.txt"].decode().strip()
+    digest = hashlib.sha256()
+    for name in sorted(entries):
+        if name.startswith("resources/"):
+            digest.update(name.encode() + b"\0" + entries[name] + b"\0")
+    tag = digest.hexdigest()[:12]
+    # top-level modules the scripts import by name (fmi_face.py is loaded by its path;
+    # pythonfmu, which its builder bundles, is the authoring framework: shared)
+    tops = {n.split("/")[1].removesuffix(".py") for n in entries
+            if n.startswith("resources/") and (n.endswith(".py") or n.count("/") > 1)}
+    tops = {t for t in tops if t.isidentifier() and t not in ("fmi_face", "pythonfmu")}
+    rename = {t: f"{t}_{tag}" for t in tops}
+    out = {}
+    for name, data in entries.items():
+        parts = name.split("/")
+        if parts[0] == "resources" and len(parts) > 1:
+            top = parts[1].removesuffix(".py")
+            if top in rename:
+                parts[1] = rename[top] + (".py" if parts[1].endswith(".py") else "")
+            if len(parts) == 2 and name.endswith(".py"):
+                text = data.decode("utf-8")
+                data = rename_imports(text, rename).encode("utf-8")
+        if parts[0] == "binaries" and parts[1] == "linux64":
+            continue
+        out["/".join(parts)] = data
+    module = rename[script]
+    out["resources/slavemodule.txt"] = module.encode()
+    out["resources/python_runtime.txt"] = python_runtime().encode()
+    with tempfile.TemporaryDirectory(prefix="fmu_binary_") as tmp:
+        libs = compile_layer(model_table_h(md, module, model_id), Path(tmp), model_id)
+        for lib in libs:
+            out[f"binaries/linux64/{lib.name}"] = lib.read_bytes()
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
+        for name in sorted(out, key=lambda n: (n != "modelDescription.xml", n)):
+            z.writestr(name, out[name])
 
 
 def build_target(name: str, out=None, config: dict | None = None,

@@ -1,0 +1,894 @@
+/* The FMU's binary: generic FMI 2.0 co-simulation glue in front of a Python slave
+ * (README.md beside this file). No Python symbol is referenced here, so the library
+ * loads in any host, also with RTLD_LOCAL and no libpython in the process. On the first
+ * fmi2Instantiate it makes a Python available (the host's, or the one recorded at build
+ * time, loaded RTLD_GLOBAL so that extension modules find its symbols) and loads
+ * <id>_py.so, the Python side (python_bridge.c).
+ *
+ * Here: the state table (which call is allowed when, FMI 2.0 section 4.2.4), argument
+ * checks against the variable table of this build (model_table.h, written by
+ * build_fmu.py from the modelDescription), log text passed to the host as data, FMU
+ * state bookkeeping. The bridge calls Python; nothing here knows the model. */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <errno.h>
+#include <math.h>
+#include <pthread.h>
+#include <spawn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "fmi2Functions.h"
+#include "bridge.h"
+
+enum { C_PARAMETER, C_INPUT, C_OUTPUT, C_LOCAL, C_OTHER };
+enum { V_CONSTANT, V_FIXED, V_TUNABLE, V_DISCRETE, V_CONTINUOUS };
+
+typedef struct {
+    const char *name;
+    int kind;          /* K_REAL ..., -1: no variable with this value reference */
+    int causality;
+    int variability;
+} Var;
+
+#include "model_table.h"   /* MODEL_GUID, PY_MODULE, PY_CLASS, PY_MINOR, PY_QUERY, VARS */
+
+extern char **environ;
+
+/* ---- the state table ---------------------------------------------------------------- */
+enum {
+    S_INSTANTIATED = 1 << 0, S_INIT = 1 << 1, S_STEP_COMPLETE = 1 << 2,
+    S_STEP_FAILED = 1 << 3, S_TERMINATED = 1 << 4,
+};
+#define S_ANY (S_INSTANTIATED | S_INIT | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED)
+#define S_GET (S_INIT | S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED)
+
+static const char *state_name(int s) {
+    switch (s) {
+    case S_INSTANTIATED: return "Instantiated";
+    case S_INIT: return "InitializationMode";
+    case S_STEP_COMPLETE: return "StepComplete";
+    case S_STEP_FAILED: return "StepFailed";
+    default: return "Terminated";
+    }
+}
+
+#define STATE_MAGIC 0x53544154u
+#define INSTANCE_MAGIC 0x43415448u
+
+typedef struct FmuState {
+    uint32_t magic;
+    void *py;                   /* the slave's state object */
+    void *blob;                 /* its bytes (cached by fmi2SerializedFMUstateSize) */
+    const char *data;
+    size_t n;
+    struct FmuState *next;
+} FmuState;
+
+typedef struct {
+    uint32_t magic;
+    char *name;
+    fmi2CallbackFunctions cb;
+    int logging_on;
+    int state;
+    void *slave;
+    BridgeBuffers buf;
+    double start_time, last_time;
+    FmuState *states;
+} Instance;
+
+/* ---- logging: text to the host as data ("%s"), never as its format ------------------ */
+static void host_log(Instance *c, fmi2Status status, const char *category, const char *msg) {
+    if (!c->cb.logger || (status == fmi2OK && !c->logging_on))
+        return;
+    c->cb.logger(c->cb.componentEnvironment, c->name, status, category, "%s", msg);
+}
+
+static void logf_(Instance *c, fmi2Status status, const char *fmt, ...) {
+    char msg[2048];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    host_log(c, status, status >= fmi2Error ? "logStatusError" : "logAll", msg);
+}
+
+static void bridge_logger(void *env, int status, const char *category, const char *msg) {
+    host_log((Instance *)env, (fmi2Status)status, category, msg);
+}
+
+/* ---- entry checks ------------------------------------------------------------------- */
+static int valid(fmi2Component c) {
+    return c && ((Instance *)c)->magic == INSTANCE_MAGIC;
+}
+
+#define ENTER(fn, allowed)                                                                  \
+    if (!valid(c)) return fmi2Error;                                                       \
+    Instance *S = (Instance *)c;                                                           \
+    if (!(S->state & (allowed))) {                                                         \
+        logf_(S, fmi2Error, "%s: not allowed in state %s (FMI 2.0 co-simulation state "    \
+              "machine); nothing was done", fn, state_name(S->state));                     \
+        return fmi2Error;                                                                  \
+    }
+
+#define NOT_NULL(fn, p)                                                                    \
+    if (!(p)) {                                                                            \
+        logf_(S, fmi2Error, "%s: argument %s must not be NULL", fn, #p);                   \
+        return fmi2Error;                                                                  \
+    }
+
+static const char *KIND_NAMES[] = {"Real", "Integer", "Boolean", "String"};
+
+/* 0 if every value reference is a variable of this kind; else logs and -1 */
+static int check_vrs(Instance *S, const char *fn, int kind, const fmi2ValueReference *vr,
+                     size_t nvr) {
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= N_VR || VARS[vr[i]].kind < 0) {
+            logf_(S, fmi2Error, "%s: no variable has value reference %u", fn, vr[i]);
+            return -1;
+        }
+        if (VARS[vr[i]].kind != kind) {
+            logf_(S, fmi2Error, "%s: value reference %u is %s, a %s", fn, vr[i],
+                  VARS[vr[i]].name, KIND_NAMES[VARS[vr[i]].kind]);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* FMI 2.0 section 4.2.4: which variables a set may change in which state. */
+static int check_settable(Instance *S, const char *fn, const fmi2ValueReference *vr,
+                          size_t nvr) {
+    for (size_t i = 0; i < nvr; i++) {
+        const Var *v = &VARS[vr[i]];
+        const char *why = NULL;
+        if (v->variability == V_CONSTANT)
+            why = "a constant: it cannot be set";
+        else if (v->causality != C_PARAMETER && v->causality != C_INPUT)
+            why = "not an input or parameter: it cannot be set";
+        else if (S->state == S_STEP_COMPLETE && v->causality == C_PARAMETER &&
+                 v->variability != V_TUNABLE)
+            why = "a fixed parameter: it can be set only before fmi2ExitInitializationMode "
+                  "(or after fmi2Reset)";
+        else if (!(S->state & (S_INSTANTIATED | S_INIT | S_STEP_COMPLETE)))
+            why = "not settable in this state";
+        if (why) {
+            logf_(S, fmi2Error, "%s: value reference %u (%s) is %s; state %s, nothing was "
+                  "set", fn, vr[i], v->name, why, state_name(S->state));
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* ---- finding and starting Python ---------------------------------------------------- */
+static pthread_mutex_t py_lock = PTHREAD_MUTEX_INITIALIZER;
+static const Bridge *bridge = NULL;
+
+typedef struct {
+    char version[32], libpython[4096], home[4096], executable[4096];
+    char *paths[256];
+    size_t n_paths;
+} Runtime;
+
+static void runtime_clear(Runtime *rt) {
+    for (size_t i = 0; i < rt->n_paths; i++)
+        free(rt->paths[i]);
+    memset(rt, 0, sizeof *rt);
+}
+
+static void runtime_line(Runtime *rt, char *line) {
+    line[strcspn(line, "\r\n")] = 0;
+    char *eq = strchr(line, '=');
+    if (!eq) return;
+    *eq = 0;
+    const char *k = line, *v = eq + 1;
+    if (!strcmp(k, "version")) snprintf(rt->version, sizeof rt->version, "%s", v);
+    else if (!strcmp(k, "libpython")) snprintf(rt->libpython, sizeof rt->libpython, "%s", v);
+    else if (!strcmp(k, "home")) snprintf(rt->home, sizeof rt->home, "%s", v);
+    else if (!strcmp(k, "executable")) snprintf(rt->executable, sizeof rt->executable, "%s", v);
+    else if (!strcmp(k, "path") && rt->n_paths < 256) rt->paths[rt->n_paths++] = strdup(v);
+}
+
+static int runtime_read(FILE *f, Runtime *rt) {
+    char line[4200];
+    while (fgets(line, sizeof line, f))
+        runtime_line(rt, line);
+    return rt->version[0] ? 0 : -1;
+}
+
+/* Ask an interpreter (a path, or a name looked up on PATH) for its runtime (PY_QUERY,
+ * the same question build_fmu.py asked the build Python). */
+static int runtime_ask(const char *python, Runtime *rt, char *err, size_t n_err) {
+    int fd[2];
+    if (pipe(fd) != 0) {
+        snprintf(err, n_err, "pipe: %s", strerror(errno));
+        return -1;
+    }
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_adddup2(&fa, fd[1], 1);
+    posix_spawn_file_actions_addclose(&fa, fd[0]);
+    char *argv[] = {(char *)python, "-I", "-c", PY_QUERY, NULL};
+    pid_t pid;
+    int rc = posix_spawnp(&pid, python, &fa, NULL, argv, environ);
+    posix_spawn_file_actions_destroy(&fa);
+    close(fd[1]);
+    if (rc != 0) {
+        close(fd[0]);
+        snprintf(err, n_err, "cannot run %s: %s", python, strerror(rc));
+        return -1;
+    }
+    FILE *f = fdopen(fd[0], "r");
+    int ok = f ? runtime_read(f, rt) : -1;
+    if (f) fclose(f); else close(fd[0]);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    if (ok != 0 || !WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+        snprintf(err, n_err, "%s did not answer (exit status %d)", python,
+                 WIFEXITED(status) ? WEXITSTATUS(status) : -1);
+        return -1;
+    }
+    return 0;
+}
+
+static const char *own_path(void) {
+    static char path[4096];
+    Dl_info info;
+    if (!path[0] && dladdr((void *)&fmi2GetVersion, &info) && info.dli_fname)
+        snprintf(path, sizeof path, "%s", info.dli_fname);
+    return path;
+}
+
+/* Load the bridge (and a Python, if the process has none). 0, or -1 with err set. */
+static int python_ready(const char *resources, char *err, size_t n_err) {
+    pthread_mutex_lock(&py_lock);
+    if (bridge) {
+        pthread_mutex_unlock(&py_lock);
+        return 0;
+    }
+    Runtime rt;
+    memset(&rt, 0, sizeof rt);
+    int rc = -1;
+    char why[4096] = "";
+    const char *(*get_version)(void) = (const char *(*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
+    if (!get_version) {    /* no Python in the process: find one and make it global */
+        const char *override = getenv("CATHETER_FMU_PYTHON");
+        char file[4200];
+        snprintf(file, sizeof file, "%s/python_runtime.txt", resources);
+        if (override && *override) {
+            if (runtime_ask(override, &rt, why, sizeof why) != 0) {
+                snprintf(err, n_err, "CATHETER_FMU_PYTHON=%s: %s", override, why);
+                goto done;
+            }
+        } else {
+            /* the build interpreter, recorded in resources/python_runtime.txt */
+            FILE *f = fopen(file, "r");
+            int have = f && runtime_read(f, &rt) == 0 && access(rt.libpython, R_OK) == 0;
+            if (f) fclose(f);
+            if (!have) {
+                runtime_clear(&rt);
+                if (runtime_ask("python3", &rt, why, sizeof why) != 0) {
+                    snprintf(err, n_err, "the Python recorded at build time (%s) is gone "
+                             "and python3 on PATH failed: %s. Set CATHETER_FMU_PYTHON to a "
+                             "Python 3.%d interpreter built with a shared libpython, or "
+                             "rebuild the FMU", file, why, PY_MINOR);
+                    goto done;
+                }
+            }
+        }
+        char want[16];
+        snprintf(want, sizeof want, "3.%d", PY_MINOR);
+        if (strcmp(rt.version, want) != 0) {
+            snprintf(err, n_err, "this FMU was built for Python %s; the Python found (%s) is "
+                     "%s. Rebuild the FMU with that Python, or set CATHETER_FMU_PYTHON to a "
+                     "Python %s", want, rt.executable, rt.version, want);
+            goto done;
+        }
+        if (!rt.libpython[0]) {
+            snprintf(err, n_err, "the Python found (%s) has no shared libpython (a build "
+                     "without --enable-shared): set CATHETER_FMU_PYTHON to a Python %s "
+                     "with a shared libpython", rt.executable, want);
+            goto done;
+        }
+        if (!dlopen(rt.libpython, RTLD_NOW | RTLD_GLOBAL)) {
+            snprintf(err, n_err, "cannot load %s: %s", rt.libpython, dlerror());
+            goto done;
+        }
+        get_version = (const char *(*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
+    }
+    if (!get_version) {
+        snprintf(err, n_err, "no Py_GetVersion in the process after loading libpython");
+        goto done;
+    }
+    {
+        const char *v = get_version();
+        char want[16];
+        snprintf(want, sizeof want, "3.%d.", PY_MINOR);
+        if (strncmp(v, want, strlen(want)) != 0) {
+            snprintf(err, n_err, "this FMU was built for Python 3.%d; the process runs "
+                     "Python %.20s. Rebuild the FMU with that Python", PY_MINOR, v);
+            goto done;
+        }
+    }
+    {
+        char lib[4200];
+        snprintf(lib, sizeof lib, "%s", own_path());
+        size_t L = strlen(lib);
+        if (L > 3 && !strcmp(lib + L - 3, ".so"))
+            lib[L - 3] = 0;
+        strncat(lib, "_py.so", sizeof lib - strlen(lib) - 1);
+        void *h = dlopen(lib, RTLD_NOW | RTLD_LOCAL);
+        bridge_entry_fn entry = h ? (bridge_entry_fn)dlsym(h, BRIDGE_ENTRY) : NULL;
+        if (!entry) {
+            snprintf(err, n_err, "cannot load the FMU's Python bridge %s: %s", lib, dlerror());
+            goto done;
+        }
+        const Bridge *b = entry();
+        if (b->abi != BRIDGE_ABI) {
+            snprintf(err, n_err, "%s: bridge ABI %d, expected %d (a mixed build)", lib, b->abi,
+                     BRIDGE_ABI);
+            goto done;
+        }
+        BridgeStart cfg = {rt.home, rt.executable, (const char *const *)rt.paths, rt.n_paths};
+        if (b->start(&cfg, err, n_err) != 0)
+            goto done;
+        bridge = b;
+        rc = 0;
+    }
+done:
+    runtime_clear(&rt);
+    pthread_mutex_unlock(&py_lock);
+    return rc;
+}
+
+/* ---- resource locations ------------------------------------------------------------- */
+static int hexval(char ch) {
+    if (ch >= '0' && ch <= '9') return ch - '0';
+    if (ch >= 'a' && ch <= 'f') return ch - 'a' + 10;
+    if (ch >= 'A' && ch <= 'F') return ch - 'A' + 10;
+    return -1;
+}
+
+/* A resource location (file:///p, file:/p, file://localhost/p, percent-encoded, or a
+ * plain absolute path; NULL or "": ../../resources beside this library) as a directory
+ * path. 0, or -1 with err set. */
+static int resource_path(const char *uri, char *out, size_t n, char *err, size_t n_err) {
+    const char *p;
+    char tmp[4096];
+    if (!uri || !*uri) {
+        snprintf(tmp, sizeof tmp, "%s", own_path());
+        for (int k = 0; k < 3; k++) {   /* .../binaries/linux64/<id>.so -> ... */
+            char *slash = strrchr(tmp, '/');
+            if (!slash) break;
+            *slash = 0;
+        }
+        snprintf(out, n, "%s/resources", tmp);
+        return 0;
+    }
+    if (!strncmp(uri, "file://localhost/", 17)) p = uri + 16;
+    else if (!strncmp(uri, "file:///", 8)) p = uri + 7;
+    else if (!strncmp(uri, "file://", 7)) {
+        snprintf(err, n_err, "resource location %s: a file URI with a host other than "
+                 "localhost is not a local folder", uri);
+        return -1;
+    } else if (!strncmp(uri, "file:/", 6)) p = uri + 5;
+    else if (uri[0] == '/') p = uri;
+    else {
+        snprintf(err, n_err, "resource location %s: not a file URI", uri);
+        return -1;
+    }
+    size_t k = 0;
+    for (; *p && k + 1 < n; p++) {
+        int hi, lo;
+        if (*p == '%' && (hi = hexval(p[1])) >= 0 && (lo = hexval(p[2])) >= 0) {
+            out[k++] = (char)(hi * 16 + lo);
+            p += 2;
+        } else {
+            out[k++] = *p;
+        }
+    }
+    out[k] = 0;
+    while (k > 1 && out[k - 1] == '/')
+        out[--k] = 0;
+    return 0;
+}
+
+/* ---- instances ---------------------------------------------------------------------- */
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn) {
+    if (!functions || !functions->logger)
+        return NULL;   /* nobody to tell why: FMI 2 requires a logger */
+    Instance tmp = {0};
+    tmp.cb = *functions;
+    tmp.name = (char *)(instanceName ? instanceName : "(null)");
+    tmp.logging_on = loggingOn != fmi2False;
+    char err[8192] = "", res[4096];
+    if (!instanceName || !*instanceName) {
+        logf_(&tmp, fmi2Error, "fmi2Instantiate: instanceName must be a non-empty string");
+        return NULL;
+    }
+    if (fmuType != fmi2CoSimulation) {
+        logf_(&tmp, fmi2Error, "fmi2Instantiate: this FMU is for co-simulation only "
+              "(fmuType %d)", (int)fmuType);
+        return NULL;
+    }
+    if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
+        logf_(&tmp, fmi2Error, "fmi2Instantiate: GUID %s does not match this FMU's %s (a "
+              "modelDescription of another build?)", fmuGUID ? fmuGUID : "(null)", MODEL_GUID);
+        return NULL;
+    }
+    if (resource_path(fmuResourceLocation, res, sizeof res, err, sizeof err) != 0) {
+        logf_(&tmp, fmi2Error, "fmi2Instantiate: %s", err);
+        return NULL;
+    }
+    struct stat st;
+    if (stat(res, &st) != 0 || !S_ISDIR(st.st_mode)) {
+        logf_(&tmp, fmi2Error, "fmi2Instantiate: resource folder %s (from %s) does not exist",
+              res, fmuResourceLocation ? fmuResourceLocation : "(none: beside the binary)");
+        return NULL;
+    }
+    if (python_ready(res, err, sizeof err) != 0) {
+        logf_(&tmp, fmi2Error, "fmi2Instantiate: %s", err);
+        return NULL;
+    }
+    Instance *c = calloc(1, sizeof *c);
+    if (!c || !(c->name = strdup(instanceName))) {
+        free(c);
+        logf_(&tmp, fmi2Error, "fmi2Instantiate: out of memory");
+        return NULL;
+    }
+    c->magic = INSTANCE_MAGIC;
+    c->cb = *functions;
+    c->logging_on = tmp.logging_on;
+    c->state = S_INSTANTIATED;
+    c->slave = bridge->create(res, PY_MODULE, PY_CLASS, instanceName, visible != fmi2False,
+                              bridge_logger, c, &c->buf);
+    if (!c->slave) {
+        free(c->name);
+        free(c);
+        return NULL;   /* the bridge logged why */
+    }
+    if (c->buf.real && c->buf.n < N_VR)
+        memset(&c->buf, 0, sizeof c->buf);   /* too short for this table: use the methods */
+    return c;
+}
+
+static void free_states(Instance *S) {
+    for (FmuState *s = S->states, *next; s; s = next) {
+        next = s->next;
+        bridge->state_free(s->py);
+        bridge->state_free(s->blob);
+        s->magic = 0;
+        free(s);
+    }
+    S->states = NULL;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    if (!valid(c)) return;
+    Instance *S = (Instance *)c;
+    free_states(S);
+    bridge->destroy(S->slave);
+    S->magic = 0;
+    free(S->name);
+    free(S);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    ENTER("fmi2SetDebugLogging", S_ANY)
+    if (nCategories > 0)
+        NOT_NULL("fmi2SetDebugLogging", categories)
+    S->logging_on = loggingOn != fmi2False;
+    return fmi2OK;
+}
+
+/* ---- the lifecycle ------------------------------------------------------------------ */
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    (void)toleranceDefined; (void)tolerance;
+    ENTER("fmi2SetupExperiment", S_INSTANTIATED)
+    if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime))) {
+        logf_(S, fmi2Error, "fmi2SetupExperiment: bad times startTime = %.17g, stopTime = "
+              "%.17g: need a finite start and stop >= start", startTime, stopTime);
+        return fmi2Error;
+    }
+    int st = bridge->call(S->slave, M_SETUP_EXPERIMENT, startTime, stopTime,
+                          stopTimeDefined != fmi2False);
+    if (st <= fmi2Warning)
+        S->start_time = S->last_time = startTime;
+    return (fmi2Status)st;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    ENTER("fmi2EnterInitializationMode", S_INSTANTIATED)
+    int st = bridge->call(S->slave, M_ENTER_INIT, 0, 0, 0);
+    if (st <= fmi2Warning)
+        S->state = S_INIT;
+    return (fmi2Status)st;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    ENTER("fmi2ExitInitializationMode", S_INIT)
+    int st = bridge->call(S->slave, M_EXIT_INIT, 0, 0, 0);
+    if (st <= fmi2Warning) {
+        S->state = S_STEP_COMPLETE;
+        S->last_time = bridge->time(S->slave, S->start_time);
+    } else {   /* refused (bad parameters: logged); fix them and call again */
+        st = fmi2Error;
+    }
+    return (fmi2Status)st;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    ENTER("fmi2Terminate", S_STEP_COMPLETE | S_STEP_FAILED)
+    int st = bridge->call(S->slave, M_TERMINATE, 0, 0, 0);
+    S->state = S_TERMINATED;
+    return st <= fmi2Warning ? (fmi2Status)st : fmi2Error;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    ENTER("fmi2Reset", S_ANY)
+    BridgeBuffers nb;
+    int st = bridge->reset(S->slave, &nb);
+    if (st > fmi2Warning)
+        return fmi2Error;    /* the old slave object stays */
+    S->buf = (nb.real && nb.n >= N_VR) ? nb : (BridgeBuffers){0};
+    S->state = S_INSTANTIATED;
+    S->start_time = S->last_time = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentCommunicationPoint) {
+    (void)noSetFMUStatePriorToCurrentCommunicationPoint;
+    ENTER("fmi2DoStep", S_STEP_COMPLETE)
+    int st = bridge->call(S->slave, M_DO_STEP, currentCommunicationPoint,
+                          communicationStepSize, 0);
+    if (st <= fmi2Warning) {
+        S->last_time = currentCommunicationPoint + communicationStepSize;
+    } else if (st == fmi2Discard) {
+        /* refused before anything changed (logged): the instance is still at its
+         * communication point and may step again, fmi2Terminated stays false */
+        S->last_time = bridge->time(S->slave, S->last_time);
+    } else {
+        S->state = S_STEP_FAILED;
+    }
+    return (fmi2Status)st;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    ENTER("fmi2CancelStep", S_ANY)
+    logf_(S, fmi2Error, "fmi2CancelStep: fmi2DoStep never returns fmi2Pending here");
+    return fmi2Error;
+}
+
+/* ---- getters and setters ------------------------------------------------------------ */
+#define GET_BODY(fn, KIND, T, FIELD)                                                       \
+    ENTER(fn, S_GET)                                                                       \
+    if (nvr == 0) return fmi2OK;                                                           \
+    NOT_NULL(fn, vr) NOT_NULL(fn, value)                                                   \
+    if (check_vrs(S, fn, KIND, vr, nvr) != 0) return fmi2Error;                            \
+    if (S->buf.real && S->state != S_INIT) {   /* the face's buffers hold the values */    \
+        for (size_t i = 0; i < nvr; i++) value[i] = (T)S->buf.FIELD[vr[i]];                \
+        return fmi2OK;                                                                     \
+    }                                                                                      \
+    return (fmi2Status)bridge->get(S->slave, KIND, vr, nvr, value);
+
+#define SET_BODY(fn, KIND, FIELD, CONV)                                                    \
+    ENTER(fn, S_INSTANTIATED | S_INIT | S_STEP_COMPLETE)                                   \
+    if (nvr == 0) return fmi2OK;                                                           \
+    NOT_NULL(fn, vr) NOT_NULL(fn, value)                                                   \
+    if (check_vrs(S, fn, KIND, vr, nvr) != 0) return fmi2Error;                            \
+    if (check_settable(S, fn, vr, nvr) != 0) return fmi2Error;                             \
+    if (S->buf.real) {                                                                     \
+        for (size_t i = 0; i < nvr; i++) {                                                 \
+            S->buf.FIELD[vr[i]] = CONV(value[i]);                                          \
+            S->buf.changed[vr[i]] = 1;                                                     \
+        }                                                                                  \
+        return fmi2OK;                                                                     \
+    }                                                                                      \
+    return (fmi2Status)bridge->set(S->slave, KIND, vr, nvr, value);
+
+#define AS_IS(x) (x)
+#define AS_BOOL(x) ((x) != fmi2False)
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[]) {
+    GET_BODY("fmi2GetReal", K_REAL, fmi2Real, real)
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[]) {
+    GET_BODY("fmi2GetInteger", K_INTEGER, fmi2Integer, integer)
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[]) {
+    GET_BODY("fmi2GetBoolean", K_BOOLEAN, fmi2Boolean, boolean)
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[]) {
+    ENTER("fmi2GetString", S_GET)
+    if (nvr == 0) return fmi2OK;
+    NOT_NULL("fmi2GetString", vr) NOT_NULL("fmi2GetString", value)
+    if (check_vrs(S, "fmi2GetString", K_STRING, vr, nvr) != 0) return fmi2Error;
+    return (fmi2Status)bridge->get(S->slave, K_STRING, vr, nvr, value);
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+    SET_BODY("fmi2SetReal", K_REAL, real, AS_IS)
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[]) {
+    SET_BODY("fmi2SetInteger", K_INTEGER, integer, AS_IS)
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[]) {
+    SET_BODY("fmi2SetBoolean", K_BOOLEAN, boolean, AS_BOOL)
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[]) {
+    ENTER("fmi2SetString", S_INSTANTIATED | S_INIT | S_STEP_COMPLETE)
+    if (nvr == 0) return fmi2OK;
+    NOT_NULL("fmi2SetString", vr) NOT_NULL("fmi2SetString", value)
+    if (check_vrs(S, "fmi2SetString", K_STRING, vr, nvr) != 0) return fmi2Error;
+    if (check_settable(S, "fmi2SetString", vr, nvr) != 0) return fmi2Error;
+    for (size_t i = 0; i < nvr; i++)
+        NOT_NULL("fmi2SetString", value[i])
+    return (fmi2Status)bridge->set(S->slave, K_STRING, vr, nvr, value);
+}
+
+/* ---- status ------------------------------------------------------------------------- */
+#define STATUS_STATES (S_STEP_COMPLETE | S_STEP_FAILED | S_TERMINATED)
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    ENTER("fmi2GetStatus", STATUS_STATES)
+    NOT_NULL("fmi2GetStatus", value)
+    logf_(S, fmi2Discard, "fmi2GetStatus(%d): only for fmi2DoStep returning fmi2Pending, "
+          "which it never does here", (int)s);
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    ENTER("fmi2GetRealStatus", STATUS_STATES)
+    NOT_NULL("fmi2GetRealStatus", value)
+    if (s != fmi2LastSuccessfulTime) {
+        logf_(S, fmi2Discard, "fmi2GetRealStatus: kind %d is not a Real status", (int)s);
+        return fmi2Discard;
+    }
+    *value = S->last_time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    ENTER("fmi2GetIntegerStatus", STATUS_STATES)
+    NOT_NULL("fmi2GetIntegerStatus", value)
+    logf_(S, fmi2Discard, "fmi2GetIntegerStatus: there is no Integer status (kind %d)", (int)s);
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    ENTER("fmi2GetBooleanStatus", STATUS_STATES)
+    NOT_NULL("fmi2GetBooleanStatus", value)
+    if (s != fmi2Terminated) {
+        logf_(S, fmi2Discard, "fmi2GetBooleanStatus: kind %d is not a Boolean status", (int)s);
+        return fmi2Discard;
+    }
+    *value = fmi2False;   /* a refused step is recoverable: the FMU never asks to stop */
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    ENTER("fmi2GetStringStatus", STATUS_STATES)
+    NOT_NULL("fmi2GetStringStatus", value)
+    logf_(S, fmi2Discard, "fmi2GetStringStatus: only for fmi2Pending (kind %d)", (int)s);
+    return fmi2Discard;
+}
+
+/* ---- FMU states --------------------------------------------------------------------- */
+static FmuState *find_state(Instance *S, fmi2FMUstate p) {
+    for (FmuState *s = S->states; s; s = s->next)
+        if ((void *)s == p)
+            return s;
+    return NULL;
+}
+
+static void drop_blob(FmuState *s) {
+    if (s->blob) bridge->state_free(s->blob);
+    s->blob = NULL;
+    s->data = NULL;
+    s->n = 0;
+}
+
+/* The state *p if it is one of this instance's, a new one if *p is NULL; else NULL. */
+static FmuState *state_slot(Instance *S, const char *fn, fmi2FMUstate *p) {
+    if (*p) {
+        FmuState *s = find_state(S, *p);
+        if (!s)
+            logf_(S, fmi2Error, "%s: %p is not an FMU state of this instance (pass NULL for "
+                  "a new one)", fn, *p);
+        return s;
+    }
+    FmuState *s = calloc(1, sizeof *s);
+    if (!s) {
+        logf_(S, fmi2Error, "%s: out of memory", fn);
+        return NULL;
+    }
+    s->magic = STATE_MAGIC;
+    s->next = S->states;
+    S->states = s;
+    return s;
+}
+
+static void unlink_state(Instance *S, FmuState *s) {
+    for (FmuState **q = &S->states; *q; q = &(*q)->next)
+        if (*q == s) { *q = s->next; break; }
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    ENTER("fmi2GetFMUstate", S_ANY)
+    NOT_NULL("fmi2GetFMUstate", FMUstate)
+    int fresh = *FMUstate == NULL;
+    FmuState *s = state_slot(S, "fmi2GetFMUstate", FMUstate);
+    if (!s) return fmi2Error;
+    void *py = NULL;
+    if (bridge->state_get(S->slave, &py) > fmi2Warning) {
+        if (fresh) { unlink_state(S, s); free(s); }
+        return fmi2Error;
+    }
+    bridge->state_free(s->py);   /* reusing a state: the old one goes (no leak) */
+    drop_blob(s);
+    s->py = py;
+    *FMUstate = s;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    ENTER("fmi2SetFMUstate", S_ANY)
+    NOT_NULL("fmi2SetFMUstate", FMUstate)
+    FmuState *s = find_state(S, FMUstate);
+    if (!s) {
+        logf_(S, fmi2Error, "fmi2SetFMUstate: %p is not an FMU state of this instance",
+              FMUstate);
+        return fmi2Error;
+    }
+    if (bridge->state_set(S->slave, s->py) > fmi2Warning)
+        return fmi2Error;    /* the face left the instance as it was */
+    if (S->state & (S_STEP_FAILED | S_TERMINATED))
+        S->state = S_STEP_COMPLETE;
+    S->last_time = bridge->time(S->slave, S->last_time);
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    ENTER("fmi2FreeFMUstate", S_ANY)
+    if (!FMUstate || !*FMUstate) return fmi2OK;
+    FmuState *s = find_state(S, *FMUstate);
+    if (!s) {
+        logf_(S, fmi2Error, "fmi2FreeFMUstate: %p is not an FMU state of this instance",
+              *FMUstate);
+        return fmi2Error;
+    }
+    unlink_state(S, s);
+    bridge->state_free(s->py);
+    drop_blob(s);
+    s->magic = 0;
+    free(s);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+static int state_blob(Instance *S, FmuState *s) {
+    if (s->blob) return fmi2OK;
+    return bridge->state_bytes(S->slave, s->py, &s->blob, &s->data, &s->n) > fmi2Warning
+           ? fmi2Error : fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+    ENTER("fmi2SerializedFMUstateSize", S_ANY)
+    NOT_NULL("fmi2SerializedFMUstateSize", FMUstate) NOT_NULL("fmi2SerializedFMUstateSize", size)
+    FmuState *s = find_state(S, FMUstate);
+    if (!s) {
+        logf_(S, fmi2Error, "fmi2SerializedFMUstateSize: %p is not an FMU state of this "
+              "instance", FMUstate);
+        return fmi2Error;
+    }
+    if (state_blob(S, s) != fmi2OK) return fmi2Error;
+    *size = s->n;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serialized[],
+                                 size_t size) {
+    ENTER("fmi2SerializeFMUstate", S_ANY)
+    NOT_NULL("fmi2SerializeFMUstate", FMUstate) NOT_NULL("fmi2SerializeFMUstate", serialized)
+    FmuState *s = find_state(S, FMUstate);
+    if (!s) {
+        logf_(S, fmi2Error, "fmi2SerializeFMUstate: %p is not an FMU state of this instance",
+              FMUstate);
+        return fmi2Error;
+    }
+    if (state_blob(S, s) != fmi2OK) return fmi2Error;
+    if (size < s->n) {
+        logf_(S, fmi2Error, "fmi2SerializeFMUstate: buffer of %zu bytes, the state needs %zu "
+              "(fmi2SerializedFMUstateSize)", size, s->n);
+        return fmi2Error;
+    }
+    memcpy(serialized, s->data, s->n);
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serialized[], size_t size,
+                                   fmi2FMUstate *FMUstate) {
+    ENTER("fmi2DeSerializeFMUstate", S_ANY)
+    NOT_NULL("fmi2DeSerializeFMUstate", FMUstate)
+    if (size > 0)
+        NOT_NULL("fmi2DeSerializeFMUstate", serialized)
+    void *py = NULL;
+    if (bridge->state_from_bytes(S->slave, size ? serialized : "", size, &py) > fmi2Warning)
+        return fmi2Error;   /* the face says why (truncated, another build, ...) */
+    int fresh = *FMUstate == NULL;
+    FmuState *s = state_slot(S, "fmi2DeSerializeFMUstate", FMUstate);
+    if (!s) {
+        bridge->state_free(py);
+        return fmi2Error;
+    }
+    (void)fresh;
+    bridge->state_free(s->py);
+    drop_blob(s);
+    s->py = py;
+    *FMUstate = s;
+    return fmi2OK;
+}
+
+/* ---- not provided (the modelDescription says so) ------------------------------------- */
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[],
+                                        size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[]) {
+    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown;
+    (void)dvUnknown;
+    ENTER("fmi2GetDirectionalDerivative", S_ANY)
+    logf_(S, fmi2Error, "fmi2GetDirectionalDerivative: not provided "
+          "(providesDirectionalDerivative is false)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[]) {
+    (void)vr; (void)nvr; (void)order; (void)value;
+    ENTER("fmi2SetRealInputDerivatives", S_ANY)
+    logf_(S, fmi2Error, "fmi2SetRealInputDerivatives: not provided "
+          "(canInterpolateInputs is false)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[],
+                                        fmi2Real value[]) {
+    (void)vr; (void)nvr; (void)order; (void)value;
+    ENTER("fmi2GetRealOutputDerivatives", S_ANY)
+    logf_(S, fmi2Error, "fmi2GetRealOutputDerivatives: not provided "
+          "(maxOutputDerivativeOrder is 0)");
+    return fmi2Error;
+}

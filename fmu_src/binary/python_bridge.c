@@ -1,0 +1,504 @@
+/* The Python side of the FMU's binary (README.md): calls a pythonfmu slave object
+ * through the Python C API. Every entry takes the GIL (PyGILState_Ensure, so any host
+ * thread may call), turns a Python exception into fmi2Error with the message logged
+ * (the object stays alive), and forwards the slave's log queue as data. Python is
+ * started here only when the process has none, and never finalized. */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <string.h>
+
+#include "bridge.h"
+
+enum { ST_OK = 0, ST_WARNING = 1, ST_DISCARD = 2, ST_ERROR = 3, ST_FATAL = 4 };
+
+typedef struct {
+    PyObject *cls, *obj, *queue;
+    PyObject *bufs[4];             /* Real, Integer, Boolean, Changed: the arrays */
+    Py_buffer views[4];
+    int have_views;
+    bridge_log_fn log;
+    void *env;
+    char *resources, *instance_name;
+    int visible;
+} Slave;
+
+static const char *BUF_KEYS[4] = {"Real", "Integer", "Boolean", "Changed"};
+static const char *BUF_FORMATS[4] = {"d", "i", "i", "B"};
+
+static void say(Slave *s, int status, const char *fmt, ...) {
+    char msg[2048];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    s->log(s->env, status, status >= ST_ERROR ? "logStatusError" : "logAll", msg);
+}
+
+/* Log the pending Python exception (where: the FMI call) and clear it. */
+static int py_error(Slave *s, const char *where) {
+    PyObject *type, *value, *tb;
+    PyErr_Fetch(&type, &value, &tb);
+    PyErr_NormalizeException(&type, &value, &tb);
+    const char *tname = type ? ((PyTypeObject *)type)->tp_name : "error";
+    PyObject *str = value ? PyObject_Str(value) : NULL;
+    const char *text = str ? PyUnicode_AsUTF8(str) : NULL;
+    if (!text) { PyErr_Clear(); text = "(no message)"; }
+    say(s, ST_ERROR, "%s: %s: %s", where, tname, text);
+    Py_XDECREF(str);
+    Py_XDECREF(type);
+    Py_XDECREF(value);
+    Py_XDECREF(tb);
+    return ST_ERROR;
+}
+
+/* Forward and empty slave.log_queue (pythonfmu's LogMsg: status, category, msg). */
+static void drain_log(Slave *s) {
+    if (!s->queue || !PyList_Check(s->queue))
+        return;
+    Py_ssize_t n = PyList_GET_SIZE(s->queue);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        PyObject *m = PyList_GET_ITEM(s->queue, i);
+        PyObject *st = PyObject_GetAttrString(m, "status");
+        PyObject *cat = PyObject_GetAttrString(m, "category");
+        PyObject *txt = PyObject_GetAttrString(m, "msg");
+        long status = st ? PyLong_AsLong(st) : ST_OK;
+        PyObject *txts = txt ? PyObject_Str(txt) : NULL;
+        const char *t = txts ? PyUnicode_AsUTF8(txts) : NULL;
+        const char *c = (cat && PyUnicode_Check(cat)) ? PyUnicode_AsUTF8(cat) : NULL;
+        if (PyErr_Occurred())
+            PyErr_Clear();
+        s->log(s->env, (int)(status < 0 || status > ST_FATAL ? ST_ERROR : status),
+               c ? c : "logAll", t ? t : "(unreadable message)");
+        Py_XDECREF(st);
+        Py_XDECREF(cat);
+        Py_XDECREF(txt);
+        Py_XDECREF(txts);
+    }
+    if (PyList_SetSlice(s->queue, 0, n, NULL) < 0)
+        PyErr_Clear();
+}
+
+/* ---- starting Python --------------------------------------------------------------- */
+static int start(const BridgeStart *cfg, char *err, size_t n_err) {
+    if (Py_IsInitialized())
+        return 0;  /* fmpy, libcosimpy, ...: use the host's Python, load nothing */
+    PyConfig config;
+    PyConfig_InitPythonConfig(&config);
+    config.install_signal_handlers = 0;   /* the host's signals stay the host's */
+    config.parse_argv = 0;
+    config.module_search_paths_set = 1;
+    PyStatus st = PyConfig_SetBytesString(&config, &config.home, cfg->home);
+    if (!PyStatus_Exception(st) && cfg->executable && *cfg->executable)
+        st = PyConfig_SetBytesString(&config, &config.executable, cfg->executable);
+    for (size_t i = 0; i < cfg->n_paths && !PyStatus_Exception(st); i++) {
+        wchar_t *w = Py_DecodeLocale(cfg->paths[i], NULL);
+        if (!w) {
+            snprintf(err, n_err, "cannot decode the path %s", cfg->paths[i]);
+            PyConfig_Clear(&config);
+            return -1;
+        }
+        st = PyWideStringList_Append(&config.module_search_paths, w);
+        PyMem_RawFree(w);
+    }
+    if (!PyStatus_Exception(st))
+        st = Py_InitializeFromConfig(&config);
+    PyConfig_Clear(&config);
+    if (PyStatus_Exception(st)) {
+        snprintf(err, n_err, "Python did not start: %s%s%s",
+                 st.func ? st.func : "", st.func ? ": " : "", st.err_msg ? st.err_msg : "");
+        return -1;
+    }
+    PyEval_SaveThread();  /* release the GIL: every call takes it with PyGILState_Ensure */
+    return 0;
+}
+
+/* ---- buffers ----------------------------------------------------------------------- */
+static void release_views(Slave *s) {
+    if (s->have_views)
+        for (int k = 0; k < 4; k++)
+            PyBuffer_Release(&s->views[k]);
+    for (int k = 0; k < 4; k++)
+        Py_CLEAR(s->bufs[k]);
+    s->have_views = 0;
+}
+
+/* Take the slave's buffers if it offers them (_fmi_buffers), checking type and size. */
+static int take_views(Slave *s, BridgeBuffers *b) {
+    memset(b, 0, sizeof *b);
+    if (!PyObject_HasAttrString(s->obj, "_fmi_buffers"))
+        return 0;
+    PyObject *d = PyObject_CallMethod(s->obj, "_fmi_buffers", NULL);
+    if (!d)
+        return py_error(s, "fmi2Instantiate (_fmi_buffers)");
+    int got = 0;
+    Py_ssize_t n = -1;
+    for (int k = 0; k < 4; k++) {
+        PyObject *a = PyDict_Check(d) ? PyDict_GetItemString(d, BUF_KEYS[k]) : NULL;
+        if (!a) break;
+        if (PyObject_GetBuffer(a, &s->views[k], PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS |
+                               PyBUF_FORMAT) < 0) {
+            PyErr_Clear();
+            break;
+        }
+        Py_buffer *v = &s->views[k];
+        Py_ssize_t len = v->len / (v->itemsize ? v->itemsize : 1);
+        if (strcmp(v->format, BUF_FORMATS[k]) != 0 || (n >= 0 && len != n)) {
+            PyBuffer_Release(v);
+            break;
+        }
+        n = len;
+        Py_INCREF(a);
+        s->bufs[k] = a;
+        got++;
+    }
+    Py_DECREF(d);
+    if (got != 4) {
+        for (int k = 0; k < got; k++) {
+            PyBuffer_Release(&s->views[k]);
+            Py_CLEAR(s->bufs[k]);
+        }
+        say(s, ST_WARNING, "_fmi_buffers() must return writable contiguous arrays "
+            "Real float64, Integer int32, Boolean int32, Changed uint8 of one length: "
+            "using the slave's get/set methods instead");
+        return 0;
+    }
+    s->have_views = 1;
+    b->real = s->views[0].buf;
+    b->integer = s->views[1].buf;
+    b->boolean = s->views[2].buf;
+    b->changed = s->views[3].buf;
+    b->n = (size_t)n;
+    return 0;
+}
+
+/* ---- slaves ------------------------------------------------------------------------ */
+static int construct(Slave *s, BridgeBuffers *b) {
+    PyObject *kw = Py_BuildValue("{s:N,s:s,s:O}", "instance_name",
+                                 PyUnicode_DecodeUTF8(s->instance_name,
+                                                      (Py_ssize_t)strlen(s->instance_name),
+                                                      "replace"),
+                                 "resources", s->resources, "visible",
+                                 s->visible ? Py_True : Py_False);
+    PyObject *args = PyTuple_New(0);
+    s->obj = (kw && args) ? PyObject_Call(s->cls, args, kw) : NULL;
+    Py_XDECREF(kw);
+    Py_XDECREF(args);
+    if (!s->obj)
+        return py_error(s, "fmi2Instantiate");
+    /* the face stops doubling % for this binary (it passes messages on as data) */
+    PyObject *tag = PyUnicode_FromString("catheter-c");
+    if (!tag || PyObject_SetAttrString(s->obj, "_fmi_binary", tag) < 0)
+        PyErr_Clear();
+    Py_XDECREF(tag);
+    s->queue = PyObject_GetAttrString(s->obj, "log_queue");
+    if (!s->queue)
+        PyErr_Clear();
+    drain_log(s);
+    return take_views(s, b);
+}
+
+static void *create(const char *resources, const char *module, const char *cls,
+                    const char *instance_name, int visible, bridge_log_fn log, void *env,
+                    BridgeBuffers *buffers) {
+    Slave *s = calloc(1, sizeof *s);
+    if (!s) return NULL;
+    s->log = log;
+    s->env = env;
+    s->visible = visible;
+    s->resources = strdup(resources);
+    s->instance_name = strdup(instance_name);
+    PyGILState_STATE g = PyGILState_Ensure();
+    int st = ST_ERROR;
+    /* the FMU's modules (names unique to this build) are found in its resources */
+    PyObject *path = PySys_GetObject("path");   /* borrowed */
+    PyObject *res = PyUnicode_DecodeFSDefault(resources);
+    if (path && res && PySequence_Contains(path, res) == 0)
+        PyList_Insert(path, 0, res);
+    Py_XDECREF(res);
+    PyObject *mod = PyImport_ImportModule(module);
+    if (!mod) {
+        py_error(s, "fmi2Instantiate (importing the model)");
+    } else {
+        /* the class, tagged before any instance exists: its __init__ already logs */
+        s->cls = PyObject_GetAttrString(mod, cls);
+        Py_DECREF(mod);
+        if (!s->cls) {
+            py_error(s, "fmi2Instantiate (the model class)");
+        } else {
+            PyObject *tag = PyUnicode_FromString("catheter-c");
+            if (!tag || PyObject_SetAttrString(s->cls, "_fmi_binary", tag) < 0)
+                PyErr_Clear();
+            Py_XDECREF(tag);
+            st = construct(s, buffers);
+        }
+    }
+    if (st >= ST_ERROR || !s->obj) {
+        release_views(s);
+        Py_CLEAR(s->obj);
+        Py_CLEAR(s->queue);
+        Py_CLEAR(s->cls);
+        PyGILState_Release(g);
+        free(s->resources);
+        free(s->instance_name);
+        free(s);
+        return NULL;
+    }
+    PyGILState_Release(g);
+    return s;
+}
+
+static int reset(void *p, BridgeBuffers *buffers) {
+    Slave *s = p;
+    PyGILState_STATE g = PyGILState_Ensure();
+    PyObject *old = s->obj, *oldq = s->queue;
+    PyObject *oldbufs[4];
+    Py_buffer oldviews[4];
+    int had = s->have_views;
+    memcpy(oldbufs, s->bufs, sizeof oldbufs);
+    memcpy(oldviews, s->views, sizeof oldviews);
+    memset(s->bufs, 0, sizeof s->bufs);
+    s->have_views = 0;
+    s->obj = NULL;
+    int st = construct(s, buffers);
+    if (st >= ST_ERROR || !s->obj) {   /* keep the old object: the instance is unharmed */
+        release_views(s);
+        Py_CLEAR(s->obj);
+        Py_CLEAR(s->queue);
+        s->obj = old;
+        s->queue = oldq;
+        memcpy(s->bufs, oldbufs, sizeof oldbufs);
+        memcpy(s->views, oldviews, sizeof oldviews);
+        s->have_views = had;
+        PyGILState_Release(g);
+        return ST_ERROR;
+    }
+    if (had)
+        for (int k = 0; k < 4; k++)
+            PyBuffer_Release(&oldviews[k]);
+    for (int k = 0; k < 4; k++)
+        Py_XDECREF(oldbufs[k]);
+    Py_XDECREF(old);
+    Py_XDECREF(oldq);
+    PyGILState_Release(g);
+    return ST_OK;
+}
+
+static void destroy(void *p) {
+    Slave *s = p;
+    if (!s) return;
+    PyGILState_STATE g = PyGILState_Ensure();   /* objects are released with the GIL */
+    release_views(s);
+    Py_CLEAR(s->queue);
+    Py_CLEAR(s->obj);
+    Py_CLEAR(s->cls);
+    PyGILState_Release(g);
+    free(s->resources);
+    free(s->instance_name);
+    free(s);
+}
+
+static const char *METHOD_NAMES[] = {"setup_experiment", "enter_initialization_mode",
+                                     "exit_initialization_mode", "do_step", "terminate"};
+static const char *FMI_NAMES[] = {"fmi2SetupExperiment", "fmi2EnterInitializationMode",
+                                  "fmi2ExitInitializationMode", "fmi2DoStep",
+                                  "fmi2Terminate"};
+
+/* A lifecycle call. do_step: True -> OK, False -> Discard; exit_initialization_mode:
+ * False -> Error (the face refuses bad parameters); an exception -> Error. */
+static int call(void *p, int method, double a, double b, int flag) {
+    Slave *s = p;
+    PyGILState_STATE g = PyGILState_Ensure();
+    PyObject *r;
+    const char *name = METHOD_NAMES[method];
+    switch (method) {
+    case M_SETUP_EXPERIMENT:
+        r = flag ? PyObject_CallMethod(s->obj, name, "(dd)", a, b)
+                 : PyObject_CallMethod(s->obj, name, "(dO)", a, Py_None);
+        break;
+    case M_DO_STEP:
+        r = PyObject_CallMethod(s->obj, name, "(dd)", a, b);
+        break;
+    default:
+        r = PyObject_CallMethod(s->obj, name, NULL);
+    }
+    int st = ST_OK;
+    if (!r) {
+        st = py_error(s, FMI_NAMES[method]);
+    } else {
+        if (method == M_DO_STEP && PyObject_IsTrue(r) != 1)
+            st = ST_DISCARD;
+        else if (method == M_EXIT_INIT && r == Py_False)
+            st = ST_ERROR;
+        Py_DECREF(r);
+    }
+    drain_log(s);
+    PyGILState_Release(g);
+    return st;
+}
+
+static const char *GETTERS[] = {"get_real", "get_integer", "get_boolean", "get_string"};
+static const char *SETTERS[] = {"set_real", "set_integer", "set_boolean", "set_string"};
+
+static PyObject *vr_list(const uint32_t *vr, size_t n) {
+    PyObject *l = PyList_New((Py_ssize_t)n);
+    for (size_t i = 0; l && i < n; i++)
+        PyList_SET_ITEM(l, (Py_ssize_t)i, PyLong_FromUnsignedLong(vr[i]));
+    return l;
+}
+
+/* Strings returned by get_string live until the next get_string of this slave. */
+static PyObject *string_keep = NULL;
+
+static int get(void *p, int kind, const uint32_t *vr, size_t n, void *out) {
+    Slave *s = p;
+    PyGILState_STATE g = PyGILState_Ensure();
+    int st = ST_OK;
+    PyObject *vrs = vr_list(vr, n);
+    PyObject *r = vrs ? PyObject_CallMethod(s->obj, GETTERS[kind], "(O)", vrs) : NULL;
+    Py_XDECREF(vrs);
+    PyObject *seq = r ? PySequence_Fast(r, "a list") : NULL;
+    if (!seq || (size_t)PySequence_Fast_GET_SIZE(seq) != n) {
+        if (!PyErr_Occurred())
+            PyErr_Format(PyExc_ValueError, "%s returned %zd values for %zu references",
+                         GETTERS[kind], seq ? PySequence_Fast_GET_SIZE(seq) : -1, n);
+        st = py_error(s, GETTERS[kind]);
+    } else {
+        if (kind == K_STRING) {
+            Py_XDECREF(string_keep);
+            string_keep = PyList_New(0);
+        }
+        for (size_t i = 0; i < n && st == ST_OK; i++) {
+            PyObject *x = PySequence_Fast_GET_ITEM(seq, (Py_ssize_t)i);
+            if (kind == K_REAL) {
+                ((double *)out)[i] = PyFloat_AsDouble(x);
+            } else if (kind == K_INTEGER) {
+                ((int32_t *)out)[i] = (int32_t)PyLong_AsLong(x);
+            } else if (kind == K_BOOLEAN) {
+                int t = PyObject_IsTrue(x);
+                ((int32_t *)out)[i] = t > 0;
+            } else {
+                PyObject *str = PyObject_Str(x);
+                ((const char **)out)[i] = str ? PyUnicode_AsUTF8(str) : "";
+                if (str) { PyList_Append(string_keep, str); Py_DECREF(str); }
+            }
+            if (PyErr_Occurred())
+                st = py_error(s, GETTERS[kind]);
+        }
+    }
+    Py_XDECREF(seq);
+    Py_XDECREF(r);
+    drain_log(s);
+    PyGILState_Release(g);
+    return st;
+}
+
+static int set(void *p, int kind, const uint32_t *vr, size_t n, const void *in) {
+    Slave *s = p;
+    PyGILState_STATE g = PyGILState_Ensure();
+    PyObject *vrs = vr_list(vr, n), *vals = PyList_New((Py_ssize_t)n);
+    for (size_t i = 0; vals && i < n; i++) {
+        PyObject *x = kind == K_REAL ? PyFloat_FromDouble(((const double *)in)[i])
+                    : kind == K_INTEGER ? PyLong_FromLong(((const int32_t *)in)[i])
+                    : kind == K_BOOLEAN ? PyBool_FromLong(((const int32_t *)in)[i])
+                    : PyUnicode_DecodeUTF8(((const char *const *)in)[i],
+                                           (Py_ssize_t)strlen(((const char *const *)in)[i]),
+                                           "replace");
+        PyList_SET_ITEM(vals, (Py_ssize_t)i, x);
+    }
+    PyObject *r = (vrs && vals) ? PyObject_CallMethod(s->obj, SETTERS[kind], "(OO)", vrs, vals)
+                                : NULL;
+    int st = r ? ST_OK : py_error(s, SETTERS[kind]);
+    Py_XDECREF(r);
+    Py_XDECREF(vrs);
+    Py_XDECREF(vals);
+    drain_log(s);
+    PyGILState_Release(g);
+    return st;
+}
+
+static double slave_time(void *p, double fallback) {
+    Slave *s = p;
+    PyGILState_STATE g = PyGILState_Ensure();
+    double t = fallback;
+    PyObject *x = PyObject_GetAttrString(s->obj, "time");
+    if (x && PyFloat_Check(x))
+        t = PyFloat_AsDouble(x);
+    if (PyErr_Occurred())
+        PyErr_Clear();
+    Py_XDECREF(x);
+    PyGILState_Release(g);
+    return t;
+}
+
+/* ---- FMU states -------------------------------------------------------------------- */
+static int state_get(void *p, void **state) {
+    Slave *s = p;
+    PyGILState_STATE g = PyGILState_Ensure();
+    PyObject *r = PyObject_CallMethod(s->obj, "_get_fmu_state", NULL);
+    int st = r ? ST_OK : py_error(s, "fmi2GetFMUstate");
+    *state = r;
+    drain_log(s);
+    PyGILState_Release(g);
+    return st;
+}
+
+static int state_set(void *p, void *state) {
+    Slave *s = p;
+    PyGILState_STATE g = PyGILState_Ensure();
+    PyObject *r = PyObject_CallMethod(s->obj, "_set_fmu_state", "(O)", (PyObject *)state);
+    /* the face says a refused state by False (or an exception) */
+    int st = !r ? py_error(s, "fmi2SetFMUstate") : r == Py_False ? ST_ERROR : ST_OK;
+    Py_XDECREF(r);
+    drain_log(s);
+    PyGILState_Release(g);
+    return st;
+}
+
+static void state_free(void *state) {
+    PyGILState_STATE g = PyGILState_Ensure();
+    Py_XDECREF((PyObject *)state);
+    PyGILState_Release(g);
+}
+
+static int state_bytes(void *p, void *state, void **blob, const char **data, size_t *n) {
+    Slave *s = p;
+    PyGILState_STATE g = PyGILState_Ensure();
+    PyObject *r = PyObject_CallMethod(s->cls, "_fmu_state_to_bytes", "(O)", (PyObject *)state);
+    int st = ST_OK;
+    if (!r || !PyBytes_Check(r)) {
+        if (r && !PyErr_Occurred())
+            PyErr_SetString(PyExc_TypeError, "_fmu_state_to_bytes must return bytes");
+        Py_XDECREF(r);
+        r = NULL;
+        st = py_error(s, "fmi2SerializeFMUstate");
+    } else {
+        *data = PyBytes_AS_STRING(r);
+        *n = (size_t)PyBytes_GET_SIZE(r);
+    }
+    *blob = r;
+    drain_log(s);
+    PyGILState_Release(g);
+    return st;
+}
+
+static int state_from_bytes(void *p, const char *data, size_t n, void **state) {
+    Slave *s = p;
+    PyGILState_STATE g = PyGILState_Ensure();
+    PyObject *b = PyBytes_FromStringAndSize(data, (Py_ssize_t)n);
+    PyObject *r = b ? PyObject_CallMethod(s->cls, "_fmu_state_from_bytes", "(O)", b) : NULL;
+    Py_XDECREF(b);
+    int st = r ? ST_OK : py_error(s, "fmi2DeSerializeFMUstate");
+    *state = r;
+    drain_log(s);
+    PyGILState_Release(g);
+    return st;
+}
+
+static const Bridge BRIDGE = {
+    BRIDGE_ABI, PY_VERSION, start, create, reset, destroy, call, get, set, slave_time,
+    state_get, state_set, state_free, state_bytes, state_from_bytes,
+};
+
+__attribute__((visibility("default"))) const Bridge *catheter_bridge(void) {
+    return &BRIDGE;
+}
