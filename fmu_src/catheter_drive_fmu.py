@@ -77,6 +77,7 @@ class CatheterDrive(FmiFace):
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=1e-3)
     CONFIG_FILE = "catheter_drive_build.json"
     DEFAULT_CONFIG = {}
+    STATE_TYPE = dp.State   # serialized by the face's codec
     UNITS = {
         "m/rad": Unit({"m": 1, "rad": -1}, (("mm/rev", 2e3 * 3.141592653589793, 0.0),)),
         "N.s/m": Unit({"kg": 1, "s": -1}),
@@ -120,17 +121,6 @@ class CatheterDrive(FmiFace):
         self.state = state
         return out
 
-    def get_model_state(self):
-        return self.state
-
     def set_model_state(self, state):
         self._drive()
         self.state = state
-
-    @classmethod
-    def encode_model_state(cls, state):
-        return dp.state_to_bytes(state)
-
-    @classmethod
-    def decode_model_state(cls, blob):
-        return dp.state_from_bytes(blob)

@@ -1,8 +1,8 @@
 """CatheterVessel: the FMI 2.0 co-simulation face of catheter_physics (SPEC 7).
 
 Thin: the variable table (the one place that defines the interface), the mapping of FMI
-values to catheter_physics.Params/Inputs, and the state hooks. Everything generic (units,
-modelDescription, error handling, FMU state) is in fmi_face.py; all physics is in
+values to catheter_physics.Params/Inputs, and the state's layout check. Everything generic
+(units, modelDescription, error handling, FMU state and its codec) is in fmi_face.py; all physics is in
 catheter_physics. Built by `python build_fmu.py` (which writes the build settings,
 n_links, to resources/catheter_vessel_build.json; read per instance).
 `python build_fmu.py --vessel models/vessels/NAME.csv` builds it with a polyline vessel
@@ -135,6 +135,7 @@ class CatheterVessel(FmiFace):
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.4, step_size=1e-3)
     CONFIG_FILE = "catheter_vessel_build.json"
     DEFAULT_CONFIG = {"n_links": 20}
+    STATE_TYPE = cp.State   # serialized by the face's codec
 
     def __init__(self, **kwargs):
         self.model = None
@@ -213,17 +214,7 @@ class CatheterVessel(FmiFace):
         self.state = state  # only after a successful step
         return out
 
-    def get_model_state(self):
-        return self.state  # cp.State is immutable
-
     def set_model_state(self, state):
-        self._ensure_model(self._params_inputs()[0])
-        self.state = state
-
-    @classmethod
-    def encode_model_state(cls, state):
-        return cp.state_to_bytes(state)
-
-    @classmethod
-    def decode_model_state(cls, blob):
-        return cp.state_from_bytes(blob)
+        model = self._ensure_model(self._params_inputs()[0])
+        _face.check_layout(state, cp.initial_state(model))   # n links, dtypes
+        self.state = state   # cp.State is immutable: saved states share nothing mutable

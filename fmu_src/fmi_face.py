@@ -17,18 +17,24 @@ a handful of hooks. The face does what pythonfmu leaves out or gets wrong (SPEC 
   initialization, after a refused one) they read the outputs of start_model at the
   declared start values; after a refused step, the last good ones;
 - FMU state get/set/serialize of the WHOLE instance (time, all variable values, outputs,
-  the slave's own model state), in a small binary format without pickle;
+  the slave's own model state), with one codec (format version, the build's identity,
+  size bound, shape/dtype/finiteness checks; no pickle, no compression): a slave whose
+  model state is a dataclass of floats, ints and numpy arrays (STATE_TYPE) writes no
+  state code of its own;
+- the values live in flat buffers indexed by value reference (`_fmi_buffers()`): the
+  project's C layer (fmu_src/binary) reads and writes them directly, without calling
+  Python; `self.values` is a name-keyed view of them and `self.outputs` writes them;
 - build settings read per instance from a JSON file in `resources/` (not module globals:
   two builds of one FMU loaded in one process share their Python modules).
 
 Hooks of a slave (see catheter_vessel_fmu.py for a complete one):
     CONFIG_FILE = "<name>.json"            # build settings in resources/, read into self.config
+    STATE_TYPE = SomeDataclass             # the model state kept in self.state (codec)
     def variables(self) -> list[Var]       # the table; may depend on self.config
     def start_model(self) -> dict          # exitInitializationMode: build, return outputs
     def step_model(self, t, dt) -> dict    # one communication step, return outputs;
                                            # must not change the state if it raises
-    def get_model_state(self) / set_model_state(obj)         # the slave's own state
-    encode_model_state(obj) -> bytes / decode_model_state(b)  # classmethods (serialize)
+    def get_model_state(self) / set_model_state(obj)  # default: self.state
 Values of inputs and parameters are in `self.values` (by FMI name); `self.outputs` holds
 the latest outputs (by base name; arrays as numpy arrays).
 
@@ -37,6 +43,7 @@ so that two FMUs shipping different versions of it can run in one process.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -46,7 +53,8 @@ import sys
 import traceback
 import uuid
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from collections.abc import MutableMapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional
 
@@ -55,7 +63,10 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real
 
-FACE_VERSION = "1"
+FACE_VERSION = "2"     # the serialized FMU state's format
+MAX_STATE_BYTES = 64 << 20   # a serialized state larger than this is refused unread
+MAX_HEAD_BYTES = 1 << 20
+C_BINARY = "catheter-c"      # what fmu_src/binary sets as _fmi_binary
 
 
 # ---- the variable table ----------------------------------------------------------------
@@ -201,6 +212,106 @@ def _esc(msg: str) -> str:
     return str(msg).replace("%", "%%")
 
 
+class _Values(MutableMapping):
+    """self.values: the inputs/parameters/locals by FMI name, a view of the buffers."""
+    __slots__ = ("_slots",)
+
+    def __init__(self, slots: dict):
+        self._slots = slots      # name -> (buffer, value reference, conversion)
+
+    def __getitem__(self, name):
+        buf, vr, conv = self._slots[name]
+        return conv(buf[vr])
+
+    def __setitem__(self, name, x):
+        buf, vr, _ = self._slots[name]
+        buf[vr] = x
+
+    def __delitem__(self, name):
+        raise TypeError("FMI variables cannot be removed")
+
+    def __iter__(self):
+        return iter(self._slots)
+
+    def __len__(self):
+        return len(self._slots)
+
+
+# ---- the codec of a dataclass model state -------------------------------------------------
+_DTYPES = {"<f8", "<i8", "<i4", "|i1", "|u1", "|b1"}
+
+
+def encode_dataclass(obj) -> bytes:
+    """A dataclass of floats, ints and numpy arrays as bytes: a JSON head
+    [[field, dtype, shape], ...] and the raw little-endian values (no pickle)."""
+    head, blobs = [], []
+    for f in dataclasses.fields(obj):
+        x = getattr(obj, f.name)
+        if isinstance(x, (bool, np.bool_)):
+            a = np.asarray(x, "|b1")
+        elif isinstance(x, (int, np.integer)):
+            a = np.asarray(x, "<i8")
+        elif isinstance(x, (float, np.floating)):
+            a = np.asarray(x, "<f8")
+        else:
+            a = np.ascontiguousarray(x)
+            a = a.astype(a.dtype.newbyteorder("<"), copy=False)
+        if a.dtype.str not in _DTYPES:
+            raise TypeError(f"state field {f.name}: dtype {a.dtype} not supported")
+        head.append([f.name, a.dtype.str, list(a.shape)])
+        blobs.append(a.tobytes())
+    h = json.dumps(head).encode()
+    return struct.pack("<I", len(h)) + h + b"".join(blobs)
+
+
+def decode_dataclass(cls, blob: bytes):
+    """The inverse of encode_dataclass, checking each field: the dataclass's fields in
+    order, allowed dtypes, sizes that add up exactly (a decoded state never allocates
+    more than the blob's size), finite floats."""
+    if len(blob) < 4:
+        raise ValueError("model state truncated")
+    (n,) = struct.unpack("<I", blob[:4])
+    if n > MAX_HEAD_BYTES or 4 + n > len(blob):
+        raise ValueError(f"model state head of {n} bytes does not fit the blob")
+    head = json.loads(blob[4:4 + n])
+    names = [f.name for f in dataclasses.fields(cls)]
+    if not isinstance(head, list) or [h[0] for h in head] != names:
+        raise ValueError(f"model state fields {[h[0] for h in head] if isinstance(head, list) else head!r} "
+                         f"are not {names}")
+    pos, kw = 4 + n, {}
+    for name, dtype, shape in head:
+        if dtype not in _DTYPES or not isinstance(shape, list) or len(shape) > 2 \
+                or not all(isinstance(k, int) and 0 <= k for k in shape):
+            raise ValueError(f"model state field {name}: bad dtype/shape {dtype} {shape}")
+        size = int(np.prod(shape, dtype=np.int64)) * np.dtype(dtype).itemsize
+        if pos + size > len(blob):
+            raise ValueError(f"model state truncated in field {name}")
+        a = np.frombuffer(blob, dtype, int(np.prod(shape, dtype=np.int64)), pos).reshape(shape)
+        pos += size
+        if a.dtype.kind == "f" and not np.isfinite(a).all():
+            raise ValueError(f"model state field {name} is not finite")
+        kw[name] = a.item() if not shape else a.astype(a.dtype.newbyteorder("="))
+    if pos != len(blob):
+        raise ValueError(f"model state has {len(blob) - pos} bytes too many")
+    return cls(**kw)
+
+
+def check_layout(state, like) -> None:
+    """ValueError unless dataclass `state` has the field types, dtypes and shapes of
+    `like` (a state this instance made): a state of another build does not fit."""
+    for f in dataclasses.fields(like):
+        a, b = getattr(state, f.name), getattr(like, f.name)
+        if isinstance(b, np.ndarray):
+            if not isinstance(a, np.ndarray) or a.shape != b.shape or a.dtype != b.dtype:
+                raise ValueError(f"model state field {f.name}: "
+                                 f"{getattr(a, 'dtype', type(a).__name__)} "
+                                 f"{getattr(a, 'shape', ())}, this instance needs "
+                                 f"{b.dtype} {b.shape}")
+        elif type(a) is not type(b):
+            raise ValueError(f"model state field {f.name}: {type(a).__name__}, this "
+                             f"instance needs {type(b).__name__}")
+
+
 def _num(x):
     """Plain Python scalar, or a tuple of floats for an array (immutable: snapshots of
     the outputs need no copies; indexing it is faster than indexing numpy)."""
@@ -223,6 +334,8 @@ class FmiFace(Fmi2Slave):
 
     CONFIG_FILE: Optional[str] = None
     DEFAULT_CONFIG: dict = {}
+    STATE_TYPE = None          # dataclass of the model state (codec); None: bytes hooks
+    _fmi_binary: Optional[str] = None   # set by the calling binary (C_BINARY) or None
     UNITS: dict = {}  # a slave's extra units, merged over the face's UNITS
     COSIMULATION = {
         "needsExecutionTool": "false",
@@ -241,8 +354,9 @@ class FmiFace(Fmi2Slave):
         self.units = {**UNITS, **self.UNITS}
         self.table = list(self.variables())
         check_table([s for v in self.table for s in v.expand()], self.units)
-        self.values: dict = {}
-        self.outputs: dict = {}
+        self._slots: dict = {}         # name -> (buffer, vr, conversion)
+        self._outputs: dict = {}
+        self._out_slots: dict = {}     # output base name -> (buffer, index or slice)
         self.time = 0.0
         self.phase = "instantiated"   # -> "initialization" -> "stepping"
         self.ready = False             # start_model succeeded
@@ -251,9 +365,22 @@ class FmiFace(Fmi2Slave):
         self._getters = {"Real": {}, "Integer": {}, "Boolean": {}, "String": {}}
         self._setters = {"Real": {}, "Integer": {}, "Boolean": {}, "String": {}}
         self._output_names = {row.name for row in self.table if row.causality == "output"}
+        n_vr = sum(1 if row.size is None else row.size for row in self.table)
+        self._buffers = {"Real": np.zeros(n_vr), "Integer": np.zeros(n_vr, np.int32),
+                         "Boolean": np.zeros(n_vr, np.int32),
+                         "Changed": np.zeros(n_vr, np.uint8)}
+        self._changed = self._buffers["Changed"]
+        self.values = _Values(self._slots)
         for row in self.table:
+            first = None
             for i, s in enumerate(s for s in row.expand()):
-                self._register(s, row.name, i if row.size is not None else None, row.size)
+                vr = self._register(s, row.name, i if row.size is not None else None, row.size)
+                first = vr if first is None else first
+            if row.causality == "output":
+                buf = self._buffers[row.type]
+                self._out_slots[row.name] = (buf, first if row.size is None
+                                             else slice(first, first + row.size))
+        self._vr_names = {vr: v.name for vr, v in self.vars.items()}
         self._start_values = dict(self.values)
         self._fallback_outputs = None  # computed on first need (_fallback)
 
@@ -267,6 +394,34 @@ class FmiFace(Fmi2Slave):
                 self.log_msg(Fmi2Status.warning,
                              f"{path} not found: using default build settings {cfg}")
         return cfg
+
+    def _fmi_buffers(self) -> dict:
+        """The value buffers by FMI type, indexed by value reference ("Changed": set to 1
+        by a set through the C layer). The same arrays for the instance's life: the face
+        copies into them, never replaces them."""
+        return self._buffers
+
+    @property
+    def outputs(self) -> dict:
+        """The latest outputs by base name (arrays as tuples)."""
+        return self._outputs
+
+    @outputs.setter
+    def outputs(self, out: dict):
+        self._outputs = out
+        slots = self._out_slots
+        for name, x in out.items():
+            slot = slots.get(name)
+            if slot is not None:
+                slot[0][slot[1]] = x
+
+    def _collect_changed(self) -> None:
+        """Names set through the C layer's buffers since the last call, into _dirty."""
+        ch = self._changed
+        if ch.any():
+            names = self._vr_names
+            self._dirty.update(names[int(vr)] for vr in np.flatnonzero(ch))
+            ch[:] = 0
 
     def _register(self, v: Var, base: str, index: Optional[int], size: Optional[int]):
         cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean}[v.type]
@@ -288,16 +443,21 @@ class FmiFace(Fmi2Slave):
                 def getter(base=base, index=index):
                     x = self.outputs.get(base)
                     return (self._fallback(base) if x is None else x)[index]
-        else:
-            self.values[v.name] = conv(v.start)
-            getter = lambda: self.values[v.name]
+        var = cls(v.name, getter=None, setter=None, **kw)
+        self.register_variable(var, nested=False)
+        vr = var.value_reference
+        if v.causality != "output":
+            buf = self._buffers[v.type]
+            self._slots[v.name] = (buf, vr, conv)
+            buf[vr] = conv(v.start)
+            getter = lambda: conv(buf[vr])
             if v.variability != "constant":
                 setter = lambda x: self._set(v, conv(x))
-        var = cls(v.name, getter=getter, setter=setter, **kw)
-        self.register_variable(var, nested=False)
-        self._getters[v.type][var.value_reference] = getter
+        var.getter, var.setter = getter, setter
+        self._getters[v.type][vr] = getter
         if setter is not None:
-            self._setters[v.type][var.value_reference] = setter
+            self._setters[v.type][vr] = setter
+        return vr
 
     def _set(self, v: Var, value):
         if v.variability == "fixed" and self.phase == "stepping":
@@ -319,24 +479,34 @@ class FmiFace(Fmi2Slave):
         return self.outputs
 
     def get_model_state(self):
-        return None
+        """The slave's own state (immutable, or a copy): by default self.state."""
+        return getattr(self, "state", None)
 
     def set_model_state(self, obj) -> None:
-        pass
+        self.state = obj
 
     @classmethod
     def encode_model_state(cls, obj) -> bytes:
+        if cls.STATE_TYPE is not None:
+            return encode_dataclass(obj)
         return b"" if obj is None else bytes(obj)
 
     @classmethod
     def decode_model_state(cls, blob: bytes):
+        if cls.STATE_TYPE is not None:
+            return decode_dataclass(cls.STATE_TYPE, blob)
         return blob or None
 
     # ---- logging -----------------------------------------------------------------------
     def log_msg(self, status: Fmi2Status, msg: str) -> None:
-        """self.log without the printf trap: pythonfmu passes msg on as a format.
-        pythonfmu 0.7.0 drops every message unless the host enabled debug logging
-        (loggingOn / fmi2SetDebugLogging), so errors also go to stderr."""
+        """self.log without the printf trap. The project's C layer (_fmi_binary ==
+        C_BINARY) passes the text to the host as data and always forwards warnings and
+        errors; pythonfmu's own binary (e.g. win64) passes it on as a printf format
+        (so % is doubled here) and drops every message unless the host enabled debug
+        logging, so there errors also go to stderr."""
+        if self._fmi_binary == C_BINARY:
+            self.log(str(msg), status)
+            return
         self.log(_esc(msg), status)
         if status >= Fmi2Status.error:
             try:
@@ -373,6 +543,7 @@ class FmiFace(Fmi2Slave):
         return None
 
     def _start(self, where: str) -> bool:
+        self._changed[:] = 0
         bad = self.check_values()
         if bad:
             self.log_msg(Fmi2Status.error, f"{where}: {bad}")
@@ -395,17 +566,18 @@ class FmiFace(Fmi2Slave):
         at the start values, a bug of the slave): 0 / False, with an error logged once."""
         if self._fallback_outputs is None:
             self._fallback_outputs = {}
-            values, outputs, ready = self.values, self.outputs, self.ready
+            values, outputs, ready = dict(self.values), self.outputs, self.ready
             saved = self.get_model_state() if ready else None
             try:
-                self.values = dict(self._start_values)
+                self.values.update(self._start_values)
                 self._fallback_outputs = self._keep_outputs(self.start_model())
             except Exception as exc:
                 self.log_exception("outputs at the start values (reading 0 instead)", exc)
             finally:
                 # start_model may have set the slave's state: harmless while not ready
                 # (the next _start sets it again), restored otherwise
-                self.values, self.outputs, self.ready = values, outputs, ready
+                self.values.update(values)
+                self.outputs, self.ready = outputs, ready
                 if ready:
                     self.set_model_state(saved)
         x = self._fallback_outputs.get(base)
@@ -431,11 +603,14 @@ class FmiFace(Fmi2Slave):
         self.phase = "initialization"
 
     def exit_initialization_mode(self):
+        """False if the values are refused (logged): the C layer returns fmi2Error and
+        stays in Initialization Mode; pythonfmu ignores it (doStep then refuses)."""
         try:
             self.phase = "stepping"
-            self._start("exitInitializationMode")  # a failure is logged; doStep refuses
+            return self._start("exitInitializationMode")
         except Exception as exc:
             self.log_exception("exitInitializationMode", exc)
+            return False
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
@@ -449,6 +624,7 @@ class FmiFace(Fmi2Slave):
                 self.phase = "stepping"
             if not self.ready and not self._start(where):
                 return False
+            self._collect_changed()
             if self._dirty:
                 bad = self.check_values(self._dirty)
                 if bad:
@@ -551,19 +727,34 @@ class FmiFace(Fmi2Slave):
         self._put("String", vrs, values)
 
     # ---- FMU state ---------------------------------------------------------------------
+    @classmethod
+    def _identity(cls) -> str:
+        """The build a state belongs to: module (its name carries the build's content
+        hash in a built FMU), class and model version."""
+        return f"{cls.__module__}.{cls.__qualname__} {getattr(cls, 'version', None)}"
+
     def _owner(self) -> str:
-        return f"{type(self).__name__} {json.dumps(self.config, sort_keys=True)}"
+        return f"{self._identity()} {json.dumps(self.config, sort_keys=True)}"
+
+    def _refuse(self, where: str, exc: BaseException) -> bool:
+        self.log_exception(where, exc)
+        return False
 
     def _get_fmu_state(self):
         try:
+            self._collect_changed()
             return FaceState(self._owner(), self.time, self.phase, dict(self.values),
                              dict(self.outputs),
                              self.get_model_state() if self.ready else None)
         except Exception as exc:
+            if self._fmi_binary == C_BINARY:
+                raise
             self.log_exception("getFMUstate", exc)
             return BadState(f"getFMUstate failed: {exc}")
 
-    def _set_fmu_state(self, state):
+    def _set_fmu_state(self, state) -> bool:
+        """False (logged, the instance unchanged) if the state does not fit: the C layer
+        returns fmi2Error."""
         try:
             if isinstance(state, BadState):
                 raise ValueError(state.reason)
@@ -572,9 +763,13 @@ class FmiFace(Fmi2Slave):
             if state.owner != self._owner():
                 raise ValueError(f"state of {state.owner!r} does not fit this instance "
                                  f"({self._owner()!r})")
+            if set(state.values) != set(self._slots):
+                raise ValueError("the state's variables are not this instance's")
             old = (self.time, self.phase, dict(self.values), self.outputs, self.ready)
-            self.time, self.phase, self.values = state.time, state.phase, dict(state.values)
+            self.time, self.phase = state.time, state.phase
+            self.values.update(state.values)
             self.outputs = dict(state.outputs)
+            self._changed[:] = 0
             self._dirty = set(self.values)
             try:
                 if state.model is None:
@@ -583,17 +778,20 @@ class FmiFace(Fmi2Slave):
                     self.set_model_state(state.model)
                     self.ready = True
             except Exception:
-                self.time, self.phase, self.values, self.outputs, self.ready = old
+                self.time, self.phase, _, self.outputs, self.ready = old
+                self.values.update(old[2])
                 raise
+            return True
         except Exception as exc:
-            self.log_exception("setFMUstate (the instance is unchanged)", exc)
+            return self._refuse("setFMUstate (the instance is unchanged)", exc)
 
     @classmethod
     def _fmu_state_to_bytes(cls, state) -> bytes:
-        # Called on the class (no instance to log to): never raise.
+        # Called on the class (no instance to log to). Under pythonfmu's binary never
+        # raise (it would turn into fmi2Fatal); under the C layer an error is fmi2Error.
         try:
             if isinstance(state, BadState):
-                return _MAGIC + b"BAD" + state.reason.encode()
+                raise ValueError(state.reason)
             blobs, outs = [], {}
             offset = 0
             for k, v in state.outputs.items():
@@ -605,40 +803,76 @@ class FmiFace(Fmi2Slave):
                 else:
                     outs[k] = v
             model = b"" if state.model is None else cls.encode_model_state(state.model)
-            head = {"owner": state.owner, "time": state.time, "phase": state.phase,
-                    "values": state.values, "outputs": outs,
+            head = {"format": FACE_VERSION, "owner": state.owner, "time": state.time,
+                    "phase": state.phase, "values": state.values, "outputs": outs,
                     "model": None if state.model is None else [offset, len(model)]}
             h = json.dumps(head, sort_keys=True).encode()
             return _MAGIC + struct.pack("<Q", len(h)) + h + b"".join(blobs) + model
         except Exception as exc:
+            if cls._fmi_binary == C_BINARY:
+                raise
             return _MAGIC + b"BAD" + f"serializeFMUstate failed: {exc!r}".encode()
 
     @classmethod
     def _fmu_state_from_bytes(cls, data: bytes):
+        """A FaceState, checked: magic and format version, size bounds, this build's
+        identity, finite values of known names, output arrays that add up, the model
+        state through its codec. Bytes it cannot read: BadState (pythonfmu's binary:
+        setting it logs the reason) or ValueError (the C layer: fmi2Error)."""
         try:
             data = bytes(data)
+            if len(data) > MAX_STATE_BYTES:
+                raise ValueError(f"a serialized state of {len(data)} bytes: more than "
+                                 f"{MAX_STATE_BYTES} is refused unread")
             if not data.startswith(_MAGIC):
-                return BadState("not a serialized state of this FMU (bad magic)")
+                raise ValueError("not a serialized state of this FMU (bad magic or format "
+                                 "version)")
             rest = data[len(_MAGIC):]
             if rest.startswith(b"BAD"):
-                return BadState(rest[3:].decode(errors="replace"))
+                raise ValueError(rest[3:].decode(errors="replace"))
+            if len(rest) < 8:
+                raise ValueError("serialized state truncated")
             (n,) = struct.unpack("<Q", rest[:8])
+            if n > MAX_HEAD_BYTES or 8 + n > len(rest):
+                raise ValueError(f"serialized state truncated or its head ({n} bytes) too "
+                                 f"large")
             head = json.loads(rest[8:8 + n])
+            if not isinstance(head, dict) or head.get("format") != FACE_VERSION:
+                raise ValueError(f"serialized state format {head.get('format') if isinstance(head, dict) else None!r}, "
+                                 f"this FMU reads {FACE_VERSION!r}")
+            owner = str(head["owner"])
+            if not owner.startswith(cls._identity() + " "):
+                raise ValueError(f"a state of {owner!r}, not of this build ({cls._identity()!r})")
             body = rest[8 + n:]
-            outputs = {}
+            values = head["values"]
+            if not isinstance(values, dict) or not all(
+                    isinstance(x, (int, float)) and math.isfinite(x) for x in values.values()):
+                raise ValueError("serialized state: values must be finite numbers")
+            outputs, end = {}, 0
             for k, v in head["outputs"].items():
                 if isinstance(v, dict):
                     o, ln = v["array"]
-                    outputs[k] = tuple(np.frombuffer(body[o:o + ln], dtype="<f8").tolist())
-                else:
+                    if not (0 <= o and 0 <= ln and o + ln <= len(body) and ln % 8 == 0):
+                        raise ValueError(f"serialized state: output {k} out of bounds")
+                    outputs[k] = tuple(np.frombuffer(body, "<f8", ln // 8, o).tolist())
+                    end = max(end, o + ln)
+                elif isinstance(v, (int, float)):
                     outputs[k] = v
+                else:
+                    raise ValueError(f"serialized state: output {k} = {v!r}")
             model = None
             if head["model"] is not None:
                 o, ln = head["model"]
+                if not (o == end and o + ln == len(body)):
+                    raise ValueError("serialized state: model state out of bounds")
                 model = cls.decode_model_state(body[o:o + ln])
-            return FaceState(head["owner"], head["time"], head["phase"], head["values"],
+            elif end != len(body):
+                raise ValueError("serialized state: bytes beyond its content")
+            return FaceState(owner, float(head["time"]), str(head["phase"]), values,
                              outputs, model)
         except Exception as exc:
+            if cls._fmi_binary == C_BINARY:
+                raise ValueError(f"deserializeFMUstate: {exc}") from None
             return BadState(f"deserializeFMUstate failed: {exc!r}")
 
     # ---- modelDescription --------------------------------------------------------------

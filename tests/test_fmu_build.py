@@ -76,12 +76,21 @@ def test_cli_builds_where_asked_and_says_so(tmp_path):
     with zipfile.ZipFile(out) as z:
         names = set(z.namelist())
         assert json.loads(z.read("resources/catheter_vessel_build.json")) == {"n_links": 4}
-        assert z.read("resources/slavemodule.txt").decode().strip() == "catheter_vessel_fmu"
+        module = z.read("resources/slavemodule.txt").decode().strip()
         root = ET.fromstring(z.read("modelDescription.xml"))
-    assert {"resources/catheter_vessel_fmu.py", "resources/fmi_face.py",
-            "resources/catheter_physics/__init__.py", "resources/catheter_physics/model.py",
+        runtime = z.read("resources/python_runtime.txt").decode()
+    # module names unique to the build: catheter_vessel_fmu_<12 hex of the content>
+    assert module.startswith("catheter_vessel_fmu_") and len(module) == 32
+    tag = module[-12:]
+    assert {f"resources/{module}.py", "resources/fmi_face.py",
+            f"resources/catheter_physics_{tag}/__init__.py",
+            f"resources/catheter_physics_{tag}/model.py", f"resources/fmi_bootstrap_{tag}.py",
             "resources/requirements.txt", "binaries/linux64/CatheterVessel.so",
+            "binaries/linux64/CatheterVessel_py.so", "binaries/win64/CatheterVessel.dll",
             "modelDescription.xml"} <= names
+    assert not [n for n in names if n.startswith("resources/catheter_physics/")]
+    assert f"version={sys.version_info[0]}.{sys.version_info[1]}\n" in runtime
+    assert "\nlibpython=/" in runtime and "\nhome=" in runtime
     assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
     v = variables(root)
     assert [n for n in v if n.startswith("joint.q[")] == [f"joint.q[{i}]" for i in (1, 2, 3, 4)]
@@ -107,9 +116,9 @@ def test_fmu_carries_the_physics_package_as_in_the_tree(fmu, tmp_path):
         z.extractall(tmp_path)
     src = ROOT / "fmu_src" / "catheter_physics"
     ours = sorted(p.name for p in src.glob("*.py"))
-    assert sorted(p.name for p in (tmp_path / "resources" / "catheter_physics").glob("*.py")) == ours
-    match, mismatch, errors = filecmp.cmpfiles(src, tmp_path / "resources" / "catheter_physics",
-                                              ours, shallow=False)
+    (shipped,) = (tmp_path / "resources").glob("catheter_physics_*")
+    assert sorted(p.name for p in shipped.glob("*.py")) == ours
+    match, mismatch, errors = filecmp.cmpfiles(src, shipped, ours, shallow=False)
     assert mismatch == [] and errors == []
     assert (tmp_path / "resources" / "requirements.txt").read_text().split() == ["numpy", "scipy"]
 
@@ -185,3 +194,31 @@ def test_doc_table_is_generated_from_the_build(fmu):
     assert block.strip() == build_fmu.variables_markdown(fmu).strip(), \
         "docs/using_fmu.md is stale: run python build_fmu.py --doc"
     assert "`contact.f_t[i], i = 1..20`" in block
+
+
+def test_imports_renamed_per_build():
+    """The scripts' imports of the FMU's own modules get the build's names; the rest stays."""
+    text = ("import catheter_physics as cp\nimport fmi_bootstrap\n"
+            "from drive_physics import profile as prof\nimport catheter_physicsx\n"
+            "    from catheter_physics.model import State\n# catheter_physics in a comment\n")
+    out = build_fmu.rename_imports(text, {"catheter_physics": "catheter_physics_t",
+                                          "fmi_bootstrap": "fmi_bootstrap_t",
+                                          "drive_physics": "drive_physics_t"})
+    assert out == ("import catheter_physics_t as cp\nimport fmi_bootstrap_t as fmi_bootstrap\n"
+                   "from drive_physics_t import profile as prof\nimport catheter_physicsx\n"
+                   "    from catheter_physics_t.model import State\n"
+                   "# catheter_physics in a comment\n")
+
+
+def test_c_variable_table_follows_the_model_description(md):
+    """model_table.h: one row per value reference, with the modelDescription's type,
+    causality and variability (the C layer checks every get/set against it)."""
+    h = build_fmu.model_table_h(ET.tostring(md).decode(), "m_x", "CatheterVessel")
+    rows = h.split("static const Var VARS[N_VR] = {\n")[1].split("\n};")[0].split(",\n")
+    svs = sorted(md.iter("ScalarVariable"), key=lambda sv: int(sv.get("valueReference")))
+    assert len(rows) == len(svs) == int(h.split("#define N_VR ")[1].split()[0])
+    for row, sv in zip(rows, svs):
+        assert row.strip() == "{%s, K_%s, C_%s, V_%s}" % (
+            json.dumps(sv.get("name")), sv[0].tag.upper(), sv.get("causality", "local").upper(),
+            sv.get("variability", "continuous").upper())
+    assert f'#define MODEL_GUID "{md.get("guid")}"' in h and '#define PY_MODULE "m_x"' in h

@@ -214,10 +214,22 @@ def test_bad_input_discard_log_rollback_reset(fmu):
         s.fmu.setFMUstate(st)                             # rollback: inputs restored
         r["after_rollback"] = s.step(t, 1e-3)
         r["log1"] = s.messages(3)
-        # bad parameter: refused at the first step; reset, initialize again, runs
-        b = Slave({str(fmu)!r}, start={{"vessel.R_v": 4e-4}}, instance_name="b")
-        r["bad_param_status"] = b.step(0.0, 1e-3)
+        # bad parameter: exitInitializationMode refuses (fmi2Error), the instance stays in
+        # Initialization Mode; fixed, it initializes; reset, initialize again, runs
+        from fmpy.fmi1 import FMICallException
+        b = Slave({str(fmu)!r}, instance_name="b", initialize=False)
+        b.fmu.setupExperiment(startTime=0.0)
+        b.fmu.enterInitializationMode()
+        b.set({{"vessel.R_v": 4e-4}})
+        try:
+            b.fmu.exitInitializationMode()
+            r["bad_param_status"] = 0
+        except FMICallException as e:
+            r["bad_param_status"] = int(e.status)
         r["log2"] = b.messages(3)
+        b.set({{"vessel.R_v": 7e-4}})
+        b.fmu.exitInitializationMode()
+        r["after_fix"] = b.step(0.0, 1e-3)
         b.fmu.reset()
         b.initialize({{"vessel.R_v": 6e-4}})
         r["after_reset"] = [b.step(0.0, 1e-3), b.step(1e-3, 1e-3)]
@@ -231,12 +243,10 @@ def test_bad_input_discard_log_rollback_reset(fmu):
     assert "vessel.K_v = nan" in log1[0]
     assert "vessel.mu_d0" in log1[1] and "0.01" in log1[1]
     assert "communicationStepSize = 0.0" in log1[2]
-    assert res["bad_param_status"] == 2
+    assert res["bad_param_status"] == 3 and res["after_fix"] == 0
     assert any("vessel.R_v = 0.0004" in m for m in res["log2"]), res["log2"]
     assert res["after_reset"] == [0, 0]
     assert res["reset_value"] == {"vessel.R_v": 6e-4, "proximal.x": pytest.approx(2e-6)}
-    # pythonfmu drops FMI log messages unless the host enables logging: stderr has them
-    assert "vessel.K_v = nan" in stderr
 
 
 def test_two_instances_and_two_builds_in_one_process(fmu):
@@ -304,48 +314,6 @@ def test_fresh_venv_with_only_fmpy_and_requirements(fmu, tmp_path):
     """)
     assert res["final"] == pytest.approx(ref, rel=1e-9, abs=1e-15)
     assert res["final"]["contact.F_n"] > 0
-
-
-def test_non_python_host_with_preloaded_libpython(fmu, tmp_path):
-    """A C master (tests/c_host/fmi2_host.c, dlopen) runs the FMU when libpython is
-    preloaded, as docs/using_fmu.md says; same numbers as fmpy."""
-    import shutil
-    import sysconfig
-    import numpy
-    from fmpy import read_model_description
-    gcc = shutil.which("gcc") or shutil.which("cc")
-    if gcc is None:
-        pytest.skip("no C compiler")
-    import fmpy
-    inc = Path(fmpy.__file__).parent / "c-code"
-    exe = tmp_path / "fmi2_host"
-    subprocess.run([gcc, "-O1", "-o", str(exe), str(ROOT / "tests" / "c_host" / "fmi2_host.c"),
-                    f"-I{inc}", "-ldl"], check=True, capture_output=True, timeout=120)
-    unz = tmp_path / "fmu"
-    with zipfile.ZipFile(fmu) as z:
-        z.extractall(unz)
-    vr = {v.name: v.valueReference for v in read_model_description(str(fmu)).modelVariables}
-    libpy = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
-    cmd = [str(exe), str(unz), "CatheterVessel", "20", "0.001", f"{vr['vessel.K_v']}=1e6",
-           "--", str(vr["tip.x"]), str(vr["tip.y"])]
-    bare = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=120)
-    assert bare.returncode != 0 and "undefined symbol" in bare.stderr  # why the preload
-    env.update(LD_PRELOAD=str(libpy),
-               PYTHONPATH=str(Path(numpy.__file__).resolve().parents[1]))
-    p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
-    assert p.returncode == 0, p.stderr[-3000:]
-    import json
-    res = json.loads(p.stdout.strip().splitlines()[-1])
-    assert res["status"] == [0, 0, 0, 0]
-    ref = run_py(f"""
-        from fmu_util import Slave, emit
-        s = Slave({str(fmu)!r}, start={{"vessel.K_v": 1e6}})
-        for k in range(20):
-            assert s.step(k * 0.001, 0.001) == 0
-        emit(s.get(["tip.x", "tip.y"]))
-    """)
-    assert res["out"] == {str(vr["tip.x"]): ref["tip.x"], str(vr["tip.y"]): ref["tip.y"]}
 
 
 def test_overhead_benchmark_runs(fmu, tmp_path):

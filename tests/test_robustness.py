@@ -116,7 +116,8 @@ def bad_runs(fmu):
     """Bad inputs set while stepping: the step is refused (discard/error) with a log
     message naming variable and value, outputs stay finite and unchanged, setFMUstate
     rolls back and the run continues. Bad inputs and parameters set in initialization
-    mode: refused at exitInitializationMode or the first doStep, reset + good value runs."""
+    mode: exitInitializationMode refuses (fmi2Error, the instance stays in
+    Initialization Mode, where doStep is an error too), reset + good value runs."""
     return child(f"""
         fmu = {str(fmu)!r}
         ud = extract(fmu)
@@ -142,7 +143,7 @@ def bad_runs(fmu):
                                       after_rollback=rc2))
         for k, (name, x) in enumerate({BAD_INPUTS + BAD_PARAMS + BAD_INTS!r}):
             b = Slave(fmu, unzip_dir=ud, initialize=False, instance_name=f"b{{k}}")
-            pre = finite(b.get(all_outputs(b)))     # before initialization
+            pre = call(b.get, all_outputs(b))       # before initialization: not allowed
             b.fmu.setupExperiment(startTime=0.0)
             b.fmu.enterInitializationMode()
             sr = call(b.set, {{name: x}})
@@ -175,7 +176,7 @@ def test_bad_values_rejected_with_message_never_fatal(bad_runs):
             fails.append(("stepping", c))
     for c in res["init"]:
         statuses = (c["set"], c["exit_init"], c["step"])
-        refused = any(x in (2, 3) for x in statuses)
+        refused = c["exit_init"] == 3 and c["step"] == 3
         if not (refused and 4 not in statuses and c["after_reset"] == [0, 0]
                 and _named(c["msgs"], c["name"], c["x"])):
             fails.append(("initialization", c))
@@ -189,9 +190,12 @@ def test_bad_values_rejected_with_message_never_fatal(bad_runs):
 def test_outputs_finite_after_refused_initialization(bad_runs):
     """Was a bug (every Real output NaN after a refused initialization, and before
     initialization). Now the outputs read those of the start-value model at t = 0
-    (straight catheter, tip at n l, base at 0), while doStep keeps refusing."""
+    (straight catheter, tip at n l, base at 0), while doStep keeps refusing; before
+    initialization a get is refused (fmi2Error: FMI 2.0 allows it from Initialization
+    Mode on)."""
     init = bad_runs["init"]
-    nan_cases = [(c["name"], c["x"]) for c in init if not (c["finite"] and c["pre_finite"])]
+    assert {c["pre_finite"] for c in init} == {3}
+    nan_cases = [(c["name"], c["x"]) for c in init if not c["finite"]]
     assert nan_cases == [], f"{len(nan_cases)} cases with NaN outputs: {nan_cases[:5]}"
     for c in init:
         if c["step"] in (2, 3):                   # refused at doStep: refused again
@@ -200,7 +204,7 @@ def test_outputs_finite_after_refused_initialization(bad_runs):
                                  "contact.count": 0}, c
     assert sum(c["step"] in (2, 3) for c in init) > 50
     record("refused_initialization", {
-        "cases": len(init), "finite_outputs": sum(c["finite"] and c["pre_finite"] for c in init),
+        "cases": len(init), "finite_outputs": sum(c["finite"] for c in init),
         "refused_at_doStep": sum(c["step"] in (2, 3) for c in init)})
 
 

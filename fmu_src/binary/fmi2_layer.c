@@ -86,7 +86,12 @@ typedef struct {
 static void host_log(Instance *c, fmi2Status status, const char *category, const char *msg) {
     if (!c->cb.logger || (status == fmi2OK && !c->logging_on))
         return;
-    c->cb.logger(c->cb.componentEnvironment, c->name, status, category, "%s", msg);
+    /* a text without '%' is its own format (loggers that ignore the varargs, e.g. a
+     * ctypes callback without fmpy's logger proxy, still read it); with one: "%s" */
+    if (strchr(msg, '%'))
+        c->cb.logger(c->cb.componentEnvironment, c->name, status, category, "%s", msg);
+    else
+        c->cb.logger(c->cb.componentEnvironment, c->name, status, category, msg);
 }
 
 static void logf_(Instance *c, fmi2Status status, const char *fmt, ...) {
