@@ -212,8 +212,16 @@ def binary_layer(fmu: Path) -> None:
     platforms stay)."""
     with zipfile.ZipFile(fmu) as z:
         entries = {i.filename: z.read(i) for i in z.infolist() if not i.is_dir()}
-    md = entries["modelDescription.xml"].decode("utf-8")
-    model_id = ET.fromstring(md).find("CoSimulation").get("modelIdentifier")
+    root = ET.fromstring(entries["modelDescription.xml"])
+    model_id = root.find("CoSimulation").get("modelIdentifier")
+    req = entries.get("resources/requirements.txt", b"").decode().split()
+    root.set("description", (root.get("description", "") + (
+        f". Runtime: Python {sys.version_info[0]}.{sys.version_info[1]} as a shared library "
+        f"(libpython: the FMU finds and starts it; CATHETER_FMU_PYTHON=/path/to/python3 "
+        f"overrides) with "
+        f"{', '.join(req) if req else 'no extra packages'} (resources/requirements.txt)")).lstrip(". "))
+    md = ET.tostring(root, encoding="unicode")
+    entries["modelDescription.xml"] = ('<?xml version="1.0" encoding="UTF-8"?>\n' + md).encode()
     script = entries["resources/slavemodule.txt"].decode().strip()
     digest = hashlib.sha256()
     for name in sorted(entries):

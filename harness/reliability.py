@@ -1,14 +1,52 @@
-"""`python -m harness reliability`: docs/reliability.json (written by
-tests/test_robustness.py) -> docs/reliability.md, the README "Reliability" section."""
+"""`python -m harness reliability --out docs`: runs the reliability tests
+(tests/test_robustness.py, tests/test_fmi_adversarial.py, tests/test_hosts.py) with
+CATHETER_RELIABILITY_JSON pointing at OUT/reliability.json, where they record their counts
+and figures (record), and renders OUT/reliability.md from it. A plain test run records
+nothing, so it never writes the repository."""
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+ENV = "CATHETER_RELIABILITY_JSON"
+TESTS = ["tests/test_robustness.py", "tests/test_fmi_adversarial.py", "tests/test_hosts.py"]
+STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", None: "NULL"}
+
+
+def record(section: str, data: dict) -> None:
+    """Merge one test's counts/figures into $CATHETER_RELIABILITY_JSON (if set)."""
+    path = os.environ.get(ENV)
+    if not path:
+        return
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError):
+        doc = {}
+    doc[section] = data
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
 
 
 def render(doc: dict) -> str:
     lines = ["## Reliability", "",
-             "Figures from the last run of `pytest tests/test_robustness.py` (built FMU in fmpy).", ""]
+             "Figures recorded by `python -m harness reliability --out docs` (it runs "
+             + ", ".join(f"`{t}`" for t in TESTS) + " on a fresh build).", ""]
+    hosts = {k.split(":", 1)[1]: v for k, v in doc.items() if k.startswith("hosts:")}
+    if hosts:
+        lines.append("- FMI hosts, no environment set-up (no LD_PRELOAD, PYTHONPATH or "
+                     "PYTHONHOME): " + "; ".join(
+                         f"{name}: exit status 0 in {h['exit_0']}/{h['runs']} fresh processes, "
+                         f"largest deviation from fmpy {h['max_abs_dev']:.2g} "
+                         f"({h['compared']})" for name, h in sorted(hosts.items())) + ".")
+    adv = {f"{k.split(':', 1)[1]}: {case}": st for k, v in doc.items()
+           if k.startswith("adversarial:") for case, st in v.items()}
+    if adv:
+        lines.append(f"- Adversarial host calls ({len(adv)} cases, each with the status FMI 2.0 "
+                     "asks for, the instance usable afterwards):")
+        lines += [f"  - {case}: {STATUS.get(st, st)}" for case, st in sorted(adv.items())]
     b = doc.get("bad_values")
     if b:
         lines.append(f"- Bad values tried: {b['cases']} ({b['while_stepping']} while stepping, "
@@ -65,14 +103,33 @@ def render(doc: dict) -> str:
 
 
 def cmd(args) -> int:
-    src, dst = Path(args.json), Path(args.out)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    src = out / "reliability.json"
+    if args.json:
+        src = Path(args.json)
+    else:
+        src.unlink(missing_ok=True)
+        env = {**os.environ, ENV: str(src.resolve())}
+        p = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                            *TESTS], cwd=ROOT, env=env)
+        if p.returncode != 0:
+            print(f"error: the reliability tests failed (exit status {p.returncode}); "
+                  f"{out / 'reliability.md'} not written", file=sys.stderr)
+            return 1
+        print(f"wrote {src}")
+    dst = out / "reliability.md"
     dst.write_text(render(json.loads(src.read_text())))
     print(f"wrote {dst}")
     return 0
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("reliability", help="docs/reliability.json -> docs/reliability.md")
-    p.add_argument("--json", default=str(ROOT / "docs" / "reliability.json"))
-    p.add_argument("--out", default=str(ROOT / "docs" / "reliability.md"))
+    p = subparsers.add_parser(
+        "reliability", help="run the reliability tests and write reliability.json/.md",
+        description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", default=str(ROOT / "docs"),
+                   help="folder for reliability.json and reliability.md (default docs)")
+    p.add_argument("--json", default=None,
+                   help="render this reliability.json instead of running the tests")
     p.set_defaults(func=cmd)

@@ -9,6 +9,7 @@ import math
 import pytest
 
 from fmu_util import built_fmu, run_py
+from harness.reliability import record   # no-op unless `python -m harness reliability`
 
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 
@@ -138,6 +139,16 @@ emit(r)
     assert r["free_state"] == OK and r["reset"] == OK
     assert r["init_again"] == [OK, OK, OK] and r["step_again"] == OK
     assert r["cancel"] == ERROR
+    record("adversarial:call sequence", {
+        "doStep before initialization": r["step_before_init"],
+        "getReal in Instantiated": r["get_instantiated"],
+        "second exitInitializationMode": r["exit_twice"],
+        "setupExperiment after initialization": r["setup_after_init"],
+        "fixed parameter set after initialization": r["fixed_after_init"],
+        "doStep after terminate": r["step_after_terminate"],
+        "setReal after terminate": r["set_after_terminate"],
+        "getFMUstate after terminate": r["state_after_terminate"],
+        "reset after terminate, then a new run": r["step_again"], "cancelStep": r["cancel"]})
 
 
 def test_bad_arguments(fmu):
@@ -179,6 +190,14 @@ emit(r)
         assert r[k] == ERROR, k
     assert r["zero_refs"] == OK
     assert r["still_steps"] == [OK, OK] and r["tip"][0] == OK and math.isfinite(r["tip"][1][0])
+    record("adversarial:arguments", {
+        **{f"fmi2Instantiate {k.replace('_', ' ')}": None for k in
+           ("null_callbacks", "bad_guid", "me_type", "empty_name", "no_such_folder")},
+        "instance name not UTF-8 (runs)": OK, "value reference out of range": ERROR,
+        "value reference of another type": r["wrong_type"], "set an output": r["set_output"],
+        "set a constant": r["set_constant"], "NULL value references": r["null_vr"],
+        "NULL values": r["null_value"], "fmi2SetString": r["set_string"],
+        "NULL FMU state pointer": r["null_state_ptr"], "NULL instance": r["null_instance"]})
 
 
 def test_resource_locations(fmu, tmp_path):
@@ -208,6 +227,9 @@ emit(r)
     assert {k: r[k] for k in ("file:///", "file:/", "localhost", "raw", "none", "empty")} == \
         dict.fromkeys(("file:///", "file:/", "localhost", "raw", "none", "empty"), True)
     assert r["other_host"] is False
+    record("adversarial:resource location", {
+        "file:///, file:/, file://localhost/, percent-encoded, non-ASCII and #%[ in the "
+        "folder, none (beside the binary)": OK, "file://otherhost/...": None})
 
 
 def test_log_text_is_data_not_a_format(fmu):
@@ -234,6 +256,8 @@ emit([[f.decode("utf-8", "replace"), a.decode("utf-8", "replace") if a else None
     for fmt, arg in r:
         assert "%" not in fmt or fmt == "%s", fmt       # never a message as the format
     assert any("communicationStepSize" in (f or "") + (a or "") for f, a in r)
+    record("adversarial:logging", {"%s%n%s in the instance name and messages (vfprintf "
+                                   "logger: the text is an argument of \"%s\")": OK})
 
 
 def test_states_refused_with_error(fmu, fmu5):
@@ -311,6 +335,16 @@ emit(r)
     assert r["discard"] == DISCARD and r["terminated"] == [OK, 0]
     assert r["after_discard"] == OK
     assert r["last_time_reset"] == [OK, 0.0]
+    record("adversarial:FMU state", {
+        **{f"deserialize {k.replace('_', ' ')}": v for k, v in r["deser"].items()},
+        "deserialize a NaN time": r["deser_nan"], "setFMUstate of a foreign pointer":
+        r["set_foreign_pointer"], "freeFMUstate of a foreign pointer": r["free_foreign_pointer"],
+        "serialize into a too small buffer": r["small_buffer"],
+        f"round trip ({r['bytes']} bytes, 20 links)": r["set_good"],
+        f"getFMUstate reusing one state 2500 times (RSS growth {r['rss_growth_kb']} KB)": OK,
+        "doStep with a bad input": r["discard"],
+        "fmi2Terminated after that Discard (false)": r["terminated"][0],
+        "lastSuccessfulTime after reset (0)": r["last_time_reset"][0]})
 
 
 def test_two_builds_run_their_own_code(fmu, fmu5):

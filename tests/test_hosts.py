@@ -22,6 +22,7 @@ from pathlib import Path
 import pytest
 
 from fmu_util import ROOT, built_fmu
+from harness.reliability import record   # no-op unless `python -m harness reliability`
 
 RUNS = 20
 STEPS, DT = 50, 1e-3
@@ -126,11 +127,18 @@ def ref(fmpy_runs):
     return val
 
 
-def check(results, ref, host):
+def check(results, ref, host, compared=f"{STEPS} steps, every Real output, to 1e-12"):
     codes = [rc for rc, _, _ in results]
     assert codes == [0] * RUNS, f"{host}: exit codes {codes}\n{results[codes.index(max(codes, key=abs))][2]}"
     for rc, val, err in results:
         assert not agree(val, ref), f"{host}: {agree(val, ref)[:5]}"
+    report(host, results, ref, compared)
+
+
+def report(host, results, ref, compared):
+    dev = max(abs(val[k] - x) for _, val, _ in results for k, x in ref.items())
+    record(f"hosts:{host}", {"runs": len(results), "compared": compared, "max_abs_dev": dev,
+                             "exit_0": sum(rc == 0 for rc, _, _ in results)})
 
 
 def test_fmpy_20_runs_exit_0(fmpy_runs, ref):
@@ -158,7 +166,7 @@ def test_c_host_bare_environment_20_runs(fmu, md, reals, ref, tmp_path):
         res = last_json(p)
         assert res["status"] == [0, 0, 0, 0]
         return {n: res["out"][str(reals[n])] for n in names}
-    check(runs(cmd, None, parse), ref, "c_host")
+    check(runs(cmd, None, parse), ref, "C master (RTLD_LOCAL, env -i)")
 
 
 def ecos_binary():
@@ -200,6 +208,7 @@ def test_ecos_cli_20_runs(fmu, reals, ref, tmp_path):
         bad = [(k, val[k], x) for k, x in ref.items() if not abs(val[k] - x) <= 5e-7 + 1e-12]
         assert not bad, bad[:5]
     assert any(abs(x) > 1e-5 for x in results[0][1].values())
+    report("ecos CLI", results, ref, f"{STEPS} steps, every Real output, to its CSV's 6 decimals")
 
 
 def test_libcosimpy_20_runs(fmu, reals, ref):

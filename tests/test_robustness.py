@@ -4,8 +4,9 @@ and mixed communication step sizes, rollback with another input, serialized stat
 across processes, determinism across processes, many instances, instantiate/free
 memory, hard runs, and a hypothesis fuzz of input sequences through one instance.
 
-Counts and measured figures go to docs/reliability.json (`python -m harness
-reliability` renders docs/reliability.md from it)."""
+Counts and measured figures are recorded (harness.reliability.record) only when
+`python -m harness reliability --out DIR` runs these tests; a plain test run writes
+nothing."""
 import json
 import math
 import os
@@ -18,23 +19,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fmu_util import ROOT, TESTS, built_fmu, run_py
+from harness.reliability import record   # no-op unless `python -m harness reliability`
 
-RELIABILITY = ROOT / "docs" / "reliability.json"
 N = 20
 SCALARS = ["tip.x", "tip.y", "tip.angle", "proximal.x", "proximal.F_x", "contact.F_n",
            "contact.F_t", "contact.count", "contact.max_penetration"]
 DEG = math.pi / 180
-
-
-def record(section: str, data: dict) -> None:
-    """Merge one test's counts/figures into docs/reliability.json."""
-    try:
-        doc = json.loads(RELIABILITY.read_text())
-    except (OSError, ValueError):
-        doc = {}
-    doc[section] = data
-    RELIABILITY.parent.mkdir(exist_ok=True)
-    RELIABILITY.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
 
 
 @pytest.fixture(scope="module")
@@ -489,7 +479,6 @@ for line in sys.stdin:
         r["msgs"] = [m for lv, m in s.log[n0:] if lv >= 2]
         res.append(r)
     sys.stdout.write("@@FUZZ@@" + json.dumps(res) + "\\n"); sys.stdout.flush()
-os._exit(0)
 """
 DEFAULTS = {"v_proximal": 1e-3, "vessel.K_v": 1e6, "vessel.mu_s0": 0.08, "vessel.mu_d0": 0.04,
             "vessel.mu_s_slope": 0.0, "vessel.mu_d_slope": 0.0}
