@@ -216,3 +216,73 @@ def test_libcosimpy_20_runs(fmu, reals, ref):
     check(runs([sys.executable, "-c", LIBCOSIM_RUN, str(fmu), json.dumps(list(reals))],
                clean_env(), last_json),
           ref, "libcosimpy")
+
+
+# ---- the examples (examples/README.md) ---------------------------------------------------
+@pytest.fixture(scope="module")
+def system_fmus(tmp_path_factory, fmu):
+    """The three FMUs of the co-simulation system, built as examples/README.md says."""
+    from harness.cosim import build_fmus
+    dest = tmp_path_factory.mktemp("build")
+    return build_fmus(dest)
+
+
+OSP_RUN = """
+import json, sys
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimObserver import CosimObserver
+ex = CosimExecution.from_osp_config_file(sys.argv[1])
+obs = CosimObserver.create_last_value()
+ex.add_observer(obs)
+ok = ex.simulate_until(100_000_000)
+idx = {s.name.decode(): s.index for s in ex.slave_infos()}
+def val(sim, name):
+    refs = {v.name.decode(): v.reference for v in ex.slave_variables(idx[sim])}
+    return obs.last_real_values(idx[sim], [refs[name]])[0]
+print(json.dumps({"ok": ok, "t": ex.status().current_time,
+                  **{f"{s}.{n}": val(s, n) for s, n in [("catheter", "proximal.x"),
+                     ("drive", "x_stage"), ("catheter", "tip.x"), ("drive", "F_load"),
+                     ("catheter", "proximal.F_x"), ("profile", "v_command")]}}))
+"""
+
+
+def test_example_osp_system_structure_in_libcosim(system_fmus, tmp_path):
+    """examples/OspSystemStructure.xml as shipped (FMUs in ../build), 0.1 s: the stage
+    moves the catheter's base and the catheter's force loads the stage."""
+    pytest.importorskip("libcosimpy")
+    (tmp_path / "examples").mkdir()
+    shutil.copy(ROOT / "examples" / "OspSystemStructure.xml", tmp_path / "examples")
+    (tmp_path / "build").mkdir()
+    for name, path in system_fmus.items():
+        shutil.copy(path, tmp_path / "build" / f"{name}.fmu")
+    p = subprocess.run([sys.executable, "-c", OSP_RUN,
+                        str(tmp_path / "examples" / "OspSystemStructure.xml")],
+                       capture_output=True, text=True, env=clean_env(), timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    r = last_json(p)
+    assert r["ok"] and r["t"] == 100_000_000
+    assert r["profile.v_command"] > 0 and r["catheter.proximal.x"] > 1e-5
+    assert abs(r["catheter.proximal.x"] - r["drive.x_stage"]) < 2 * 1e-3 * 1e-3  # one step
+    assert r["drive.F_load"] > 0 and r["drive.F_load"] == pytest.approx(r["catheter.proximal.F_x"], rel=0.1)
+
+
+def test_example_ssp_in_the_ecos_cli(system_fmus, tmp_path):
+    """The ecos/SSP form (examples/run_ecos.sh: the harness's SSP, ecos simulate), in a
+    bare environment: the coupled system runs and the catheter's base follows the stage."""
+    exe = ecos_binary()
+    if exe is None:
+        pytest.skip("ecospy not installed")
+    from harness.cosim import CATHETER_OVERRIDES, build_ssp
+    ssp = build_ssp(tmp_path / "CatheterCosim.ssp", fmus=system_fmus,
+                    overrides=CATHETER_OVERRIDES)
+    p = subprocess.run(["env", "-i", "PATH=/usr/bin:/bin", str(exe), "simulate", "--path",
+                        str(ssp), "--stopTime", "0.101", "--stepSize", "0.001", "--noParallel",
+                        "-l", "warn"], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    with open(tmp_path / "CatheterCosim.csv", newline="") as f:
+        rows = list(csv.reader(f, skipinitialspace=True))
+    head = rows[0]
+    (row,) = [r for r in rows[1:] if abs(float(r[1]) - 0.1) < 1e-9]
+    x_base = float(row[head.index("catheter::proximal.x[REAL]")])
+    x_stage = float(row[head.index("drive::x_stage[REAL]")])
+    assert x_base > 1e-5 and abs(x_base - x_stage) <= 2e-6 + 1e-6   # one step, 6 decimals
