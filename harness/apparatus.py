@@ -55,14 +55,13 @@ from __future__ import annotations
 
 import json
 import math
-import shlex
 from pathlib import Path
 
 import numpy as np
 from scipy.optimize import brentq
 
 from .identify import K_N_PER_MM, L_MM, displacements
-from .trials import SAMPLE_DTYPE, TrialDataError, write_trials
+from .trials import SAMPLE_DTYPE, write_trials
 
 PAPER_ALPHAS = (5.0, 8.0, 12.0, 15.0, 20.0, 25.0)
 KT_RATIO = 0.01
@@ -250,56 +249,3 @@ def noise_text(noise, noise_y_mm=None, noise_theta_deg=None) -> str:
     ab = [f"{c} {v:g} {u}" for c, v, u in (("y", noise_y_mm, "mm"), ("theta", noise_theta_deg, "deg"))
           if v is not None]
     return text + ("; absolute " + ", ".join(ab) if ab else "")
-
-
-def _run(args) -> int:
-    try:
-        mu_s, mu_d = parse_mu(args.mu_s), parse_mu(args.mu_d)
-        alphas = [float(x) for x in args.alphas.split(",")]
-        command = shlex.join(["python", "-m", "harness", "apparatus", "--kv", f"{args.kv:g}",
-                              "--mu-s", args.mu_s, "--mu-d", args.mu_d, "--alphas", args.alphas,
-                              "--specimens", str(args.specimens), "--noise", f"{args.noise:g}",
-                              *(["--noise-y-mm", f"{args.noise_y_mm:g}"] if args.noise_y_mm is not None else []),
-                              *(["--noise-theta-deg", f"{args.noise_theta_deg:g}"]
-                                if args.noise_theta_deg is not None else []),
-                              "--seed", str(args.seed), "--kt-ratio", f"{args.kt_ratio:g}",
-                              "--depth", f"{args.depth:g}", "--speed", f"{args.speed:g}",
-                              "--rate", f"{args.rate:g}", "--out", str(args.out)])
-        generate(args.out, args.kv, mu_s, mu_d, alphas, args.specimens, args.noise, args.seed,
-                 args.kt_ratio, args.depth, args.speed, args.rate, command, args.noise_y_mm,
-                 args.noise_theta_deg)
-    except (ValueError, TrialDataError) as e:
-        print(f"error: {e}")
-        return 2
-    print(f"wrote {len(alphas) * args.specimens} trials to {args.out}")
-    return 0
-
-
-def register(subparsers) -> None:
-    p = subparsers.add_parser("apparatus", help="virtual friction apparatus: write synthetic trials",
-                              description=__doc__.split("\n\n")[0])
-    p.add_argument("--kv", type=float, required=True, metavar="N_PER_MM1.5",
-                   help="contact stiffness K_v of F_n = K_v d_n^1.5, N/mm^1.5 (1 N/mm^1.5 = 31622.78 N/m^1.5)")
-    p.add_argument("--mu-s", required=True, metavar="A[,B]",
-                   help="static friction: constant A or line A + B*alpha_deg")
-    p.add_argument("--mu-d", required=True, metavar="A[,B]",
-                   help="kinetic friction: constant A or line A + B*alpha_deg (<= mu_s)")
-    p.add_argument("--alphas", default=",".join(f"{a:g}" for a in PAPER_ALPHAS), metavar="DEG,...",
-                   help="specimen slopes, deg (default the paper's 5,8,12,15,20,25)")
-    p.add_argument("--specimens", type=int, default=3, help="trials per alpha (default 3)")
-    p.add_argument("--noise", type=float, default=0.0, metavar="REL",
-                   help="relative measurement noise (std/reading) on F_a, F_v, and on y, theta "
-                        "unless --noise-y-mm / --noise-theta-deg are given (default 0)")
-    p.add_argument("--noise-y-mm", type=float, default=None, metavar="MM",
-                   help="absolute sensor noise (std) on y, mm, instead of the relative one")
-    p.add_argument("--noise-theta-deg", type=float, default=None, metavar="DEG",
-                   help="absolute sensor noise (std) on theta, deg, instead of the relative one")
-    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    p.add_argument("--kt-ratio", type=float, default=KT_RATIO, metavar="C_T",
-                   help=f"tangential specimen stiffness c_t*K_v*sqrt(d_n) (1 = Mindlin half-space; "
-                        f"default {KT_RATIO:g})")
-    p.add_argument("--depth", type=float, default=1.0, metavar="MM", help="descent, mm (default 1)")
-    p.add_argument("--speed", type=float, default=1.0, metavar="MM_PER_S", help="descent speed (default 1)")
-    p.add_argument("--rate", type=float, default=1000.0, metavar="HZ", help="sampling rate (default 1000)")
-    p.add_argument("--out", required=True, help="trial folder to write")
-    p.set_defaults(func=_run)

@@ -5,7 +5,7 @@ across processes, determinism across processes, many instances, instantiate/free
 memory, hard runs, and a hypothesis fuzz of input sequences through one instance.
 
 Counts and measured figures are recorded (harness.reliability.record) only when
-`python -m harness reliability --out DIR` runs these tests; a plain test run writes
+`python -m harness.reliability --out DIR` runs these tests; a plain test run writes
 nothing."""
 import json
 import math
@@ -19,22 +19,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fmu_util import ROOT, TESTS, built_fmu, run_py
-from harness.reliability import record   # no-op unless `python -m harness reliability`
+from harness.reliability import record   # no-op unless `python -m harness.reliability`
 
 N = 20
 SCALARS = ["tip.x", "tip.y", "tip.angle", "proximal.x", "proximal.F_x", "contact.F_n",
            "contact.F_t", "contact.count", "contact.max_penetration"]
 DEG = math.pi / 180
-
-
-@pytest.fixture(scope="module")
-def fmu():
-    return built_fmu(N)
-
-
-@pytest.fixture(scope="module")
-def fmu5():
-    return built_fmu(5)
 
 
 # Child-side helpers, prepended to every child script.
@@ -184,7 +174,7 @@ def test_outputs_finite_after_refused_initialization(bad_runs):
     initialization a get is refused (fmi2Error: FMI 2.0 allows it from Initialization
     Mode on)."""
     init = bad_runs["init"]
-    assert {c["pre_finite"] for c in init} == {3}
+    assert {c["pre_finite"] for c in init} == {3}   # get before initialization: fmi2Error
     nan_cases = [(c["name"], c["x"]) for c in init if not c["finite"]]
     assert nan_cases == [], f"{len(nan_cases)} cases with NaN outputs: {nan_cases[:5]}"
     for c in init:
