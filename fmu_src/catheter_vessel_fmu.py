@@ -236,6 +236,12 @@ class CatheterVessel(FmiFace):
         params, inputs = self._params_inputs()
         model = self._ensure_model(params)
         state, out = cp.step(model, self.state, inputs, dt)
+        beyond, before = out.get("vessel.beyond_end", 0), self.outputs.get("vessel.beyond_end", 0)
+        if beyond > 0 and not before > 0:
+            self.log_msg(_face.Fmi2Status.warning,
+                         f"doStep(t = {t!r}, h = {dt!r}): {beyond} point(s) past the end of the "
+                         "modelled vessel centerline: there the wall is the end segment's "
+                         "straight extension (output vessel.beyond_end)")
         self.state = state  # only after a successful step
         return out
 

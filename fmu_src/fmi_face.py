@@ -504,11 +504,8 @@ class FmiFace(Fmi2Slave):
         C_BINARY) passes the text to the host as data and always forwards warnings and
         errors; pythonfmu's own binary (e.g. win64) passes it on as a printf format
         (so % is doubled here) and drops every message unless the host enabled debug
-        logging, so there errors also go to stderr."""
-        if self._fmi_binary == C_BINARY:
-            self.log(str(msg), status)
-            return
-        self.log(_esc(msg), status)
+        logging. Errors also go to stderr (hosts that show no FMU log still show them)."""
+        self.log(str(msg) if self._fmi_binary == C_BINARY else _esc(msg), status)
         if status >= Fmi2Status.error:
             try:
                 sys.stderr.write(f"[{self.modelName} {self.instance_name!r}] "

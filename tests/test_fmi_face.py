@@ -309,3 +309,21 @@ def test_variables_markdown_folds_arrays(tmp_path):
     assert "joint.q[2]" not in md
     assert "| `vessel.K_v` | 1 | Real | input | continuous | N/m1.5 | 15811.4 | ≥ 0 |" in md
     assert "| `friction.law` | 15 | Integer | parameter | fixed | – | 1 | [1, 2] |" in md
+
+
+def test_warning_when_the_catheter_passes_the_vessel_end(tmp_path):
+    """A polyline build whose centerline ends 0.05 mm ahead of the tip: once a point is
+    past it (output vessel.beyond_end > 0), one warning, and the run goes on."""
+    res = tmp_path / "poly"
+    res.mkdir()
+    (res / "v.csv").write_text("x_m,y_m\n0,0\n0.00205,0\n")
+    (res / "catheter_vessel_build.json").write_text(json.dumps({"n_links": 20, "vessel": "v.csv"}))
+    s = cvf.CatheterVessel(instance_name="t", resources=str(res))
+    s.vr = {v.name: vr for vr, v in s.vars.items()}
+    s.setup_experiment(0.0)
+    s.enter_initialization_mode()
+    assert s.exit_initialization_mode()
+    run(s, 0.0, 120)
+    beyond = s.get_integer([s.vr["vessel.beyond_end"]])[0]
+    warnings = [m for m in messages(s, Fmi2Status.warning) if "past the end" in m]
+    assert beyond > 0 and len(warnings) == 1, (beyond, messages(s, Fmi2Status.warning))
