@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from fmu_util import built_fmu, run_py
+from fmu_util import run_py
 from harness.reliability import record   # no-op unless `python -m harness reliability`
 
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
@@ -82,16 +82,6 @@ def init(c, start=()):
 def last():
     return LOG[-1][1] if LOG else ""
 '''
-
-
-@pytest.fixture(scope="module")
-def fmu():
-    return built_fmu(20)
-
-
-@pytest.fixture(scope="module")
-def fmu5():
-    return built_fmu(5)
 
 
 def child(fmu, body):

@@ -21,17 +21,12 @@ from pathlib import Path
 
 import pytest
 
-from fmu_util import ROOT, built_fmu
+from fmu_util import ROOT
 from harness.reliability import record   # no-op unless `python -m harness reliability`
 
 RUNS = 20
 STEPS, DT = 50, 1e-3
 REL, ABS = 1e-12, 1e-18
-
-
-@pytest.fixture(scope="module")
-def fmu():
-    return built_fmu(20)
 
 
 @pytest.fixture(scope="module")
@@ -220,11 +215,9 @@ def test_libcosimpy_20_runs(fmu, reals, ref):
 
 # ---- the examples (examples/README.md) ---------------------------------------------------
 @pytest.fixture(scope="module")
-def system_fmus(tmp_path_factory, fmu):
-    """The three FMUs of the co-simulation system, built as examples/README.md says."""
-    from harness.cosim import build_fmus
-    dest = tmp_path_factory.mktemp("build")
-    return build_fmus(dest)
+def system_fmus(fmu, drive_fmu, profile_fmu):
+    """The three FMUs of the co-simulation system (conftest builds them)."""
+    return {"CatheterVessel": fmu, "CatheterDrive": drive_fmu, "InsertionProfile": profile_fmu}
 
 
 OSP_RUN = """
@@ -272,7 +265,7 @@ def test_example_ssp_in_the_ecos_cli(system_fmus, tmp_path):
     exe = ecos_binary()
     if exe is None:
         pytest.skip("ecospy not installed")
-    from harness.cosim import CATHETER_OVERRIDES, build_ssp
+    from harness.cosim.ssp import CATHETER_OVERRIDES, build_ssp
     ssp = build_ssp(tmp_path / "CatheterCosim.ssp", fmus=system_fmus,
                     overrides=CATHETER_OVERRIDES)
     p = subprocess.run(["env", "-i", "PATH=/usr/bin:/bin", str(exe), "simulate", "--path",
