@@ -44,7 +44,7 @@ TARGETS = {
         script=FMU_SRC / "catheter_vessel_fmu.py",
         project_files=[FMU_SRC / "catheter_physics", FMU_SRC / "fmi_face.py", FMU_SRC / "fmi_bootstrap.py"],
         config_file="catheter_vessel_build.json",
-        requirements=["numpy", "scipy"],
+        requirements=["numpy", "numba", "scipy  # only for the numpy reference path (no numba, or CATHETER_VESSEL_KERNEL=numpy)"],
         default_out=ROOT / "build" / "CatheterVessel.fmu",
     ),
     "CatheterDrive": Target(  # issue 7: the insertion stage (python build_fmu.py --drive)

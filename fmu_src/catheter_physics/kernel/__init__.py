@@ -1,0 +1,43 @@
+"""The compiled path of the physics (numba), beside the numpy reference.
+
+Which one runs is decided once per process (`BACKEND`, with `REASON` saying why):
+numba when it is importable and not switched off with CATHETER_VESSEL_KERNEL=numpy;
+the numpy reference otherwise. Nothing falls back silently: the choice and its reason
+are logged (logger "catheter_physics.kernel": INFO when numba runs or numpy was asked
+for, WARNING when numba was wanted but cannot run).
+
+    target.py   the private generic-CPU numba target (the host's numba is left alone)
+    banded.py   banded LU factor and solve (LAPACK's dgbtf2/dgbtrs, no scipy)
+    cache.py    the shipped on-disk cache: build_cache(dest_dir) at FMU build time,
+                load() at run time
+"""
+import logging
+import os
+
+log = logging.getLogger("catheter_physics.kernel")
+
+ENV = "CATHETER_VESSEL_KERNEL"     # "numpy": the reference; "numba" or unset: compiled
+
+
+def _choose():
+    want = os.environ.get(ENV, "").strip().lower()
+    if want == "numpy":
+        return "numpy", f"{ENV}=numpy"
+    if want not in ("", "numba"):
+        log.warning("%s=%r is not 'numba' or 'numpy'; taken as unset", ENV, want)
+    try:
+        import numba  # noqa: F401
+    except ImportError as e:
+        return "numpy", f"numba is not importable ({e})"
+    return "numba", "numba is importable" + (f" and {ENV}=numba" if want == "numba" else "")
+
+
+BACKEND, REASON = _choose()
+(log.warning if BACKEND == "numpy" and not REASON.startswith(ENV) else log.info)(
+    "physics kernel: %s (%s)", BACKEND, REASON)
+
+
+def build_cache(dest_dir):
+    """Compile the kernel for the generic CPU into dest_dir (cache.build_cache)."""
+    from .cache import build_cache as build
+    return build(dest_dir)
