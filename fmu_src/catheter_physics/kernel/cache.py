@@ -32,7 +32,7 @@ import llvmlite
 import numba
 from numba.core import caching, sigutils
 
-from . import banded, target  # noqa: F401  (banded: its functions register in target.FUNCTIONS)
+from . import banded, implicit, target  # noqa: F401  (their functions register in target.FUNCTIONS)
 
 log = logging.getLogger("catheter_physics.kernel")
 
@@ -111,7 +111,8 @@ def _compile_all():
             before = sum(d.stats.cache_hits.values())
             d.compile(sig)
             (hits if sum(d.stats.cache_hits.values()) > before else misses).append(d.py_func.__name__)
-        d.disable_compile()
+        if d.kernel_signatures:     # helpers (no signature) compile with their callers
+            d.disable_compile()
     return hits, misses
 
 
@@ -214,6 +215,7 @@ def build_cache(dest_dir):
             # another folder, is not saved by compile()
             args, _ = sigutils.normalize_signature(sig)
             d._cache.save_overload(sig, d.overloads[tuple(args)])
-        d.disable_compile()
+        if d.kernel_signatures:
+            d.disable_compile()
     _write_manifest(dest)
     return sorted(dest.iterdir())

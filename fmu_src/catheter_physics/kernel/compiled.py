@@ -1,0 +1,115 @@
+"""The compiled implicit step behind the reference's interface: a per-model instance
+holding the packed parameters, geometry and work arrays (allocated once), and
+`advance`/`outputs` with the signatures of solvers/implicit.advance and model.outputs.
+
+What it implements is checked when the instance is made (`unsupported`): a model it
+does not cover runs on the numpy reference, with a log line saying why.
+"""
+import dataclasses
+import logging
+import math
+
+import numpy as np
+
+from .. import friction
+from ..errors import SolverError
+from ..params import Params
+from ..state import State
+from . import cache, implicit as k
+
+log = logging.getLogger("catheter_physics.kernel")
+
+# Params fields the kernel implements, any value (the solver: "implicit" only)
+IMPLEMENTED = {"n_links", "link_length", "K_c", "R_c", "R_v", "density", "damping", "alpha",
+               "x_bend", "geometry", "fillet_radius", "polyline", "radius_table", "q0",
+               "friction_law", "k_t", "max_substep", "paper_substep", "solver"}
+OUTPUT_SCALARS = ("time", "tip.x", "tip.y", "tip.angle", "proximal.x", "proximal.F_x",
+                  "contact.F_n", "contact.F_t", "contact.count", "contact.max_penetration",
+                  "contact.jammed")
+
+
+def unsupported(p: Params):
+    """Why the kernel cannot run these parameters, or None."""
+    if p.solver != "implicit":
+        return f"solver {p.solver!r} (the kernel is the implicit solver)"
+    default = Params()
+    for f in dataclasses.fields(Params):
+        if f.name not in IMPLEMENTED and getattr(p, f.name) != getattr(default, f.name):
+            return f"Params.{f.name} = {getattr(p, f.name)!r} is not implemented in the kernel"
+    return None
+
+
+def pack_geometry(model):
+    cl = model.centerline
+    seg = np.column_stack((cl.seg_a, cl.seg_d, cl.seg_s0)) if cl.seg_s0.size else np.zeros((0, 5))
+    arc = (np.column_stack((cl.arc_c, cl.arc_r, cl.arc_a0, cl.arc_sweep, cl.arc_s0))
+           if cl.arc_r.size else np.zeros((0, 6)))
+    return np.concatenate(([seg.shape[0], arc.shape[0], cl.radius_s.size], seg.ravel(), arc.ravel(),
+                           cl.radius_s, cl.radius_R, model.q0)).astype(float)
+
+
+class Compiled:
+    """The kernel's buffers for one model."""
+
+    def __init__(self, model):
+        cache.load()
+        p = model.p
+        n = p.n_links
+        self.n = n
+        self.par = np.zeros(k.P_SIZE)
+        self.par[[k.P_N, k.P_L, k.P_KC, k.P_DAMP, k.P_RC, k.P_RV, k.P_KT, k.P_MAXSUB, k.P_LAW]] = (
+            n, p.link_length, p.K_c, p.damping, p.R_c, p.R_v, p.k_t, p.max_substep,
+            k.LAW_IKUTA if p.friction_law == "ikuta" else k.LAW_COULOMB)
+        self.geo = pack_geometry(model)
+        self.st = np.zeros(k.S_HEAD + 6 * n)
+        self.wk = np.zeros((k.W_ROWS, n))
+        self.lu = np.zeros((2 * k.KL + k.KU + 1, 6 * n))
+        self.rhs = np.zeros(6 * n)
+        self.piv = np.zeros(6 * n, np.int64)
+        self.out = np.zeros(k.O_HEAD + 3 * n)
+
+    def set_inputs(self, u):
+        par = self.par
+        par[k.P_V] = u.v_proximal
+        par[k.P_KV] = u.K_v
+        par[k.P_MUS0] = u.mu_s0
+        par[k.P_MUD0] = u.mu_d0
+        par[k.P_MUS_SLOPE] = u.mu_s_slope
+        par[k.P_MUD_SLOPE] = u.mu_d_slope
+
+    def load_state(self, s: State):
+        st, n, h = self.st, self.n, k.S_HEAD
+        st[k.S_T], st[k.S_XB], st[k.S_VB], st[k.S_FX], st[k.S_JAM] = s.t, s.x_b, s.v_b, s.F_x, s.jammed
+        for b, a in ((k.S_Q, s.q), (k.S_QD, s.qd), (k.S_MODE, s.mode), (k.S_UT, s.u_t),
+                     (k.S_LAM, s.lam), (k.S_G, s.g)):
+            st[h + b * n:h + (b + 1) * n] = a
+
+    def state(self) -> State:
+        st, n, h = self.st, self.n, k.S_HEAD
+        blk = lambda b: st[h + b * n:h + (b + 1) * n].copy()
+        return State(t=float(st[k.S_T]), x_b=float(st[k.S_XB]), v_b=float(st[k.S_VB]),
+                     q=blk(k.S_Q), qd=blk(k.S_QD), mode=blk(k.S_MODE).astype(np.int8),
+                     u_t=blk(k.S_UT), lam=blk(k.S_LAM), g=blk(k.S_G),
+                     F_x=float(st[k.S_FX]), jammed=int(st[k.S_JAM]))
+
+    def advance(self, s: State, u, dt: float) -> State:
+        self.set_inputs(u)
+        self.load_state(s)
+        if k.advance(self.par, self.geo, self.st, self.wk, self.lu, self.rhs, self.piv, dt):
+            h, t = self.wk[k.W_TMP, 0], self.wk[k.W_TMP, 1]
+            raise SolverError(f"implicit step of {h:.3g} s at t = {t:.6g} s did not converge "
+                              f"after {k.SPLIT_MAX} halvings")
+        return self.state()
+
+    def outputs(self, s: State, u) -> dict:
+        self.set_inputs(u)
+        self.load_state(s)
+        k.outputs(self.par, self.geo, self.st, self.wk, self.out)
+        o, n = self.out, self.n
+        d = dict(zip(OUTPUT_SCALARS, o[:k.O_HEAD].tolist()))
+        d["contact.count"] = int(d["contact.count"])
+        d["contact.jammed"] = int(d["contact.jammed"])
+        d["joint.q"] = o[k.O_HEAD:k.O_HEAD + n].copy()
+        d["contact.f_n"] = o[k.O_HEAD + n:k.O_HEAD + 2 * n].copy()
+        d["contact.f_t"] = o[k.O_HEAD + 2 * n:].copy()
+        return d
