@@ -10,9 +10,12 @@ for, WARNING when numba was wanted but cannot run).
     banded.py   banded LU factor and solve (LAPACK's dgbtf2/dgbtrs, no scipy)
     cache.py    the shipped on-disk cache: build_cache(dest_dir) at FMU build time,
                 load() at run time
+    implicit.py the implicit step (solvers/implicit.py) compiled, into per-model buffers
+    compiled.py that step behind the reference's interface; compiled_for(model) below
 """
 import logging
 import os
+import weakref
 
 log = logging.getLogger("catheter_physics.kernel")
 
@@ -41,3 +44,26 @@ def build_cache(dest_dir):
     """Compile the kernel for the generic CPU into dest_dir (cache.build_cache)."""
     from .cache import build_cache as build
     return build(dest_dir)
+
+
+_instances = {}   # id(model) -> (weakref to the model, Compiled or None)
+
+
+def compiled_for(model):
+    """The compiled step for `model` (a kernel.compiled.Compiled, made once per model), or
+    None where the numpy reference runs: numba off or missing (BACKEND), or parameters
+    the kernel does not implement (logged once per model, with the reason)."""
+    key = id(model)
+    entry = _instances.get(key)
+    if entry is not None and entry[0]() is model:
+        return entry[1]
+    inst = None
+    if BACKEND == "numba":
+        from .compiled import Compiled, unsupported
+        why = unsupported(model.p)
+        if why:
+            log.warning("physics kernel: this model runs on the numpy reference: %s", why)
+        else:
+            inst = Compiled(model)
+    _instances[key] = (weakref.ref(model, lambda _, key=key: _instances.pop(key, None)), inst)
+    return inst

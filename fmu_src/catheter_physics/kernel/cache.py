@@ -49,8 +49,8 @@ def _versions():
 
 
 class _Locator(caching._CacheLocator):
-    """The chosen folder; freshness by the source file's content (not its path or mtime,
-    which extraction changes)."""
+    """The chosen folder; freshness by the content of the source file and of target.py
+    (not their paths or mtimes, which extraction changes)."""
 
     def __init__(self, py_func, py_file):
         self._py_file = py_file
@@ -60,7 +60,9 @@ class _Locator(caching._CacheLocator):
         return str(_folder)
 
     def get_source_stamp(self):
-        return hashlib.sha256(Path(self._py_file).read_bytes()).hexdigest()
+        # target.py too: the compile options and codegen live there, and numba's own key
+        # (signature, CPU, bytecode) does not cover them
+        return hashlib.sha256(Path(self._py_file).read_bytes() + Path(target.__file__).read_bytes()).hexdigest()
 
     def get_disambiguator(self):
         return str(self._lineno)

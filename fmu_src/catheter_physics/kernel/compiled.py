@@ -13,7 +13,7 @@ import numpy as np
 
 from .. import friction
 from ..errors import SolverError
-from ..params import Params
+from ..params import Inputs, Params
 from ..state import State
 from . import cache, implicit as k
 
@@ -23,6 +23,7 @@ log = logging.getLogger("catheter_physics.kernel")
 IMPLEMENTED = {"n_links", "link_length", "K_c", "R_c", "R_v", "density", "damping", "alpha",
                "x_bend", "geometry", "fillet_radius", "polyline", "radius_table", "q0",
                "friction_law", "k_t", "max_substep", "paper_substep", "solver"}
+INPUTS = {"v_proximal", "K_v", "mu_s0", "mu_d0", "mu_s_slope", "mu_d_slope"}
 OUTPUT_SCALARS = ("time", "tip.x", "tip.y", "tip.angle", "proximal.x", "proximal.F_x",
                   "contact.F_n", "contact.F_t", "contact.count", "contact.max_penetration",
                   "contact.jammed")
@@ -32,6 +33,9 @@ def unsupported(p: Params):
     """Why the kernel cannot run these parameters, or None."""
     if p.solver != "implicit":
         return f"solver {p.solver!r} (the kernel is the implicit solver)"
+    extra = {f.name for f in dataclasses.fields(Inputs)} - INPUTS
+    if extra:
+        return f"inputs {sorted(extra)} are not implemented in the kernel"
     default = Params()
     for f in dataclasses.fields(Params):
         if f.name not in IMPLEMENTED and getattr(p, f.name) != getattr(default, f.name):

@@ -48,38 +48,73 @@ S_Q, S_QD, S_MODE, S_UT, S_LAM, S_G = range(6)          # blocks of n after the 
  W_NX, W_NY, W_KRHO, W_DELTA, W_THETA, W_F, W_FP, W_MUS, W_MUD, W_DPX, W_DPY, W_G,
  W_DGX, W_DGY, W_C, W_DCX, W_DCY, W_DCL, W_FX, W_FY, W_A00, W_A01, W_A10, W_A11,
  W_NX_SUM, W_NY_SUM, W_LAM, W_LAM_CUR, W_Q, W_TMP, W_ACTIVE, W_MULT, W_STICK,
- W_MODE, W_MODE_NEW, W_MODE_TMP, W_ST2) = range(49)
+ W_MODE, W_MODE_NEW, W_MODE_TMP, W_COS, W_SIN, W_ST2) = range(51)
 W_ROWS = W_ST2 + 6   # W_ST2.. : the trial state of a sub-step (q, qd, mode, u_t, lam, g)
 KL = KU = 6
 
 
 @njit()
-def _pairwise(a, start, n, stride):
-    """numpy's pairwise sum of a[start::stride][:n] (add.reduce), bit for bit."""
+def _block_sum(a, start, n, stride):
+    """numpy's pairwise_sum for n <= 128: a plain loop below 8, else 8 accumulators."""
     if n < 8:
         r = 0.0
         for i in range(n):
             r += a[start + i * stride]
         return r
+    r0 = a[start]; r1 = a[start + stride]; r2 = a[start + 2 * stride]; r3 = a[start + 3 * stride]
+    r4 = a[start + 4 * stride]; r5 = a[start + 5 * stride]; r6 = a[start + 6 * stride]
+    r7 = a[start + 7 * stride]
+    i = 8
+    while i < n - (n % 8):
+        b = start + i * stride
+        r0 += a[b]; r1 += a[b + stride]; r2 += a[b + 2 * stride]; r3 += a[b + 3 * stride]
+        r4 += a[b + 4 * stride]; r5 += a[b + 5 * stride]; r6 += a[b + 6 * stride]
+        r7 += a[b + 7 * stride]
+        i += 8
+    r = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        r += a[start + i * stride]
+        i += 1
+    return r
+
+
+@njit()
+def _pairwise(a, start, n, stride):
+    """numpy's pairwise sum of a[start::stride][:n] (add.reduce), bit for bit: blocks of
+    at most 128 summed as above, halves (the first a multiple of 8 long) added. Written
+    as a loop over an explicit stack (a recursive function does not load from numba's
+    cache)."""
     if n <= 128:
-        r0 = a[start]; r1 = a[start + stride]; r2 = a[start + 2 * stride]; r3 = a[start + 3 * stride]
-        r4 = a[start + 4 * stride]; r5 = a[start + 5 * stride]; r6 = a[start + 6 * stride]
-        r7 = a[start + 7 * stride]
-        i = 8
-        while i < n - (n % 8):
-            b = start + i * stride
-            r0 += a[b]; r1 += a[b + stride]; r2 += a[b + 2 * stride]; r3 += a[b + 3 * stride]
-            r4 += a[b + 4 * stride]; r5 += a[b + 5 * stride]; r6 += a[b + 6 * stride]
-            r7 += a[b + 7 * stride]
-            i += 8
-        r = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        while i < n:
-            r += a[start + i * stride]
-            i += 1
-        return r
-    n2 = n // 2
-    n2 -= n2 % 8
-    return _pairwise(a, start, n2, stride) + _pairwise(a, start + n2 * stride, n - n2, stride)
+        return _block_sum(a, start, n, stride)
+    s0 = np.empty(64, np.int64)       # pending ranges: start, length, stage (0, 1, 2)
+    sn = np.empty(64, np.int64)
+    sg = np.empty(64, np.int64)
+    vals = np.empty(64)
+    top, nv = 1, 0
+    s0[0], sn[0], sg[0] = start, n, 0
+    while top:
+        i = top - 1
+        m = sn[i]
+        if m <= 128:
+            vals[nv] = _block_sum(a, s0[i], m, stride)
+            nv += 1
+            top -= 1
+            continue
+        n2 = m // 2
+        n2 -= n2 % 8
+        if sg[i] == 0:
+            sg[i] = 1
+            s0[top], sn[top], sg[top] = s0[i], n2, 0
+            top += 1
+        elif sg[i] == 1:
+            sg[i] = 2
+            s0[top], sn[top], sg[top] = s0[i] + n2 * stride, m - n2, 0
+            top += 1
+        else:
+            nv -= 1
+            vals[nv - 1] = vals[nv - 1] + vals[nv]
+            top -= 1
+    return vals[0]
 
 
 @njit()
@@ -127,13 +162,16 @@ def _geometry(geo):
 
 
 @njit()
-def _points(x_b, phi, l, px, py):
+def _points(x_b, phi, l, px, py, cs, sn):
+    """kinematics.points (p_1..p_n), keeping cos and sin of phi for the later stages."""
     n = phi.size
     cx = 0.0
     cy = 0.0
     for k in range(n):
-        cx += math.cos(phi[k])
-        cy += math.sin(phi[k])
+        c, s = math.cos(phi[k]), math.sin(phi[k])
+        cs[k], sn[k] = c, s
+        cx += c
+        cy += s
         px[k] = x_b + l * cx
         py[k] = l * cy
 
@@ -145,7 +183,8 @@ def _wall(par, geo, wk, x_b, phi):
     seg, arc, rs, rR, _ = _geometry(geo)
     ms, ma = seg.shape[0], arc.shape[0]
     px, py = wk[W_PX], wk[W_PY]
-    _points(x_b, phi, par[P_L], px, py)
+    cs, sn = wk[W_COS], wk[W_SIN]
+    _points(x_b, phi, par[P_L], px, py, cs, sn)
     R_c, R_v, K_v = par[P_RC], par[P_RV], par[P_KV]
     for i in range(n):
         Px, Py = px[i], py[i]
@@ -221,8 +260,7 @@ def _wall(par, geo, wk, x_b, phi):
             wk[W_NX, i], wk[W_NY, i] = lx / dist, ly / dist
         Rv = R_v if rs.size == 0 else _interp(s, rs, rR)
         delta = dist + R_c - Rv
-        phik = phi[i]
-        cos_th = abs(math.cos(phik) * tx + math.sin(phik) * ty)
+        cos_th = abs(cs[i] * tx + sn[i] * ty)
         wk[W_CX, i], wk[W_CY, i], wk[W_S, i] = cx, cy, s
         wk[W_TX, i], wk[W_TY, i], wk[W_KRHO, i] = tx, ty, krho
         wk[W_DELTA, i] = delta
@@ -333,7 +371,7 @@ def _solve(par, geo, wk, lu, rhs, piv, x_b1, q_old, q0, mode, lam_in, u_t, h):
         tau_next = 0.0
         for k in range(n - 1, -1, -1):
             tau = K_c * (q[k] - q0[k]) + damp * (q[k] - q_old[k]) / h
-            R = (tau - tau_next) - l * ((-math.sin(phi[k])) * Nx[k] + math.cos(phi[k]) * Ny[k])
+            R = (tau - tau_next) - l * ((-wk[W_SIN, k]) * Nx[k] + wk[W_COS, k] * Ny[k])
             tau_next = tau
             rhs[6 * k] = -R
             a = abs(R)
@@ -387,7 +425,7 @@ def _newton_matrix(wk, lu, kbar, l, phi):
     off = KL + KU   # lu[off + r - c, c] = A[r, c]
     for k in range(n):
         b = 6 * k
-        ux, uy = math.cos(phi[k]), math.sin(phi[k])
+        ux, uy = wk[W_COS, k], wk[W_SIN, k]   # of phi: _evaluate just ran
         dux, duy = -uy, ux
         for a in range(2):
             lu[off, b + 1 + a] = 1.0
@@ -496,7 +534,7 @@ def _substep(par, geo, st, wk, lu, rhs, piv, h):
         phi_old[k] = a
         b += q_s[k] + h * qd_s[k]
         phi_cur[k] = b
-    _points(x_b, phi_old, l, wk[W_POLD_X], wk[W_POLD_Y])
+    _points(x_b, phi_old, l, wk[W_POLD_X], wk[W_POLD_Y], wk[W_COS], wk[W_SIN])
     _copy(mode, mode_s)
     _copy(lam_cur, lam_s)
     coulomb = par[P_LAW] == LAW_COULOMB

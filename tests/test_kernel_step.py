@@ -1,0 +1,179 @@
+"""The compiled implicit step (kernel/) against the numpy reference (solvers/implicit.py):
+every scenario in models/scenarios and robustness-style runs (no wall, a very stiff
+wall, reversals, retraction, the coulomb law, arc/polyline/radius-table vessels, rest
+angles, halved steps, seeded random input and step-size sequences) give the same
+friction modes at every step and the same state and outputs to 1e-12, relative to each
+quantity's largest magnitude over the run (qd = (q - q_old)/h: relative to max |q| / h). Both follow the reference's rules
+(friction.EPS_DP = 1e-14 m for "not moving", the release and settling rules); the
+kernel repeats the reference's arithmetic in the same order (numpy's pairwise sums too),
+so they differ only by the rounding of libm/SIMD cos, sin, acos and of the banded
+solve: scipy's LAPACK (OpenBLAS, with FMA on this machine) against the kernel's
+dgbtf2/dgbtrs without FMA. With the reference's solve_banded replaced by the kernel's LU
+the two paths are equal to the last bit on these runs. Where the base stands still
+(v_proximal = 0) the held/static multiplier problem is degenerate (d c/d lam = v_n ~ 0):
+round-off of 1e-16 grows to 1e-11 rad there, and a later step can settle its modes
+differently; such sequences (the random ones) are checked against the reference running
+on the kernel's LU, the rest against the reference as it is."""
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import catheter_physics as cp
+from catheter_physics.kernel import banded, compiled
+from catheter_physics.solvers import implicit
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = sorted((ROOT / "models" / "scenarios").glob("*.json"))
+N = cp.N_PER_MM15
+RTOL = 1e-12
+STATE = ("q", "qd", "u_t", "lam", "g")
+
+
+def kernel_lu_solve_banded(l_and_u, ab, rhs, **_):
+    """scipy.linalg.solve_banded's interface on the kernel's LU."""
+    kl, ku = l_and_u
+    n = ab.shape[1]
+    lu = np.empty((2 * kl + ku + 1, n))
+    piv = np.empty(n, np.int64)
+    banded.load(lu, np.ascontiguousarray(ab), kl, ku)
+    if banded.factor(lu, piv, kl, ku):
+        raise np.linalg.LinAlgError("singular matrix")
+    x = np.array(rhs, float)
+    banded.solve(lu, piv, kl, ku, x)
+    return x
+
+
+@pytest.fixture
+def reference_on_kernel_lu(monkeypatch):
+    monkeypatch.setattr(implicit, "solve_banded", kernel_lu_solve_banded)
+
+
+def compare(params, inputs_at, steps):
+    """Run both paths side by side; inputs_at(i, t) -> (Inputs, dt) per step."""
+    model = cp.build_model(params)
+    k = compiled.Compiled(model)
+    s_ref = s_k = cp.initial_state(model)
+    ref_hist, k_hist, dts = [], [], []
+    for i in range(steps):
+        u, dt = inputs_at(i, s_ref.t)
+        dts.append(dt)
+        try:
+            s_ref = implicit.advance(model, s_ref, u, dt)
+        except cp.SolverError:
+            with pytest.raises(cp.SolverError):
+                k.advance(s_k, u, dt)
+            continue
+        s_k = k.advance(s_k, u, dt)
+        assert np.array_equal(s_ref.mode, s_k.mode), f"modes differ at step {i}"
+        assert s_ref.jammed == s_k.jammed, f"jammed differs at step {i}"
+        ref_hist.append((s_ref, cp.outputs(model, s_ref, u)))
+        k_hist.append((s_k, k.outputs(s_k, u)))
+    assert ref_hist
+    worst = 0.0
+    keys = list(ref_hist[0][1])
+    for name in keys + list(STATE) + ["t", "x_b", "F_x"]:
+        get = (lambda h: np.asarray(h[1][name], float)) if name in keys else (lambda h: np.asarray(getattr(h[0], name), float))
+        a = np.array([get(h) for h in ref_hist])
+        b = np.array([get(h) for h in k_hist])
+        scale = np.max(np.abs(a))
+        if name == "qd":   # (q - q_old)/h: its round-off is that of q, divided by h
+            scale = max(scale, np.max(np.abs([h[0].q for h in ref_hist])) / min(dts))
+        if scale == 0:
+            assert np.all(b == 0), name
+            continue
+        err = np.max(np.abs(a - b)) / scale
+        assert err <= RTOL, (name, err)
+        worst = max(worst, err)
+    return worst, ref_hist
+
+
+def scenario_case(path):
+    from harness import scenario
+    sc = scenario.load(path)
+    params, inputs = cp.apply(cp.Params(n_links=sc.n_links or 20), cp.Inputs(), sc.start_values)
+    table = sc.inputs or {}
+    dt = sc.output_interval
+
+    def at(i, t):
+        held = {name: float(np.interp(t, table["time"], col)) for name, col in table.items() if name != "time"}
+        return cp.apply(params, inputs, held)[1], dt
+    return params, at, int(round(sc.stop_time / dt))
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_scenarios(path):
+    params, at, steps = scenario_case(path)
+    compare(params, at, steps)
+
+
+def const(u, dt=1e-3):
+    return lambda i, t: (u, dt)
+
+
+CASES = {
+    "no wall (K_v = 0)": (cp.Params(alpha=0.21), const(cp.Inputs(K_v=0.0)), 120),
+    "stiff wall (1e3 N/mm^1.5)": (cp.Params(alpha=0.21), const(cp.Inputs(K_v=3.16e7)), 120),
+    "reversal every 10 ms": (cp.Params(alpha=0.21), lambda i, t: (cp.Inputs(K_v=1e6, v_proximal=2e-3 if i // 10 % 2 == 0 else -2e-3), 1e-3), 120),
+    "retraction after insertion": (cp.Params(alpha=0.21), lambda i, t: (cp.Inputs(K_v=1e6, mu_s0=0.2, v_proximal=3e-3 if i < 60 else -3e-3), 1e-3), 120),
+    "coulomb law": (cp.Params(alpha=0.21, friction_law="coulomb"), lambda i, t: (cp.Inputs(K_v=32 * N, v_proximal=1e-3 if i < 250 else -1e-3), 1e-3), 300),
+    "arc bend, angle-dependent friction": (cp.Params(geometry="arc", alpha=0.35, fillet_radius=1e-3, R_v=6e-4),
+                                           const(cp.Inputs(K_v=32 * N, mu_s_slope=0.2, mu_d_slope=0.1)), 300),
+    "radius table": (cp.Params(alpha=0.21, R_v=6e-4, radius_table=((0.0, 6e-4), (1.5e-3, 5.2e-4), (4e-3, 7e-4))),
+                     const(cp.Inputs(K_v=32 * N)), 300),
+    "rest angles, 50 links": (cp.Params(n_links=50, alpha=-0.15, q0=tuple(0.002 * np.sin(np.arange(50)))),
+                              const(cp.Inputs(K_v=8 * N)), 200),
+    "large steps (halving, sub-steps)": (cp.Params(alpha=0.3, max_substep=2e-3), const(cp.Inputs(K_v=1e6, v_proximal=3e-3), 2e-2), 15),
+}
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_robustness_cases(name):
+    params, at, steps = CASES[name]
+    compare(params, at, steps)
+
+
+def test_polyline_vessel():
+    from catheter_physics import vessel
+    pts, table = vessel.load_polyline_csv(ROOT / "models" / "vessels" / "tortuous.csv")
+    params = cp.Params(n_links=30, geometry="polyline", polyline=tuple(map(tuple, pts)), radius_table=table,
+                       R_v=float(table[0][1]) if table else 1e-3)
+    compare(params, lambda i, t: (cp.Inputs(K_v=32 * N, v_proximal=4e-3 if i < 150 else -4e-3), 1e-3), 250)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_random_input_and_step_sequences(seed, reference_on_kernel_lu):
+    """Seeded sequences in the spirit of the FMU fuzz test: the valid values of
+    tests/test_robustness.py's VALUES and STEPS, changed at random steps."""
+    rng = np.random.default_rng(seed)
+    values = {"v_proximal": [-3e-3, -1e-3, 0.0, 1e-3, 3e-3], "K_v": [0.0, 1e4, 1e6, 3.16e7],
+              "mu_s0": [0.05, 0.1, 0.3], "mu_d0": [0.0, 0.02, 0.04]}
+    steps = [1e-4, 1e-3, 5e-3, 2e-2]
+    seq, u, dt = [], cp.Inputs(K_v=1e6), 1e-3
+    for _ in range(40):
+        if rng.random() < 0.4:
+            name = rng.choice(sorted(values))
+            u = u.replace(**{name: float(rng.choice(values[name]))})
+            if u.mu_d0 > u.mu_s0:
+                u = u.replace(mu_d0=u.mu_s0)
+        if rng.random() < 0.3:
+            dt = float(rng.choice(steps))
+        seq.append((u, dt))
+    compare(cp.Params(alpha=float(rng.uniform(-0.4, 0.4))), lambda i, t: seq[i], len(seq))
+
+
+def test_unimplemented_parameters_are_refused_with_a_reason(monkeypatch, caplog):
+    assert compiled.unsupported(cp.Params()) is None
+    assert "solver" in compiled.unsupported(cp.Params(solver="paper"))
+    # a parameter the kernel does not know of (new physics) at a non-default value
+    monkeypatch.setattr(compiled, "IMPLEMENTED", compiled.IMPLEMENTED - {"k_t"})
+    assert compiled.unsupported(cp.Params()) is None
+    why = compiled.unsupported(cp.Params(k_t=2e5))
+    assert "Params.k_t" in why and "not implemented" in why
+    from catheter_physics import kernel
+    model = cp.build_model(cp.Params(k_t=2e5))
+    with caplog.at_level("WARNING", logger="catheter_physics.kernel"):
+        assert kernel.compiled_for(model) is None
+    assert "numpy reference" in caplog.text and "Params.k_t" in caplog.text
+    assert kernel.compiled_for(cp.build_model(cp.Params())) is not None
