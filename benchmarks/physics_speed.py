@@ -1,91 +1,269 @@
-"""Physics library speed (issue 2): wall time per simulated second of the paper scenario
-(alpha = 12 deg, ET set, 1 ms steps) at n = 20, 100, 1000 links, and the explicit paper
-scheme at equal tip accuracy. Prints a table and writes benchmarks/physics_speed.md.
+"""Physics library speed: the numpy reference against the compiled kernel, side by side.
 
-    python benchmarks/physics_speed.py [--quick]
+    python benchmarks/physics_speed.py [--rounds 7] [--quick]
 
-Each case runs a short window (the per-step cost is steady after the first contacts) and
-is scaled to one simulated second; all cases run in one process, one after another.
+The paper scenario (Table 1 catheter, ET set, alpha = 12 deg, x_bend = n l, 1 mm/s, 1 ms
+steps) at n = 20 ... 1000 links, no FMI. Per n, both paths start from the same state
+(50 steps in, contacts made) and take the same window of steps; rounds alternate the
+order of the paths, and the table gives the min and median over rounds of the CPU and
+wall time per step. Rows:
+  numpy       solvers/implicit.advance + model.outputs (the reference)
+  kernel      kernel.compiled.Compiled.advance + .outputs (State in, State and dict out)
+  kernel, in place   the compiled entry points on the instance's flat arrays only (what
+              a face that keeps the state in the kernel's buffers pays)
+Then: generic vs native-CPU machine code (two child processes, alternated), the p99 and
+maximum step time, the solver's worst case, the cost exponent in n, and two threads
+stepping two instances against one thread stepping both. Writes physics_speed.md with
+the machine and its load (this machine is shared: read ratios, not absolute times).
 """
+import argparse
+import json
 import math
+import os
 import platform
+import statistics
+import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import numpy as np
 
-import catheter_physics as cp
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "fmu_src"))
+sys.path.insert(0, str(ROOT))
 
-DEG = math.pi / 180
-U = cp.Inputs(K_v=32 * cp.N_PER_MM15)
+import catheter_physics as cp  # noqa: E402
+from catheter_physics.kernel import compiled, implicit as kimp  # noqa: E402
+from catheter_physics.solvers import implicit  # noqa: E402
+
+NS = (20, 50, 100, 200, 500, 1000)
+WINDOW = {20: 200, 50: 120, 100: 80, 200: 50, 500: 25, 1000: 15}
+WARMUP = 50
+DT = 1e-3
+
+
+def scenario(n):
+    vals = {**cp.read_ssv(ROOT / "models/parameters/catheter_table1.ssv"),
+            **cp.read_ssv(ROOT / "models/parameters/ET.ssv"), "vessel.alpha": math.radians(12.0)}
+    return cp.apply(cp.Params(n_links=n), cp.Inputs(), vals)
 
 
 def machine():
-    cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), platform.processor())
-    import os, scipy
-    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
-    return (f"{cpu}, {os.cpu_count()} cores, load average {load} (shared machine); "
-            f"Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}")
+    cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")),
+               platform.processor())
+    import numba
+    import scipy
+    return (f"{cpu}, {os.cpu_count()} cores; Python {platform.python_version()}, numpy {np.__version__}, "
+            f"scipy {scipy.__version__}, numba {numba.__version__}")
 
 
-def wall_per_sim_second(params, window, dt, warmup=3):
-    """Wall seconds per simulated second over `window` after `warmup` steps; (w, state, out)."""
-    model = cp.build_model(params)
-    s = cp.initial_state(model)
-    for _ in range(warmup):
-        s, _ = cp.step(model, s, U, dt)
-    k = max(1, int(round(window / dt)))
-    t0 = time.perf_counter()
-    for _ in range(k):
-        s, out = cp.step(model, s, U, dt)
-    return (time.perf_counter() - t0) / (k * dt), s, out
+def load():
+    return ", ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
-def tip(out):
-    return np.array([out["tip.x"], out["tip.y"]])
+class Case:
+    """One n: the model, the start state, and a step function per path."""
+
+    def __init__(self, n):
+        p, u = scenario(n)
+        self.n, self.u = n, u
+        self.model = cp.build_model(p)
+        self.k = compiled.Compiled(self.model)
+        s = cp.initial_state(self.model)
+        for _ in range(WARMUP):
+            s = implicit.advance(self.model, s, u, DT)
+        self.s0 = s
+
+    def run(self, path, steps, per_step=None):
+        m, u, k = self.model, self.u, self.k
+        s = self.s0
+        if path == "numpy":
+            for _ in range(steps):
+                t = time.perf_counter()
+                s = implicit.advance(m, s, u, DT)
+                cp.outputs(m, s, u)
+                per_step is not None and per_step.append(time.perf_counter() - t)
+        elif path == "kernel":
+            for _ in range(steps):
+                t = time.perf_counter()
+                s = k.advance(s, u, DT)
+                k.outputs(s, u)
+                per_step is not None and per_step.append(time.perf_counter() - t)
+        else:
+            k.set_inputs(u)
+            k.load_state(s)
+            args = (k.par, k.geo, k.st, k.wk, k.lu, k.rhs, k.piv)
+            for _ in range(steps):
+                t = time.perf_counter()
+                kimp.advance(*args, DT)
+                kimp.outputs(k.par, k.geo, k.st, k.wk, k.out)
+                per_step is not None and per_step.append(time.perf_counter() - t)
 
 
-def main(quick=False):
-    rows = []
-    per_step = {}
-    for n, window in [(20, 0.05), (100, 0.02), (1000, 0.005 if not quick else 0.002)]:
-        w, _, _ = wall_per_sim_second(cp.Params(n_links=n, alpha=12 * DEG), window, 1e-3)
-        per_step[n] = w * 1e-3
-        rows.append((f"implicit (default), n = {n}, dt = 1 ms", w, 1 / w))
-    # equal accuracy: both against a converged implicit reference over a 2 ms window
-    T = 2e-3
-    p = cp.Params(alpha=12 * DEG)
-    model = cp.build_model(p)
-    s = cp.initial_state(model)
-    for _ in range(int(T / 1e-5)):
-        s, ref = cp.step(model, s, U, 1e-5)
-    w_imp, _, o_imp = wall_per_sim_second(p, T, 1e-3, warmup=0)
-    w_exp, _, o_exp = wall_per_sim_second(p.replace(solver="paper"), T, 1e-3, warmup=0)
-    e_imp = np.linalg.norm(tip(o_imp) - tip(ref)) * 1e3
-    e_exp = np.linalg.norm(tip(o_exp) - tip(ref)) * 1e3
-    rows.append((f"implicit, n = 20, 0-2 ms, tip error {e_imp:.1e} mm", w_imp, 1 / w_imp))
-    rows.append((f"paper explicit (1e-7 s sub-steps), n = 20, 0-2 ms, tip error {e_exp:.1e} mm", w_exp, 1 / w_exp))
-    growth = math.log(per_step[1000] / per_step[100]) / math.log(10)
-    lines = ["# Physics library speed", "", f"Machine: {machine()}", "",
-             "`python benchmarks/physics_speed.py` — wall time per simulated second, all cases in one run.", "",
-             "| case | wall s per simulated s | x real time |", "|---|---|---|"]
-    lines += [f"| {c} | {w:.3g} | {r:.3g} |" for c, w, r in rows]
-    lines += ["", f"Cost per step growth n = 100 -> 1000: n^{growth:.2f}.",
-              f"Default vs paper scheme at equal (or better) tip accuracy: {w_exp / w_imp:.0f}x cheaper.", "",
-              "Targets (issue 2): n = 20 >= 50x real time; n = 1000 >= real time; growth <= n^1.2;",
-              "default >= 1000x cheaper than the paper scheme. See the status lines below.", ""]
-    x20 = 1 / (per_step[20] * 1e3)
-    x1000 = 1 / (per_step[1000] * 1e3)
-    lines += [f"- n = 20: {x20:.3g}x real time: {'met' if x20 >= 50 else 'NOT met'}",
-              f"- n = 1000: {x1000:.3g}x real time: {'met' if x1000 >= 1 else 'NOT met'}",
-              f"- growth n^{growth:.2f}: {'met' if growth <= 1.2 else 'NOT met'}",
-              f"- default vs paper {w_exp / w_imp:.0f}x: {'met' if w_exp / w_imp >= 1000 else 'NOT met'}"]
-    text = "\n".join(lines) + "\n"
+def timed(fn, steps):
+    c0, w0 = time.process_time(), time.perf_counter()
+    fn()
+    return (time.process_time() - c0) / steps, (time.perf_counter() - w0) / steps
+
+
+PATHS = ("numpy", "kernel", "kernel, in place")
+
+
+def side_by_side(cases, rounds):
+    res = {(n, p): {"cpu": [], "wall": []} for n in cases for p in PATHS}
+    for r in range(rounds):
+        for n, c in cases.items():
+            order = PATHS[r % 3:] + PATHS[:r % 3]
+            for p in order:
+                cpu, wall = timed(lambda: c.run(p, WINDOW[n]), WINDOW[n])
+                res[n, p]["cpu"].append(cpu)
+                res[n, p]["wall"].append(wall)
+    return res
+
+
+def worker(ns, rounds):
+    """Child process: kernel-in-place CPU time per step for each n (this process's CPU model)."""
+    from catheter_physics.kernel import target
+    cases = {n: Case(n) for n in ns}
+    out = {"cpu_model": "generic" if target.GENERIC else "host", "cpu": {}}
+    for n, c in cases.items():
+        out["cpu"][n] = min(timed(lambda: c.run("kernel, in place", WINDOW[n]), WINDOW[n])[0] for _ in range(rounds))
+    print(json.dumps(out))
+
+
+def generic_vs_native(ns, rounds):
+    res = {"generic": {n: [] for n in ns}, "host": {n: [] for n in ns}}
+    for r in range(rounds):
+        for model in (("generic", "host") if r % 2 == 0 else ("host", "generic")):
+            env = {**os.environ, "CATHETER_VESSEL_KERNEL_CPU": model}
+            out = subprocess.run([sys.executable, __file__, "--worker", ",".join(map(str, ns))],
+                                 capture_output=True, text=True, env=env, check=True)
+            d = json.loads(out.stdout.strip().splitlines()[-1])
+            for n, v in d["cpu"].items():
+                res[model][int(n)].append(v)
+    return res
+
+
+def threads(case, steps):
+    """Two instances of one model: one thread stepping both in turn, two threads one each."""
+    ks = [compiled.Compiled(case.model) for _ in range(2)]
+
+    def run(k):
+        k.set_inputs(case.u)
+        k.load_state(case.s0)
+        for _ in range(steps):
+            kimp.advance(k.par, k.geo, k.st, k.wk, k.lu, k.rhs, k.piv, DT)
+
+    def wrapped(k):
+        s = case.s0
+        for _ in range(steps):
+            s = k.advance(s, case.u, DT)
+            k.outputs(s, case.u)
+    out = {}
+    for name, fn in (("in place", run), ("State in/out", wrapped)):
+        t0 = time.perf_counter()
+        for k in ks:
+            fn(k)
+        serial = time.perf_counter() - t0
+        th = [threading.Thread(target=fn, args=(k,)) for k in ks]
+        t0 = time.perf_counter()
+        for t in th:
+            t.start()
+        for t in th:
+            t.join()
+        out[name] = (serial, time.perf_counter() - t0)
+    return out
+
+
+def exponent(ns, t):
+    x = np.log([n for n in ns if n >= 100])
+    y = np.log([t[n] for n in ns if n >= 100])
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--rounds", type=int, default=7)
+    ap.add_argument("--quick", action="store_true", help="n = 20 and 1000, 3 rounds, no file")
+    ap.add_argument("--worker", help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.worker:
+        return worker([int(x) for x in a.worker.split(",")], 3)
+    ns = (20, 1000) if a.quick else NS
+    rounds = 3 if a.quick else a.rounds
+    load0 = load()
+    cases = {n: Case(n) for n in ns}
+    res = side_by_side(cases, rounds)
+    med = lambda v: statistics.median(v)
+    lines = ["# Physics library speed: numpy reference vs compiled kernel", "",
+             f"Machine: {machine()}.", f"Load average (1, 5, 15 min): {load0} at the start, "
+             "{LOAD_END} at the end — this 2-core machine is shared by eight sessions today, so "
+             "absolute times are inflated and noisy; the ratios are measured side by side.", "",
+             "`python benchmarks/physics_speed.py` — paper scenario (Table 1, ET, 12 deg, x_bend = n l), "
+             f"1 ms steps from the state after {WARMUP} steps, windows of "
+             + ", ".join(f"{WINDOW[n]}" for n in ns) + f" steps for n = {', '.join(map(str, ns))}; "
+             f"{rounds} rounds, the paths' order rotated per round. µs per step (advance + outputs), "
+             "min / median over rounds; x real time from the median wall time.", "",
+             "| n | path | CPU µs/step min / med | wall µs/step min / med | x real time | numpy / path (CPU, med) |",
+             "|---|---|---|---|---|---|"]
+    med_cpu = {}
+    for n in ns:
+        base = med(res[n, "numpy"]["cpu"])
+        for p in PATHS:
+            r = res[n, p]
+            med_cpu[n, p] = med(r["cpu"])
+            lines.append(f"| {n} | {p} | {min(r['cpu']) * 1e6:.1f} / {med(r['cpu']) * 1e6:.1f} | "
+                         f"{min(r['wall']) * 1e6:.1f} / {med(r['wall']) * 1e6:.1f} | "
+                         f"{1e-3 / med(r['wall']):.3g} | {base / med(r['cpu']):.1f} |")
+    if len(ns) > 2:
+        lines += ["", "Cost exponent in n (fit of the median CPU time per step over n = 100 ... 1000): "
+                  + ", ".join(f"{p} n^{exponent(ns, {n: med_cpu[n, p] for n in ns}):.2f}" for p in PATHS) + "."]
+    # tail latency of the kernel path over many steps
+    lines += ["", "## Step time distribution (kernel, State in/out, wall)", "",
+              "| n | steps | median µs | p99 µs | max µs |", "|---|---|---|---|---|"]
+    for n in ns:
+        per = []
+        for _ in range(max(1, 2000 // WINDOW[n] // (3 if a.quick else 1))):
+            cases[n].run("kernel", WINDOW[n], per)
+        per = np.array(per) * 1e6
+        lines.append(f"| {n} | {per.size} | {np.median(per):.1f} | {np.percentile(per, 99):.1f} | {per.max():.1f} |")
+    nm, mr, sm = kimp.NEWTON_MAX, kimp.MODE_ROUNDS_MAX, kimp.SPLIT_MAX
+    lines += ["", "Worst case the solver allows per 1 ms step (the same rules in both paths): a sub-step runs at most "
+              f"{mr} mode rounds of up to 4 Newton solves (solve, retry from the last state, release HOLD, release "
+              f"HOLD+STATIC) plus, when the modes cycle, up to n + 2 settling solves; each solve is at most {nm} "
+              f"Newton iterations (one evaluation and one banded LU each). A failed sub-step is halved up to {sm} "
+              f"times: at most 2^{sm + 1} - 1 = {2 ** (sm + 1) - 1} sub-step attempts. So <= "
+              f"{2 ** (sm + 1) - 1} x ({4 * mr} + n + 2) x {nm} iterations: about "
+              f"{(2 ** (sm + 1) - 1) * (4 * mr + 22) * nm:.2e} at n = 20, i.e. {(2 ** (sm + 1) - 1) * (4 * mr + 22) * nm * med_cpu[20, "kernel, in place"] / 2.3:.0f} s "
+              "at this kernel's cost per iteration; it is a bound, not a case seen here (the paper scenario takes "
+              "~1.3 solves and ~2.3 evaluations per step). The max column above is what was seen."]
+    # generic vs native
+    gn = generic_vs_native((20, 1000) if a.quick else (20, 200, 1000), 2 if a.quick else 4)
+    lines += ["", "## Generic vs native CPU machine code (kernel, in place, CPU µs/step, min over rounds)", "",
+              "The shipped cache is compiled for the generic x86-64 CPU model (kernel/target.py: a private numba "
+              "target; the host's numba keeps its own settings). `CATHETER_VESSEL_KERNEL_CPU=host` compiles for "
+              "this CPU instead; child processes of each kind alternated.", "",
+              "| n | generic | native (host) | generic / native |", "|---|---|---|---|"]
+    for n in gn["generic"]:
+        g, h = min(gn["generic"][n]), min(gn["host"][n])
+        lines.append(f"| {n} | {g * 1e6:.1f} | {h * 1e6:.1f} | {g / h:.2f} |")
+    # threads
+    tn = 200 if not a.quick else 20
+    th = threads(cases[tn if tn in cases else ns[0]], 200 if tn <= 200 else 20)
+    lines += ["", f"## Two instances, n = {tn}: one thread stepping both vs two threads (wall s)", "",
+              "The kernel releases the GIL while it computes; the Python around it (State and dict "
+              "conversion, and in an FMU the face and pythonfmu's layer) holds it, so all instances in a "
+              "process still share one GIL.", "",
+              "| path | one thread | two threads | speed-up |", "|---|---|---|---|"]
+    for name, (ser, par) in th.items():
+        lines.append(f"| {name} | {ser:.3f} | {par:.3f} | {ser / par:.2f} |")
+    text = "\n".join(lines).replace("{LOAD_END}", load()) + "\n"
     print(text)
-    if not quick:
+    if not a.quick:
         Path(__file__).with_name("physics_speed.md").write_text(text)
 
 
 if __name__ == "__main__":
-    main(quick="--quick" in sys.argv)
+    main()

@@ -73,12 +73,13 @@ FUNCTIONS = []   # every kernel function, in definition order (cache.py compiles
 
 def njit(*signatures):
     """numba.njit for the kernel: nopython, on the private target, with explicit
-    signatures and numpy's floating-point error model (x/0 is inf, as in the reference, not
-    ZeroDivisionError). Nothing is compiled here: cache.load attaches the cache folder (chosen
+    signatures, numpy's floating-point error model (x/0 is inf, as in the reference, not
+    ZeroDivisionError), and the GIL released while compiled code runs (instances stepped
+    from several threads run their kernels in parallel; the Python around them does not). Nothing is compiled here: cache.load attaches the cache folder (chosen
     at run time) and compiles (or loads) every signature, then forbids new ones, so a
     call with other argument types raises instead of compiling for seconds mid-run."""
     def wrap(fn):
-        d = Dispatcher(py_func=fn, locals={}, targetoptions={"nopython": True, "error_model": "numpy"})
+        d = Dispatcher(py_func=fn, locals={}, targetoptions={"nopython": True, "nogil": True, "error_model": "numpy"})
         d.kernel_signatures = signatures
         FUNCTIONS.append(d)
         return d
