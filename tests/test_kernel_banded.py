@@ -84,7 +84,7 @@ def test_zero_pivot_is_reported_like_lapack():
 def test_newton_matrices_of_the_implicit_solver():
     """The matrices the solver really factors (bend, contact, static multipliers)."""
     import catheter_physics as cp
-    from catheter_physics import implicit
+    from catheter_physics.solvers import implicit
     seen = []
     real = implicit.solve_banded
 

@@ -124,6 +124,8 @@ CASES = {
                      const(cp.Inputs(K_v=32 * N)), 300),
     "rest angles, 50 links": (cp.Params(n_links=50, alpha=-0.15, q0=tuple(0.002 * np.sin(np.arange(50)))),
                               const(cp.Inputs(K_v=8 * N)), 200),
+    "beam stiffness EI, filleted bend": (cp.Params(alpha=0.3, EI=2e-6, fillet_radius=5e-4),
+                                         const(cp.Inputs(K_v=32 * N)), 300),
     "large steps (halving, sub-steps)": (cp.Params(alpha=0.3, max_substep=2e-3), const(cp.Inputs(K_v=1e6, v_proximal=3e-3), 2e-2), 15),
 }
 
@@ -140,6 +142,13 @@ def test_polyline_vessel():
     params = cp.Params(n_links=30, geometry="polyline", polyline=tuple(map(tuple, pts)), radius_table=table,
                        R_v=float(table[0][1]) if table else 1e-3)
     compare(params, lambda i, t: (cp.Inputs(K_v=32 * N, v_proximal=4e-3 if i < 150 else -4e-3), 1e-3), 250)
+
+
+def test_polyline_escape_past_the_end():
+    """The tip leaves the modelled vessel (vessel.beyond_end > 0): the end ray continues it."""
+    params = cp.Params(n_links=20, geometry="polyline", polyline=((0.0, 0.0), (1.2e-3, 0.0), (1.8e-3, 2e-4)), R_v=6e-4)
+    _, hist = compare(params, const(cp.Inputs(K_v=8 * N, v_proximal=5e-3)), 200)
+    assert hist[-1][1]["vessel.beyond_end"] > 0
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -171,6 +180,7 @@ def test_unimplemented_parameters_are_refused_with_a_reason(monkeypatch, caplog)
     assert compiled.unsupported(cp.Params()) is None
     why = compiled.unsupported(cp.Params(k_t=2e5))
     assert "Params.k_t" in why and "not implemented" in why
+    assert "contact.model = 2" in compiled.unsupported(cp.Params(contact_model=2))
     from catheter_physics import kernel
     model = cp.build_model(cp.Params(k_t=2e5))
     with caplog.at_level("WARNING", logger="catheter_physics.kernel"):

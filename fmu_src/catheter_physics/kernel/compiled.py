@@ -22,17 +22,20 @@ log = logging.getLogger("catheter_physics.kernel")
 # Params fields the kernel implements, any value (the solver: "implicit" only)
 IMPLEMENTED = {"n_links", "link_length", "K_c", "R_c", "R_v", "density", "damping", "alpha",
                "x_bend", "geometry", "fillet_radius", "polyline", "radius_table", "q0",
-               "friction_law", "k_t", "max_substep", "paper_substep", "solver"}
+               "friction_law", "k_t", "max_substep", "paper_substep", "solver", "EI",
+               "l_ref"}   # l_ref: only the line contact model uses it
 INPUTS = {"v_proximal", "K_v", "mu_s0", "mu_d0", "mu_s_slope", "mu_d_slope"}
 OUTPUT_SCALARS = ("time", "tip.x", "tip.y", "tip.angle", "proximal.x", "proximal.F_x",
                   "contact.F_n", "contact.F_t", "contact.count", "contact.max_penetration",
-                  "contact.jammed")
+                  "contact.jammed", "vessel.beyond_end")
 
 
 def unsupported(p: Params):
     """Why the kernel cannot run these parameters, or None."""
     if p.solver != "implicit":
         return f"solver {p.solver!r} (the kernel is the implicit solver)"
+    if p.contact_model != 1:
+        return f"contact.model = {p.contact_model} (line contact) is not implemented in the kernel"
     extra = {f.name for f in dataclasses.fields(Inputs)} - INPUTS
     if extra:
         return f"inputs {sorted(extra)} are not implemented in the kernel"
@@ -48,8 +51,8 @@ def pack_geometry(model):
     seg = np.column_stack((cl.seg_a, cl.seg_d, cl.seg_s0)) if cl.seg_s0.size else np.zeros((0, 5))
     arc = (np.column_stack((cl.arc_c, cl.arc_r, cl.arc_a0, cl.arc_sweep, cl.arc_s0))
            if cl.arc_r.size else np.zeros((0, 6)))
-    return np.concatenate(([seg.shape[0], arc.shape[0], cl.radius_s.size], seg.ravel(), arc.ravel(),
-                           cl.radius_s, cl.radius_R, model.q0)).astype(float)
+    return np.concatenate(([seg.shape[0], arc.shape[0], cl.radius_s.size, cl.s_lo, cl.s_hi, model.p.n_links],
+                           seg.ravel(), arc.ravel(), cl.radius_s, cl.radius_R, model.q0, model.K)).astype(float)
 
 
 class Compiled:
@@ -61,8 +64,8 @@ class Compiled:
         n = p.n_links
         self.n = n
         self.par = np.zeros(k.P_SIZE)
-        self.par[[k.P_N, k.P_L, k.P_KC, k.P_DAMP, k.P_RC, k.P_RV, k.P_KT, k.P_MAXSUB, k.P_LAW]] = (
-            n, p.link_length, p.K_c, p.damping, p.R_c, p.R_v, p.k_t, p.max_substep,
+        self.par[[k.P_N, k.P_L, k.P_DAMP, k.P_RC, k.P_RV, k.P_KT, k.P_MAXSUB, k.P_LAW]] = (
+            n, p.link_length, p.damping, p.R_c, p.R_v, p.k_t, p.max_substep,
             k.LAW_IKUTA if p.friction_law == "ikuta" else k.LAW_COULOMB)
         self.geo = pack_geometry(model)
         self.st = np.zeros(k.S_HEAD + 6 * n)
@@ -113,7 +116,9 @@ class Compiled:
         d = dict(zip(OUTPUT_SCALARS, o[:k.O_HEAD].tolist()))
         d["contact.count"] = int(d["contact.count"])
         d["contact.jammed"] = int(d["contact.jammed"])
+        beyond = int(d.pop("vessel.beyond_end"))
         d["joint.q"] = o[k.O_HEAD:k.O_HEAD + n].copy()
         d["contact.f_n"] = o[k.O_HEAD + n:k.O_HEAD + 2 * n].copy()
         d["contact.f_t"] = o[k.O_HEAD + 2 * n:].copy()
+        d["vessel.beyond_end"] = beyond
         return d

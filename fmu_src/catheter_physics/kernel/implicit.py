@@ -34,21 +34,21 @@ FREE, STATIC, KP, KN, HOLD = (friction.FREE, friction.STATIC, friction.KINETIC_P
 STICK, SLIDE = friction.STICK, friction.SLIDE
 
 # par
-(P_N, P_L, P_KC, P_DAMP, P_RC, P_RV, P_KT, P_MAXSUB, P_LAW,
- P_V, P_KV, P_MUS0, P_MUD0, P_MUS_SLOPE, P_MUD_SLOPE, P_SIZE) = range(16)
+(P_N, P_L, P_DAMP, P_RC, P_RV, P_KT, P_MAXSUB, P_LAW,
+ P_V, P_KV, P_MUS0, P_MUD0, P_MUS_SLOPE, P_MUD_SLOPE, P_SIZE) = range(15)
 LAW_IKUTA, LAW_COULOMB = 1.0, 2.0
 # st
 S_T, S_XB, S_VB, S_FX, S_JAM, S_HEAD = range(6)
 S_Q, S_QD, S_MODE, S_UT, S_LAM, S_G = range(6)          # blocks of n after the head
 # out
 (O_TIME, O_TIPX, O_TIPY, O_TIPA, O_PX, O_PFX, O_FN, O_FT, O_COUNT, O_MAXPEN, O_JAM,
- O_HEAD) = range(12)
+ O_BEYOND, O_HEAD) = range(13)
 # wk rows
 (W_PHI, W_PHI_OLD, W_PHI_CUR, W_POLD_X, W_POLD_Y, W_PX, W_PY, W_CX, W_CY, W_S, W_TX, W_TY,
  W_NX, W_NY, W_KRHO, W_DELTA, W_THETA, W_F, W_FP, W_MUS, W_MUD, W_DPX, W_DPY, W_G,
  W_DGX, W_DGY, W_C, W_DCX, W_DCY, W_DCL, W_FX, W_FY, W_A00, W_A01, W_A10, W_A11,
  W_NX_SUM, W_NY_SUM, W_LAM, W_LAM_CUR, W_Q, W_TMP, W_ACTIVE, W_MULT, W_STICK,
- W_MODE, W_MODE_NEW, W_MODE_TMP, W_COS, W_SIN, W_ST2) = range(51)
+ W_MODE, W_MODE_NEW, W_MODE_TMP, W_COS, W_SIN, W_KBAR, W_ST2) = range(52)
 W_ROWS = W_ST2 + 6   # W_ST2.. : the trial state of a sub-step (q, qd, mode, u_t, lam, g)
 KL = KU = 6
 
@@ -151,14 +151,16 @@ def _interp(x, xs, ys):
 
 @njit()
 def _geometry(geo):
-    """Views of the packed centerline (kernel/__init__.py pack_geometry)."""
-    ms, ma, nr = int(geo[0]), int(geo[1]), int(geo[2])
-    o = 3
+    """Views of the packed centerline and chain (compiled.pack_geometry): segments, arcs,
+    radius table, rest angles q0, joint stiffnesses K; geo[3:5] is the modelled arclength
+    range (s_lo, s_hi)."""
+    ms, ma, nr, n = int(geo[0]), int(geo[1]), int(geo[2]), int(geo[5])
+    o = 6
     seg = geo[o:o + 5 * ms].reshape((ms, 5)); o += 5 * ms      # ax, ay, dx, dy, s0
     arc = geo[o:o + 6 * ma].reshape((ma, 6)); o += 6 * ma      # cx, cy, r, a0, sweep, s0
     rs = geo[o:o + nr]; o += nr
     rR = geo[o:o + nr]; o += nr
-    return seg, arc, rs, rR, geo[o:]                           # ..., q0
+    return seg, arc, rs, rR, geo[o:o + n], geo[o + n:o + 2 * n]
 
 
 @njit()
@@ -180,7 +182,7 @@ def _points(x_b, phi, l, px, py, cs, sn):
 def _wall(par, geo, wk, x_b, phi):
     """Points, contact frame, |f_n| and its derivative at link angles phi (forces.wall)."""
     n = phi.size
-    seg, arc, rs, rR, _ = _geometry(geo)
+    seg, arc, rs, rR, _, _ = _geometry(geo)
     ms, ma = seg.shape[0], arc.shape[0]
     px, py = wk[W_PX], wk[W_PY]
     cs, sn = wk[W_COS], wk[W_SIN]
@@ -198,7 +200,7 @@ def _wall(par, geo, wk, x_b, phi):
                 L2 = dx * dx + dy * dy
                 rx, ry = Px - ax, Py - ay
                 traw = (rx * dx + ry * dy) / L2
-                tau = min(max(traw, 0.0), 1.0)
+                tau = min(max(traw, -np.inf if m == 0 else 0.0), np.inf if m == ms - 1 else 1.0)
                 if traw == tau:
                     d = abs((ry * dx - rx * dy) / math.sqrt(L2))
                 else:
@@ -211,7 +213,7 @@ def _wall(par, geo, wk, x_b, phi):
             L1 = math.sqrt(L2)
             rx, ry = Px - ax, Py - ay
             traw = (rx * dx + ry * dy) / L2
-            tau = min(max(traw, 0.0), 1.0)
+            tau = min(max(traw, -np.inf if m == 0 else 0.0), np.inf if m == ms - 1 else 1.0)
             best = bd
             if traw == tau:
                 side = (ry * dx - rx * dy) / L1
@@ -350,8 +352,11 @@ def _solve(par, geo, wk, lu, rhs, piv, x_b1, q_old, q0, mode, lam_in, u_t, h):
     """Newton at fixed modes from wk[W_PHI] and lam_in; the result in wk[W_PHI],
     wk[W_LAM] and the evaluation rows. Returns True when it converged."""
     n = q_old.size
-    l, K_c, damp = par[P_L], par[P_KC], par[P_DAMP]
-    kbar = K_c + damp / h
+    l, damp = par[P_L], par[P_DAMP]
+    K = _geometry(geo)[5]
+    kbar = wk[W_KBAR]
+    for k in range(n):
+        kbar[k] = K[k] + damp / h
     phi, lam, q, Nx, Ny = wk[W_PHI], wk[W_LAM], wk[W_Q], wk[W_NX_SUM], wk[W_NY_SUM]
     for i in range(n):
         lam[i] = lam_in[i]
@@ -366,26 +371,22 @@ def _solve(par, geo, wk, lu, rhs, piv, x_b1, q_old, q0, mode, lam_in, u_t, h):
             ax += wk[W_FX, k]
             ay += wk[W_FY, k]
             Nx[k], Ny[k] = ax, ay
-        rmax = 0.0
-        nan = False
+        r_ok = True
         tau_next = 0.0
         for k in range(n - 1, -1, -1):
-            tau = K_c * (q[k] - q0[k]) + damp * (q[k] - q_old[k]) / h
+            tau = K[k] * (q[k] - q0[k]) + damp * (q[k] - q_old[k]) / h
             R = (tau - tau_next) - l * ((-wk[W_SIN, k]) * Nx[k] + wk[W_COS, k] * Ny[k])
             tau_next = tau
             rhs[6 * k] = -R
-            a = abs(R)
-            if a > rmax:
-                rmax = a
-            elif math.isnan(a):
-                nan = True
+            if not (abs(R) <= TOL_R * kbar[k]):
+                r_ok = False
         c_ok = True
         for k in range(n):
             if wk[W_MULT, k] != 0.0:
                 c_len = abs(wk[W_C, k]) / (wk[W_F, k] if wk[W_DCL, k] != 0 else 1.0)
                 if not (c_len <= EPS_DP):
                     c_ok = False
-        if (not nan) and rmax <= TOL_R * kbar and c_ok:
+        if r_ok and c_ok:
             return True
         _newton_matrix(wk, lu, kbar, l, phi)
         for k in range(n):
@@ -434,12 +435,12 @@ def _newton_matrix(wk, lu, kbar, l, phi):
                 lu[off + 6, b - 6 + 1 + a] = -1.0        # A[b+1+a, b-6+1+a]
             if k < n - 1:
                 lu[off - 6, b + 6 + 3 + a] = -1.0        # A[b+3+a, b+6+3+a]
-        diag = 2 * kbar if k < n - 1 else kbar
+        diag = kbar[k] + (kbar[k + 1] if k < n - 1 else 0.0)   # joint k's and k+1's stiffness
         lu[off, b] = diag + l * (ux * wk[W_NX_SUM, k] + uy * wk[W_NY_SUM, k])
         if k > 0:
-            lu[off + 6, b - 6] = -kbar
+            lu[off + 6, b - 6] = -kbar[k]
         if k < n - 1:
-            lu[off - 6, b + 6] = -kbar
+            lu[off - 6, b + 6] = -kbar[k + 1]
         lu[off - 3, b + 3] = -l * dux
         lu[off - 4, b + 4] = -l * duy
         lu[off + 1, b] = -l * dux
@@ -677,6 +678,7 @@ def outputs(par, geo, st, wk, out):
     count = 0
     pen = -np.inf
     nan = False
+    beyond = 0
     for i in range(n):
         d = wk[W_DELTA, i]
         if d > 0:
@@ -688,6 +690,8 @@ def outputs(par, geo, st, wk, out):
         out[O_HEAD + n + i] = wk[W_F, i]
         out[O_HEAD + 2 * n + i] = g
         gt[i] = abs(g)
+        if wk[W_S, i] < geo[3] or wk[W_S, i] > geo[4]:
+            beyond += 1
         if d > pen:
             pen = d
         nan |= math.isnan(d)
@@ -699,3 +703,4 @@ def outputs(par, geo, st, wk, out):
     out[O_COUNT] = count
     out[O_MAXPEN] = np.nan if nan else max(pen, 0.0)
     out[O_JAM] = st[S_JAM]
+    out[O_BEYOND] = beyond
