@@ -230,13 +230,14 @@ def main(argv=None):
         per = np.array(per) * 1e6
         lines.append(f"| {n} | {per.size} | {np.median(per):.1f} | {np.percentile(per, 99):.1f} | {per.max():.1f} |")
     nm, mr, sm = kimp.NEWTON_MAX, kimp.MODE_ROUNDS_MAX, kimp.SPLIT_MAX
+    per_iter = med_cpu[ns[0], "kernel, in place"] / 2.3     # ~2.3 evaluations per step here
     lines += ["", "Worst case the solver allows per 1 ms step (the same rules in both paths): a sub-step runs at most "
               f"{mr} mode rounds of up to 4 Newton solves (solve, retry from the last state, release HOLD, release "
               f"HOLD+STATIC) plus, when the modes cycle, up to n + 2 settling solves; each solve is at most {nm} "
               f"Newton iterations (one evaluation and one banded LU each). A failed sub-step is halved up to {sm} "
               f"times: at most 2^{sm + 1} - 1 = {2 ** (sm + 1) - 1} sub-step attempts. So <= "
               f"{2 ** (sm + 1) - 1} x ({4 * mr} + n + 2) x {nm} iterations: about "
-              f"{(2 ** (sm + 1) - 1) * (4 * mr + 22) * nm:.2e} at n = 20, i.e. {(2 ** (sm + 1) - 1) * (4 * mr + 22) * nm * med_cpu[20, "kernel, in place"] / 2.3:.0f} s "
+              f"{(2 ** (sm + 1) - 1) * (4 * mr + 22) * nm:.2e} at n = 20, i.e. {(2 ** (sm + 1) - 1) * (4 * mr + 22) * nm * per_iter:.0f} s "
               "at this kernel's cost per iteration; it is a bound, not a case seen here (the paper scenario takes "
               "~1.3 solves and ~2.3 evaluations per step). The max column above is what was seen."]
     # generic vs native

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import contact, forces, kinematics, vessel
+from . import contact, forces, kernel, kinematics, vessel
 from .errors import ModelError
 from .params import Inputs, Params, check_inputs, check_params, default_x_bend
 from .solvers import explicit, implicit
@@ -100,6 +100,10 @@ def step(model: Model, state: State, u: Inputs, dt: float):
     if not (isinstance(dt, (float, int, np.floating)) and math.isfinite(dt) and dt > 0):
         raise ModelError("step size", dt, "must be a finite number > 0")
     check_inputs(u)
+    k = kernel.compiled_for(model)    # the compiled implicit step, or None (numpy; logged)
+    if k is not None:
+        new = k.advance(state, u, float(dt))
+        return new, k.outputs(new, u)
     new = SOLVERS[model.p.solver](model, state, u, float(dt))
     return new, outputs(model, new, u)
 

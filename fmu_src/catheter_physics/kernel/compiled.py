@@ -74,8 +74,14 @@ class Compiled:
         self.rhs = np.zeros(6 * n)
         self.piv = np.zeros(6 * n, np.int64)
         self.out = np.zeros(k.O_HEAD + 3 * n)
+        self._u = None        # the Inputs in par, and the State in st (skip re-packing them)
+        self._s = None
+        self._args = (self.par, self.geo, self.st, self.wk, self.lu, self.rhs, self.piv)
 
     def set_inputs(self, u):
+        if u is self._u:      # Inputs are immutable: the same object, the same values
+            return
+        self._u = u
         par = self.par
         par[k.P_V] = u.v_proximal
         par[k.P_KV] = u.K_v
@@ -85,24 +91,32 @@ class Compiled:
         par[k.P_MUD_SLOPE] = u.mu_d_slope
 
     def load_state(self, s: State):
+        if s is self._s:      # States are immutable: st already holds this one
+            return
+        self._s = None
         st, n, h = self.st, self.n, k.S_HEAD
         st[k.S_T], st[k.S_XB], st[k.S_VB], st[k.S_FX], st[k.S_JAM] = s.t, s.x_b, s.v_b, s.F_x, s.jammed
         for b, a in ((k.S_Q, s.q), (k.S_QD, s.qd), (k.S_MODE, s.mode), (k.S_UT, s.u_t),
                      (k.S_LAM, s.lam), (k.S_G, s.g)):
             st[h + b * n:h + (b + 1) * n] = a
+        self._s = s
 
     def state(self) -> State:
+        """A State owning copies of st (a saved state never changes)."""
         st, n, h = self.st, self.n, k.S_HEAD
-        blk = lambda b: st[h + b * n:h + (b + 1) * n].copy()
-        return State(t=float(st[k.S_T]), x_b=float(st[k.S_XB]), v_b=float(st[k.S_VB]),
-                     q=blk(k.S_Q), qd=blk(k.S_QD), mode=blk(k.S_MODE).astype(np.int8),
-                     u_t=blk(k.S_UT), lam=blk(k.S_LAM), g=blk(k.S_G),
-                     F_x=float(st[k.S_FX]), jammed=int(st[k.S_JAM]))
+        head = st[:h].tolist()
+        blk = st[h:].reshape(6, n).copy()
+        s = State(head[k.S_T], head[k.S_XB], head[k.S_VB], blk[k.S_Q], blk[k.S_QD],
+                  blk[k.S_MODE].astype(np.int8), blk[k.S_UT], blk[k.S_LAM], blk[k.S_G],
+                  head[k.S_FX], int(head[k.S_JAM]))
+        self._s = s
+        return s
 
     def advance(self, s: State, u, dt: float) -> State:
         self.set_inputs(u)
         self.load_state(s)
-        if k.advance(self.par, self.geo, self.st, self.wk, self.lu, self.rhs, self.piv, dt):
+        self._s = None        # st changes now
+        if k.advance(*self._args, dt):
             h, t = self.wk[k.W_TMP, 0], self.wk[k.W_TMP, 1]
             raise SolverError(f"implicit step of {h:.3g} s at t = {t:.6g} s did not converge "
                               f"after {k.SPLIT_MAX} halvings")
