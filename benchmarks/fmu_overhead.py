@@ -1,24 +1,31 @@
-"""FMU step overhead of CatheterVessel next to a no-op pythonfmu FMU, in one run.
+"""Through fmpy: the CatheterVessel FMU on the numpy reference and on the compiled kernel,
+next to a no-op FMU (the floor of fmpy + the FMU's binary layer), side by side.
 
-    python benchmarks/fmu_overhead.py [--steps 2000] [--physics-steps 400] [--repeat 5]
+    python benchmarks/fmu_overhead.py [--rounds 3] [--quick]
 
-Each row times one communication step as a master does it with fmpy: setReal (input) +
-doStep + getReal (outputs). Rows:
-  no-op          a pythonfmu FMU with one input and one output whose do_step does nothing
-                 (built on the fly in a temp dir): the floor of fmpy + pythonfmu's C layer
-  overhead       the CatheterVessel FMU with catheter_physics.step replaced by a stub that
-                 returns a fixed result: what the FMU adds to the physics (C layer, FMI
-                 face, output conversion, getters). The stub works because pythonfmu
-                 shares Python modules with the host process (SPEC 8): the FMU imports
-                 the catheter_physics this script imported.
-  FMU            the CatheterVessel FMU with the real physics, paper scenario (ET, 12 deg)
-  physics        catheter_physics.step called directly on the same scenario
-Prints the table and writes benchmarks/fmu_overhead.md with the machine description.
+Each step is what a master does: setReal(v_proximal) + doStep(1 ms) + getReal(3 outputs:
+tip.x, tip.y, proximal.F_x), paper scenario (Table 1 catheter, ET set, alpha = 12 deg,
+x_bend = n l) for n = 20 ... 1000, from a fresh instance: 50 steps untimed, then a timed
+window. Rows per n:
+  no-op        a pythonfmu FMU with as many Real outputs as CatheterVessel at that n, whose
+               do_step does nothing (the floor; built here)
+  stubbed      CatheterVessel with catheter_physics.step replaced by a stub returning a
+               fixed result (the FMU shares the host's Python modules): what the face and
+               the binary layer add above the floor
+  numpy        CatheterVessel, CATHETER_VESSEL_KERNEL=numpy (the reference)
+  numba        CatheterVessel, the compiled kernel
+The numpy and numba rows need separate processes (the switch is read once per process):
+child processes, alternated per round; each child measures no-op/stubbed/product per n
+in turn. The table gives the min and median over rounds of the CPU and wall time per
+step, the real-time factor, the kernel's p99 and maximum step, and two instances stepped
+from two threads against one thread. Writes fmu_overhead.md with the machine and load.
+Binary layer: pythonfmu's own, for the product and the floor alike (the project's own C
+layer is not in main yet).
 """
 from __future__ import annotations
 
 import argparse
-import datetime
+import json
 import math
 import os
 import platform
@@ -26,40 +33,48 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import textwrap
+import threading
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-CHUNK = 25  # steps per alternation between the FMU and the direct physics
+NS = (20, 50, 100, 200, 500, 1000)
+WARMUP = 50
+WINDOW = {20: 300, 50: 200, 100: 150, 200: 100, 500: 60, 1000: 40}
+THREE = ["tip.x", "tip.y", "proximal.F_x"]
 
 NOOP_SRC = '''
 from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
 
+N_OUT = {n_out}
+
 
 class FmuOverheadNoOp(Fmi2Slave):
-    """One input, one output, a do_step that does nothing."""
+    """One input, N_OUT Real outputs, a do_step that does nothing."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.u = 0.0
-        self.y = 0.0
         self.register_variable(Real("u", causality=Fmi2Causality.input,
                                     variability=Fmi2Variability.continuous))
-        self.register_variable(Real("y", causality=Fmi2Causality.output,
-                                    variability=Fmi2Variability.continuous))
+        for i in range(N_OUT):
+            setattr(self, f"y{{i}}", 0.0)
+            self.register_variable(Real(f"y{{i}}", causality=Fmi2Causality.output,
+                                        variability=Fmi2Variability.continuous))
 
     def do_step(self, current_time, step_size):
         return True
 '''
 
 
-def build_noop(tmp: Path) -> Path:
-    from pythonfmu.builder import FmuBuilder
-    script = tmp / "fmu_overhead_noop.py"
-    script.write_text(NOOP_SRC)
-    return Path(FmuBuilder.build_FMU(script, dest=tmp / "FmuOverheadNoOp.fmu"))
+def start_values(n):
+    sys.path.insert(0, str(ROOT / "fmu_src"))
+    import catheter_physics as cp
+    vals = {**cp.read_ssv(ROOT / "models/parameters/catheter_table1.ssv"),
+            **cp.read_ssv(ROOT / "models/parameters/ET.ssv")}
+    vals["vessel.alpha"] = math.radians(12.0)
+    vals["vessel.x_bend"] = n * vals.get("catheter.link_length", 1e-4)
+    return vals
 
 
 def open_fmu(path, start=None):
@@ -73,152 +88,203 @@ def open_fmu(path, start=None):
     f.setupExperiment(startTime=0.0)
     f.enterInitializationMode()
     for name, x in (start or {}).items():
-        (f.setInteger if isinstance(x, int) else f.setReal)([vr[name]], [x])
+        if name in vr:
+            (f.setInteger if isinstance(x, int) else f.setReal)([vr[name]], [x])
     f.exitInitializationMode()
-    outs = [v.valueReference for v in md.modelVariables
-            if v.causality == "output" and v.type == "Real"]
-    return f, vr, outs
+    n_real_out = sum(1 for v in md.modelVariables if v.causality == "output" and v.type == "Real")
+    return f, vr, n_real_out
 
 
-def time_fmu(f, in_vr, in_value, out_vrs, steps, dt=1e-3):
-    """Seconds per step of setReal + doStep + getReal; also returns the last outputs."""
-    t = 0.0
-    t0 = time.perf_counter()
+def run_steps(f, in_vr, out_vrs, steps, t=0.0, per_step=None, dt=1e-3):
     for _ in range(steps):
-        f.setReal([in_vr], [in_value])
+        t0 = time.perf_counter()
+        f.setReal([in_vr], [1e-3])
         f.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
-        y = f.getReal(out_vrs)
+        f.getReal(out_vrs)
         t += dt
-    return (time.perf_counter() - t0) / steps, y
+        if per_step is not None:
+            per_step.append(time.perf_counter() - t0)
+    return t
 
 
-def machine() -> dict:
-    import numpy
-    import scipy
+def measure(f, in_vr, out_vrs, n, per_step=None):
+    t = run_steps(f, in_vr, out_vrs, WARMUP)
+    c0, w0 = time.process_time(), time.perf_counter()
+    run_steps(f, in_vr, out_vrs, WINDOW[n], t, per_step)
+    return (time.process_time() - c0) / WINDOW[n], (time.perf_counter() - w0) / WINDOW[n]
+
+
+def worker(fmus, noops, backend):
+    """One round in this process (backend: its CATHETER_VESSEL_KERNEL): per n, the no-op
+    FMU, the stubbed FMU (numba child only) and the product. Prints JSON."""
+    sys.path.insert(0, str(ROOT / "fmu_src"))
+    import catheter_physics as cp   # before the FMU: the FMU then shares this module
+    out = {}
+    for n, path in fmus.items():
+        start = start_values(n)
+        r = {}
+        if backend == "numba":
+            nf, nvr, _ = open_fmu(noops[n])
+            r["no-op"] = measure(nf, nvr["u"], [nvr["y0"], nvr["y1"], nvr["y2"]], n)
+            nf.terminate(); nf.freeInstance()
+            params, inputs = cp.apply(cp.Params(n_links=n), cp.Inputs(), start)
+            model = cp.build_model(params)
+            fixed = cp.step(model, cp.initial_state(model), inputs, 1e-3)
+            real = cp.step
+            cp.step = lambda model, state, inputs, dt: fixed
+            try:
+                f, vr, _ = open_fmu(path, start)
+                r["stubbed"] = measure(f, vr["v_proximal"], [vr[x] for x in THREE], n)
+                f.terminate(); f.freeInstance()
+            finally:
+                cp.step = real
+        f, vr, _ = open_fmu(path, start)
+        per = []
+        r[backend] = measure(f, vr["v_proximal"], [vr[x] for x in THREE], n, per)
+        r[backend + " steps"] = per
+        f.terminate(); f.freeInstance()
+        out[n] = r
+    if backend == "numba":
+        out["threads"] = threads(fmus[200 if 200 in fmus else min(fmus)], 200 if 200 in fmus else min(fmus))
+    print("@@" + json.dumps(out), flush=True)
+    sys.stdout.flush()
+    os._exit(0)     # an FMU process may abort at exit (pythonfmu, SPEC 8): the result is out
+
+
+def threads(path, n, steps=150):
+    """Two instances: one thread stepping both in turn, then two threads, one each (wall s)."""
+    start = start_values(n)
+    insts = [open_fmu(path, start) for _ in range(2)]
+    for f, vr, _ in insts:
+        run_steps(f, vr["v_proximal"], [vr[x] for x in THREE], WARMUP)
+
+    def go(f, vr, t):
+        run_steps(f, vr["v_proximal"], [vr[x] for x in THREE], steps, t)
+    t = WARMUP * 1e-3
+    w0 = time.perf_counter()
+    for f, vr, _ in insts:
+        go(f, vr, t)
+    serial = time.perf_counter() - w0
+    t += steps * 1e-3
+    th = [threading.Thread(target=go, args=(f, vr, t)) for f, vr, _ in insts]
+    w0 = time.perf_counter()
+    for x in th:
+        x.start()
+    for x in th:
+        x.join()
+    return {"n": n, "steps": steps, "one thread": serial, "two threads": time.perf_counter() - w0}
+
+
+def machine():
     import fmpy
+    import numba
+    import numpy
     import pythonfmu
-    cpu = platform.processor() or "?"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
-    return {"CPU": cpu, "cores (os.cpu_count)": os.cpu_count(),
-            "load average at the end (1, 5, 15 min)": load,
-            "OS": platform.platform(), "Python": platform.python_version(),
-            "numpy": numpy.__version__, "scipy": scipy.__version__,
-            "fmpy": fmpy.__version__, "pythonfmu": pythonfmu.__version__}
+    cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")),
+               platform.processor())
+    return (f"{cpu}, {os.cpu_count()} cores; Python {platform.python_version()}, numpy {numpy.__version__}, "
+            f"numba {numba.__version__}, fmpy {fmpy.__version__}, pythonfmu {pythonfmu.__version__}")
+
+
+def load():
+    return ", ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--steps", type=int, default=2000, help="steps per overhead run")
-    ap.add_argument("--physics-steps", type=int, default=400,
-                    help="steps per physics run (0.4 s of the paper scenario)")
-    ap.add_argument("--repeat", type=int, default=5, help="runs per row (median reported)")
-    ap.add_argument("--fmu", type=Path, help="CatheterVessel FMU (default: build a fresh one)")
-    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "fmu_overhead.md")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--quick", action="store_true", help="n = 20 and 1000, 2 rounds, no file")
+    ap.add_argument("--worker", nargs=2, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
-
-    import catheter_physics as cp  # before the FMU: it then shares this module
+    if a.worker:
+        spec = json.loads(Path(a.worker[1]).read_text())
+        return worker({int(k): v for k, v in spec["fmus"].items()},
+                      {int(k): v for k, v in spec["noops"].items()}, a.worker[0])
+    ns = (20, 1000) if a.quick else NS
+    rounds = 2 if a.quick else a.rounds
+    sys.path.insert(0, str(ROOT))
     import build_fmu
-
+    from pythonfmu.builder import FmuBuilder
     tmp = Path(tempfile.mkdtemp(prefix="fmu_overhead_"))
-    noop_path = build_noop(tmp)
-    cv_path = a.fmu or build_fmu.build_catheter_vessel(20, tmp / "CatheterVessel.fmu")
-
-    scen = {**cp.read_ssv(ROOT / "models/parameters/catheter_table1.ssv"),
-            **cp.read_ssv(ROOT / "models/parameters/ET.ssv"),
-            "vessel.alpha": math.radians(12.0)}
-    noop, nvr, _ = open_fmu(noop_path)
-    rows = {k: [] for k in ("noop", "overhead", "overhead3", "fmu", "physics")}
-
-    real_step = cp.step
-    params, inputs = cp.apply(cp.Params(n_links=20), cp.Inputs(), scen)
-    model = cp.build_model(params)
-    st1, fixed_out = real_step(model, cp.initial_state(model), inputs, 1e-3)
-
-    def stub_step(model, state, inputs, dt):
-        return state, fixed_out
-
-    for r in range(a.repeat):
-        rows["noop"].append(time_fmu(noop, nvr["u"], 1.0, [nvr["y"]], a.steps)[0])
-        cv, vr, outs = open_fmu(cv_path, scen)
-        three = [vr["tip.x"], vr["tip.y"], vr["proximal.F_x"]]
-        cp.step = stub_step
-        try:
-            rows["overhead"].append(time_fmu(cv, vr["v_proximal"], 1e-3, outs, a.steps)[0])
-            rows["overhead3"].append(time_fmu(cv, vr["v_proximal"], 1e-3, three, a.steps)[0])
-        finally:
-            cp.step = real_step
-        cv.freeInstance()
-        # FMU and direct physics in alternating chunks of the same trajectory, so that a
-        # change of the machine's load hits both alike
-        cv, vr, outs = open_fmu(cv_path, scen)
-        state = cp.initial_state(model)
-        t_fmu = t_phys = 0.0
-        t, done = 0.0, 0
-        while done < a.physics_steps:
-            n = min(CHUNK, a.physics_steps - done)
-            t0 = time.perf_counter()
-            for _ in range(n):
-                cv.setReal([vr["v_proximal"]], [1e-3])
-                cv.doStep(currentCommunicationPoint=t, communicationStepSize=1e-3)
-                cv.getReal(outs)
-                t += 1e-3
-            t1 = time.perf_counter()
-            for _ in range(n):
-                state, out = real_step(model, state, inputs, 1e-3)
-            t_fmu, t_phys = t_fmu + (t1 - t0), t_phys + (time.perf_counter() - t1)
-            done += n
-        rows["fmu"].append(t_fmu / a.physics_steps)
-        rows["physics"].append(t_phys / a.physics_steps)
-        cv.freeInstance()
-        print(f"run {r + 1}/{a.repeat} done", file=sys.stderr, flush=True)
-
-    us = {k: 1e6 * statistics.median(v) for k, v in rows.items()}
-    lo = {k: 1e6 * min(v) for k, v in rows.items()}
-    n_out = len(outs)
-    table = [
-        ("no-op pythonfmu FMU: setReal(1) + doStep + getReal(1)", "noop", a.steps),
-        (f"CatheterVessel, physics stubbed: setReal(1) + doStep + getReal({n_out})",
-         "overhead", a.steps),
-        ("CatheterVessel, physics stubbed: setReal(1) + doStep + getReal(3)", "overhead3",
-         a.steps),
-        (f"CatheterVessel FMU, paper scenario ET 12°: setReal(1) + doStep + getReal({n_out})",
-         "fmu", a.physics_steps),
-        ("catheter_physics.step direct, same scenario", "physics", a.physics_steps),
-    ]
-    lines = ["| what | steps × runs | median µs/step | min µs/step |", "|---|---|---|---|"]
-    for label, k, n in table:
-        lines.append(f"| {label} | {n} × {a.repeat} | {us[k]:.1f} | {lo[k]:.1f} |")
-    summary = (f"FMU overhead per step (stubbed physics): {us['overhead']:.0f} µs "
-               f"({us['overhead'] - us['noop']:.0f} µs above the no-op FMU's "
-               f"{us['noop']:.0f} µs); that is {100 * us['overhead'] / us['fmu']:.1f} % of a "
-               f"real step ({us['fmu']:.0f} µs). FMU − direct physics: "
-               f"{us['fmu'] - us['physics']:.0f} µs (noisy: a difference of two large numbers).")
-    m = machine()
-    md = "\n".join([
-        "# FMU step overhead", "",
-        f"Generated by `python benchmarks/fmu_overhead.py --steps {a.steps} "
-        f"--physics-steps {a.physics_steps} --repeat {a.repeat}` on "
-        f"{datetime.date.today().isoformat()}. One process, rows measured side by side "
-        "(interleaved runs; the FMU and the direct physics alternate in chunks of "
-        f"{CHUNK} steps of the same trajectory). See the script's docstring for what each row is.", "",
-        *lines, "", summary, "", "Machine:", "",
-        *[f"- {k}: {v}" for k, v in m.items()], ""])
-    print("\n".join(lines))
-    print(summary)
-    for k, v in m.items():
-        print(f"{k}: {v}")
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(md)
-    print(f"wrote {a.out}")
+    fmus, noops = {}, {}
+    for n in ns:
+        fmus[n] = str(build_fmu.build_catheter_vessel(n, tmp / f"CatheterVessel{n}.fmu"))
+        from fmpy import read_model_description
+        n_out = sum(1 for v in read_model_description(fmus[n]).modelVariables
+                    if v.causality == "output" and v.type == "Real")
+        d = tmp / f"noop{n}"
+        d.mkdir()
+        (d / "fmu_overhead_noop.py").write_text(NOOP_SRC.format(n_out=n_out))
+        noops[n] = str(FmuBuilder.build_FMU(d / "fmu_overhead_noop.py", dest=d / "FmuOverheadNoOp.fmu"))
+    spec = tmp / "spec.json"
+    spec.write_text(json.dumps({"fmus": fmus, "noops": noops}))
+    load0 = load()
+    res = {}
+    for r in range(rounds):
+        for backend in (("numpy", "numba") if r % 2 == 0 else ("numba", "numpy")):
+            env = {**os.environ, "CATHETER_VESSEL_KERNEL": backend}
+            p = subprocess.run([sys.executable, __file__, "--worker", backend, str(spec)],
+                               capture_output=True, text=True, env=env, timeout=3600)
+            line = next((l for l in p.stdout.splitlines() if l.startswith("@@")), None)
+            if line is None:
+                raise SystemExit(f"worker {backend} failed:\n{p.stderr[-3000:]}")
+            for n, row in json.loads(line[2:]).items():
+                for k, v in (row.items() if n != "threads" else [("threads", row)]):
+                    res.setdefault(n, {}).setdefault(k, []).append(v)
+        print(f"round {r + 1}/{rounds} done", file=sys.stderr, flush=True)
+    med = statistics.median
+    lines = ["# FMU step cost through fmpy: numpy reference, compiled kernel, no-op floor", "",
+             f"Machine: {machine()}.",
+             f"Load average (1, 5, 15 min): {load0} at the start, {load()} at the end — this 2-core machine is "
+             "shared by eight sessions today: absolute times are inflated and noisy, the ratios are "
+             "measured side by side (alternated child processes).", "",
+             f"`python benchmarks/fmu_overhead.py --rounds {rounds}` — setReal(v_proximal) + doStep(1 ms) + "
+             f"getReal(tip.x, tip.y, proximal.F_x), paper scenario ET 12°, x_bend = n l; {WARMUP} steps "
+             "untimed from a fresh instance, then " + ", ".join(str(WINDOW[n]) for n in ns)
+             + f" timed steps for n = {', '.join(map(str, ns))}; {rounds} rounds. µs per step, min / median "
+             "over rounds.", "",
+             "| n | row | CPU µs/step min / med | wall µs/step min / med | x real time (med wall) | / no-op (CPU med) |",
+             "|---|---|---|---|---|---|"]
+    summary, cpu_med = {}, {}
+    for n in ns:
+        row = res[str(n)]
+        floor = med(x[0] for x in row["no-op"])
+        for k in ("no-op", "stubbed", "numpy", "numba"):
+            cpu = [x[0] for x in row[k]]
+            wall = [x[1] for x in row[k]]
+            summary[n, k] = med(wall)
+            cpu_med[n, k] = med(cpu)
+            lines.append(f"| {n} | {k} | {min(cpu) * 1e6:.1f} / {med(cpu) * 1e6:.1f} | {min(wall) * 1e6:.1f} / "
+                         f"{med(wall) * 1e6:.1f} | {1e-3 / med(wall):.3g} | {med(cpu) / floor:.1f} |")
+    lines += ["", "## numba step time distribution through fmpy (all rounds, wall)", "",
+              "| n | steps | median µs | p99 µs | max µs |", "|---|---|---|---|---|"]
+    import numpy as np
+    for n in ns:
+        per = np.concatenate(res[str(n)]["numba steps"]) * 1e6
+        lines.append(f"| {n} | {per.size} | {np.median(per):.1f} | {np.percentile(per, 99):.1f} | {per.max():.1f} |")
+    th = res["threads"]["threads"]
+    lines += ["", f"## Two instances (numba, n = {th[0]['n']}, {th[0]['steps']} steps each): one thread vs two threads",
+              "", "All instances in a process share one Python interpreter and its GIL: the kernel releases it "
+              "while it computes, the face, pythonfmu's layer and fmpy hold it.", "",
+              "| round | one thread s | two threads s | speed-up |", "|---|---|---|---|"]
+    for i, x in enumerate(th):
+        lines.append(f"| {i + 1} | {x['one thread']:.3f} | {x['two threads']:.3f} | {x['one thread'] / x['two threads']:.2f} |")
+    tgt = []
+    for n, goal in ((20, 20e-6), (1000, 500e-6)):
+        if n in ns:
+            c, w = cpu_med[n, "numba"], summary[n, "numba"]
+            tgt.append(f"- n = {n}: {c * 1e6:.0f} µs CPU per step (median; wall {w * 1e6:.0f} µs on the loaded "
+                       f"machine), target <= {goal * 1e6:.0f} µs: "
+                       + ("met" if c <= goal else f"NOT met, {c / goal:.2f}x the target (CPU)"))
+    lines += ["", "## Targets (issue 12)", "", *tgt,
+              f"- FMU overhead (stubbed) vs the no-op floor at n = 20: {cpu_med[20, 'stubbed'] / cpu_med[20, 'no-op']:.1f}x CPU "
+              "(target <= 2x; the face's lean buffers are the binary helper's part)", ""]
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if not a.quick:
+        Path(__file__).with_name("fmu_overhead.md").write_text(text)
     sys.stdout.flush()
-    os._exit(0)  # a process that loaded a numpy pythonfmu FMU may abort at exit (SPEC 8)
+    os._exit(0)
 
 
 if __name__ == "__main__":
