@@ -126,6 +126,11 @@ CASES = {
                               const(cp.Inputs(K_v=8 * N)), 200),
     "beam stiffness EI, filleted bend": (cp.Params(alpha=0.3, EI=2e-6, fillet_radius=5e-4),
                                          const(cp.Inputs(K_v=32 * N)), 300),
+    "line contact": (cp.Params(alpha=0.21, contact_model=2), const(cp.Inputs(K_v=32 * N)), 300),
+    "line contact, EI, retraction": (cp.Params(alpha=0.26, contact_model=2, EI=8.9e-7),
+                                     lambda i, t: (cp.Inputs(K_v=32 * N, mu_s0=0.2, v_proximal=2e-3 if i < 150 else -2e-3), 1e-3), 250),
+    "line contact, coulomb, arc": (cp.Params(geometry="arc", alpha=0.35, fillet_radius=1e-3, R_v=6e-4, contact_model=2,
+                                             friction_law="coulomb"), const(cp.Inputs(K_v=32 * N, mu_s_slope=0.2)), 250),
     "large steps (halving, sub-steps)": (cp.Params(alpha=0.3, max_substep=2e-3), const(cp.Inputs(K_v=1e6, v_proximal=3e-3), 2e-2), 15),
 }
 
@@ -180,7 +185,6 @@ def test_unimplemented_parameters_are_refused_with_a_reason(monkeypatch, caplog)
     assert compiled.unsupported(cp.Params()) is None
     why = compiled.unsupported(cp.Params(k_t=2e5))
     assert "Params.k_t" in why and "not implemented" in why
-    assert "contact.model = 2" in compiled.unsupported(cp.Params(contact_model=2))
     from catheter_physics import kernel
     model = cp.build_model(cp.Params(k_t=2e5))
     with caplog.at_level("WARNING", logger="catheter_physics.kernel"):

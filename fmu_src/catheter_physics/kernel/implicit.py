@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from .. import friction
+from .. import forces, friction
 from ..solvers import implicit as ref
 from . import banded
 from .target import njit
@@ -32,10 +32,12 @@ EPS_DP = friction.EPS_DP
 FREE, STATIC, KP, KN, HOLD = (friction.FREE, friction.STATIC, friction.KINETIC_POS,
                               friction.KINETIC_NEG, friction.HOLD)
 STICK, SLIDE = friction.STICK, friction.SLIDE
+LINE_ARM = tuple(float(a) for a in forces.LINE_ARM)        # the line model's nodes and weights
+LINE_WEIGHT = tuple(float(w) for w in forces.LINE_WEIGHT)
 
 # par
-(P_N, P_L, P_DAMP, P_RC, P_RV, P_KT, P_MAXSUB, P_LAW,
- P_V, P_KV, P_MUS0, P_MUD0, P_MUS_SLOPE, P_MUD_SLOPE, P_SIZE) = range(15)
+(P_N, P_L, P_DAMP, P_RC, P_RV, P_KT, P_MAXSUB, P_LAW, P_LINE, P_LREF,
+ P_V, P_KV, P_MUS0, P_MUD0, P_MUS_SLOPE, P_MUD_SLOPE, P_SIZE) = range(17)
 LAW_IKUTA, LAW_COULOMB = 1.0, 2.0
 # st
 S_T, S_XB, S_VB, S_FX, S_JAM, S_HEAD = range(6)
@@ -44,11 +46,14 @@ S_Q, S_QD, S_MODE, S_UT, S_LAM, S_G = range(6)          # blocks of n after the 
 (O_TIME, O_TIPX, O_TIPY, O_TIPA, O_PX, O_PFX, O_FN, O_FT, O_COUNT, O_MAXPEN, O_JAM,
  O_BEYOND, O_HEAD) = range(13)
 # wk rows
-(W_PHI, W_PHI_OLD, W_PHI_CUR, W_POLD_X, W_POLD_Y, W_PX, W_PY, W_CX, W_CY, W_S, W_TX, W_TY,
+(W_PHI, W_PHI_OLD, W_PHI_CUR, W_POLD_X, W_POLD_Y, W_PX, W_PY, W_S, W_TX, W_TY,
  W_NX, W_NY, W_KRHO, W_DELTA, W_THETA, W_F, W_FP, W_MUS, W_MUD, W_DPX, W_DPY, W_G,
  W_DGX, W_DGY, W_C, W_DCX, W_DCY, W_DCL, W_FX, W_FY, W_A00, W_A01, W_A10, W_A11,
  W_NX_SUM, W_NY_SUM, W_LAM, W_LAM_CUR, W_Q, W_TMP, W_ACTIVE, W_MULT, W_STICK,
- W_MODE, W_MODE_NEW, W_MODE_TMP, W_COS, W_SIN, W_KBAR, W_ST2) = range(52)
+ W_MODE, W_MODE_NEW, W_MODE_TMP, W_COS, W_SIN, W_KBAR,
+ W_A02, W_A12, W_DC2, W_HX, W_HY, W_DH00, W_DH01, W_DH02, W_DH10, W_DH11, W_DH12, W_ARM,
+ W_ST2) = range(62)
+# W_A02..W_ARM: the line contact model's (dF/dphi_k, dc/dphi_k, H_k, dH_k/dz_k, arm a_c)
 W_ROWS = W_ST2 + 6   # W_ST2.. : the trial state of a sub-step (q, qd, mode, u_t, lam, g)
 KL = KU = 6
 
@@ -179,94 +184,99 @@ def _points(x_b, phi, l, px, py, cs, sn):
 
 
 @njit()
+def _frame_at(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
+    """vessel.nearest and contact.frame at one point P on a link of direction phi (its
+    cos and sin): (n_x, n_y, t_x, t_y, inv_rho, delta, theta, s)."""
+    ms, ma = seg.shape[0], arc.shape[0]
+    best = np.inf
+    cx = cy = s = tx = ty = krho = 0.0
+    if ms:
+        kbest = -1
+        bd = np.inf
+        for m in range(ms):
+            ax, ay, dx, dy = seg[m, 0], seg[m, 1], seg[m, 2], seg[m, 3]
+            L2 = dx * dx + dy * dy
+            rx, ry = Px - ax, Py - ay
+            traw = (rx * dx + ry * dy) / L2
+            tau = min(max(traw, -np.inf if m == 0 else 0.0), np.inf if m == ms - 1 else 1.0)
+            if traw == tau:
+                d = abs((ry * dx - rx * dy) / math.sqrt(L2))
+            else:
+                d = math.hypot(Px - (ax + tau * dx), Py - (ay + tau * dy))
+            if d < bd or kbest < 0:
+                bd, kbest = d, m
+        m = kbest
+        ax, ay, dx, dy = seg[m, 0], seg[m, 1], seg[m, 2], seg[m, 3]
+        L2 = dx * dx + dy * dy
+        L1 = math.sqrt(L2)
+        rx, ry = Px - ax, Py - ay
+        traw = (rx * dx + ry * dy) / L2
+        tau = min(max(traw, -np.inf if m == 0 else 0.0), np.inf if m == ms - 1 else 1.0)
+        best = bd
+        if traw == tau:
+            side = (ry * dx - rx * dy) / L1
+            cx, cy = Px - side * (-dy / L1), Py - side * (dx / L1)
+        else:
+            cx, cy = ax + tau * dx, ay + tau * dy
+        L = math.sqrt(L2)
+        s = seg[m, 4] + tau * L
+        tx, ty = dx / L, dy / L
+        if traw != tau and best > 0:
+            nvx, nvy = (Px - cx) / best, (Py - cy) / best
+            sg = _sign((nvy * tx + (-nvx) * ty) + 1e-300)
+            tx, ty = nvy * sg, -nvx * sg
+            krho = 1.0 / best
+    if ma:
+        kbest = -1
+        bd = np.inf
+        for m in range(ma):
+            rvx, rvy = Px - arc[m, 0], Py - arc[m, 1]
+            rn = math.hypot(rvx, rvy)
+            ang = math.atan2(rvy, rvx)
+            rel = ((ang - arc[m, 3]) * _sign(arc[m, 4])) % (2 * np.pi)
+            d = abs(rn - arc[m, 2]) if (rel <= abs(arc[m, 4]) and rn > 0) else np.inf
+            if d < bd or kbest < 0:
+                bd, kbest = d, m
+        if bd < best:
+            m = kbest
+            rvx, rvy = Px - arc[m, 0], Py - arc[m, 1]
+            rn = math.hypot(rvx, rvy)
+            ang = math.atan2(rvy, rvx)
+            sg = _sign(arc[m, 4])
+            rel = ((ang - arc[m, 3]) * sg) % (2 * np.pi)
+            hx, hy = rvx / rn, rvy / rn
+            best = bd
+            cx, cy = arc[m, 0] + arc[m, 2] * hx, arc[m, 1] + arc[m, 2] * hy
+            s = arc[m, 5] + rel * arc[m, 2]
+            tx, ty = sg * (-hy), sg * hx
+            krho = _sign(rn - arc[m, 2]) / rn
+    lx, ly = Px - cx, Py - cy
+    dist = math.hypot(lx, ly)
+    if dist == 0:
+        nx, ny = -ty, tx
+        krho = 0.0
+    else:
+        nx, ny = lx / dist, ly / dist
+    Rv = R_v if rs.size == 0 else _interp(s, rs, rR)
+    delta = dist + R_c - Rv
+    cos_th = abs(c_phi * tx + s_phi * ty)
+    return nx, ny, tx, ty, krho, delta, math.acos(min(cos_th, 1.0)), s
+
+
+@njit()
 def _wall(par, geo, wk, x_b, phi):
     """Points, contact frame, |f_n| and its derivative at link angles phi (forces.wall)."""
     n = phi.size
     seg, arc, rs, rR, _, _ = _geometry(geo)
-    ms, ma = seg.shape[0], arc.shape[0]
     px, py = wk[W_PX], wk[W_PY]
     cs, sn = wk[W_COS], wk[W_SIN]
     _points(x_b, phi, par[P_L], px, py, cs, sn)
     R_c, R_v, K_v = par[P_RC], par[P_RV], par[P_KV]
     for i in range(n):
-        Px, Py = px[i], py[i]
-        best = np.inf
-        cx = cy = s = tx = ty = krho = 0.0
-        if ms:
-            kbest = -1
-            bd = np.inf
-            for m in range(ms):
-                ax, ay, dx, dy = seg[m, 0], seg[m, 1], seg[m, 2], seg[m, 3]
-                L2 = dx * dx + dy * dy
-                rx, ry = Px - ax, Py - ay
-                traw = (rx * dx + ry * dy) / L2
-                tau = min(max(traw, -np.inf if m == 0 else 0.0), np.inf if m == ms - 1 else 1.0)
-                if traw == tau:
-                    d = abs((ry * dx - rx * dy) / math.sqrt(L2))
-                else:
-                    d = math.hypot(Px - (ax + tau * dx), Py - (ay + tau * dy))
-                if d < bd or kbest < 0:
-                    bd, kbest = d, m
-            m = kbest
-            ax, ay, dx, dy = seg[m, 0], seg[m, 1], seg[m, 2], seg[m, 3]
-            L2 = dx * dx + dy * dy
-            L1 = math.sqrt(L2)
-            rx, ry = Px - ax, Py - ay
-            traw = (rx * dx + ry * dy) / L2
-            tau = min(max(traw, -np.inf if m == 0 else 0.0), np.inf if m == ms - 1 else 1.0)
-            best = bd
-            if traw == tau:
-                side = (ry * dx - rx * dy) / L1
-                cx, cy = Px - side * (-dy / L1), Py - side * (dx / L1)
-            else:
-                cx, cy = ax + tau * dx, ay + tau * dy
-            L = math.sqrt(L2)
-            s = seg[m, 4] + tau * L
-            tx, ty = dx / L, dy / L
-            if traw != tau and best > 0:
-                nvx, nvy = (Px - cx) / best, (Py - cy) / best
-                sg = _sign((nvy * tx + (-nvx) * ty) + 1e-300)
-                tx, ty = nvy * sg, -nvx * sg
-                krho = 1.0 / best
-        if ma:
-            kbest = -1
-            bd = np.inf
-            for m in range(ma):
-                rvx, rvy = Px - arc[m, 0], Py - arc[m, 1]
-                rn = math.hypot(rvx, rvy)
-                ang = math.atan2(rvy, rvx)
-                rel = ((ang - arc[m, 3]) * _sign(arc[m, 4])) % (2 * np.pi)
-                d = abs(rn - arc[m, 2]) if (rel <= abs(arc[m, 4]) and rn > 0) else np.inf
-                if d < bd or kbest < 0:
-                    bd, kbest = d, m
-            if bd < best:
-                m = kbest
-                rvx, rvy = Px - arc[m, 0], Py - arc[m, 1]
-                rn = math.hypot(rvx, rvy)
-                ang = math.atan2(rvy, rvx)
-                sg = _sign(arc[m, 4])
-                rel = ((ang - arc[m, 3]) * sg) % (2 * np.pi)
-                hx, hy = rvx / rn, rvy / rn
-                best = bd
-                cx, cy = arc[m, 0] + arc[m, 2] * hx, arc[m, 1] + arc[m, 2] * hy
-                s = arc[m, 5] + rel * arc[m, 2]
-                tx, ty = sg * (-hy), sg * hx
-                krho = _sign(rn - arc[m, 2]) / rn
-        # contact.frame
-        lx, ly = Px - cx, Py - cy
-        dist = math.hypot(lx, ly)
-        if dist == 0:
-            wk[W_NX, i], wk[W_NY, i] = -ty, tx
-            krho = 0.0
-        else:
-            wk[W_NX, i], wk[W_NY, i] = lx / dist, ly / dist
-        Rv = R_v if rs.size == 0 else _interp(s, rs, rR)
-        delta = dist + R_c - Rv
-        cos_th = abs(cs[i] * tx + sn[i] * ty)
-        wk[W_CX, i], wk[W_CY, i], wk[W_S, i] = cx, cy, s
+        nx, ny, tx, ty, krho, delta, theta, s = _frame_at(seg, arc, rs, rR, R_c, R_v, px[i], py[i], cs[i], sn[i])
+        wk[W_NX, i], wk[W_NY, i] = nx, ny
         wk[W_TX, i], wk[W_TY, i], wk[W_KRHO, i] = tx, ty, krho
-        wk[W_DELTA, i] = delta
-        wk[W_THETA, i] = math.acos(min(cos_th, 1.0))
+        wk[W_DELTA, i], wk[W_THETA, i], wk[W_S, i] = delta, theta, s
         d = max(delta, 0.0)
         r = math.sqrt(d)
         wk[W_F, i] = K_v * d * r
@@ -276,6 +286,9 @@ def _wall(par, geo, wk, x_b, phi):
 @njit()
 def _evaluate(par, geo, wk, x_b, phi, mode, lam, u_t):
     """forces.evaluate at fixed modes: friction, F = -|f_n| n + g t and A = dF/dP."""
+    if par[P_LINE] != 0.0:
+        _evaluate_line(par, geo, wk, x_b, phi, mode, lam, u_t)
+        return
     n = phi.size
     _wall(par, geo, wk, x_b, phi)
     ikuta = par[P_LAW] == LAW_IKUTA
@@ -348,11 +361,176 @@ def _evaluate(par, geo, wk, x_b, phi, mode, lam, u_t):
 
 
 @njit()
+def _line_link(seg, arc, rs, rR, par, k, Px, Py, Ux, Uy):
+    """The quadrature over link k's nodes (forces.line_nodes / _evaluate_line): sums
+    (f, S, F_n, H_n) and derivatives (df, dS, dF_n, dH_n; z = (p_k, phi_k)), and the
+    nodes' largest penetration."""
+    l, K_v, R_c, R_v = par[P_L], par[P_KV], par[P_RC], par[P_RV]
+    dUx, dUy = -Uy, Ux
+    f = S = Fx = Fy = Hx = Hy = 0.0
+    df0 = df1 = df2 = dS0 = dS1 = dS2 = 0.0
+    F00 = F01 = F02 = F10 = F11 = F12 = 0.0
+    G00 = G01 = G02 = G10 = G11 = G12 = 0.0
+    maxd = -np.inf
+    nan = False
+    for j in range(len(LINE_ARM)):
+        a = LINE_ARM[j]
+        al = a * l
+        Xx, Xy = Px - al * Ux, Py - al * Uy
+        nx, ny, tx, ty, kk, delta, _, _ = _frame_at(seg, arc, rs, rR, R_c, R_v, Xx, Xy, Ux, Uy)
+        if delta > maxd:
+            maxd = delta
+        nan |= math.isnan(delta)
+        d = max(delta, 0.0)
+        r = math.sqrt(d)
+        Wn = LINE_WEIGHT[j] * (l / par[P_LREF])
+        fw = (K_v * d * r) * Wn
+        fpw = (1.5 * K_v * r) * Wn
+        fk = fw * kk
+        A00 = ((-fpw) * nx) * nx - (fk * tx) * tx
+        A01 = ((-fpw) * nx) * ny - (fk * tx) * ty
+        A10 = ((-fpw) * ny) * nx - (fk * ty) * tx
+        A11 = ((-fpw) * ny) * ny - (fk * ty) * ty
+        dxx, dxy = (-al) * dUx, (-al) * dUy
+        A02 = A00 * dxx + A01 * dxy
+        A12 = A10 * dxx + A11 * dxy
+        Fnx, Fny = -(fw * nx), -(fw * ny)
+        Fx += Fnx; Fy += Fny
+        Hx += a * Fnx; Hy += a * Fny
+        F00 += A00; F01 += A01; F02 += A02; F10 += A10; F11 += A11; F12 += A12
+        G00 += a * A00; G01 += a * A01; G02 += a * A02; G10 += a * A10; G11 += a * A11; G12 += a * A12
+        d0, d1, d2 = nx * fpw, ny * fpw, (nx * dxx + ny * dxy) * fpw
+        f += fw
+        df0 += d0; df1 += d1; df2 += d2
+        S += a * fw
+        dS0 += a * d0; dS1 += a * d1; dS2 += a * d2
+    return (f, S, Fx, Fy, Hx, Hy, df0, df1, df2, dS0, dS1, dS2,
+            F00, F01, F02, F10, F11, F12, G00, G01, G02, G10, G11, G12, np.nan if nan else maxd)
+
+
+@njit()
+def _evaluate_line(par, geo, wk, x_b, phi, mode, lam, u_t):
+    """forces._evaluate_line: per link, the nodes' resultant and first moment, friction
+    at the centre of pressure, and their derivatives along z_k = (p_k, phi_k)."""
+    n = phi.size
+    seg, arc, rs, rR, _, _ = _geometry(geo)
+    l, k_t = par[P_L], par[P_KT]
+    px, py, cs, sn = wk[W_PX], wk[W_PY], wk[W_COS], wk[W_SIN]
+    _points(x_b, phi, l, px, py, cs, sn)
+    ikuta = par[P_LAW] == LAW_IKUTA
+    for k in range(n):
+        Ux, Uy = cs[k], sn[k]
+        dUx, dUy = -Uy, Ux
+        Px, Py = px[k], py[k]
+        (f, S, Fnx, Fny, Hnx, Hny, df0, df1, df2, dS0, dS1, dS2,
+         F00, F01, F02, F10, F11, F12, G00, G01, G02, G10, G11, G12, _) = _line_link(
+            seg, arc, rs, rR, par, k, Px, Py, Ux, Uy)
+        on = f > 0
+        fs = f if on else 1.0
+        arm = S / fs if on else 0.5
+        if on:
+            da0, da1, da2 = (dS0 - arm * df0) / fs, (dS1 - arm * df1) / fs, (dS2 - arm * df2) / fs
+        else:
+            da0 = da1 = da2 = 0.0
+        arml = arm * l
+        xcx, xcy = Px - arml * Ux, Py - arml * Uy
+        lUx, lUy = l * Ux, l * Uy
+        D00, D01, D02 = 1.0 - lUx * da0, 0.0 - lUx * da1, (-arml) * dUx - lUx * da2
+        D10, D11, D12 = 0.0 - lUy * da0, 1.0 - lUy * da1, (-arml) * dUy - lUy * da2
+        po = wk[W_PHI_OLD, k]
+        Uox, Uoy = math.cos(po), math.sin(po)
+        dpx = (Px - wk[W_POLD_X, k]) - arml * (Ux - Uox)
+        dpy = (Py - wk[W_POLD_Y, k]) - arml * (Uy - Uoy)
+        lUox, lUoy = l * Uox, l * Uoy
+        E00, E01, E02 = D00 + lUox * da0, D01 + lUox * da1, D02 + lUox * da2
+        E10, E11, E12 = D10 + lUoy * da0, D11 + lUoy * da1, D12 + lUoy * da2
+        nx, ny, tx, ty, kc, _, theta, _ = _frame_at(seg, arc, rs, rR, par[P_RC], par[P_RV], xcx, xcy, Ux, Uy)
+        mu_s = max(par[P_MUS0] + par[P_MUS_SLOPE] * theta, 0.0)
+        mu_d = min(max(par[P_MUD0] + par[P_MUD_SLOPE] * theta, 0.0), mu_s)
+        vn = nx * dpx + ny * dpy
+        vt = tx * dpx + ty * dpy
+        t0, t1, t2 = tx * D00 + ty * D10, tx * D01 + ty * D11, tx * D02 + ty * D12
+        kvt, kvn = kc * vt, kc * vn
+        dvn0 = (nx * E00 + ny * E10) + kvt * t0
+        dvn1 = (nx * E01 + ny * E11) + kvt * t1
+        dvn2 = (nx * E02 + ny * E12) + kvt * t2
+        dvt0 = (tx * E00 + ty * E10) - kvn * t0
+        dvt1 = (tx * E01 + ty * E11) - kvn * t1
+        dvt2 = (tx * E02 + ty * E12) - kvn * t2
+        c = dcl = 0.0
+        dc0 = dc1 = dc2 = 0.0
+        mult = stick = False
+        if ikuta:
+            md = mode[k]
+            g_f = c_f = c_vt = c_vn = 0.0
+            if md == KP or md == KN:
+                sg = 1.0 if md == KP else -1.0
+                g = -sg * mu_d * f
+                g_f = -sg * mu_d
+            elif md == STATIC:
+                g = lam[k]
+                c = f * vt + lam[k] * vn
+                c_f, c_vt, c_vn = vt, f, lam[k]
+                dcl = vn
+                mult = on
+            elif md == HOLD:
+                g = lam[k]
+                c = vt
+                c_vt = 1.0
+                mult = on
+            else:
+                g = 0.0
+            if not on:
+                g = 0.0
+                dg0 = dg1 = dg2 = 0.0
+            else:
+                dg0, dg1, dg2 = g_f * df0, g_f * df1, g_f * df2
+            dc0 = (c_f * df0 + c_vt * dvt0) + c_vn * dvn0
+            dc1 = (c_f * df1 + c_vt * dvt1) + c_vn * dvn1
+            dc2 = (c_f * df2 + c_vt * dvt2) + c_vn * dvn2
+        else:
+            mu_lim = mu_s if mode[k] != SLIDE else mu_d
+            trial = -k_t * (u_t[k] + vt)
+            lim = mu_lim * f
+            stick = abs(trial) <= lim
+            sg = _sign(trial)
+            if stick:
+                g, g_f, g_vt = trial, 0.0, -k_t
+            else:
+                g, g_f, g_vt = sg * lim, sg * mu_lim, 0.0
+            dg0, dg1, dg2 = g_f * df0 + g_vt * dvt0, g_f * df1 + g_vt * dvt1, g_f * df2 + g_vt * dvt2
+        Ftx, Fty = g * tx, g * ty
+        gk = g * kc
+        T00, T01, T02 = tx * dg0 - (gk * nx) * t0, tx * dg1 - (gk * nx) * t1, tx * dg2 - (gk * nx) * t2
+        T10, T11, T12 = ty * dg0 - (gk * ny) * t0, ty * dg1 - (gk * ny) * t1, ty * dg2 - (gk * ny) * t2
+        wk[W_NX, k], wk[W_NY, k], wk[W_TX, k], wk[W_TY, k], wk[W_KRHO, k] = nx, ny, tx, ty, kc
+        wk[W_F, k], wk[W_MUS, k], wk[W_MUD, k] = f, mu_s, mu_d
+        wk[W_DPX, k], wk[W_DPY, k] = dpx, dpy
+        wk[W_G, k] = g
+        wk[W_C, k], wk[W_DCX, k], wk[W_DCY, k], wk[W_DC2, k], wk[W_DCL, k] = c, dc0, dc1, dc2, dcl
+        wk[W_ACTIVE, k] = 1.0 if on else 0.0
+        wk[W_MULT, k] = 1.0 if mult else 0.0
+        wk[W_STICK, k] = 1.0 if stick else 0.0
+        wk[W_FX, k], wk[W_FY, k] = Fnx + Ftx, Fny + Fty
+        wk[W_HX, k], wk[W_HY, k] = Hnx + arm * Ftx, Hny + arm * Fty
+        wk[W_A00, k], wk[W_A01, k], wk[W_A02, k] = F00 + T00, F01 + T01, F02 + T02
+        wk[W_A10, k], wk[W_A11, k], wk[W_A12, k] = F10 + T10, F11 + T11, F12 + T12
+        wk[W_DH00, k] = (G00 + arm * T00) + Ftx * da0
+        wk[W_DH01, k] = (G01 + arm * T01) + Ftx * da1
+        wk[W_DH02, k] = (G02 + arm * T02) + Ftx * da2
+        wk[W_DH10, k] = (G10 + arm * T10) + Fty * da0
+        wk[W_DH11, k] = (G11 + arm * T11) + Fty * da1
+        wk[W_DH12, k] = (G12 + arm * T12) + Fty * da2
+        wk[W_ARM, k] = arm
+
+
+@njit()
 def _solve(par, geo, wk, lu, rhs, piv, x_b1, q_old, q0, mode, lam_in, u_t, h):
     """Newton at fixed modes from wk[W_PHI] and lam_in; the result in wk[W_PHI],
     wk[W_LAM] and the evaluation rows. Returns True when it converged."""
     n = q_old.size
     l, damp = par[P_L], par[P_DAMP]
+    line = par[P_LINE] != 0.0
     K = _geometry(geo)[5]
     kbar = wk[W_KBAR]
     for k in range(n):
@@ -375,7 +553,10 @@ def _solve(par, geo, wk, lu, rhs, piv, x_b1, q_old, q0, mode, lam_in, u_t, h):
         tau_next = 0.0
         for k in range(n - 1, -1, -1):
             tau = K[k] * (q[k] - q0[k]) + damp * (q[k] - q_old[k]) / h
-            R = (tau - tau_next) - l * ((-wk[W_SIN, k]) * Nx[k] + wk[W_COS, k] * Ny[k])
+            if line:
+                R = (tau - tau_next) - l * ((-wk[W_SIN, k]) * (Nx[k] - wk[W_HX, k]) + wk[W_COS, k] * (Ny[k] - wk[W_HY, k]))
+            else:
+                R = (tau - tau_next) - l * ((-wk[W_SIN, k]) * Nx[k] + wk[W_COS, k] * Ny[k])
             tau_next = tau
             rhs[6 * k] = -R
             if not (abs(R) <= TOL_R * kbar[k]):
@@ -388,7 +569,7 @@ def _solve(par, geo, wk, lu, rhs, piv, x_b1, q_old, q0, mode, lam_in, u_t, h):
                     c_ok = False
         if r_ok and c_ok:
             return True
-        _newton_matrix(wk, lu, kbar, l, phi)
+        _newton_matrix(wk, lu, kbar, l, phi, line)
         for k in range(n):
             b = 6 * k
             rhs[b + 1] = rhs[b + 2] = rhs[b + 3] = rhs[b + 4] = 0.0
@@ -416,7 +597,7 @@ def _solve(par, geo, wk, lu, rhs, piv, x_b1, q_old, q0, mode, lam_in, u_t, h):
 
 
 @njit()
-def _newton_matrix(wk, lu, kbar, l, phi):
+def _newton_matrix(wk, lu, kbar, l, phi, line):
     """The banded augmented Newton matrix (solvers/implicit._pattern's layout), written
     straight into the factor array (kl rows of fill-in above scipy's layout)."""
     n = phi.size
@@ -436,7 +617,21 @@ def _newton_matrix(wk, lu, kbar, l, phi):
             if k < n - 1:
                 lu[off - 6, b + 6 + 3 + a] = -1.0        # A[b+3+a, b+6+3+a]
         diag = kbar[k] + (kbar[k + 1] if k < n - 1 else 0.0)   # joint k's and k+1's stiffness
-        lu[off, b] = diag + l * (ux * wk[W_NX_SUM, k] + uy * wk[W_NY_SUM, k])
+        mult = wk[W_MULT, k] != 0.0
+        if line:
+            # R_k = ... - l u'_k . (N_k - H_k): d/dphi_k of u'_k, and of H_k through z_k
+            ld0 = l * (dux * wk[W_DH00, k] + duy * wk[W_DH10, k])
+            ld1 = l * (dux * wk[W_DH01, k] + duy * wk[W_DH11, k])
+            ld2 = l * (dux * wk[W_DH02, k] + duy * wk[W_DH12, k])
+            lu[off, b] = diag + (l * (ux * (wk[W_NX_SUM, k] - wk[W_HX, k]) + uy * (wk[W_NY_SUM, k] - wk[W_HY, k])) + ld2)
+            lu[off - 1, b + 1] = ld0
+            lu[off - 2, b + 2] = ld1
+            lu[off - 5, b + 5] = l * wk[W_ARM, k] * (dux * wk[W_TX, k] + duy * wk[W_TY, k]) if mult else 0.0
+            lu[off + 3, b] = -wk[W_A02, k]
+            lu[off + 4, b] = -wk[W_A12, k]
+            lu[off + 5, b] = wk[W_DC2, k] if mult else 0.0
+        else:
+            lu[off, b] = diag + l * (ux * wk[W_NX_SUM, k] + uy * wk[W_NY_SUM, k])
         if k > 0:
             lu[off + 6, b - 6] = -kbar[k]
         if k < n - 1:
@@ -449,7 +644,6 @@ def _newton_matrix(wk, lu, kbar, l, phi):
         lu[off + 1, b + 2] = -wk[W_A01, k]
         lu[off + 3, b + 1] = -wk[W_A10, k]
         lu[off + 2, b + 2] = -wk[W_A11, k]
-        mult = wk[W_MULT, k] != 0.0
         lu[off - 2, b + 5] = -wk[W_TX, k] if mult else 0.0
         lu[off - 1, b + 5] = -wk[W_TY, k] if mult else 0.0
         lu[off + 4, b + 1] = wk[W_DCX, k] if mult else 0.0
@@ -674,6 +868,17 @@ def outputs(par, geo, st, wk, out):
         phi[k] = a
     x_b = st[S_XB]
     _wall(par, geo, wk, x_b, phi)
+    line = par[P_LINE] != 0.0
+    if line:   # per link: the resultant of its nodes (model.outputs)
+        seg, arc, rs, rR, _, _ = _geometry(geo)
+        maxd = -np.inf
+        nan_n = False
+        for k in range(n):
+            res = _line_link(seg, arc, rs, rR, par, k, wk[W_PX, k], wk[W_PY, k], wk[W_COS, k], wk[W_SIN, k])
+            wk[W_F, k] = res[0]
+            if res[24] > maxd:
+                maxd = res[24]
+            nan_n |= math.isnan(res[24])
     gt = wk[W_TMP]
     count = 0
     pen = -np.inf
@@ -681,7 +886,7 @@ def outputs(par, geo, st, wk, out):
     beyond = 0
     for i in range(n):
         d = wk[W_DELTA, i]
-        if d > 0:
+        if (wk[W_F, i] > 0) if line else (d > 0):
             count += 1
             g = g_s[i]
         else:
@@ -701,6 +906,8 @@ def outputs(par, geo, st, wk, out):
     out[O_FN] = _pairwise(wk[W_F], 0, n, 1)
     out[O_FT] = _pairwise(gt, 0, n, 1)
     out[O_COUNT] = count
+    if line:
+        pen, nan = maxd, nan_n
     out[O_MAXPEN] = np.nan if nan else max(pen, 0.0)
     out[O_JAM] = st[S_JAM]
     out[O_BEYOND] = beyond
