@@ -5,6 +5,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -148,30 +149,43 @@ def test_compare_tolerance_and_outlier_fraction(tmp_path):
 
 
 # ---- runs through the FMU -------------------------------------------------------------
-def test_run_passes_the_reference_and_catches_kv_off_by_10_percent(tmp_path, fmu):
+def test_run_passes_the_golden_and_catches_kv_off_by_10_percent_and_by_1e4(tmp_path, fmu):
     start = json.loads((SCENARIOS / "paper_TT_a05.json").read_text())["start_values"]
     from catheter_physics import read_ssv
     kv = read_ssv(ROOT / "models" / "parameters" / "TT.ssv")["vessel.K_v"]
     bad = scenario_file(tmp_path, "kv_off", start_values={**start, "vessel.K_v": 1.1 * kv})
+    # 1e-4 relative moves tip.y by 4e-10 m: the old tolerances (1e-7 m) let that pass
+    tiny = scenario_file(tmp_path, "kv_tiny", start_values={**start,
+                                                            "vessel.K_v": (1 + 1e-4) * kv})
     refused = scenario_file(tmp_path, "refused", start_values={**start, "vessel.R_v": 4e-4})
     out = tmp_path / "res"
-    p = harness("run", "paper_TT_a05", bad, refused, "--fmu", fmu, "--out", out,
+    p = harness("run", "paper_TT_a05", bad, tiny, refused, "--fmu", fmu, "--out", out,
                 "--no-progress")
     assert p.returncode == 1, p.stdout + p.stderr
     summary = {s["scenario"]: s for s in json.loads((out / "summary.json").read_text())
                ["scenarios"]}
     assert summary["paper_TT_a05"]["status"] == "PASS", p.stdout
     assert summary["kv_off"]["status"] == "FAIL", p.stdout
+    assert summary["kv_tiny"]["status"] == "FAIL", p.stdout
     failing = {r["variable"] for r in summary["kv_off"]["rows"] if not r["passed"]}
     assert {"tip.y", "proximal.F_x", "contact.F_n"} <= failing
     assert "FAIL" in p.stdout
-    assert "1 of 2 compared scenarios passed, 1 failed; 1 could not be simulated" in p.stdout
+    assert "1 of 3 compared scenarios passed, 2 failed; 1 could not be simulated" in p.stdout
     # a parameter the FMU refuses: reported with the FMU's message, not compared
     assert summary["refused"]["status"] == "ERROR"
     assert "before stop_time" in summary["refused"]["error"]
     assert "vessel.R_v = 0.0004" in summary["refused"]["error"]
     res = scenario.read_table(out / "kv_off.csv")
     assert res["time"][-1] == pytest.approx(0.4) and len(res) == 401
+
+
+def test_regression_goldens_reproduce(tmp_path, fmu):
+    """Every shipped scenario against its golden (models/reference/README.md): a
+    regression check of the whole FMU, not a validation."""
+    p = harness("run", SCENARIOS, "--fmu", fmu, "--out", tmp_path / "res", "--no-progress")
+    assert p.returncode == 0, p.stdout + p.stderr
+    n = len(list(SCENARIOS.glob("*.json")))
+    assert f"{n} of {n} compared scenarios passed, 0 failed" in p.stdout
 
 
 def test_variant_values_clearance_sets_x_bend_by_the_spec_formula(md):
@@ -191,14 +205,14 @@ def test_paper_report_on_two_alphas(tmp_path, fmu):
     assert p.returncode == 0, p.stdout + p.stderr
     rows = scenario.read_table(out / "fig14.csv")
     assert list(rows["alpha_deg"]) == [5, 20]
-    # SPEC 6's qualitative claim: the K_v effect exceeds the mu effect by > 100
+    # the paper's qualitative claim (docs/model.md §6): the K_v effect exceeds the mu effect by > 100
     assert np.all(rows["ratio_Kv_mu"] > 100), rows
     assert np.all(np.minimum(rows["d_ET_mm"], rows["d_EE_mm"]) > 100 * rows["d_TE_mm"])
     for png in ("fig14.png", "shapes.png", "shapes_zoom.png", "tip_trajectories.png"):
         data = (out / png).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 2000, png
     text = (out / "report.md").read_text()
-    assert "| K_v effect / mu effect, min(ET, EE)/TE (SPEC 6) | > 100 |" in text
+    assert "| K_v effect / mu effect, min(ET, EE)/TE (" in text and "| > 100 |" in text
     assert "**holds**" in text
     assert f"{rows['d_ET_mm'][0]:.4g}" in text
 
@@ -310,3 +324,81 @@ def test_figures_are_150_dpi_png_and_svg_with_distinct_series(tmp_path):
     assert svg.read_text().lstrip().startswith("<?xml")
     with pytest.raises(ValueError, match="150 dpi"):
         ps.save(plt.figure(), tmp_path / "g", dpi=80)
+
+
+def test_files_saved_anywhere_name_the_shipped_data(tmp_path):
+    """A scenario or sweep file outside the repository names parameter sets and the base
+    scenario by name; a misspelled name gets a suggestion."""
+    raw = json.loads((SCENARIOS / "paper_TT_a05.json").read_text())
+    raw["parameter_sets"] = ["catheter_table1", "TT.ssv"]
+    raw.pop("reference"), raw.pop("tolerances")
+    (tmp_path / "mine.json").write_text(json.dumps(raw))
+    scn = scenario.load(tmp_path / "mine.json")
+    assert scn.start_values == scenario.load(SCENARIOS / "paper_TT_a05.json").start_values
+    raw["parameter_sets"] = ["TTT"]
+    (tmp_path / "bad.json").write_text(json.dumps(raw))
+    with pytest.raises(scenario.ScenarioError, match=r"parameter set 'TTT' not found .* "
+                                                     r"\(did you mean 'TT'\?\)"):
+        scenario.load(tmp_path / "bad.json")
+    from harness import sweep
+    (tmp_path / "sw.json").write_text(json.dumps({
+        "scenario": "paper_TT_a05", "axes": {"parameter_set": {"values": ["TT", "EE"]}},
+        "baseline": {"parameter_set": "TT"}}))
+    sw = sweep.load(tmp_path / "sw.json")
+    assert [Path(v).name for v in sw.axes[0].values] == ["TT.ssv", "EE.ssv"]
+    assert sw.scenario.name == "paper_TT_a05"
+
+
+def test_kilogram_units_are_not_prefixed():
+    from harness.plotstyle import format_si
+    assert format_si(0.2, "kg") == "0.2 kg" and format_si(1e-7, "kg.m2") == "1e-07 kg.m2"
+
+
+# ---- the house: imports one way, command-line code in one place ------------------------------
+def _harness_imports() -> dict:
+    """{module: {harness modules it imports, at module level or inside functions}}."""
+    import ast
+    files = {".".join(p.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__"): p
+             for p in (ROOT / "harness").rglob("*.py")}
+    graph = {}
+    for mod, path in files.items():
+        pkg = mod if path.name == "__init__.py" else mod.rpartition(".")[0]
+        edges = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    up = pkg.split(".")[:len(pkg.split(".")) - node.level + 1]
+                    base = ".".join(up + ([node.module] if node.module else []))
+                for a in node.names:
+                    edges.add(f"{base}.{a.name}" if f"{base}.{a.name}" in files else base)
+            elif isinstance(node, ast.Import):
+                edges.update(a.name for a in node.names)
+        graph[mod] = {e for e in edges if e in files and e != mod}
+    return graph
+
+
+def test_harness_imports_run_one_way():
+    graph = _harness_imports()
+    assert "harness.cli" in graph and graph["harness.cosim.report"] >= {"harness.cosim.engines"}
+    state = {}
+
+    def visit(m, path):
+        state[m] = "open"
+        for n in sorted(graph[m]):
+            assert state.get(n) != "open", f"import circle: {' -> '.join(path + [n])}"
+            if n not in state:
+                visit(n, path + [n])
+        state[m] = "done"
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])
+    # nothing imports the command line but python -m harness
+    assert [m for m, e in graph.items() if "harness.cli" in e] == ["harness.__main__"]
+
+
+def test_only_the_command_line_parses_arguments():
+    users = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "harness").rglob("*.py")
+                   if "argparse" in p.read_text())
+    assert users == ["harness/cli.py"], users
