@@ -222,3 +222,22 @@ def test_tapered_wall_normal_and_penetration_by_hand():
              - cp.contact.frame(cl, P - e * d, np.zeros(1), R_c, 6e-4).delta[0]) / (2 * e)
             for d in (np.array([[1.0, 0.0]]), np.array([[0.0, 1.0]]))]
     assert np.allclose(grad, fr.n[0], atol=1e-7)
+
+
+@pytest.mark.slow   # 8 runs, ~6 s
+def test_line_contact_converges_in_n_where_link_end_points_do_not():
+    """Issue 13: at fixed length 2 mm (l = 2 mm / n) with catheter.EI, the paper's kink,
+    ET, 0.1 s: with line contact the successive differences of tip.y and proximal.F_x
+    shrink >= 1.7x per doubling of n (measured 4.0x, 6.9x and 4.8x, 6.9x); with the
+    paper's contact points F_x does not converge (it grows with n: more contact points,
+    more stiffness)."""
+    def final(cm, n):
+        model = cp.build_model(cp.Params(n_links=n, link_length=2e-3 / n, alpha=15 * DEG, x_bend=2e-3,
+                                         contact_model=cm, EI=8.9e-7))
+        out = run(model.p, cp.Inputs(K_v=32 * N), 50, dt=2e-3)[2]
+        return out["tip.y"], out["proximal.F_x"]
+    line = np.array([final(2, n) for n in (10, 20, 40, 80)])
+    d = np.diff(line, axis=0)
+    assert np.all(np.abs(d[:-1] / d[1:]) >= 1.7), d
+    points = np.array([final(1, n) for n in (10, 20, 40, 80)])[:, 1]
+    assert points[3] > 2 * points[1]                       # F_x at n = 80 vs 20: 39 vs 17 mN
