@@ -89,8 +89,7 @@ def test_varying_radius_table():
     cl = vessel.bend(2e-3, 0.0, radius_table=((0.0, 6e-4), (2e-3, 7e-4)))   # s = x here
     P = np.array([[1e-3, 2e-4]])
     fr = contact.frame(cl, P, np.zeros(1), 5e-4, 5e-4)
-    # the wall tapers (slope 0.05): penetration perpendicular to it, R_c - (R - y) cos(beta)
-    assert fr.delta[0] == pytest.approx(5e-4 - (6.5e-4 - 2e-4) / math.sqrt(1 + 0.05 ** 2), rel=1e-12)
+    assert fr.delta[0] == pytest.approx(2e-4 + 5e-4 - 6.5e-4)   # radial (the taper tilts n)
 
 
 def test_radius_smaller_than_catheter_is_rejected():

@@ -203,28 +203,32 @@ def test_fillet_radius_on_the_bend_is_the_arc_geometry():
     assert abs(a["proximal.F_x"] - c["proximal.F_x"]) > 1e-3 * abs(c["proximal.F_x"])
 
 
-def test_tapered_wall_normal_and_penetration_by_hand():
+def test_tapered_wall_normal_and_force_by_hand():
     """A straight vessel whose radius grows linearly (slope 0.05): the wall is the line
-    y = R(x); the penetration is measured perpendicular to it and the force is along its
-    normal, the gradient of the penetration (finite differences)."""
+    y = R(x); the force acts along its normal, with |f_n| = K_v delta^1.5 sqrt(1 + m^2)
+    for the radial penetration delta: minus the gradient of 0.4 K_v delta^2.5 (finite
+    differences)."""
     m = 0.05
     cl = vessel.bend(5e-3, 0.0, radius_table=((0.0, 6e-4), (4e-3, 6e-4 + 4e-3 * m)))
-    R_c = 5e-4
+    R_c, K = 5e-4, 32 * N
     P = np.array([[2e-3, 6e-4 + 2e-3 * m - R_c + 1e-5]])                  # radially 10 um in
     fr = cp.contact.frame(cl, P, np.zeros(1), R_c, 6e-4)
     c = 1 / math.sqrt(1 + m * m)
-    # the axis is (R - y) c from the wall line, perpendicularly: delta = R_c - that
-    assert fr.delta[0] == pytest.approx(R_c - (R_c - 1e-5) * c, rel=1e-12)
+    assert fr.delta[0] == pytest.approx(1e-5, rel=1e-9)
     assert np.allclose(fr.n[0], c * np.array([-m, 1.0]), atol=1e-15)
     assert np.allclose(fr.t[0], c * np.array([1.0, m]), atol=1e-15)
-    e = 1e-9
-    grad = [(cp.contact.frame(cl, P + e * d, np.zeros(1), R_c, 6e-4).delta[0]
-             - cp.contact.frame(cl, P - e * d, np.zeros(1), R_c, 6e-4).delta[0]) / (2 * e)
-            for d in (np.array([[1.0, 0.0]]), np.array([[0.0, 1.0]]))]
-    assert np.allclose(grad, fr.n[0], atol=1e-7)
+    f, fp = cp.contact.normal_force(fr, K)
+    F = -f[0] * fr.n[0]
+    V = lambda Q: 0.4 * K * max(cp.contact.frame(cl, Q, np.zeros(1), R_c, 6e-4).delta[0], 0) ** 2.5
+    e = 1e-10
+    grad = np.array([(V(P + e * d) - V(P - e * d)) / (2 * e) for d in np.eye(2)[:, None, :]])
+    assert np.allclose(F, -grad, rtol=1e-6)
+    # and fp is |f_n|'s rate along n
+    dfn = (cp.contact.normal_force(cp.contact.frame(cl, P + e * fr.n, np.zeros(1), R_c, 6e-4), K)[0][0]
+           - cp.contact.normal_force(cp.contact.frame(cl, P - e * fr.n, np.zeros(1), R_c, 6e-4), K)[0][0]) / (2 * e)
+    assert dfn == pytest.approx(fp[0], rel=1e-6)
 
 
-@pytest.mark.slow   # 8 runs, ~6 s
 def test_line_contact_converges_in_n_where_link_end_points_do_not():
     """Issue 13: at fixed length 2 mm (l = 2 mm / n) with catheter.EI, the paper's kink,
     ET, 0.1 s: with line contact the successive differences of tip.y and proximal.F_x
@@ -241,3 +245,33 @@ def test_line_contact_converges_in_n_where_link_end_points_do_not():
     assert np.all(np.abs(d[:-1] / d[1:]) >= 1.7), d
     points = np.array([final(1, n) for n in (10, 20, 40, 80)])[:, 1]
     assert points[3] > 2 * points[1]                       # F_x at n = 80 vs 20: 39 vs 17 mN
+
+
+@pytest.mark.parametrize("geometry", [{"alpha": 15 * DEG, "x_bend": 2e-3}, TAPERED,
+                                      {"alpha": 15 * DEG, "x_bend": 2e-3, "fillet_radius": 1e-3}],
+                         ids=["kink", "tapered polyline", "fillet"])
+@pytest.mark.parametrize("contact_model", [1, 2])
+def test_wall_forces_are_the_gradient_of_the_wall_energy(geometry, contact_model):
+    """Frictionless, the wall's generalized forces on the link angles, l u'_k . (N_k - H_k),
+    are minus the derivatives of forces.line_energy (finite differences): the forces are
+    conservative and the energy is theirs (the validation's energy balances use it). The
+    line model's forces are the quadrature of the force density at its nodes, whose split
+    at a kink's bisector moves with the link: the energy's quadrature then differs from
+    their potential by its quadrature error's change (measured 7.5e-5 and 2.7e-4 of the
+    largest force with a kink, 1e-6 or less without one)."""
+    p = cp.Params(contact_model=contact_model, **geometry)
+    u = cp.Inputs(K_v=32 * N, mu_s0=0.0, mu_d0=0.0)
+    model, s, _ = run(p, u, 60)
+    phi = kinematics.link_angles(s.q)
+    n, l = phi.size, p.link_length
+    ev = forces.evaluate(model, u, s.x_b, phi, kinematics.points(s.x_b, phi, l)[1:], phi,
+                         np.zeros(n, np.int8), np.zeros(n), np.zeros(n))
+    Nk = np.cumsum(ev.F[::-1], axis=0)[::-1]
+    du = np.stack((-np.sin(phi), np.cos(phi)), axis=1)
+    Q = l * np.einsum("ij,ij->i", du, Nk - (ev.H if contact_model == 2 else 0.0))
+    eps = 1e-8
+    dV = np.array([(forces.line_energy(model, u, s.x_b, phi + eps * e)
+                    - forces.line_energy(model, u, s.x_b, phi - eps * e)) / (2 * eps) for e in np.eye(n)])
+    assert np.max(np.abs(Q)) > 0
+    kinked = contact_model == 2 and model.kinks[0].size > 0
+    assert np.max(np.abs(Q + dV)) <= (5e-4 if kinked else 2e-6) * np.max(np.abs(Q))

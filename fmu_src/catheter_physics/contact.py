@@ -4,14 +4,18 @@ For each contact point p_i: c_i the nearest centerline point, l_i = p_i - c_i,
 delta_i = |l_i| + R_c - R_v. The normal force on the catheter, Eq. 10 with the physical
 sign, is f_n,i = -K_v delta_i^1.5 n_i with n_i = l_i/|l_i|: back towards the centerline.
 
-Where a radius table makes the wall taper (slope m = dR_v/ds, times ds/dx on arcs), the
-wall is inclined to the centerline: its normal is n_w = (n - m t)/sqrt(1 + m^2), its
-tangent t_w = (t + m n)/sqrt(1 + m^2), and the penetration is measured along n_w,
-delta = (|l| - R_v(s))/sqrt(1 + m^2) + R_c (exact for a straight tapered segment, whose
-wall is the line R_v(s) off the centerline; then grad delta = n_w, so the force is the
-gradient of the wall's energy; on a tapered arc the change of m with |P - C| is left out,
-a relative error of about R_c m^2 / |P - C|). The frame still turns with motion along
-the centerline's tangent t (Frame.tc): dn_w/dP = inv_rho t_w tc^T, dt_w/dP = -inv_rho n_w tc^T.
+Where a radius table makes the wall taper (slope m = dR_v/ds, times ds/dx: 1 on a
+segment, 0 at a vertex, the arclength rate on an arc), the wall is inclined to the
+centerline: the force acts along the gradient of delta, grad delta = n - m t, i.e. along
+the wall's normal n_w = (n - m t)/sqrt(1 + m^2) (Frame.n), with the tangent
+t_w = (t + m n)/sqrt(1 + m^2) (Frame.t), and |f_n| = K_v delta^1.5 sqrt(1 + m^2)
+(Frame.grad = |grad delta|): the force is minus the gradient of the wall's energy
+0.4 K_v delta^2.5, delta stays the radial penetration (continuous everywhere). The frame
+turns with motion along the centerline's tangent t (Frame.tc): dn_w/dP = inv_rho t_w tc^T,
+dt_w/dP = -inv_rho n_w tc^T (on a tapered arc the change of m with |P - C| is left out of
+n_w, a relative error of about R_c m^2 / |P - C|). At a polyline's vertex s stands still,
+so there m = 0: the force turns by about m where a point passes from a segment's region
+into a vertex's (round the corners, vessel.fillet_radius > 0, to avoid it).
 """
 from dataclasses import dataclass
 
@@ -30,6 +34,7 @@ class Frame:
     theta: np.ndarray    # contact angle between link and wall tangent, in [0, pi/2], rad
     s: np.ndarray        # arclength of the nearest centerline point, m
     tc: np.ndarray       # the centerline's tangent: the frame turns with motion along it
+    grad: np.ndarray | None = None   # |grad delta| on a tapered wall (None: 1)
 
 
 def frame(cl, P, phi, R_c, R_v):
@@ -41,18 +46,25 @@ def frame(cl, P, phi, R_c, R_v):
     # (delta = R_c - R_v <= 0 there, so it carries no force)
     on = dist == 0
     n = np.where(on[:, None], np.stack((-t[:, 1], t[:, 0]), axis=1), l / np.where(on, 1.0, dist)[:, None])
-    R = vessel.radius(cl, s, R_v)
-    delta = dist + R_c - R
-    tc = t
+    delta = dist + R_c - vessel.radius(cl, s, R_v)
+    tc, grad = t, None
     if cl.radius_s.size:                        # a tapered wall (module docstring)
         m = vessel.radius_slope(cl, s) * s_rate
         if np.any(m != 0):
-            cw = 1.0 / np.sqrt(1.0 + m * m)
-            delta = np.where(m == 0, delta, cw * (dist - R) + R_c)
-            n, t = cw[:, None] * (n - m[:, None] * t), cw[:, None] * (t + m[:, None] * n)
+            grad = np.sqrt(1.0 + m * m)
+            n, t = (n - m[:, None] * t) / grad[:, None], (t + m[:, None] * n) / grad[:, None]
     cos_th = np.abs(np.cos(phi) * t[:, 0] + np.sin(phi) * t[:, 1])
     theta = np.arccos(np.minimum(cos_th, 1.0))
-    return Frame(delta, n, t, np.where(on, 0.0, inv_rho), theta, s, tc)
+    return Frame(delta, n, t, np.where(on, 0.0, inv_rho), theta, s, tc, grad)
+
+
+def normal_force(fr: Frame, K_v):
+    """(|f_n|, its derivative per unit motion along fr.n) at the points of frame fr:
+    normal_magnitude, times |grad delta| and its square on a tapered wall."""
+    f, fp = normal_magnitude(fr.delta, K_v)
+    if fr.grad is not None:
+        f, fp = f * fr.grad, fp * (fr.grad * fr.grad)
+    return f, fp
 
 
 def normal_magnitude(delta, K_v):

@@ -63,7 +63,7 @@ def wall(model, u, x_b, phi):
     p = model.p
     pts = kinematics.points(x_b, phi, p.link_length)
     fr = contact.frame(model.centerline, pts[1:], phi, p.R_c, p.R_v)
-    f, fp = contact.normal_magnitude(fr.delta, u.K_v)
+    f, fp = contact.normal_force(fr, u.K_v)
     return pts, fr, f, fp
 
 
@@ -147,7 +147,7 @@ def line_nodes(model, u, x_b, phi):
     W = np.concatenate((s * _WA, (1 - s) * _WA), axis=1)
     X = pts[1:, None, :] - (arm * l)[..., None] * U[:, None, :]
     fr = contact.frame(model.centerline, X.reshape(-1, 2), np.repeat(phi, arm.shape[1]), p.R_c, p.R_v)
-    f, fp = contact.normal_magnitude(fr.delta, u.K_v)
+    f, fp = contact.normal_force(fr, u.K_v)
     n = phi.size
     Wn = W * (l / p.l_ref)
     return (pts, fr, f.reshape(n, -1) * Wn, fp.reshape(n, -1) * Wn, arm,
@@ -161,9 +161,11 @@ def line_energy(model, u, x_b, phi):
     p = model.p
     if p.contact_model == 2:
         _, fr, fw, _, _, _ = line_nodes(model, u, x_b, phi)
-        d = np.maximum(fr.delta, 0.0).reshape(phi.size, -1)
-        # fw = W K_v delta^1.5 (l / l_ref): the energy density is 0.4 K_v delta^2.5
-        return float(np.sum(0.4 * fw * d))
+        d = np.maximum(fr.delta, 0.0)
+        if fr.grad is not None:
+            d = d / fr.grad
+        # fw = W K_v delta^1.5 |grad delta| (l / l_ref): the energy density is 0.4 K_v delta^2.5
+        return float(np.sum(0.4 * fw * d.reshape(phi.size, -1)))
     _, fr, _, _ = wall(model, u, x_b, phi)
     return float(np.sum(0.4 * u.K_v * np.maximum(fr.delta, 0.0) ** 2.5))
 
