@@ -12,8 +12,9 @@ t_w = (t + m n)/sqrt(1 + m^2) (Frame.t), and |f_n| = K_v delta^1.5 sqrt(1 + m^2)
 (Frame.grad = |grad delta|): the force is minus the gradient of the wall's energy
 0.4 K_v delta^2.5, delta stays the radial penetration (continuous everywhere). The frame
 turns with motion along the centerline's tangent t (Frame.tc): dn_w/dP = inv_rho t_w tc^T,
-dt_w/dP = -inv_rho n_w tc^T (on a tapered arc the change of m with |P - C| is left out of
-n_w, a relative error of about R_c m^2 / |P - C|). At a polyline's vertex s stands still,
+dt_w/dP = -inv_rho n_w tc^T (the Newton tangent leaves out the change of m along the
+wall, which is nonzero only on a tapered arc, where ds/dx varies with |P - C|: it only
+slows convergence, the force itself is exact). At a polyline's vertex s stands still,
 so there m = 0: the force turns by about m where a point passes from a segment's region
 into a vertex's (round the corners, vessel.fillet_radius > 0, to avoid it).
 """
