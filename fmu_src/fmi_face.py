@@ -404,7 +404,8 @@ class FmiFace(Fmi2Slave):
 
     @property
     def outputs(self) -> dict:
-        """The latest outputs by base name (arrays as tuples)."""
+        """The latest outputs by base name (arrays as tuples, or as the step returned
+        them: numpy arrays, maybe views of the buffers)."""
         return self._outputs
 
     @outputs.setter
@@ -634,8 +635,9 @@ class FmiFace(Fmi2Slave):
                 self.log_msg(Fmi2Status.warning, f"{where}: the FMU is at t = {self.time!r}; "
                              f"stepping from there")
                 t = self.time
-            out = self.step_model(t, float(step_size))
-            self.outputs = self._keep_outputs(out)
+            # as returned (arrays may be views of the buffers, written in place): no copy
+            # or conversion per step; a saved state converts (_get_fmu_state)
+            self.outputs = self.step_model(t, float(step_size))
             self.time = t + float(step_size)
             return True
         except Exception as exc:
@@ -742,7 +744,7 @@ class FmiFace(Fmi2Slave):
         try:
             self._collect_changed()
             return FaceState(self._owner(), self.time, self.phase, dict(self.values),
-                             dict(self.outputs),
+                             self._keep_outputs(self.outputs),
                              self.get_model_state() if self.ready else None)
         except Exception as exc:
             if self._fmi_binary == C_BINARY:
