@@ -351,3 +351,51 @@ emit({{"n": [a.get(["catheter.n_links"])["catheter.n_links"], b.get(["catheter.n
 ''')
     assert r["n"] == [20, 5]
     assert len(r["mods"]) == 2 and len(r["files"]) == 2, r
+
+
+def test_python_discovery_in_a_bare_host(fmu, tmp_path):
+    """The C master under env -i with the recorded Python made unusable: with no python3
+    on PATH, and with CATHETER_FMU_PYTHON pointing nowhere, fmi2Instantiate returns NULL
+    with a message that says what to do (no crash); CATHETER_FMU_PYTHON pointing at this
+    interpreter runs the FMU."""
+    import shutil
+    import subprocess
+    import sys
+    import zipfile
+    from pathlib import Path
+    import fmpy
+    from fmpy import read_model_description
+    from fmu_util import ROOT
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    exe = tmp_path / "fmi2_host"
+    subprocess.run([cc, "-O1", "-o", str(exe), str(ROOT / "tests" / "c_host" / "fmi2_host.c"),
+                    f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-ldl"], check=True,
+                   capture_output=True, timeout=120)
+    unz = tmp_path / "fmu"
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(unz)
+    rt = unz / "resources" / "python_runtime.txt"
+    rt.write_text("\n".join("libpython=/nonexistent/libpython.so" if ln.startswith("libpython=")
+                            else ln for ln in rt.read_text().splitlines()) + "\n")
+    guid = read_model_description(str(fmu)).guid
+    vr = {v.name: v.valueReference for v in read_model_description(str(fmu)).modelVariables}
+
+    def host(*env):
+        return subprocess.run(["env", "-i", *env, str(exe), str(unz), "CatheterVessel", guid,
+                               "3", "0.001", "--", str(vr["tip.x"])],
+                              capture_output=True, text=True, timeout=300)
+    gone = host("PATH=/nonexistent")
+    assert gone.returncode == 3, gone.stderr                # fmi2Instantiate returned NULL
+    assert "is gone and python3 on PATH failed" in gone.stderr
+    assert "CATHETER_FMU_PYTHON" in gone.stderr
+    bad = host("PATH=/nonexistent", "CATHETER_FMU_PYTHON=/nonexistent/python3")
+    assert bad.returncode == 3 and "CATHETER_FMU_PYTHON=/nonexistent/python3" in bad.stderr
+    ok = host("PATH=/nonexistent", f"CATHETER_FMU_PYTHON={sys.executable}")
+    assert ok.returncode == 0, ok.stderr
+    assert '"status": [0, 0, 0, 0]' in ok.stdout
+    record("adversarial:finding Python", {
+        "recorded Python gone, no python3 on PATH (NULL, message)": None,
+        "CATHETER_FMU_PYTHON pointing nowhere (NULL, message)": None,
+        "CATHETER_FMU_PYTHON pointing at a Python with the requirements (runs)": OK})

@@ -174,6 +174,7 @@ static int check_settable(Instance *S, const char *fn, const fmi2ValueReference 
 /* ---- finding and starting Python ---------------------------------------------------- */
 static pthread_mutex_t py_lock = PTHREAD_MUTEX_INITIALIZER;
 static const Bridge *bridge = NULL;
+static char py_origin[4400] = "the host's Python";   /* which Python runs the model */
 
 typedef struct {
     char version[32], libpython[4096], home[4096], executable[4096];
@@ -271,11 +272,14 @@ static int python_ready(const char *resources, char *err, size_t n_err) {
                 snprintf(err, n_err, "CATHETER_FMU_PYTHON=%s: %s", override, why);
                 goto done;
             }
+            snprintf(py_origin, sizeof py_origin, "%s (CATHETER_FMU_PYTHON)", rt.executable);
         } else {
             /* the build interpreter, recorded in resources/python_runtime.txt */
             FILE *f = fopen(file, "r");
             int have = f && runtime_read(f, &rt) == 0 && access(rt.libpython, R_OK) == 0;
             if (f) fclose(f);
+            snprintf(py_origin, sizeof py_origin, "%s (the build's, resources/python_runtime.txt)",
+                     rt.executable);
             if (!have) {
                 runtime_clear(&rt);
                 if (runtime_ask("python3", &rt, why, sizeof why) != 0) {
@@ -285,6 +289,8 @@ static int python_ready(const char *resources, char *err, size_t n_err) {
                              "rebuild the FMU", file, why, PY_MINOR);
                     goto done;
                 }
+                snprintf(py_origin, sizeof py_origin, "%s (python3 on PATH: the build's "
+                         "Python is gone)", rt.executable);
             }
         }
         char want[16];
@@ -459,10 +465,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->state = S_INSTANTIATED;
     c->slave = bridge->create(res, PY_MODULE, PY_CLASS, instanceName, visible != fmi2False,
                               bridge_logger, c, &c->buf);
-    if (!c->slave) {
+    if (!c->slave) {   /* the bridge logged the Python error; say where it ran */
+        logf_(&tmp, fmi2Error, "fmi2Instantiate: the model runs on %s, which needs the "
+              "packages of resources/requirements.txt; CATHETER_FMU_PYTHON=/path/to/python3 "
+              "selects another Python", py_origin);
         free(c->name);
         free(c);
-        return NULL;   /* the bridge logged why */
+        return NULL;
     }
     if (c->buf.real && c->buf.n < N_VR)
         memset(&c->buf, 0, sizeof c->buf);   /* too short for this table: use the methods */
