@@ -80,7 +80,9 @@ def render(doc: dict) -> str:
         lines.append(f"- Communication steps accepted: {', '.join(f'{h:g} s' for h in s['accepted'])}, "
                      f"and a variable-step master ({s['mixed_master_steps']} mixed steps); refused: "
                      f"{', '.join(s['refused'])}. Tip deviation 0.1 s vs 1 ms steps: "
-                     f"{s['tip_dev_0.1s_vs_1ms_m']:.3g} m (tolerance {s['tip_dev_tolerance_m']:g} m).")
+                     f"{s['tip_dev_0.1s_vs_1ms_m']:.3g} m (tolerance {s['tip_dev_tolerance_m']:g} m; 0 by "
+                     "construction: the physics sub-steps at 1 ms whatever the communication "
+                     "step, tests/test_solvers.py measures the solver's own step order).")
     d = doc.get("determinism")
     if d:
         lines.append(f"- Determinism: {d['processes']} processes, {d['steps_compared']} steps x "
