@@ -1,4 +1,4 @@
-"""Build the CatheterVessel FMU (SPEC 1, 7, 8).
+"""Build the CatheterVessel FMU (docs/model.md §1, §7, §8).
 
     python build_fmu.py                    # -> build/CatheterVessel.fmu, 20 links
     python build_fmu.py --links 50 --out /tmp/cv50.fmu

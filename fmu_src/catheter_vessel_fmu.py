@@ -1,4 +1,4 @@
-"""CatheterVessel: the FMI 2.0 co-simulation face of catheter_physics (SPEC 7).
+"""CatheterVessel: the FMI 2.0 co-simulation face of catheter_physics (docs/model.md §7).
 
 Thin: the variable table (the one place that defines the interface), the mapping of FMI
 values to catheter_physics.Params/Inputs, and the state's layout check. Everything generic
@@ -25,7 +25,7 @@ _PI2 = math.pi / 2
 
 
 def variable_table(n: int, vessel: str = None, radius_table: bool = False) -> list:
-    """The interface of an n-link build (SPEC 7). Order = value references. A polyline
+    """The interface of an n-link build (docs/model.md §7). Order = value references. A polyline
     vessel build (`vessel`: the CSV's name) has no vessel.alpha / vessel.x_bend, and no
     vessel.R_v if the CSV gives the radius (R_v_m)."""
     l = _P.link_length
@@ -96,7 +96,7 @@ def variable_table(n: int, vessel: str = None, radius_table: bool = False) -> li
             "Largest penetration delta_i (0 without contact)", "m", min=0.0,
             initial="calculated", display_unit="um"),
         Var("contact.jammed", I, "output", "discrete", "Points whose friction mode could not "
-            "be made consistent in the last step (steep wall, SPEC 4)", min=0, max=n,
+            "be made consistent in the last step (steep wall, docs/model.md §4.3)", min=0, max=n,
             initial="calculated"),
         Var("joint.q", R, "output", "continuous", "Joint angle q_i", "rad",
             initial="calculated", display_unit="deg", size=n),
@@ -150,7 +150,7 @@ def check_vessel(points, length=0.0) -> None:
 
 
 class CatheterVessel(FmiFace):
-    """Catheter-vessel contact and friction (SPEC 7): inputs v_proximal, K_v and the
+    """Catheter-vessel contact and friction (docs/model.md §7): inputs v_proximal, K_v and the
     friction coefficients; outputs the tip pose, base force and contact forces."""
 
     description = ("Catheter-vessel contact and friction: planar chain of rigid links in a "

@@ -2,7 +2,7 @@
 
 A slave derives from `FmiFace`, lists its interface as a table of `Var` (one place: the
 modelDescription, the getters/setters and the docs are all generated from it) and fills in
-a handful of hooks. The face does what pythonfmu leaves out or gets wrong (SPEC 8):
+a handful of hooks. The face does what pythonfmu leaves out or gets wrong (docs/model.md §8):
 
 - registration of the table with explicit causality / variability / initial, arrays
   expanded to structured names `name[1]..name[n]`;
@@ -435,7 +435,7 @@ class FmiFace(Fmi2Slave):
         self._rows[v.name] = v
         setter = None
         if v.causality == "output":
-            # never a silent NaN (SPEC 7): an output the model has not computed yet (before
+            # never a silent NaN (docs/model.md §7): an output the model has not computed yet (before
             # initialization, after a refused one) reads the start-value outputs
             if index is None:
                 def getter(base=base):
@@ -889,7 +889,7 @@ def _fmt(x) -> str:
 
 
 def finish_model_description(root: ET.Element, slave: FmiFace) -> ET.Element:
-    """Complete pythonfmu's modelDescription (SPEC 7-8): capability flags, units, min/max,
+    """Complete pythonfmu's modelDescription (docs/model.md §7-8): capability flags, units, min/max,
     exact starts, ModelStructure with Outputs/InitialUnknowns, content-derived GUID."""
     cs = root.find("CoSimulation")
     for k, v in slave.COSIMULATION.items():

@@ -1,5 +1,5 @@
 """The FMI face in-process (no FMU binary loaded: fast, no exit-abort risk): the
-variable table of SPEC 7, error handling of bad input, FMU state, serialization."""
+variable table of docs/model.md §7, error handling of bad input, FMU state, serialization."""
 import json
 import math
 import sys
@@ -17,8 +17,8 @@ FmiFace = cvf.FmiFace
 face = cvf._face
 Fmi2Status = face.Fmi2Status
 
-# SPEC 7, verbatim: name -> (causality, variability, unit or None for Integer)
-SPEC7 = {
+# docs/model.md §7: name -> (causality, variability, unit or None for Integer)
+INTERFACE = {
     "v_proximal": ("input", "continuous", "m/s"),
     "vessel.K_v": ("input", "continuous", "N/m1.5"),
     "vessel.mu_s0": ("input", "continuous", "1"),
@@ -46,7 +46,7 @@ SPEC7 = {
     "contact.count": ("output", "discrete", None),
     "contact.max_penetration": ("output", "continuous", "m"),
 }
-SPEC7_ARRAYS = {"joint.q": "rad", "contact.f_n": "N", "contact.f_t": "N"}
+INTERFACE_ARRAYS = {"joint.q": "rad", "contact.f_n": "N", "contact.f_t": "N"}
 
 
 def make(tmp_path, n=20, start=None, init=True):
@@ -89,15 +89,15 @@ def run(s, t0, steps, dt=1e-3):
     return t
 
 
-def test_table_has_spec7_interface(tmp_path):
+def test_table_has_the_documented_interface(tmp_path):
     s = make(tmp_path, n=7, init=False)
     rows = s._rows
-    for name, (caus, var, unit) in SPEC7.items():
+    for name, (caus, var, unit) in INTERFACE.items():
         v = rows[name]
         assert (v.causality, v.variability) == (caus, var), name
         assert v.unit == unit, name
         assert v.description
-    for base, unit in SPEC7_ARRAYS.items():
+    for base, unit in INTERFACE_ARRAYS.items():
         names = [n for n in rows if n.startswith(base + "[")]
         assert names == [f"{base}[{i}]" for i in range(1, 8)]
         assert all(rows[n].unit == unit and rows[n].causality == "output" for n in names)
@@ -150,7 +150,7 @@ def test_outputs_equal_library_step_by_step(tmp_path):
     assert mine["contact.F_n"] > 0
 
 
-# SPEC 7 bad input: (variable, value, set before init?)
+# docs/model.md §7 bad input: (variable, value, set before init?)
 BAD_INPUTS = [
     ("v_proximal", math.nan), ("v_proximal", math.inf), ("vessel.K_v", -1.0),
     ("vessel.K_v", math.nan), ("vessel.mu_s0", -0.01), ("vessel.mu_d0", -0.01),

@@ -1,4 +1,4 @@
-"""build_fmu.py and the modelDescription of the built FMU (SPEC 7, 8). Reading the
+"""build_fmu.py and the modelDescription of the built FMU (docs/model.md §7, §8). Reading the
 FMU's XML does not load its binary, so these run in-process."""
 import filecmp
 import json
@@ -16,7 +16,7 @@ from fmu_util import ROOT, built_fmu
 sys.path.insert(0, str(ROOT))
 import build_fmu  # noqa: E402
 
-SPEC7 = {  # name: (causality, variability, type, unit)
+INTERFACE = {  # name: (causality, variability, type, unit)
     "v_proximal": ("input", "continuous", "Real", "m/s"),
     "vessel.K_v": ("input", "continuous", "Real", "N/m1.5"),
     "vessel.mu_s0": ("input", "continuous", "Real", "1"),
@@ -118,9 +118,9 @@ def test_fmu_carries_the_physics_package_as_in_the_tree(fmu, tmp_path):
     assert (tmp_path / "resources" / "requirements.txt").read_text().split() == ["numpy", "scipy"]
 
 
-def test_spec7_variables(md):
+def test_documented_variables(md):
     v = variables(md)
-    for name, (caus, var, typ, unit) in SPEC7.items():
+    for name, (caus, var, typ, unit) in INTERFACE.items():
         sv = v[name]
         assert (sv.get("causality"), sv.get("variability")) == (caus, var), name
         assert sv[0].tag == typ and sv[0].get("unit") == unit, name

@@ -21,7 +21,7 @@ SCALARS = ["tip.x", "tip.y", "tip.angle", "proximal.x", "proximal.F_x", "contact
 
 
 def paper_values(name: str) -> dict:
-    """SPEC 6 'paper' scenario at one alpha, parameter set `name`, from the .ssv files."""
+    """docs/model.md §6.1 'paper' scenario at one alpha, parameter set `name`, from the .ssv files."""
     v = {**cp.read_ssv(PARAMS / "catheter_table1.ssv"), **cp.read_ssv(PARAMS / f"{name}.ssv")}
     v.update({"vessel.alpha": ALPHA, "vessel.R_v": 5e-4, "v_proximal": 1e-3,
               "friction.law": 1})

@@ -1,5 +1,5 @@
 """Issue 6, robustness of the built CatheterVessel FMU in fmpy (every run in a child
-process, tests/fmu_util.py): bad values of every SPEC 7 input and parameter, extreme
+process, tests/fmu_util.py): bad values of every docs/model.md §7 input and parameter, extreme
 and mixed communication step sizes, rollback with another input, serialized state
 across processes, determinism across processes, many instances, instantiate/free
 memory, hard runs, and a hypothesis fuzz of input sequences through one instance.
@@ -66,7 +66,7 @@ def child(code: str, **kw):
     return run_py(CHILD + textwrap.dedent(code), **kw)
 
 
-# ---- bad values (SPEC 7) -----------------------------------------------------------------
+# ---- bad values (docs/model.md §7) ------------------------------------------------------------
 NONFINITE = [math.nan, math.inf, -math.inf]
 INPUTS = ["v_proximal", "vessel.K_v", "vessel.mu_s0", "vessel.mu_d0", "vessel.mu_s_slope",
           "vessel.mu_d_slope"]
