@@ -220,3 +220,21 @@ def test_c_variable_table_follows_the_model_description(md):
             json.dumps(sv.get("name")), sv[0].tag.upper(), sv.get("causality", "local").upper(),
             sv.get("variability", "continuous").upper())
     assert f'#define MODEL_GUID "{md.get("guid")}"' in h and '#define PY_MODULE "m_x"' in h
+
+
+def test_builds_with_ziglang_when_there_is_no_cc(tmp_path, monkeypatch):
+    """No cc on the machine: the binary layer is compiled by `python -m ziglang cc` (the
+    optional extra `zig`), and the FMU runs. Skipped where ziglang is not installed."""
+    pytest.importorskip("ziglang")
+    from fmu_util import run_py
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setattr(build_fmu.shutil, "which", lambda name: None)
+    assert build_fmu.c_compiler()[1:] == ["-m", "ziglang", "cc"]
+    out = build_fmu.build_catheter_vessel(3, tmp_path / "zig.fmu")
+    monkeypatch.undo()
+    r = run_py(f"""
+        from fmu_util import Slave, emit
+        s = Slave({str(out)!r})
+        emit([s.step(k * 1e-3, 1e-3) for k in range(3)] + [s.get(["tip.x"])["tip.x"]])
+    """)
+    assert r[:3] == [0, 0, 0] and r[3] == pytest.approx(3e-4 + 3e-6, rel=1e-6)
