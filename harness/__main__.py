@@ -15,6 +15,7 @@ COMMAND_MODULES = [
     "harness.cosim",
     "harness.reliability",
     "harness.sweep",
+    "harness.validation",
 ]
 
 

@@ -1,0 +1,734 @@
+"""`python -m harness validation --out docs/validation.md`: the model against classical
+mechanics, with references written here independently of catheter_physics (its public
+API only runs the model), and convergence in the number of links and the step size.
+
+References: the large-deflection elastica of a cantilever under dead point loads
+(shooting on the clamp moment), small-deflection beam theory (F = 3 EI w / L^3), the
+energy balance of a quasi-static insertion (base work = joint energy + wall energy
+(2/5) K_v delta^2.5 per point, or its integral per unit length for line contact, + the
+damping's dissipation + the friction's), the friction cone at every contact point and
+step. Wall geometry (distance, normal, tangent of the kinked or filleted bend) and the
+chain's positions from its joint angles are computed here, not taken from the model.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+DEG = math.pi / 180
+L_FIXED = 2e-3            # m: catheter length of the convergence studies
+EI_PAPER = 8.9e-7         # N m^2: Table 1's K_c l (8.9e-3 N m/rad x 0.1 mm)
+NS = (20, 40, 80, 160)
+
+
+# ---- independent references ------------------------------------------------------------
+def elastica(EI, L, s_load, F_load, base=(0.0, 0.0)):
+    """Large-deflection planar cantilever: an inextensible Euler-Bernoulli beam clamped
+    along +x at `base`, free end at arclength L, under dead point loads F_load (k, 2) N at
+    arclengths s_load (k,) m. With theta the slope and M the bending moment,
+    EI theta' = M and M' = -(t x F(s)), F(s) the sum of the loads distal of s, with
+    theta(0) = 0 and M(L) = 0, solved by shooting on M(0) (brentq; DOP853 at rtol 1e-12).
+    Returns the tip position (2,), m."""
+    from scipy.integrate import solve_ivp
+    from scipy.optimize import brentq
+
+    s_load = np.asarray(s_load, float)
+    F_load = np.asarray(F_load, float).reshape(-1, 2)
+    knots = np.unique(np.concatenate(([0.0], s_load[s_load < L], [L])))
+    shear = [F_load[s_load > a].sum(axis=0) for a in knots[:-1]]
+
+    def rhs(s, y, F):
+        return [y[1] / EI, -(math.cos(y[0]) * F[1] - math.sin(y[0]) * F[0]),
+                math.cos(y[0]), math.sin(y[0])]
+
+    def shoot(M0):
+        y = np.array([0.0, M0, base[0], base[1]])
+        for a, b, F in zip(knots[:-1], knots[1:], shear):
+            y = solve_ivp(rhs, (a, b), y, args=(F,), rtol=1e-12, atol=1e-20,
+                          method="DOP853").y[:, -1]
+        return y
+
+    # |M(0)| <= sum of |F_i| times the lever s_i
+    scale = max(float(np.sum(s_load * np.hypot(F_load[:, 0], F_load[:, 1]))), 1e-300)
+    M0 = brentq(lambda m: shoot(m)[1], -1.001 * scale, 1.001 * scale,
+                xtol=1e-15 * scale, rtol=1e-14, maxiter=200)
+    return shoot(M0)[2:]
+
+
+def beam_tip_force(EI, L, w):
+    """Small-deflection cantilever: the transverse tip force (N) for a tip deflection w."""
+    return 3 * EI * w / L ** 3
+
+
+@dataclass(frozen=True)
+class Bend:
+    """The bend vessel of SPEC 3, written here from its definition: centerline along +x
+    to (x_bend, 0), then at angle alpha; the kink rounded by a circular arc tangent to
+    both (fillet > 0); the wall at R_v from the centerline."""
+    x_bend: float
+    alpha: float
+    R_v: float
+    fillet: float = 0.0
+
+    def frame(self, P):
+        """(distance to the centerline, unit normal centerline -> P, forward unit wall
+        tangent) of points P (m, 2). At the kink's vertex the tangent is perpendicular to
+        the normal."""
+        P = np.atleast_2d(P)
+        a, f = self.alpha, self.fillet
+        e = np.array([math.cos(a), math.sin(a)])
+        d = f * math.tan(abs(a) / 2)
+        A = np.array([self.x_bend - d, 0.0])        # end of the first ray
+        B = np.array([self.x_bend, 0.0]) + d * e    # start of the second
+        cands = []
+        # first ray (-inf, A]
+        r = P - A
+        c1 = np.where((r[:, 0] <= 0)[:, None], np.column_stack([P[:, 0], 0 * P[:, 0]]), A)
+        cands.append((c1, np.tile([1.0, 0.0], (len(P), 1))))
+        # second ray [B, inf)
+        tau = np.maximum((P - B) @ e, 0.0)
+        cands.append((B + tau[:, None] * e, np.tile(e, (len(P), 1))))
+        if f > 0 and a != 0:
+            sg = math.copysign(1.0, a)
+            C = A + np.array([0.0, sg * f])
+            rv = P - C
+            ang = np.arctan2(rv[:, 1], rv[:, 0])
+            rel = np.mod((ang + sg * math.pi / 2) * sg, 2 * math.pi)
+            inside = rel <= abs(a)
+            rh = rv / np.hypot(rv[:, 0], rv[:, 1])[:, None]
+            c3 = np.where(inside[:, None], C + f * rh, np.inf)
+            cands.append((c3, sg * np.column_stack([-rh[:, 1], rh[:, 0]])))
+        dist = np.array([np.hypot(*(P - c).T) for c, _ in cands])
+        k = np.argmin(dist, axis=0)
+        i = np.arange(len(P))
+        c = np.array([cands[j][0][m] for m, j in enumerate(k)])
+        t = np.array([cands[j][1][m] for m, j in enumerate(k)])
+        dd = dist[k, i]
+        n = (P - c) / np.where(dd > 0, dd, 1.0)[:, None]
+        vertex = dd > 0
+        # where the nearest point is a vertex the tangent is perpendicular to the normal
+        tn = np.column_stack([n[:, 1], -n[:, 0]])
+        tn *= np.sign(np.einsum("ij,ij->i", tn, t) + 1e-300)[:, None]
+        par = np.abs(np.einsum("ij,ij->i", n, t)) > 1e-9
+        t = np.where((vertex & par)[:, None], tn, t)
+        return dd, n, t
+
+
+def chain_points(x_b, q, l):
+    """Points p_0..p_n (n+1, 2) of the chain with base (x_b, 0) along +x and relative
+    joint angles q, links of length l."""
+    phi = np.cumsum(q)
+    return np.vstack([[x_b, 0.0], [x_b, 0.0] + l * np.cumsum(
+        np.column_stack([np.cos(phi), np.sin(phi)]), axis=0)])
+
+
+GL_X, GL_W = np.polynomial.legendre.leggauss(8)
+
+
+def wall_energy(bend: Bend, pts, R_c, K_v, l_ref=None, sub=16):
+    """Wall energy (J): sum of (2/5) K_v delta^2.5 over the contact points p_1..p_n, or
+    (l_ref given: line contact) the integral of (2/5) (K_v/l_ref) delta(s)^2.5 along every
+    link (Gauss-Legendre, 8 nodes on each of `sub` pieces per link: delta^2.5 is smooth
+    but for the kink's vertex, so halving the pieces shows the quadrature error)."""
+    if l_ref is None:
+        dd, _, _ = bend.frame(pts[1:])
+        return 0.4 * K_v * float(np.sum(np.maximum(dd + R_c - bend.R_v, 0.0) ** 2.5))
+    a, b = pts[:-1], pts[1:]
+    s = (np.arange(sub)[:, None] + 0.5 * (GL_X[None] + 1)) / sub            # (sub, 8)
+    w = np.broadcast_to(GL_W[None] / (2 * sub), s.shape)
+    Q = a[:, None, None] + s[None, :, :, None] * (b - a)[:, None, None]
+    dd, _, _ = bend.frame(Q.reshape(-1, 2))
+    delta = np.maximum(dd + R_c - bend.R_v, 0.0).reshape(Q.shape[:3])
+    ll = np.hypot(*(b - a).T)
+    return 0.4 * K_v / l_ref * float(np.sum(ll[:, None, None] * w[None] * delta ** 2.5))
+
+
+# ---- runs through the library ------------------------------------------------------------
+def model_params(values: dict, n: int, **fields):
+    """(Params, Inputs) of n links from FMI-named `values` (catheter_physics.apply) and
+    direct Params fields (solver settings)."""
+    from catheter_physics import Inputs, Params, apply
+
+    p, u = apply(Params(n_links=n), Inputs(), values)
+    return p.replace(**fields), u
+
+
+def run(p, u, t_end, dt):
+    """Run the library from its initial state for t_end at communication step dt.
+    Returns a dict of arrays over the samples 0..K (the initial state first): t, x_b,
+    F_x, tip (K+1, 2), q, f_n, f_t (K+1, n), and the wall seconds."""
+    from catheter_physics import build_model, initial_state, outputs, step
+
+    model = build_model(p)
+    s = initial_state(model)
+    outs = [outputs(model, s, u)]
+    t0 = time.perf_counter()
+    for _ in range(int(round(t_end / dt))):
+        s, o = step(model, s, u, dt)
+        outs.append(o)
+    sec = time.perf_counter() - t0
+    col = lambda k: np.array([o[k] for o in outs])  # noqa: E731
+    return {"t": col("time"), "x_b": col("proximal.x"), "F_x": col("proximal.F_x"),
+            "tip": np.column_stack([col("tip.x"), col("tip.y")]), "q": col("joint.q"),
+            "f_n": col("contact.f_n"), "f_t": col("contact.f_t"), "seconds": sec}
+
+
+def paper_values(set_name: str, alpha_deg: float) -> dict:
+    """FMI start values of the paper scenario paper_{set}_a{alpha} (models/scenarios)."""
+    from . import scenario
+
+    scn = scenario.load(scenario.SCENARIO_DIR / f"paper_{set_name}_a{int(alpha_deg):02d}.json")
+    values = dict(scn.start_values)
+    values["v_proximal"] = float(scn.inputs["v_proximal"][0])
+    return values
+# Regression check, not a validation: the defaults' end state of every paper scenario
+# (0.4 s, library, 1 ms steps) frozen at commit b4bc7dd, before issue 13's physics:
+# (tip.x, tip.y, proximal.F_x, contact.F_n) at 0.4 s, m and N. They match the FMU
+# goldens models/reference/paper_*.csv to their 12 printed digits (3e-11).
+PAPER_FROZEN = {
+    "TT_a05": (0.0023999747697720183, 9.236087193074117e-06, 0.0005032802502180935, 0.005050445147673211),
+    "TE_a05": (0.0023999748617209308, 9.219263082973845e-06, 0.0007123425715004348, 0.0050518368002363916),
+    "ET_a05": (0.0023997518624315336, 2.1767012814650623e-05, 0.009297427313827735, 0.17052553422343752),
+    "EE_a05": (0.0023997521081288585, 2.1751272071912338e-05, 0.017006873153273944, 0.17048762155158195),
+    "TT_a08": (0.002399921277068081, 1.6278353151118435e-05, 0.0012883269260326865, 0.010055196515001183),
+    "TE_a08": (0.002399921606533418, 1.6244311487906915e-05, 0.0016376899866893295, 0.010057811799669442),
+    "ET_a08": (0.0023992793933297588, 3.598492788886028e-05, 0.019375925220999093, 0.3186204938108753),
+    "EE_a08": (0.002399280184624443, 3.595258294803932e-05, 0.03218389155408604, 0.3185434670378253),
+    "TT_a12": (0.0023997943995535394, 2.6243938356991077e-05, 0.0029784932230116482, 0.01825685268555842),
+    "TE_a12": (0.002399795118191698, 2.6198155360049494e-05, 0.0034572596587205814, 0.018259824755665007),
+    "ET_a12": (0.0023981958838227135, 5.55404140023837e-05, 0.03732243827569168, 0.5475381283449001),
+    "EE_a12": (0.0023981978038231442, 5.548661390261313e-05, 0.055824438962406776, 0.5474299431707563),
+    "TT_a15": (0.00239965447954127, 3.396930918974352e-05, 0.004774787688221439, 0.025370337792939554),
+    "TE_a15": (0.0023996551524344805, 3.393638994970886e-05, 0.0052818018464872345, 0.025372188767439605),
+    "ET_a15": (0.002397010810115793, 7.056098237342218e-05, 0.054158634648521775, 0.7384124540988348),
+    "EE_a15": (0.002397013729670534, 7.049587794929766e-05, 0.07569413609146508, 0.7383617493947093),
+    "TT_a20": (0.002399332840358797, 4.7097719890613795e-05, 0.00888222896778851, 0.03879844412151175),
+    "TE_a20": (0.0023993310526773484, 4.7160998489671555e-05, 0.009260592821826646, 0.038797637863526635),
+    "ET_a20": (0.002394265848983231, 9.618179752367516e-05, 0.08911437224350656, 1.0869875724371876),
+    "EE_a20": (0.0023942700242227254, 9.611602823453952e-05, 0.11271962262545504, 1.0871247634228527),
+    "TT_a25": (0.0023989010485324733, 6.03312944268268e-05, 0.014535049250213978, 0.05394335676365751),
+    "TE_a25": (0.002398889993988366, 6.0633983584639375e-05, 0.014514469074797786, 0.05394339710224355),
+    "ET_a25": (0.002390474654681131, 0.00012250717342357145, 0.13403299360924664, 1.467553906964441),
+    "EE_a25": (0.002390478185259847, 0.00012247527920630012, 0.15540149044954657, 1.4680866002068238),
+}
+
+
+# ---- checks: each returns rows of numbers (dicts) -----------------------------------------
+def check_paper_defaults(keys=None) -> list[dict]:
+    """The defaults against PAPER_FROZEN: the largest relative deviation of tip.x, tip.y,
+    proximal.F_x and contact.F_n at 0.4 s, per paper scenario."""
+    rows = []
+    for key in keys or PAPER_FROZEN:
+        s, a = key.split("_a")
+        p, u = model_params(paper_values(s, int(a)), 20)
+        r = run(p, u, 0.4, 1e-3)
+        got = (r["tip"][-1, 0], r["tip"][-1, 1], r["F_x"][-1], float(r["f_n"][-1].sum()))
+        dev = max(abs(g - f) / abs(f) for g, f in zip(got, PAPER_FROZEN[key]))
+        rows.append({"scenario": key, "max_rel_dev": dev, "seconds": r["seconds"]})
+    return rows
+
+
+# elastica case: a cantilever of L_FIXED pushed (base inserted along +x) against the
+# frictionless outer wall of a 45 deg bend with 0.3 mm clearance; the wall is stiff
+# (K_v = 1e10 N/m^1.5) so that it loads the tip alone; 0.8 mm of insertion bends the tip
+# by ~30 deg.
+ELASTICA = dict(alpha=45 * DEG, clearance=3e-4, K_v=1e10, travel=8e-4, steps=80)
+
+
+def _elastica_case(n, EI, beam_stiffness, travel):
+    c = ELASTICA
+    l = L_FIXED / n
+    R_c = 5e-4
+    bend = Bend(L_FIXED - c["clearance"] / math.sin(c["alpha"]), c["alpha"], R_c + c["clearance"])
+    values = {"catheter.link_length": l, "catheter.R_c": R_c, "vessel.R_v": bend.R_v,
+              "vessel.alpha": bend.alpha, "vessel.x_bend": bend.x_bend, "vessel.K_v": c["K_v"],
+              "vessel.mu_s0": 0.0, "vessel.mu_d0": 0.0, "catheter.damping": 0.0,
+              "v_proximal": 1e-3}
+    if beam_stiffness:
+        values["catheter.EI"] = EI
+    else:
+        values["catheter.K_c"] = EI / l
+    p, u = model_params(values, n)
+    steps = max(1, int(round(c["steps"] * travel / c["travel"])))
+    r = run(p, u, travel / 1e-3, travel / 1e-3 / steps)
+    return bend, r, l
+
+
+def check_elastica(ns=NS, beam_stiffness=True, EI=EI_PAPER, travel=ELASTICA["travel"]) -> list[dict]:
+    """Tip of the chain against the elastica under the chain's own contact forces (the
+    forces it reports, along the normals and tangents computed here), per n. Error: the
+    tip distance over the elastica's tip deflection."""
+    rows = []
+    for n in ns:
+        bend, r, l = _elastica_case(n, EI, beam_stiffness, travel)
+        q, f_n, f_t, x_b = r["q"][-1], r["f_n"][-1], r["f_t"][-1], r["x_b"][-1]
+        pts = chain_points(x_b, q, l)
+        on = np.nonzero(f_n > 0)[0]
+        _, nrm, tan = bend.frame(pts[1:][on])
+        F = -f_n[on, None] * nrm + f_t[on, None] * tan
+        ref = elastica(EI, L_FIXED, (on + 1) * l, F, base=(x_b, 0.0))
+        defl = float(np.hypot(ref[0] - x_b - L_FIXED, ref[1]))
+        rows.append({"n": n, "tip_x_mm": 1e3 * r["tip"][-1, 0], "tip_y_mm": 1e3 * r["tip"][-1, 1],
+                     "elastica_x_mm": 1e3 * ref[0], "elastica_y_mm": 1e3 * ref[1],
+                     "tip_angle_deg": float(np.sum(q)) / DEG, "loaded_points": len(on),
+                     "error": float(np.hypot(*(r["tip"][-1] - ref))) / defl})
+    _orders(rows, "error")
+    return rows
+
+
+def _orders(rows, key):
+    """Observed order log2(e_n / e_2n) between successive rows (n doubling)."""
+    for a, b in zip(rows[:-1], rows[1:]):
+        b[f"order_{key}"] = math.log(a[key] / b[key]) / math.log(b["n"] / a["n"])
+
+
+def check_beam_force(ns=NS, beam_stiffness=True, EI=EI_PAPER, travel=2e-6) -> list[dict]:
+    """Small deflection (2 um of insertion): the wall's transverse force on the tip
+    against beam theory's 3 EI w / L^3 for the chain's own tip deflection w."""
+    rows = []
+    for n in ns:
+        bend, r, l = _elastica_case(n, EI, beam_stiffness, travel)
+        q, f_n, f_t, x_b = r["q"][-1], r["f_n"][-1], r["f_t"][-1], r["x_b"][-1]
+        pts = chain_points(x_b, q, l)
+        _, nrm, tan = bend.frame(pts[1:])
+        F = (-f_n[:, None] * nrm + f_t[:, None] * tan).sum(axis=0)
+        w = float(pts[-1, 1])
+        rows.append({"n": n, "w_um": 1e6 * w, "F_y_mN": 1e3 * F[1],
+                     "beam_mN": 1e3 * beam_tip_force(EI, L_FIXED, w),
+                     "error": abs(F[1] / beam_tip_force(EI, L_FIXED, w) - 1)})
+    return rows
+
+
+def _bookkeeping(r, p, u, bend: Bend, joint_k, l_ref=None):
+    """Energy terms over the samples of run r (J): base work W (trapezoidal), joint
+    energy U_j, wall energy U_w, damping dissipation D_c = sum c_j dq^2 / h (the
+    backward-Euler damping force times its displacement), friction dissipation D_f =
+    -sum g (t . dp) (the friction force at the end of each step times the point's slip),
+    and the per-step slip (for the cone check)."""
+    l = p.link_length
+    pts = np.array([chain_points(x, q, l) for x, q in zip(r["x_b"], r["q"])])
+    K = len(r["t"])
+    U_j = 0.5 * np.sum(joint_k * (r["q"] - np.asarray(p.q0 or 0.0)) ** 2, axis=1)
+    U_w = np.array([wall_energy(bend, pts[k], p.R_c, u.K_v, l_ref) for k in range(K)])
+    dx = np.diff(r["x_b"])
+    W = np.concatenate(([0.0], np.cumsum(0.5 * (r["F_x"][1:] + r["F_x"][:-1]) * dx)))
+    dt = np.diff(r["t"])
+    dq = np.diff(r["q"], axis=0)
+    D_c = np.concatenate(([0.0], np.cumsum(p.damping * np.sum(dq ** 2, axis=1) / dt)))
+    tan = np.array([bend.frame(pts[k, 1:])[2] for k in range(1, K)])
+    slip = np.einsum("kij,kij->ki", tan, np.diff(pts[:, 1:], axis=0))
+    D_f = np.concatenate(([0.0], np.cumsum(-np.sum(r["f_t"][1:] * slip, axis=1))))
+    return dict(W=W, U_j=U_j, U_w=U_w, D_c=D_c, D_f=D_f, slip=slip)
+
+
+def _insertion(values, n, h, fillet=0.0, line=False, t_end=0.4):
+    """The paper insertion (values: a paper scenario's) with sub-step h (communication
+    step h too), optionally filleted and with line contact."""
+    fields = {}
+    if fillet:
+        fields = dict(geometry="arc", fillet_radius=fillet)
+    if line:
+        values = {**values, "contact.model": 2}
+    p, u = model_params(values, n, max_substep=h, **fields)
+    r = run(p, u, t_end, h)
+    bend = Bend(p.x_bend, p.alpha, p.R_v, fillet)
+    l_ref = None   # line contact: contact.l_ref once the model has it
+    return p, u, r, bend, l_ref
+
+
+def check_energy(hs=(1e-3, 5e-4, 2.5e-4), fillets=(0.0, 1e-3), friction=False, line=False,
+                 set_name="ET", alpha_deg=15) -> list[dict]:
+    """Insertion energy balance W = dU + D_c (+ D_f with friction), counted from the first
+    step on (the straight initial chain is not in equilibrium where a fillet cuts into
+    it). Residual r = W - dU - D_c - D_f at 0.4 s over W, and the largest one-step change
+    of r (snaps at the kink)."""
+    values = paper_values(set_name, alpha_deg)
+    if not friction:
+        values.update({"vessel.mu_s0": 0.0, "vessel.mu_d0": 0.0,
+                       "vessel.mu_s_slope": 0.0, "vessel.mu_d_slope": 0.0})
+    rows = []
+    for fil in fillets:
+        for h in hs:
+            p, u, r, bend, l_ref = _insertion(values, 20, h, fil, line)
+            e = _bookkeeping(r, p, u, bend, p.K_c, l_ref)
+            U = e["U_j"] + e["U_w"]
+            res = (e["W"] - e["W"][1]) - (U - U[1]) - (e["D_c"] - e["D_c"][1])
+            if friction:
+                res -= e["D_f"] - e["D_f"][1]
+            W = e["W"][-1] - e["W"][1]
+            rows.append({"fillet_mm": 1e3 * fil, "h_ms": 1e3 * h, "W_uJ": 1e6 * W,
+                         "U_uJ": 1e6 * (U[-1] - U[1]), "D_c_uJ": 1e6 * e["D_c"][-1],
+                         "D_f_uJ": 1e6 * e["D_f"][-1], "residual_rel": float(res[-1] / W),
+                         "max_jump_nJ": 1e9 * float(np.max(np.abs(np.diff(res[1:])))),
+                         "friction_rel": (float(((e["W"][-1] - e["W"][1]) - (U[-1] - U[1])
+                                                 - e["D_c"][-1]) / (e["D_f"][-1] - e["D_f"][1]) - 1)
+                                          if friction else float("nan"))})
+    return rows
+
+
+def check_cone(set_name="EE", alpha_deg=15, fillet=0.0, h=1e-3) -> dict:
+    """The friction cone at every contact point and step of a paper insertion:
+    |f_t| <= mu_s |f_n| (mu at the contact angle computed here), and friction never
+    does positive work (f_t . slip <= 0)."""
+    values = paper_values(set_name, alpha_deg)
+    p, u, r, bend, _ = _insertion(values, 20, h, fillet)
+    e = _bookkeeping(r, p, u, bend, p.K_c)
+    pts = np.array([chain_points(x, q, p.link_length) for x, q in zip(r["x_b"], r["q"])])
+    phi = np.cumsum(r["q"], axis=1)
+    worst, sliding_at_mu_d, power = 0.0, [], 0.0
+    for k in range(1, len(r["t"])):
+        _, _, t = bend.frame(pts[k, 1:])
+        cos_th = np.abs(np.cos(phi[k]) * t[:, 0] + np.sin(phi[k]) * t[:, 1])
+        th = np.arccos(np.minimum(cos_th, 1.0))
+        mu_s = np.maximum(u.mu_s0 + u.mu_s_slope * th, 0.0)
+        mu_d = np.minimum(np.maximum(u.mu_d0 + u.mu_d_slope * th, 0.0), mu_s)
+        f_n, f_t = r["f_n"][k], r["f_t"][k]
+        on = f_n > 0
+        worst = max(worst, float(np.max(np.abs(f_t[on]) / (mu_s[on] * f_n[on]), initial=0.0)))
+        power = max(power, float(np.max(f_t * e["slip"][k - 1] / np.maximum(f_n, 1e-300), initial=0.0)))
+        kin = on & (np.abs(np.abs(f_t) - mu_d * f_n) <= 1e-9 * f_n)
+        sliding_at_mu_d.append(kin.sum() / max(on.sum(), 1))
+    return {"scenario": f"{set_name}_a{alpha_deg:02d}", "fillet_mm": 1e3 * fillet,
+            "max_ft_over_mu_s_fn": worst, "max_positive_work_m": power,
+            "points_at_mu_d": float(np.mean(sliding_at_mu_d)), "samples": len(r["t"]) - 1}
+
+
+# ---- convergence -----------------------------------------------------------------------
+# the issue-13 scenario: ET, 15 deg, the paper's kink at 2 mm, 0.4 s, 2 mm of catheter
+CONV_CASE = ("ET", 15)
+CONV_VARIANTS = {
+    "points, K_c": {},
+    "points, EI": {"catheter.EI": EI_PAPER},
+    "line, EI": {"contact.model": 2, "catheter.EI": EI_PAPER},
+}
+
+
+def conv_values(n, extra) -> dict:
+    values = paper_values(*CONV_CASE)
+    values.update(extra)
+    values["catheter.link_length"] = L_FIXED / n
+    return values
+
+
+def richardson(ns, f) -> dict:
+    """Successive differences of f over doubling n, their ratios, the observed order and
+    the Aitken-extrapolated limit from the last three; the last value's distance from
+    that limit (relative)."""
+    f = np.asarray(f, float)
+    d = np.diff(f)
+    ratios = np.abs(d[:-1] / d[1:])
+    out = {"values": f.tolist(), "diffs": d.tolist(), "ratios": ratios.tolist(),
+           "orders": (np.log2(ratios)).tolist()}
+    den = d[-1] - d[-2]
+    limit = f[-1] - d[-1] ** 2 / den if den != 0 else f[-1]
+    out["limit"] = float(limit)
+    out["last_from_limit"] = float(abs(f[-1] - limit) / abs(limit))
+    return out
+
+
+def check_convergence_n(variant="line, EI", ns=NS) -> dict:
+    """tip.y and proximal.F_x at 0.4 s of CONV_CASE per n at fixed length (library)."""
+    ys, Fs, secs = [], [], []
+    for n in ns:
+        p, u = model_params(conv_values(n, CONV_VARIANTS[variant]), n)
+        r = run(p, u, 0.4, 1e-3)
+        ys.append(r["tip"][-1, 1]); Fs.append(r["F_x"][-1]); secs.append(r["seconds"])
+    return {"variant": variant, "ns": list(ns), "tip_y": richardson(ns, ys),
+            "F_x": richardson(ns, Fs), "seconds": secs}
+
+
+# the step-size study: max_substep matters where the damping's time scale c_j / K_c is
+# not small against the step; with catheter.damping = 1e-4 N m s/rad it is 11 ms
+STEP_CASE = {"catheter.damping": 1e-4}
+HS = (2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4)
+
+
+def check_convergence_h(hs=HS, extra=None, dt=2e-3) -> dict:
+    """tip.y and proximal.F_x at 0.4 s of the paper ET 15 deg run (n = 20) per implicit
+    sub-step max_substep at a fixed communication step dt."""
+    values = paper_values(*CONV_CASE)
+    values.update(STEP_CASE if extra is None else extra)
+    ys, Fs = [], []
+    for h in hs:
+        p, u = model_params(values, 20, max_substep=h)
+        r = run(p, u, 0.4, dt)
+        ys.append(r["tip"][-1, 1]); Fs.append(r["F_x"][-1])
+    hs = list(hs)
+    return {"hs": hs, "tip_y": richardson(hs, ys), "F_x": richardson(hs, Fs)}
+
+
+def build_fmu(n: int, out_dir: Path) -> Path:
+    """`python build_fmu.py --links n --out out_dir/cv_n.fmu` (rebuilt every call: the
+    sources may have changed)."""
+    import subprocess
+
+    from .simulate import ROOT
+
+    out = Path(out_dir) / f"cv_{n}.fmu"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--links", str(n), "--out",
+                    str(out)], check=True, capture_output=True, text=True, cwd=ROOT)
+    return out
+
+
+def fmu_convergence(variant="line, EI", ns=NS, build_dir=Path("build")) -> dict:
+    """check_convergence_n through FMUs built per n (fmpy, 1 ms communication step),
+    and the FMU's end values against the library's (relative)."""
+    import tempfile
+
+    from . import simulate
+
+    ys, Fs, secs = [], [], []
+    with tempfile.TemporaryDirectory(prefix="harness_validation_") as tmp:
+        for n in ns:
+            values = conv_values(n, CONV_VARIANTS[variant])
+            v = values.pop("v_proximal")
+            job = {"name": f"n{n}", "start_values": values,
+                   "inputs": {"time": [0.0, 0.4], "v_proximal": [v, v]}, "stop_time": 0.4,
+                   "output_interval": 1e-3, "outputs": ["tip.y", "proximal.F_x"],
+                   "csv": str(Path(tmp) / f"n{n}.csv")}
+            rep = simulate.simulate(build_fmu(n, build_dir), [job], 1, progress=False)[job["name"]]
+            if not rep["ok"]:
+                raise simulate.SimulationError(f"n = {n}: {rep['error']}")
+            res = simulate.read_result(rep["csv"])
+            ys.append(float(res["tip.y"][-1])); Fs.append(float(res["proximal.F_x"][-1]))
+            secs.append(rep["seconds"])
+    return {"variant": variant, "ns": list(ns), "tip_y": richardson(ns, ys),
+            "F_x": richardson(ns, Fs), "seconds": secs}
+
+
+def done_when(conv: dict) -> list[tuple]:
+    """Issue 13's criterion on a convergence study: (quantity, smallest ratio of successive
+    differences (>= 1.7), n = max's distance from the extrapolated limit (<= 5 %), holds)."""
+    out = []
+    for q in ("tip_y", "F_x"):
+        r = conv[q]
+        ok = min(r["ratios"]) >= 1.7 and r["last_from_limit"] <= 0.05
+        out.append((q, min(r["ratios"]), r["last_from_limit"], ok))
+    return out
+
+
+# ---- command ---------------------------------------------------------------------------
+def available(*names) -> bool:
+    """Whether the model has these FMI parameters (issue 13's come with the physics)."""
+    from catheter_physics import NAMES
+
+    return all(n in NAMES for n in names)
+
+
+def register(subparsers):
+    p = subparsers.add_parser("validation", help="the model against the elastica, beam "
+                                                 "theory, energy and friction balances; "
+                                                 "convergence in n and in the step size",
+                              description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", type=Path, required=True,
+                   help="report file (e.g. docs/validation.md); its figures and data go "
+                        "to the folder of the same name without .md")
+    p.add_argument("--build-dir", type=Path, default=Path("build"),
+                   help="where the per-n FMUs are built (default build/)")
+    p.set_defaults(func=main)
+
+
+def _fmt(x, d=4):
+    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{d}g}"
+
+
+def _table(head, rows) -> list[str]:
+    return ["| " + " | ".join(head) + " |", "|" + "---|" * len(head),
+            *("| " + " | ".join(map(str, r)) + " |" for r in rows), ""]
+
+
+QUANTITY = {"tip_y": "tip.y (mm)", "F_x": "proximal.F_x (mN)"}
+
+
+def _conv_rows(c):
+    rows = []
+    for q, s in (("tip_y", 1e3), ("F_x", 1e3)):
+        r = c[q]
+        rows.append((QUANTITY[q], *(f"{s * v:.6g}" for v in r["values"]),
+                     " / ".join(f"{x:.3g}" for x in r["ratios"]),
+                     " / ".join(f"{x:.2f}" for x in r["orders"]),
+                     f"{s * r['limit']:.6g}", f"{100 * r['last_from_limit']:.2f} %"))
+    return rows
+
+
+def _conv_table(c) -> list[str]:
+    return _table(["quantity", *(f"n = {n}" for n in c["ns"]), "difference ratios",
+                   "observed orders", "extrapolated", f"n = {c['ns'][-1]} from limit"],
+                  _conv_rows(c))
+
+
+def report(out: Path, build_dir: Path) -> str:
+    t0 = time.perf_counter()
+    has_ei = available("catheter.EI")
+    has_line = available("contact.model", "contact.l_ref")
+    L = ["# Validation: the model against classical mechanics",
+         "",
+         "Generated by `python -m harness validation --out docs/validation.md` "
+         "(harness/validation.py). The references (elastica, beam theory, energy and "
+         "friction bookkeeping, the wall's geometry, the chain's positions) are written in "
+         "that module, independently of `catheter_physics`, which is only run through its "
+         "public API (`build_model`, `step`, `outputs`). Every number below is measured in "
+         "this run. The same checks, on fewer cases, are the tests in "
+         "`tests/test_validation.py`.", ""]
+    if not (has_ei and has_line):
+        L += [f"**Not run in this build:** {'catheter.EI ' if not has_ei else ''}"
+              f"{'contact.model/contact.l_ref ' if not has_line else ''}are not parameters "
+              "of this model yet, so the checks that need them are left out below.", ""]
+
+    # 1 defaults
+    rows = check_paper_defaults()
+    worst = max(r["max_rel_dev"] for r in rows)
+    L += ["## 1. The defaults reproduce the paper numbers (regression check)", "",
+          "All 24 paper scenarios (models/scenarios/paper_*.json, 0.4 s, 1 ms steps, "
+          "library) against their end state frozen before issue 13's physics "
+          "(`PAPER_FROZEN`, commit b4bc7dd): tip.x, tip.y, proximal.F_x, contact.F_n. "
+          "This is a regression check (the frozen numbers came from the model), not a "
+          "validation.", "",
+          f"Largest relative deviation over the 96 numbers: **{worst:.3g}** "
+          f"(criterion 1e-12: {'holds' if worst <= 1e-12 else 'does not hold'}).", ""]
+
+    # 2 elastica
+    L += ["## 2. Large deflection: the elastica", "",
+          f"A {L_FIXED * 1e3:g} mm cantilever (EI = {EI_PAPER:g} N m^2) is pushed 0.8 mm "
+          "(base inserted along +x) against the frictionless outer wall of a 45° bend "
+          "with 0.3 mm clearance and a stiff wall (K_v = 1e10 N/m^1.5), so that the wall "
+          "loads only the tip and bends it by ~30°. The chain's reported contact forces, "
+          "along the wall normals computed here, are applied as dead loads to the "
+          "elastica (EI θ' = M, M' = −t × F, θ(0) = 0, M(L) = 0; shooting with DOP853 at "
+          "rtol 1e-12). Error: distance between the tips over the elastica's tip "
+          "deflection.", ""]
+    for label, beam in (("joint stiffness catheter.K_c = EI/l per joint (the paper's)", False),
+                        ("catheter.EI", True)):
+        if beam and not has_ei:
+            continue
+        rows = check_elastica(beam_stiffness=beam)
+        L += [f"**{label}**", ""]
+        L += _table(["n", "tip (mm)", "elastica tip (mm)", "tip angle (°)", "loaded points",
+                     "error", "observed order"],
+                    [(r["n"], f"({r['tip_x_mm']:.5f}, {r['tip_y_mm']:.5f})",
+                      f"({r['elastica_x_mm']:.5f}, {r['elastica_y_mm']:.5f})",
+                      f"{r['tip_angle_deg']:.2f}", r["loaded_points"], f"{100 * r['error']:.3f} %",
+                      _fmt(r.get("order_error"), 3)) for r in rows])
+
+    # 3 beam force
+    L += ["## 3. Small deflection: the wall force against beam theory", "",
+          "The same case after 2 µm of insertion: the transverse wall force on the chain "
+          "against 3 EI w / L^3 for the chain's own tip deflection w.", ""]
+    for label, beam in (("catheter.K_c = EI/l", False), ("catheter.EI", True)):
+        if beam and not has_ei:
+            continue
+        rows = check_beam_force(beam_stiffness=beam)
+        L += [f"**{label}**", ""]
+        L += _table(["n", "w (µm)", "F_y (mN)", "3 EI w / L^3 (mN)", "error"],
+                    [(r["n"], f"{r['w_um']:.4f}", f"{r['F_y_mN']:.5f}", f"{r['beam_mN']:.5f}",
+                      f"{100 * r['error']:.3f} %") for r in rows])
+
+    # 4 energy
+    L += ["## 4. Energy balance of a frictionless insertion", "",
+          "Paper ET 15° (n = 20, R_v = R_c, 0.4 s) with μ = 0: base work W = ∫ F_x dx_b "
+          "(trapezoidal over the samples) against the change of the stored energy "
+          "U = Σ ½ K_c q² + Σ (2/5) K_v δ^2.5 (δ from the geometry computed here) plus "
+          "the damping's dissipation Σ c_j Δq²/h, counted from the first step (with a "
+          "fillet, the straight initial chain already cuts into the wall and is not in "
+          "equilibrium). Communication step = sub-step = h.", ""]
+    energy_head = ["fillet (mm)", "h (ms)", "W (µJ)", "ΔU (µJ)", "damping (µJ)",
+                   "(W − ΔU − D)/W", "largest one-step jump (nJ)"]
+    e_rows = lambda rows: [(f"{r['fillet_mm']:g}", f"{r['h_ms']:g}", f"{r['W_uJ']:.5f}",  # noqa: E731
+                            f"{r['U_uJ']:.5f}", f"{r['D_c_uJ']:.3g}",
+                            f"{r['residual_rel']:.3g}", f"{r['max_jump_nJ']:.3g}") for r in rows]
+    L += _table(energy_head, e_rows(check_energy()))
+    L += ["At the kink the residual shrinks with h but carries one-step jumps: the chain "
+          "snaps each time a joint crosses the kink's bisector. The fillet removes them and "
+          "the residual falls at about second order in h.", ""]
+
+    # 5 friction work
+    rows = check_energy(friction=True)
+    L += ["## 5. Friction work = dissipation", "",
+          "The same insertions with ET's friction (μ_s = 0.08, μ_d = 0.04): the friction "
+          "dissipation D_f = −Σ f_t (t · Δp) (the model's friction force at the end of each "
+          "step times the point's slip along the wall tangent computed here) against "
+          "W − ΔU − D_c.", ""]
+    L += _table(["fillet (mm)", "h (ms)", "W (µJ)", "ΔU (µJ)", "D_f (µJ)",
+                 "(W − ΔU − D_c)/D_f − 1"],
+                [(f"{r['fillet_mm']:g}", f"{r['h_ms']:g}", f"{r['W_uJ']:.5f}", f"{r['U_uJ']:.5f}",
+                  f"{r['D_f_uJ']:.5f}", f"{r['friction_rel']:.3g}") for r in rows])
+
+    # 6 cone
+    rows = [check_cone("EE", 15), check_cone("EE", 15, fillet=1e-3), check_cone("ET", 25),
+            check_cone("TE", 25)]
+    L += ["## 6. The friction cone", "",
+          "Every contact point at every step of paper insertions: |f_t| ≤ μ_s(θ) |f_n| with "
+          "θ the contact angle computed here, and f_t · slip ≤ 0 (friction never does "
+          "positive work).", ""]
+    L += _table(["scenario", "fillet (mm)", "steps", "max |f_t| / (μ_s |f_n|)",
+                 "max f_t · slip / |f_n| (m)", "points at μ_d |f_n| (mean share)"],
+                [(r["scenario"], f"{r['fillet_mm']:g}", r["samples"],
+                  f"{r['max_ft_over_mu_s_fn']:.6g}", f"{r['max_positive_work_m']:.3g}",
+                  f"{r['points_at_mu_d']:.3g}") for r in rows])
+
+    # 7 convergence in n
+    L += ["## 7. Convergence in the number of links", "",
+          f"Paper ET 15° (the kink at 2 mm, 0.4 s) at a fixed length of {L_FIXED * 1e3:g} mm: "
+          "link_length = 2 mm / n. Differences of successive values, the ratio of "
+          "successive differences (≥ 1.7 per doubling is issue 13's criterion), the observed "
+          "order log2(ratio), and the Aitken extrapolation from the last three values.", ""]
+    convs = {}
+    for v, extra in CONV_VARIANTS.items():
+        if not available(*extra):
+            continue
+        convs[v] = check_convergence_n(v)
+        L += [f"**{v}** (library)", ""] + _conv_table(convs[v])
+
+    # 8 done-when through the FMU
+    L += ["## 8. Issue 13's criterion through the FMU", ""]
+    if has_ei and has_line:
+        c = fmu_convergence("line, EI", build_dir=build_dir)
+        lib = convs["line, EI"]
+        agree = max(abs(a / b - 1) for q in ("tip_y", "F_x")
+                    for a, b in zip(c[q]["values"], lib[q]["values"]))
+        L += ["contact.model = 2, catheter.EI = 8.9e-7 N m^2, catheter.link_length = "
+              "2 mm / n, FMUs built with `python build_fmu.py --links N --out "
+              "build/cv_N.fmu`, run with fmpy at 1 ms.", ""] + _conv_table(c)
+        L += _table(["quantity", "smallest difference ratio (≥ 1.7)",
+                     "n = 160 from the limit (≤ 5 %)", "verdict"],
+                    [(q, f"{r:.3g}", f"{100 * d:.2f} %", "holds" if ok else "does not hold")
+                     for q, r, d, ok in done_when(c)])
+        L += [f"FMU against library, largest relative difference of these values: {agree:.2g}.", ""]
+    else:
+        L += ["Not run: the line contact model and catheter.EI are not in this build.", ""]
+
+    # 9 step size
+    L += ["## 9. Convergence in the step size", "",
+          "The implicit solver sub-steps at Params.max_substep; here that is varied at a "
+          "fixed 2 ms communication step, n = 20, paper ET 15°. In the paper scenario "
+          "(catheter.damping = 1e-8) the step hardly matters: the quasi-static equilibrium "
+          "does not depend on it, only the tiny damping term. With catheter.damping = "
+          "1e-4 N m s/rad (time scale c_j/K_c = 11 ms) it does.", ""]
+    for label, extra in (("paper scenario (damping 1e-8)", {}),
+                         ("catheter.damping = 1e-4", STEP_CASE)):
+        c = check_convergence_h(HS[1:] + (HS[-1] / 2,), extra)
+        L += [f"**{label}**", ""]
+        L += _table(["quantity", *(f"h = {1e3 * h:g} ms" for h in c["hs"]),
+                     "difference ratios", "observed orders", "extrapolated"],
+                    [(QUANTITY[q], *(f"{1e3 * v:.10g}" for v in c[q]["values"]),
+                      " / ".join(f"{x:.3g}" for x in c[q]["ratios"]),
+                      " / ".join(f"{x:.2f}" for x in c[q]["orders"]),
+                      f"{1e3 * c[q]['limit']:.10g}")
+                     for q in ("tip_y", "F_x")])
+    L += ["## Run", "", f"{time.perf_counter() - t0:.0f} s wall time.", ""]
+    text = "\n".join(L)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    return text
+
+
+def main(args) -> int:
+    report(Path(args.out), Path(args.build_dir))
+    print(f"wrote {args.out}")
+    return 0

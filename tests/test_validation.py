@@ -1,0 +1,142 @@
+"""The model against classical mechanics (harness/validation.py's independent references):
+the elastica, beam theory, energy and friction-work balances, the friction cone, and
+convergence in the number of links (through the FMU) and in the step size. The full
+tables are the report (`python -m harness validation --out docs/validation.md`); these
+are the same checks on fewer cases, each with a number that can fail."""
+import math
+
+import numpy as np
+import pytest
+
+from harness import validation as V
+
+needs_ei = pytest.mark.skipif(not V.available("catheter.EI"),
+                              reason="catheter.EI is not a model parameter yet")
+needs_line = pytest.mark.skipif(not V.available("contact.model", "contact.l_ref"),
+                                reason="the line contact model is not in the model yet")
+
+
+# ---- the references themselves -------------------------------------------------------
+@pytest.mark.parametrize("load, y, dx", [(1.0, 0.30172, 0.05643), (2.0, 0.49346, 0.16064),
+                                         (5.0, 0.71379, 0.38763)])
+def test_elastica_reference_against_the_classical_table(load, y, dx):
+    # tip-loaded cantilever, P L^2 / EI = load: tip deflection / L and shortening / L as
+    # tabulated by Bisshopp & Drucker (1945) / Mattiasson (1981)
+    tip = V.elastica(1.0, 1.0, [1.0], [[0.0, load]])
+    assert tip[1] == pytest.approx(y, abs=2e-5)
+    assert 1 - tip[0] == pytest.approx(dx, abs=2e-5)
+
+
+def test_elastica_reference_small_load_is_beam_theory():
+    EI, L, P = 8.9e-7, 2e-3, 1e-6
+    tip = V.elastica(EI, L, [L], [[0.0, P]])
+    assert tip[1] == pytest.approx(P * L ** 3 / (3 * EI), rel=1e-6)
+    assert V.beam_tip_force(EI, L, tip[1]) == pytest.approx(P, rel=1e-6)
+
+
+def test_elastica_reference_with_two_loads_superposes_at_small_load():
+    EI, L = 1.0, 1.0
+    both = V.elastica(EI, L, [0.5, 1.0], [[0, 1e-6], [0, 2e-6]])
+    # beam theory: P a^2 (3L - a) / 6EI for a load P at a
+    w = 1e-6 * 0.25 * 2.5 / 6 + 2e-6 / 3
+    assert both[1] == pytest.approx(w, rel=1e-5)
+
+
+def test_bend_geometry():
+    a = math.radians(30)
+    b = V.Bend(1.0, a, 0.1)
+    d, n, t = b.frame(np.array([[0.5, 0.2], [1.0 + math.cos(a) + 0.3 * math.sin(a), math.sin(a) - 0.3 * math.cos(a)], [1.0, -0.1]]))
+    assert d == pytest.approx([0.2, 0.3, 0.1])
+    assert n[0] == pytest.approx([0, 1]) and t[0] == pytest.approx([1, 0])
+    assert n[1] == pytest.approx([math.sin(a), -math.cos(a)])
+    assert t[1] == pytest.approx([math.cos(a), math.sin(a)])
+    assert n[2] == pytest.approx([0, -1]) and abs(t[2] @ n[2]) < 1e-12      # the vertex
+    f = V.Bend(1.0, a, 0.1, fillet=0.5)
+    d, n, t = f.frame(np.array([[1.0, 0.0]]))
+    # the kink point lies off the fillet: distance to the arc = r / cos(a/2) - r
+    assert d[0] == pytest.approx(0.5 / math.cos(a / 2) - 0.5, rel=1e-12)
+    assert t[0] == pytest.approx([math.cos(a / 2), math.sin(a / 2)])
+
+
+# ---- the model against them ------------------------------------------------------------
+def test_defaults_reproduce_the_paper_numbers():
+    # regression check against the end states frozen before issue 13's physics
+    rows = V.check_paper_defaults(["TT_a05", "TE_a12", "ET_a15", "EE_a25"])
+    assert max(r["max_rel_dev"] for r in rows) <= 1e-12
+
+
+def test_paper_chain_is_first_order_against_the_elastica():
+    # K_c = EI/l per joint (the paper's discretization): softer than the beam, O(1/n)
+    rows = V.check_elastica(ns=(20, 40), beam_stiffness=False)
+    assert all(r["loaded_points"] == 1 for r in rows)          # a tip load
+    assert rows[0]["tip_angle_deg"] > 25                      # large deflection
+    assert 0.07 < rows[0]["error"] < 0.10
+    assert 0.9 < rows[1]["order_error"] < 1.1
+
+
+@needs_ei
+def test_beam_stiffness_matches_the_elastica():
+    rows = V.check_elastica(ns=(20, 40, 80), beam_stiffness=True)
+    assert rows[-1]["error"] < 0.01
+    assert rows[-1]["order_error"] > 0.9
+    assert rows[-1]["error"] < rows[0]["error"]
+
+
+@needs_ei
+def test_small_deflection_wall_force_is_beam_theory():
+    rows = V.check_beam_force(ns=(80,), beam_stiffness=True)
+    assert rows[0]["error"] < 0.01
+
+
+def test_frictionless_insertion_energy_balance():
+    rows = V.check_energy(hs=(1e-3, 5e-4))
+    kink = [r for r in rows if r["fillet_mm"] == 0]
+    fillet = [r for r in rows if r["fillet_mm"] > 0]
+    # the fillet: balanced to the integration error, falling faster than first order
+    assert abs(fillet[0]["residual_rel"]) < 3e-6
+    assert abs(fillet[1]["residual_rel"]) < abs(fillet[0]["residual_rel"]) / 2.5
+    # the kink: the snaps leave a residual, still small, and shrinking with h
+    assert abs(kink[0]["residual_rel"]) < 5e-3
+    assert abs(kink[1]["residual_rel"]) < abs(kink[0]["residual_rel"])
+    assert kink[0]["max_jump_nJ"] > 100 * fillet[0]["max_jump_nJ"]
+
+
+def test_friction_work_equals_dissipation():
+    rows = V.check_energy(hs=(1e-3, 5e-4), fillets=(1e-3,), friction=True)
+    assert rows[0]["D_f_uJ"] > 0.3 * rows[0]["W_uJ"]               # friction matters here
+    assert abs(rows[0]["friction_rel"]) < 4e-3
+    assert abs(rows[1]["friction_rel"]) < 0.6 * abs(rows[0]["friction_rel"])
+
+
+@pytest.mark.parametrize("set_name, alpha", [("EE", 15), ("TE", 25)])
+def test_friction_cone(set_name, alpha):
+    r = V.check_cone(set_name, alpha)
+    assert 0 < r["max_ft_over_mu_s_fn"] <= 1 + 1e-9
+    assert r["max_positive_work_m"] <= 1e-15
+
+
+def test_step_size_convergence_is_first_order():
+    c = V.check_convergence_h(hs=(5e-4, 2.5e-4, 1.25e-4, 6.25e-5))
+    for q in ("tip_y", "F_x"):
+        assert all(0.8 < o < 1.2 for o in c[q]["orders"])
+    # the step matters in this case: 0.5 ms is 3e-5 away from the limit in tip.y
+    assert abs(c["tip_y"]["values"][0] / c["tip_y"]["limit"] - 1) > 1e-5
+
+
+def test_paper_chain_does_not_converge_in_n():
+    # points with K_v per point and K_c per joint: refining adds wall stiffness (issue 13)
+    c = V.check_convergence_n("points, K_c", ns=(20, 40, 80))
+    assert c["tip_y"]["ratios"][0] < 1.2 and c["F_x"]["ratios"][0] < 1.2
+
+
+@needs_ei
+@needs_line
+def test_line_contact_and_beam_stiffness_converge_through_the_fmu(tmp_path):
+    # issue 13's criterion: ET 15 deg, the paper's kink, 0.4 s, 2 mm at n = 20..160
+    c = V.fmu_convergence("line, EI", build_dir=tmp_path)
+    for q, ratio, from_limit, ok in V.done_when(c):
+        assert ratio >= 1.7, q
+        assert from_limit <= 0.05, q
+    lib = V.check_convergence_n("line, EI", ns=(160,))
+    assert c["tip_y"]["values"][-1] == pytest.approx(lib["tip_y"]["values"][0], rel=1e-9)
+    assert c["F_x"]["values"][-1] == pytest.approx(lib["F_x"]["values"][0], rel=1e-9)
