@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import scenario, simulate
+from . import plotstyle, scenario, simulate
 
 SETS = ("TT", "TE", "ET", "EE")
 ALPHAS = (5, 8, 12, 15, 20, 25)
@@ -61,8 +61,10 @@ THETA_ZERO_90 = 90 - MU_FIT["s"][0] / -MU_FIT["s"][1]      # 59.4 deg: mu_s(90 -
 # inertia: the explicit solver (solver='paper') at the literal density, where its stable
 # step is ~30x the 1e-7 s it needs at 6.5e3 kg/m3 (the joints ring sqrt(1000) x slower),
 # on a subset, against the implicit one; plus one short window at the baseline density
-INERTIA = {"sets": ("TT", "ET"), "alphas": (15, 25), "density": 6.5e6, "substep": 4e-6,
-           "check": ("ET", 25, 2e-6, 0.1), "baseline": ("ET", 15, 1e-7, 5e-3)}
+# (4 us sub-steps diverge at ~0.07 s). A 0.4 s window costs ~20 CPU minutes (ET: 6 min
+# per run), so the default window is 0.1 s (--inertia-window).
+INERTIA = {"sets": ("TT", "ET"), "alphas": (15, 25), "density": 6.5e6, "substep": 2e-6,
+           "window": 0.1, "check": ("ET", 25, 1e-6, 0.05), "baseline": ("ET", 15, 1e-7, 5e-3)}
 SET_ORDER = ("TT", "TE", "ET", "EE", "TE_bend", "TE_90")
 
 
@@ -77,6 +79,9 @@ def register(subparsers):
                    choices=[v for v in VARIANTS if v != "baseline"],
                    help="docs/model.md §6.2 variants besides the baseline (default: all; "
                         "'density' includes the inertia runs, minutes of library time)")
+    p.add_argument("--inertia-window", type=float, default=INERTIA["window"], metavar="S",
+                   help=f"time window of the inertia runs (default {INERTIA['window']:g} s; "
+                        "0.4 s costs ~20 CPU minutes)")
     p.add_argument("--fmu", help="FMU to run (default: build/CatheterVessel.fmu)")
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: one "
                                                           "per core)")
@@ -214,7 +219,10 @@ def claims(rows) -> list[tuple]:
 # ---- inertia: the explicit solver through the library -----------------------------------
 def _library_run(spec) -> dict:
     """One library run (a worker process): spec = (set, alpha, solver, density, substep,
-    window). Samples every 1 ms: t, tip (K, 2) m, F_x N; and the wall seconds."""
+    window). Samples every 1 ms: t, tip (K, 2) m, F_x N; the wall seconds; and the time
+    at which the run left finite numbers (None: it did not), where it stops."""
+    from catheter_physics import build_model, initial_state, outputs, step
+
     from . import validation
 
     set_name, alpha, solver, density, substep, window = spec
@@ -224,18 +232,33 @@ def _library_run(spec) -> dict:
     if solver == "paper":
         fields["paper_substep"] = substep
     p, u = validation.model_params(values, 20, **fields)
-    r = validation.run(p, u, window, 1e-3)
-    return {"t": r["t"], "tip": r["tip"], "F_x": r["F_x"], "seconds": r["seconds"]}
+    model = build_model(p)
+    s = initial_state(model)
+    outs, diverged = [outputs(model, s, u)], None
+    t0 = time.perf_counter()
+    with np.errstate(all="ignore"):
+        for _ in range(int(round(window / 1e-3))):
+            s, o = step(model, s, u, 1e-3)
+            if not (np.isfinite(o["tip.y"]) and np.isfinite(o["proximal.F_x"])
+                    and abs(o["tip.y"]) < 1e-2):
+                diverged = o["time"]
+                break
+            outs.append(o)
+    return {"t": np.array([o["time"] for o in outs]),
+            "tip": np.array([(o["tip.x"], o["tip.y"]) for o in outs]),
+            "F_x": np.array([o["proximal.F_x"] for o in outs]),
+            "seconds": time.perf_counter() - t0, "diverged": diverged}
 
 
-def inertia_specs() -> dict:
-    """{name: spec} of the inertia study's library runs (INERTIA)."""
+def inertia_specs(window=INERTIA["window"]) -> dict:
+    """{name: spec} of the inertia study's library runs (INERTIA; the main runs over
+    `window` s)."""
     c = INERTIA
     specs = {}
     for s in c["sets"]:
         for a in c["alphas"]:
-            specs[f"implicit_{s}_a{a}"] = (s, a, "implicit", c["density"], 0.0, 0.4)
-            specs[f"explicit_{s}_a{a}"] = (s, a, "paper", c["density"], c["substep"], 0.4)
+            specs[f"implicit_{s}_a{a}"] = (s, a, "implicit", c["density"], 0.0, window)
+            specs[f"explicit_{s}_a{a}"] = (s, a, "paper", c["density"], c["substep"], window)
     s, a, h, w = c["check"]
     specs[f"check_{s}_a{a}"] = (s, a, "paper", c["density"], h, w)
     s, a, h, w = c["baseline"]
@@ -244,9 +267,9 @@ def inertia_specs() -> dict:
     return specs
 
 
-def inertia_study(jobs: int | None) -> dict:
-    """Run inertia_specs() in worker processes; {name: result}."""
-    specs = inertia_specs()
+def inertia_study(jobs: int | None, window=INERTIA["window"]) -> dict:
+    """Run inertia_specs(window) in worker processes; {name: result}."""
+    specs = inertia_specs(window)
     order = sorted(specs, key=lambda k: -specs[k][5] / max(specs[k][4], 1e-3))  # longest first
     with ProcessPoolExecutor(max_workers=max(1, jobs or simulate.default_workers())) as ex:
         futures = {k: ex.submit(_library_run, specs[k]) for k in order}
@@ -271,6 +294,7 @@ def inertia_rows(res: dict) -> list[dict]:
         dist = np.hypot(*(E["tip"] - I["tip"][:k]).T)
         j = int(np.argmax(dist))
         rows.append({"case": label, "density": rho, "substep": h, "window": float(E["t"][-1]),
+                     "diverged": E["diverged"],
                      "d_end_m": float(dist[-1]), "d_max_m": float(dist[j]), "t_max": float(E["t"][j]),
                      "F_x_impl": float(I["F_x"][k - 1]), "F_x_expl": float(E["F_x"][-1]),
                      "seconds": E["seconds"], "ref": i, "run": e})
@@ -278,11 +302,15 @@ def inertia_rows(res: dict) -> list[dict]:
 
 
 def inertia_fig14(res: dict) -> list[dict]:
-    """Fig. 14's ET-TT distance at 0.4 s with inertia (explicit) and without (implicit)."""
+    """Fig. 14's ET-TT distance at the window's end with inertia (explicit) and without
+    (implicit); nan where an explicit run diverged before."""
     rows = []
     for a in INERTIA["alphas"]:
-        d = {m: float(np.linalg.norm(res[f"{m}_ET_a{a}"]["tip"][-1] - res[f"{m}_TT_a{a}"]["tip"][-1]))
-             for m in ("implicit", "explicit")}
+        d = {}
+        for m in ("implicit", "explicit"):
+            et, tt = res[f"{m}_ET_a{a}"], res[f"{m}_TT_a{a}"]
+            ok = et["diverged"] is None and tt["diverged"] is None
+            d[m] = float(np.linalg.norm(et["tip"][-1] - tt["tip"][-1])) if ok else math.nan
         rows.append({"alpha_deg": a, "implicit_mm": 1e3 * d["implicit"], "explicit_mm": 1e3 * d["explicit"]})
     return rows
 
@@ -315,41 +343,22 @@ def vessel_outline(x_bend, alpha, R_v, x0, length):
 
 
 # ---- figures -------------------------------------------------------------------------
-# colour, marker and line style all differ per series (curves on top of each other stay
-# visible); the same for a set in every figure
+# one plotstyle series per set, the same in every figure
 SERIES = {k: i for i, k in enumerate(SET_ORDER + ("EE-ET",))}
-_COLORS = ["#000000", "#0072B2", "#D55E00", "#E69F00", "#009E73", "#CC79A7", "#56B4E9"]
-_MARKERS = ["o", "s", "^", "v", "D", "x", "P"]
-_LINES = ["-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 1)), (0, (8, 2))]
+PAPER_LINE = dict(color="0.35", ls=":", lw=1, marker="")
 
 
 def _series(key, markevery=None) -> dict:
-    i = SERIES[key]
-    kw = dict(color=_COLORS[i], marker=_MARKERS[i], linestyle=_LINES[i], mfc="none")
-    if markevery is not None:
-        kw["markevery"] = markevery
-    return kw
+    return plotstyle.series(SERIES[key], markevery)
 
 
 def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    matplotlib.rcParams.update({"font.size": 8, "axes.titlesize": 9, "legend.fontsize": 7,
-                                "svg.hashsalt": "catheter-vessel", "svg.fonttype": "none"})
-    return plt
+    return plotstyle.pyplot()
 
 
 def _save(fig, path) -> None:
-    """path.png at 150 dpi and path.svg beside it (no dates: unchanged figures rewrite
-    the same bytes)."""
-    import matplotlib.pyplot as plt
-
-    path = Path(path).with_suffix("")
     fig.tight_layout()
-    fig.savefig(path.with_suffix(".png"), dpi=150, metadata={"Software": None})
-    fig.savefig(path.with_suffix(".svg"), metadata={"Date": None, "Creator": None})
-    plt.close(fig)
+    plotstyle.save(fig, path)
 
 
 UM = 1e3   # mm -> µm
@@ -371,10 +380,10 @@ def plot_fig14(tables: dict, path: Path, bounds=None, readings=None) -> None:
         for s in ("TE", "ET", "EE"):
             ax.semilogy(a, [UM * max(r[f"d_{s}_mm"], 1e-12) for r in rows], label=s, **_series(s))
         if bounds is not None and v == "baseline":
-            ax.semilogy(a, [UM * b["bound_mm"] for b in bounds], color="0.5", lw=1,
-                        label="bound 2 d sin(α/2)")
-        ax.axhline(UM * PAPER_KV_MIN, color="#D55E00", ls=":", lw=1, label="paper: ET, EE > 76 µm")
-        ax.axhline(UM * PAPER_TE_MAX, color="#0072B2", ls=":", lw=1, label="paper: TE < 0.43 µm")
+            ax.semilogy(a, [UM * b["bound_mm"] for b in bounds], color="0.5", lw=1.5, marker="",
+                        ls=(0, (8, 2)), label="bound 2 d sin(α/2)")
+        ax.axhline(UM * PAPER_KV_MIN, label="paper: ET, EE > 76 µm", **PAPER_LINE)
+        ax.axhline(UM * PAPER_TE_MAX, label="paper: TE < 0.43 µm", **{**PAPER_LINE, "ls": "--"})
         ax.set_title(f"{v}: distance from TT's tip at 0.4 s")
         ax.set_xlabel("α (°)")
         ax.set_ylabel("distance (µm)")
@@ -394,7 +403,7 @@ def plot_fig14(tables: dict, path: Path, bounds=None, readings=None) -> None:
         ax = axes[len(variants) + 1]
         for rd in TE_READINGS:
             ax.semilogy(a, [UM * max(r[f"d_{rd}_mm"], 1e-12) for r in readings], label=rd, **_series(rd))
-        ax.axhline(UM * PAPER_TE_MAX, color="#0072B2", ls=":", lw=1, label="paper: TE < 0.43 µm")
+        ax.axhline(UM * PAPER_TE_MAX, label="paper: TE < 0.43 µm", **{**PAPER_LINE, "ls": "--"})
         ax.set_title("TE − TT under the readings of Eq. 15-16")
         ax.set_xlabel("α (°)")
         ax.set_ylabel("tip distance (µm)")
@@ -414,10 +423,10 @@ def plot_shapes(results, geometry, alphas, variant, n, path: Path, zoom=False) -
     for ax, a in zip(axes.flat, alphas):
         x_bend, alpha, R_v, l = geometry[variant, a]
         center, inner, outer = vessel_outline(x_bend, alpha, R_v, -0.2e-3, 1.5e-3)
-        ax.plot(1e3 * center[:, 0], ky * center[:, 1], color="0.6", ls="-.", lw=0.8)
+        ax.plot(1e3 * center[:, 0], ky * center[:, 1], color="0.6", ls="-.", lw=0.8, marker="")
         if not zoom:
             for w in (inner, outer):
-                ax.plot(*1e3 * w.T, color="0.3", lw=1.2)
+                ax.plot(*1e3 * w.T, color="0.3", lw=1.2, ls="-", marker="")
         for s in SETS:
             pts = catheter_points(results[variant, s, a], n, l)
             ax.plot(1e3 * pts[:, 0], ky * pts[:, 1], label=s, lw=1.1, ms=3,
@@ -495,8 +504,7 @@ def plot_inertia(res: dict, rows: list[dict], path: Path) -> None:
         d = 1e6 * np.hypot(*(E["tip"] - I["tip"][:n]).T)
         ax = axes[0][0] if r["window"] > 0.05 and "step" not in r["case"] else axes[0][1]
         ax.semilogy(E["t"][1:], np.maximum(d[1:], 1e-6), label=r["case"], lw=1.1, ms=3,
-                    markevery=max(1, n // 10), color=_COLORS[k % 7], marker=_MARKERS[k % 7],
-                    linestyle=_LINES[k % 7], mfc="none")
+                    **plotstyle.series(k, markevery=max(1, n // 10)))
     axes[0][0].set_title(f"literal density {INERTIA['density']:g} kg/m³, explicit at "
                          f"{INERTIA['substep'] * 1e6:g} µs vs implicit")
     axes[0][1].set_title("step check and baseline density (short windows)")
@@ -535,6 +543,7 @@ def _inertia_section(inertia) -> list[str]:
     s_b, a_b, h_b, w_b = c["baseline"]
     main_rows = [r for r in rows if "," not in r["case"]]
     worst = max(main_rows, key=lambda r: r["d_max_m"])
+    window = max(r["window"] for r in main_rows)
     lines = [
         "## Inertia: the density variant with the explicit solver", "",
         "The FMU's solver is quasi-static, so the density variant above cannot show inertia. "
@@ -542,33 +551,43 @@ def _inertia_section(inertia) -> list[str]:
         "the velocity-based Appendix A friction) runs through the library against the "
         "implicit solver (n = 20, 1 ms samples). At Table 1's literal density "
         f"{c['density']:g} kg/m³ its stable step is about 30× larger than at 6.5e3 (the "
-        "joints ring √1000 × slower), which makes the full 0.4 s affordable: "
-        f"sets {', '.join(c['sets'])} at α = {', '.join(map(str, c['alphas']))}° with "
-        f"{c['substep'] * 1e6:g} µs sub-steps; {s_chk} {a_chk}° again at {h_chk * 1e6:g} µs "
+        "joints ring √1000 × slower): "
+        f"sets {', '.join(c['sets'])} at α = {', '.join(map(str, c['alphas']))}° over "
+        f"0..{window:g} s with {c['substep'] * 1e6:g} µs sub-steps (a 0.4 s window, "
+        "`--inertia-window 0.4`, costs ~20 CPU minutes); {s_chk} {a_chk}° again at {h_chk * 1e6:g} µs "
         f"over {w_chk:g} s (the step's own effect); and at the baseline density "
         f"6.5e3 kg/m³ {s_b} {a_b}° over the first {w_b * 1e3:g} ms at {h_b * 1e6:g} µs "
         "(a 0.4 s run there costs ~3 h).", "",
         "![inertia](inertia.png)", "",
         _md_table(["case", "density (kg/m³)", "explicit sub-step (µs)", "window (s)",
                    "tip distance at the end (µm)", "largest tip distance (µm), at t (s)",
-                   "F_x implicit / explicit at the end (mN)", "explicit wall time (s)"],
+                   "F_x implicit / explicit at the end (mN)", "explicit wall time (s)",
+                   "diverged"],
                   [(r["case"], f"{r['density']:g}", f"{r['substep'] * 1e6:g}", f"{r['window']:g}",
                     f"{1e6 * r['d_end_m']:.3g}", f"{1e6 * r['d_max_m']:.3g} at {r['t_max']:.3g}",
-                    f"{1e3 * r['F_x_impl']:.4g} / {1e3 * r['F_x_expl']:.4g}", f"{r['seconds']:.0f}")
+                    f"{1e3 * r['F_x_impl']:.4g} / {1e3 * r['F_x_expl']:.4g}", f"{r['seconds']:.0f}",
+                    "no" if r["diverged"] is None else f"at t = {r['diverged']:.3g} s")
                    for r in rows]), "",
-        "Fig. 14's ET − TT distance at 0.4 s with and without inertia (literal density):", "",
+        f"Fig. 14's quantity, the ET − TT tip distance, at t = {window:g} s with and without "
+        "inertia (literal density):", "",
         _md_table(["α (°)", "implicit (mm)", "explicit (mm)", "difference (µm)"],
                   [(r["alpha_deg"], f"{r['implicit_mm']:.5f}", f"{r['explicit_mm']:.5f}",
                     f"{UM * (r['explicit_mm'] - r['implicit_mm']):.3g}") for r in f14]), "",
         f"What inertia changes: at 1 mm/s the tips with inertia stay within "
-        f"{1e6 * worst['d_max_m']:.3g} µm of the quasi-static ones over the whole run "
+        f"{1e6 * worst['d_max_m']:.3g} µm of the quasi-static ones over 0..{window:g} s "
         f"(largest in {worst['case']} at t = {worst['t_max']:.3g} s), and Fig. 14's "
         f"distances move by at most "
-        f"{max(abs(UM * (r['explicit_mm'] - r['implicit_mm'])) for r in f14):.3g} µm, against "
+        f"{np.nanmax([abs(UM * (r['explicit_mm'] - r['implicit_mm'])) for r in f14]):.3g} µm, against "
         "the 0.076 mm the paper reports. The explicit runs also differ from the implicit "
         "ones in their friction law's discretization (velocity- rather than "
-        "displacement-based), so these distances bound inertia's effect from above. "
+        "displacement-based), so these distances hold that difference too, not "
+        "inertia's alone. "
         "Data: `inertia.csv`.", ""]
+    bad = [r for r in rows if r["diverged"] is not None]
+    if bad:
+        lines += ["Diverged (the explicit scheme left finite numbers; the rows cover the time "
+                  "before): " + "; ".join(f"{r['case']} at t = {r['diverged']:.3g} s" for r in bad)
+                  + ".", ""]
     return lines
 
 
@@ -753,9 +772,12 @@ def main(args) -> int:
                 if rd != "TE":
                     add("baseline", rd, a, fam["TE", a], reading_values(rd, fam["TE", a].start_values, a))
         if "density" in variants:
+            if not 1e-3 <= args.inertia_window <= 0.4:
+                print("error: --inertia-window must be in [0.001, 0.4] s", file=sys.stderr)
+                return 2
             print(f"inertia: {len(inertia_specs())} library runs (explicit solver), minutes",
                   file=sys.stderr)
-            inertia_res = inertia_study(args.jobs)
+            inertia_res = inertia_study(args.jobs, args.inertia_window)
         reports = simulate.simulate(fmu, jobs, args.jobs, not args.no_progress, desc="paper")
         failed = {k: r["error"] for k, r in reports.items() if not r["ok"]}
         if failed:

@@ -130,22 +130,40 @@ def chain_points(x_b, q, l):
 GL_X, GL_W = np.polynomial.legendre.leggauss(8)
 
 
+def _line_nodes(bend: Bend, pts, R_c, sub):
+    """Quadrature along every link (Gauss-Legendre, 8 nodes on each of `sub` pieces):
+    node fractions s (m,) in [0, 1], weights w (m,) summing to 1, penetration delta
+    (n, m) at the nodes, and the link lengths (n,)."""
+    a, b = pts[:-1], pts[1:]
+    s = ((np.arange(sub)[:, None] + 0.5 * (GL_X[None] + 1)) / sub).ravel()
+    w = np.tile(GL_W / (2 * sub), sub)
+    Q = a[:, None] + s[None, :, None] * (b - a)[:, None]
+    dd, _, _ = bend.frame(Q.reshape(-1, 2))
+    delta = np.maximum(dd + R_c - bend.R_v, 0.0).reshape(Q.shape[:2])
+    return s, w, delta, np.hypot(*(b - a).T)
+
+
 def wall_energy(bend: Bend, pts, R_c, K_v, l_ref=None, sub=16):
     """Wall energy (J): sum of (2/5) K_v delta^2.5 over the contact points p_1..p_n, or
     (l_ref given: line contact) the integral of (2/5) (K_v/l_ref) delta(s)^2.5 along every
-    link (Gauss-Legendre, 8 nodes on each of `sub` pieces per link: delta^2.5 is smooth
-    but for the kink's vertex, so halving the pieces shows the quadrature error)."""
+    link (delta^2.5 is smooth but at the kink's vertex, so halving `sub` shows the
+    quadrature's error)."""
     if l_ref is None:
         dd, _, _ = bend.frame(pts[1:])
         return 0.4 * K_v * float(np.sum(np.maximum(dd + R_c - bend.R_v, 0.0) ** 2.5))
-    a, b = pts[:-1], pts[1:]
-    s = (np.arange(sub)[:, None] + 0.5 * (GL_X[None] + 1)) / sub            # (sub, 8)
-    w = np.broadcast_to(GL_W[None] / (2 * sub), s.shape)
-    Q = a[:, None, None] + s[None, :, :, None] * (b - a)[:, None, None]
-    dd, _, _ = bend.frame(Q.reshape(-1, 2))
-    delta = np.maximum(dd + R_c - bend.R_v, 0.0).reshape(Q.shape[:3])
-    ll = np.hypot(*(b - a).T)
-    return 0.4 * K_v / l_ref * float(np.sum(ll[:, None, None] * w[None] * delta ** 2.5))
+    s, w, delta, ll = _line_nodes(bend, pts, R_c, sub)
+    return 0.4 * K_v / l_ref * float(np.sum(ll[:, None] * w * delta ** 2.5))
+
+
+def line_forces(bend: Bend, pts, R_c, K_v, l_ref, sub=16):
+    """Line contact per link: the normal force (N), the integral of (K_v/l_ref)
+    delta(s)^1.5 along the link, and its centre of pressure as a fraction of the link
+    from its proximal end (1 where the link carries nothing)."""
+    s, w, delta, ll = _line_nodes(bend, pts, R_c, sub)
+    p = w * delta ** 1.5
+    tot = p.sum(axis=1)
+    f = K_v / l_ref * ll * tot
+    return f, np.where(tot > 0, (p * s).sum(axis=1) / np.where(tot > 0, tot, 1.0), 1.0)
 
 
 # ---- runs through the library ------------------------------------------------------------
@@ -308,8 +326,9 @@ def _bookkeeping(r, p, u, bend: Bend, joint_k, l_ref=None):
     """Energy terms over the samples of run r (J): base work W (trapezoidal), joint
     energy U_j, wall energy U_w, damping dissipation D_c = sum c_j dq^2 / h (the
     backward-Euler damping force times its displacement), friction dissipation D_f =
-    -sum g (t . dp) (the friction force at the end of each step times the point's slip),
-    and the per-step slip (for the cone check)."""
+    -sum g (t . dp) (the friction force at the end of each step times the slip of the
+    point it acts at: the link's end, or with line contact the material point at the
+    link's centre of pressure), and the per-step slip (for the cone check)."""
     l = p.link_length
     pts = np.array([chain_points(x, q, l) for x, q in zip(r["x_b"], r["q"])])
     K = len(r["t"])
@@ -320,25 +339,38 @@ def _bookkeeping(r, p, u, bend: Bend, joint_k, l_ref=None):
     dt = np.diff(r["t"])
     dq = np.diff(r["q"], axis=0)
     D_c = np.concatenate(([0.0], np.cumsum(p.damping * np.sum(dq ** 2, axis=1) / dt)))
-    tan = np.array([bend.frame(pts[k, 1:])[2] for k in range(1, K)])
-    slip = np.einsum("kij,kij->ki", tan, np.diff(pts[:, 1:], axis=0))
+    if l_ref is None:       # friction acts at the link ends
+        end = pts[1:, 1:]
+        moved = np.diff(pts[:, 1:], axis=0)
+    else:                   # at each link's centre of pressure, a material point
+        frac = np.array([line_forces(bend, pts[k], p.R_c, u.K_v, l_ref)[1] for k in range(1, K)])
+        along = np.diff(pts, axis=1)
+        end = pts[1:, :-1] + frac[..., None] * along[1:]
+        moved = end - (pts[:-1, :-1] + frac[..., None] * along[:-1])
+    tan = np.array([bend.frame(e)[2] for e in end])
+    slip = np.einsum("kij,kij->ki", tan, moved)
     D_f = np.concatenate(([0.0], np.cumsum(-np.sum(r["f_t"][1:] * slip, axis=1))))
     return dict(W=W, U_j=U_j, U_w=U_w, D_c=D_c, D_f=D_f, slip=slip)
 
 
+L_REF = 1e-4   # m: contact.l_ref of the line-contact runs (the default, set explicitly)
+
+
 def _insertion(values, n, h, fillet=0.0, line=False, t_end=0.4):
     """The paper insertion (values: a paper scenario's) with sub-step h (communication
-    step h too), optionally filleted and with line contact."""
+    step h too), optionally filleted and with line contact. Returns p, u, the run, the
+    bend as written here, and l_ref (None: point contact)."""
     fields = {}
-    if fillet:
+    values = dict(values)
+    if fillet and available("vessel.fillet_radius"):
+        values["vessel.fillet_radius"] = fillet
+    elif fillet:
         fields = dict(geometry="arc", fillet_radius=fillet)
     if line:
-        values = {**values, "contact.model": 2}
+        values.update({"contact.model": 2, "contact.l_ref": L_REF})
     p, u = model_params(values, n, max_substep=h, **fields)
     r = run(p, u, t_end, h)
-    bend = Bend(p.x_bend, p.alpha, p.R_v, fillet)
-    l_ref = None   # line contact: contact.l_ref once the model has it
-    return p, u, r, bend, l_ref
+    return p, u, r, Bend(p.x_bend, p.alpha, p.R_v, fillet), (L_REF if line else None)
 
 
 def check_energy(hs=(1e-3, 5e-4, 2.5e-4), fillets=(0.0, 1e-3), friction=False, line=False,
@@ -371,13 +403,33 @@ def check_energy(hs=(1e-3, 5e-4, 2.5e-4), fillets=(0.0, 1e-3), friction=False, l
     return rows
 
 
-def check_cone(set_name="EE", alpha_deg=15, fillet=0.0, h=1e-3) -> dict:
+def check_kink_snaps(h=1e-3) -> dict:
+    """The frictionless ET 15 deg insertion at the kink: the times (s) of the one-step jumps
+    of the energy residual above 1 nJ, of the joints (link ends) crossing the kink's
+    bisector, and of proximal.F_x's drops (> 0.1 mN in a step)."""
+    values = paper_values("ET", 15)
+    values.update({"vessel.mu_s0": 0.0, "vessel.mu_d0": 0.0})
+    p, u, r, bend, _ = _insertion(values, 20, h)
+    e = _bookkeeping(r, p, u, bend, p.K_c)
+    inc = np.diff(e["W"] - e["U_j"] - e["U_w"] - e["D_c"])
+    pts = np.array([chain_points(x, q, p.link_length) for x, q in zip(r["x_b"], r["q"])])
+    side = (pts[:, 1:] - [p.x_bend, 0.0]) @ np.array([math.cos(p.alpha / 2), math.sin(p.alpha / 2)])
+    crossing = np.nonzero(np.diff(np.sign(side), axis=0))[0]
+    drops = np.nonzero(np.diff(r["F_x"]) < -1e-4)[0]
+    t = r["t"]
+    return {"jumps": t[np.nonzero(np.abs(inc) > 1e-9)[0] + 1].tolist(),
+            "jump_nJ": (1e9 * inc[np.abs(inc) > 1e-9]).tolist(),
+            "crossings": sorted(t[crossing + 1].tolist()),
+            "drops": [(t[k + 1], r["F_x"][k], r["F_x"][k + 1]) for k in drops]}
+
+
+def check_cone(set_name="EE", alpha_deg=15, fillet=0.0, h=1e-3, line=False) -> dict:
     """The friction cone at every contact point and step of a paper insertion:
     |f_t| <= mu_s |f_n| (mu at the contact angle computed here), and friction never
     does positive work (f_t . slip <= 0)."""
     values = paper_values(set_name, alpha_deg)
-    p, u, r, bend, _ = _insertion(values, 20, h, fillet)
-    e = _bookkeeping(r, p, u, bend, p.K_c)
+    p, u, r, bend, l_ref = _insertion(values, 20, h, fillet, line)
+    e = _bookkeeping(r, p, u, bend, p.K_c, l_ref)
     pts = np.array([chain_points(x, q, p.link_length) for x, q in zip(r["x_b"], r["q"])])
     phi = np.cumsum(r["q"], axis=1)
     worst, sliding_at_mu_d, power = 0.0, [], 0.0
@@ -394,8 +446,28 @@ def check_cone(set_name="EE", alpha_deg=15, fillet=0.0, h=1e-3) -> dict:
         kin = on & (np.abs(np.abs(f_t) - mu_d * f_n) <= 1e-9 * f_n)
         sliding_at_mu_d.append(kin.sum() / max(on.sum(), 1))
     return {"scenario": f"{set_name}_a{alpha_deg:02d}", "fillet_mm": 1e3 * fillet,
+            "contact": "line" if line else "points",
             "max_ft_over_mu_s_fn": worst, "max_positive_work_m": power,
             "points_at_mu_d": float(np.mean(sliding_at_mu_d)), "samples": len(r["t"]) - 1}
+
+
+def check_line_force(fillets=(0.0, 1e-3), n=20) -> list[dict]:
+    """Line contact: the model's per-link normal force (contact.f_n) at 0.4 s of the paper
+    ET 15 deg insertion against the integral of (K_v/l_ref) delta^1.5 along each link
+    computed here (16 and 32 pieces per link: their difference is this side's error)."""
+    rows = []
+    for fil in fillets:
+        p, u, r, bend, l_ref = _insertion(paper_values("ET", 15), n, 1e-3, fil, line=True)
+        pts = chain_points(r["x_b"][-1], r["q"][-1], p.link_length)
+        f16 = line_forces(bend, pts, p.R_c, u.K_v, l_ref, 16)[0]
+        f32 = line_forces(bend, pts, p.R_c, u.K_v, l_ref, 32)[0]
+        model = r["f_n"][-1]
+        on = f32 > 0
+        rows.append({"fillet_mm": 1e3 * fil, "links_loaded": int(on.sum()),
+                     "F_n_model_mN": 1e3 * float(model.sum()), "F_n_here_mN": 1e3 * float(f32.sum()),
+                     "max_rel_diff": float(np.max(np.abs(model[on] / f32[on] - 1))),
+                     "quadrature_here": float(np.max(np.abs(f16[on] / f32[on] - 1)))})
+    return rows
 
 
 # ---- convergence -----------------------------------------------------------------------
@@ -563,6 +635,33 @@ def _conv_table(c) -> list[str]:
                   _conv_rows(c))
 
 
+def plot_convergence(elastica_rows: dict, convs: dict, path: Path) -> None:
+    """Left: the elastica tip error per n; right: |successive differences| of tip.y and
+    proximal.F_x (relative to the last value) per n, each variant (log-log)."""
+    from . import plotstyle
+
+    plt = plotstyle.pyplot()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(8.4, 3.3))
+    for i, (label, rows) in enumerate(elastica_rows.items()):
+        a.loglog([r["n"] for r in rows], [100 * r["error"] for r in rows], label=label,
+                 **plotstyle.series(i))
+    a.set(xlabel="n (links over 2 mm)", ylabel="tip error vs elastica (%)",
+          title="large deflection (~30°)")
+    a.legend()
+    i = 0
+    for v, c in convs.items():
+        for q in ("tip_y", "F_x"):
+            d = np.abs(c[q]["diffs"]) / abs(c[q]["values"][-1])
+            b.loglog(c["ns"][1:], 100 * d, label=f"{v}: {QUANTITY[q].split(' ')[0]}",
+                     **plotstyle.series(i))
+            i += 1
+    b.set(xlabel="n", ylabel="|f(n) − f(n/2)| / |f(160)| (%)",
+          title="paper ET 15°, 2 mm: successive differences")
+    b.legend(fontsize=6.5)
+    fig.tight_layout()
+    plotstyle.save(fig, path)
+
+
 def report(out: Path, build_dir: Path) -> str:
     t0 = time.perf_counter()
     has_ei = available("catheter.EI")
@@ -603,11 +702,12 @@ def report(out: Path, build_dir: Path) -> str:
           "elastica (EI θ' = M, M' = −t × F, θ(0) = 0, M(L) = 0; shooting with DOP853 at "
           "rtol 1e-12). Error: distance between the tips over the elastica's tip "
           "deflection.", ""]
+    ela = {}
     for label, beam in (("joint stiffness catheter.K_c = EI/l per joint (the paper's)", False),
                         ("catheter.EI", True)):
         if beam and not has_ei:
             continue
-        rows = check_elastica(beam_stiffness=beam)
+        rows = ela["catheter.EI" if beam else "K_c = EI/l"] = check_elastica(beam_stiffness=beam)
         L += [f"**{label}**", ""]
         L += _table(["n", "tip (mm)", "elastica tip (mm)", "tip angle (°)", "loaded points",
                      "error", "observed order"],
@@ -642,13 +742,27 @@ def report(out: Path, build_dir: Path) -> str:
     e_rows = lambda rows: [(f"{r['fillet_mm']:g}", f"{r['h_ms']:g}", f"{r['W_uJ']:.5f}",  # noqa: E731
                             f"{r['U_uJ']:.5f}", f"{r['D_c_uJ']:.3g}",
                             f"{r['residual_rel']:.3g}", f"{r['max_jump_nJ']:.3g}") for r in rows]
+    L += ["**point contact (contact.model = 1)**", ""]
     L += _table(energy_head, e_rows(check_energy()))
-    L += ["At the kink the residual shrinks with h but carries one-step jumps: the chain "
-          "snaps each time a joint crosses the kink's bisector. The fillet removes them and "
-          "the residual falls at about second order in h.", ""]
+    if has_line:
+        L += [f"**line contact (contact.model = 2, contact.l_ref = {L_REF:g} m)**: the wall "
+              "energy is the integral of (2/5)(K_v/l_ref) δ(s)^2.5 along each link "
+              "(Gauss-Legendre, 16 × 8 nodes per link).", ""]
+        L += _table(energy_head, e_rows(check_energy(line=True)))
+    snaps = check_kink_snaps()
+    L += ["At the kink the residual shrinks with h but carries one-step jumps, where the "
+          "chain snaps: at h = 1 ms the residual jumps by "
+          + ", ".join(f"{j:.3g} nJ at {t:.3g} s" for t, j in zip(snaps["jumps"], snaps["jump_nJ"]))
+          + "; joints cross the kink's bisector at "
+          + ", ".join(f"{t:.3g}" for t in snaps["crossings"]) + " s; and proximal.F_x drops "
+          + ", ".join(f"{1e3 * a:.3g} → {1e3 * b:.3g} mN at {t:.3g} s" for t, a, b in snaps["drops"])
+          + ". The fillet removes the snaps, and its residual falls at about second order in h.", ""]
 
     # 5 friction work
     rows = check_energy(friction=True)
+    if has_line:
+        rows += [{**r, "fillet_mm": f"{r['fillet_mm']:g}, line"}
+                 for r in check_energy(friction=True, line=True)]
     L += ["## 5. Friction work = dissipation", "",
           "The same insertions with ET's friction (μ_s = 0.08, μ_d = 0.04): the friction "
           "dissipation D_f = −Σ f_t (t · Δp) (the model's friction force at the end of each "
@@ -656,21 +770,38 @@ def report(out: Path, build_dir: Path) -> str:
           "W − ΔU − D_c.", ""]
     L += _table(["fillet (mm)", "h (ms)", "W (µJ)", "ΔU (µJ)", "D_f (µJ)",
                  "(W − ΔU − D_c)/D_f − 1"],
-                [(f"{r['fillet_mm']:g}", f"{r['h_ms']:g}", f"{r['W_uJ']:.5f}", f"{r['U_uJ']:.5f}",
+                [(r["fillet_mm"] if isinstance(r["fillet_mm"], str) else f"{r['fillet_mm']:g}",
+                  f"{r['h_ms']:g}", f"{r['W_uJ']:.5f}", f"{r['U_uJ']:.5f}",
                   f"{r['D_f_uJ']:.5f}", f"{r['friction_rel']:.3g}") for r in rows])
+    L += ["With line contact the friction acts at each link's centre of pressure (computed "
+          "here from δ(s)^1.5), and the slip is that material point's." if has_line else "", ""]
 
     # 6 cone
     rows = [check_cone("EE", 15), check_cone("EE", 15, fillet=1e-3), check_cone("ET", 25),
             check_cone("TE", 25)]
+    if has_line:
+        rows += [check_cone("EE", 15, line=True), check_cone("TE", 25, line=True)]
     L += ["## 6. The friction cone", "",
           "Every contact point at every step of paper insertions: |f_t| ≤ μ_s(θ) |f_n| with "
           "θ the contact angle computed here, and f_t · slip ≤ 0 (friction never does "
           "positive work).", ""]
-    L += _table(["scenario", "fillet (mm)", "steps", "max |f_t| / (μ_s |f_n|)",
+    L += _table(["scenario", "contact", "fillet (mm)", "steps", "max |f_t| / (μ_s |f_n|)",
                  "max f_t · slip / |f_n| (m)", "points at μ_d |f_n| (mean share)"],
-                [(r["scenario"], f"{r['fillet_mm']:g}", r["samples"],
+                [(r["scenario"], r["contact"], f"{r['fillet_mm']:g}", r["samples"],
                   f"{r['max_ft_over_mu_s_fn']:.6g}", f"{r['max_positive_work_m']:.3g}",
                   f"{r['points_at_mu_d']:.3g}") for r in rows])
+
+    if has_line:
+        rows = check_line_force()
+        L += ["**Line contact's force integral.** The model's per-link normal force at 0.4 s "
+              "(paper ET 15°, n = 20) against the integral of (K_v/l_ref) δ(s)^1.5 along "
+              "each link computed here (16 and 32 Gauss pieces per link; their difference "
+              "is this side's quadrature error).", ""]
+        L += _table(["fillet (mm)", "links loaded", "Σ f_n model (mN)", "Σ f_n here (mN)",
+                     "largest per-link difference", "quadrature error here"],
+                    [(f"{r['fillet_mm']:g}", r["links_loaded"], f"{r['F_n_model_mN']:.6g}",
+                      f"{r['F_n_here_mN']:.6g}", f"{r['max_rel_diff']:.3g}",
+                      f"{r['quadrature_here']:.2g}") for r in rows])
 
     # 7 convergence in n
     L += ["## 7. Convergence in the number of links", "",
@@ -684,6 +815,10 @@ def report(out: Path, build_dir: Path) -> str:
             continue
         convs[v] = check_convergence_n(v)
         L += [f"**{v}** (library)", ""] + _conv_table(convs[v])
+
+    figs = out.with_suffix("")
+    plot_convergence(ela, convs, figs / "convergence")
+    L += [f"![convergence]({figs.name}/convergence.png)", ""]
 
     # 8 done-when through the FMU
     L += ["## 8. Issue 13's criterion through the FMU", ""]

@@ -115,6 +115,25 @@ def test_friction_cone(set_name, alpha):
     assert r["max_positive_work_m"] <= 1e-15
 
 
+@needs_line
+def test_line_contact_force_is_the_integral_along_the_link():
+    for r in V.check_line_force():
+        assert r["links_loaded"] >= 3
+        assert r["quadrature_here"] < 1e-4
+        assert r["max_rel_diff"] < 1e-3
+
+
+@needs_line
+def test_line_contact_energy_and_friction_work():
+    (e,) = V.check_energy(hs=(1e-3,), fillets=(1e-3,), line=True)
+    assert abs(e["residual_rel"]) < 1e-4
+    (f,) = V.check_energy(hs=(1e-3,), fillets=(1e-3,), friction=True, line=True)
+    assert f["D_f_uJ"] > 0.3 * f["W_uJ"]
+    assert abs(f["friction_rel"]) < 5e-3
+    c = V.check_cone("EE", 15, line=True)
+    assert 0 < c["max_ft_over_mu_s_fn"] <= 1 + 1e-9 and c["max_positive_work_m"] <= 1e-15
+
+
 def test_step_size_convergence_is_first_order():
     c = V.check_convergence_h(hs=(5e-4, 2.5e-4, 1.25e-4, 6.25e-5))
     for q in ("tip_y", "F_x"):
