@@ -68,27 +68,6 @@ INERTIA = {"sets": ("TT", "ET"), "alphas": (15, 25), "density": 6.5e6, "substep"
 SET_ORDER = ("TT", "TE", "ET", "EE", "TE_bend", "TE_90")
 
 
-def register(subparsers):
-    p = subparsers.add_parser("paper", help="reproduce the paper (Fig. 14, shapes, variants) "
-                                            "through the FMU; writes DIR/report.md",
-                              description=__doc__.split("\n\n")[0])
-    p.add_argument("--out", type=Path, required=True, help="report directory")
-    p.add_argument("--alphas", type=int, nargs="+", default=list(ALPHAS), metavar="DEG",
-                   help=f"bend angles to run (default {' '.join(map(str, ALPHAS))})")
-    p.add_argument("--variants", nargs="*", default=[v for v in VARIANTS if v != "baseline"],
-                   choices=[v for v in VARIANTS if v != "baseline"],
-                   help="docs/model.md §6.2 variants besides the baseline (default: all; "
-                        "'density' includes the inertia runs, minutes of library time)")
-    p.add_argument("--inertia-window", type=float, default=INERTIA["window"], metavar="S",
-                   help=f"time window of the inertia runs (default {INERTIA['window']:g} s; "
-                        "0.4 s costs ~20 CPU minutes)")
-    p.add_argument("--fmu", help="FMU to run (default: build/CatheterVessel.fmu)")
-    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: one "
-                                                          "per core)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=main)
-
-
 # ---- the runs ----------------------------------------------------------------------------
 def family(alphas) -> dict:
     """{(set, alpha_deg): Scenario} of the paper family in models/scenarios/."""

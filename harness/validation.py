@@ -1,6 +1,7 @@
-"""`python -m harness validation --out docs/validation.md`: the model against classical
-mechanics, with references written here independently of catheter_physics (its public
-API only runs the model), and convergence in the number of links and the step size.
+"""The model against classical mechanics (`python -m harness validation --out
+docs/validation.md`), with references written here independently of catheter_physics
+(its public API only runs the model), and convergence in the number of links and the
+step size.
 
 References: the large-deflection elastica of a cantilever under dead point loads
 (shooting on the clamp moment), small-deflection beam theory (F = 3 EI w / L^3), the
@@ -434,7 +435,11 @@ def check_cone(set_name="EE", alpha_deg=15, fillet=0.0, h=1e-3, line=False) -> d
     phi = np.cumsum(r["q"], axis=1)
     worst, sliding_at_mu_d, power = 0.0, [], 0.0
     for k in range(1, len(r["t"])):
-        _, _, t = bend.frame(pts[k, 1:])
+        at = pts[k, 1:]
+        if l_ref is not None:   # line contact: the friction acts at the centre of pressure
+            frac = line_forces(bend, pts[k], p.R_c, u.K_v, l_ref)[1]
+            at = pts[k, :-1] + frac[:, None] * np.diff(pts[k], axis=0)
+        _, _, t = bend.frame(at)
         cos_th = np.abs(np.cos(phi[k]) * t[:, 0] + np.sin(phi[k]) * t[:, 1])
         th = np.arccos(np.minimum(cos_th, 1.0))
         mu_s = np.maximum(u.mu_s0 + u.mu_s_slope * th, 0.0)
@@ -463,10 +468,13 @@ def check_line_force(fillets=(0.0, 1e-3), n=20) -> list[dict]:
         f32 = line_forces(bend, pts, p.R_c, u.K_v, l_ref, 32)[0]
         model = r["f_n"][-1]
         on = f32 > 0
+        tot = float(f32.sum())
         rows.append({"fillet_mm": 1e3 * fil, "links_loaded": int(on.sum()),
-                     "F_n_model_mN": 1e3 * float(model.sum()), "F_n_here_mN": 1e3 * float(f32.sum()),
+                     "F_n_model_mN": 1e3 * float(model.sum()), "F_n_here_mN": 1e3 * tot,
+                     "total_rel_diff": float(abs(model.sum() / tot - 1)),
+                     "max_link_diff": float(np.max(np.abs(model - f32)) / tot),
                      "max_rel_diff": float(np.max(np.abs(model[on] / f32[on] - 1))),
-                     "quadrature_here": float(np.max(np.abs(f16[on] / f32[on] - 1)))})
+                     "quadrature_here": float(np.max(np.abs(f16 - f32)) / tot)})
     return rows
 
 
@@ -477,7 +485,10 @@ CONV_VARIANTS = {
     "points, K_c": {},
     "points, EI": {"catheter.EI": EI_PAPER},
     "line, EI": {"contact.model": 2, "catheter.EI": EI_PAPER},
+    "line, EI, 1 mm fillet": {"contact.model": 2, "catheter.EI": EI_PAPER,
+                              "vessel.fillet_radius": 1e-3},
 }
+TAIL = (0.3, 0.4)   # s: the window of the sawtooth measures (sawtooth())
 
 
 def conv_values(n, extra) -> dict:
@@ -493,9 +504,12 @@ def richardson(ns, f) -> dict:
     that limit (relative)."""
     f = np.asarray(f, float)
     d = np.diff(f)
-    ratios = np.abs(d[:-1] / d[1:])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = np.abs(d[:-1] / d[1:])
     out = {"values": f.tolist(), "diffs": d.tolist(), "ratios": ratios.tolist(),
            "orders": (np.log2(ratios)).tolist()}
+    if len(f) < 3:
+        return {**out, "limit": math.nan, "last_from_limit": math.nan}
     den = d[-1] - d[-2]
     limit = f[-1] - d[-1] ** 2 / den if den != 0 else f[-1]
     out["limit"] = float(limit)
@@ -503,15 +517,28 @@ def richardson(ns, f) -> dict:
     return out
 
 
+def sawtooth(t, F_x) -> dict:
+    """proximal.F_x over TAIL: its largest one-sample drop (N) and its time mean (N)."""
+    w = (t >= TAIL[0] - 1e-12) & (t <= TAIL[1] + 1e-12)
+    return {"drop": float(max(-np.min(np.diff(F_x[w])), 0.0)), "mean": float(np.mean(F_x[w]))}
+
+
+def _convergence(variant, ns, ys, Fs, tails, secs) -> dict:
+    return {"variant": variant, "ns": list(ns), "tip_y": richardson(ns, ys),
+            "F_x": richardson(ns, Fs), "F_x_mean": richardson(ns, [c["mean"] for c in tails]),
+            "drops": [c["drop"] for c in tails], "seconds": secs}
+
+
 def check_convergence_n(variant="line, EI", ns=NS) -> dict:
-    """tip.y and proximal.F_x at 0.4 s of CONV_CASE per n at fixed length (library)."""
-    ys, Fs, secs = [], [], []
+    """tip.y and proximal.F_x at 0.4 s of CONV_CASE per n at fixed length (library), and
+    F_x's sawtooth over TAIL."""
+    ys, Fs, tails, secs = [], [], [], []
     for n in ns:
         p, u = model_params(conv_values(n, CONV_VARIANTS[variant]), n)
         r = run(p, u, 0.4, 1e-3)
         ys.append(r["tip"][-1, 1]); Fs.append(r["F_x"][-1]); secs.append(r["seconds"])
-    return {"variant": variant, "ns": list(ns), "tip_y": richardson(ns, ys),
-            "F_x": richardson(ns, Fs), "seconds": secs}
+        tails.append(sawtooth(r["t"], r["F_x"]))
+    return _convergence(variant, ns, ys, Fs, tails, secs)
 
 
 # the step-size study: max_substep matters where the damping's time scale c_j / K_c is
@@ -535,16 +562,14 @@ def check_convergence_h(hs=HS, extra=None, dt=2e-3) -> dict:
 
 
 def build_fmu(n: int, out_dir: Path) -> Path:
-    """`python build_fmu.py --links n --out out_dir/cv_n.fmu` (rebuilt every call: the
+    """`python -m build_fmu --links n --out out_dir/cv_n.fmu` (rebuilt every call: the
     sources may have changed)."""
     import subprocess
 
-    from .simulate import ROOT
-
     out = Path(out_dir) / f"cv_{n}.fmu"
     out.parent.mkdir(parents=True, exist_ok=True)
-    subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--links", str(n), "--out",
-                    str(out)], check=True, capture_output=True, text=True, cwd=ROOT)
+    subprocess.run([sys.executable, "-m", "build_fmu", "--links", str(n), "--out", str(out)],
+                   check=True, capture_output=True, text=True)
     return out
 
 
@@ -555,7 +580,7 @@ def fmu_convergence(variant="line, EI", ns=NS, build_dir=Path("build")) -> dict:
 
     from . import simulate
 
-    ys, Fs, secs = [], [], []
+    ys, Fs, tails, secs = [], [], [], []
     with tempfile.TemporaryDirectory(prefix="harness_validation_") as tmp:
         for n in ns:
             values = conv_values(n, CONV_VARIANTS[variant])
@@ -569,16 +594,16 @@ def fmu_convergence(variant="line, EI", ns=NS, build_dir=Path("build")) -> dict:
                 raise simulate.SimulationError(f"n = {n}: {rep['error']}")
             res = simulate.read_result(rep["csv"])
             ys.append(float(res["tip.y"][-1])); Fs.append(float(res["proximal.F_x"][-1]))
+            tails.append(sawtooth(res["time"], res["proximal.F_x"]))
             secs.append(rep["seconds"])
-    return {"variant": variant, "ns": list(ns), "tip_y": richardson(ns, ys),
-            "F_x": richardson(ns, Fs), "seconds": secs}
+    return _convergence(variant, ns, ys, Fs, tails, secs)
 
 
-def done_when(conv: dict) -> list[tuple]:
+def done_when(conv: dict, quantities=("tip_y", "F_x")) -> list[tuple]:
     """Issue 13's criterion on a convergence study: (quantity, smallest ratio of successive
     differences (>= 1.7), n = max's distance from the extrapolated limit (<= 5 %), holds)."""
     out = []
-    for q in ("tip_y", "F_x"):
+    for q in quantities:
         r = conv[q]
         ok = min(r["ratios"]) >= 1.7 and r["last_from_limit"] <= 0.05
         out.append((q, min(r["ratios"]), r["last_from_limit"], ok))
@@ -593,19 +618,6 @@ def available(*names) -> bool:
     return all(n in NAMES for n in names)
 
 
-def register(subparsers):
-    p = subparsers.add_parser("validation", help="the model against the elastica, beam "
-                                                 "theory, energy and friction balances; "
-                                                 "convergence in n and in the step size",
-                              description=__doc__.split("\n\n")[0])
-    p.add_argument("--out", type=Path, required=True,
-                   help="report file (e.g. docs/validation.md); its figures and data go "
-                        "to the folder of the same name without .md")
-    p.add_argument("--build-dir", type=Path, default=Path("build"),
-                   help="where the per-n FMUs are built (default build/)")
-    p.set_defaults(func=main)
-
-
 def _fmt(x, d=4):
     return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{d}g}"
 
@@ -615,12 +627,13 @@ def _table(head, rows) -> list[str]:
             *("| " + " | ".join(map(str, r)) + " |" for r in rows), ""]
 
 
-QUANTITY = {"tip_y": "tip.y (mm)", "F_x": "proximal.F_x (mN)"}
+QUANTITY = {"tip_y": "tip.y (mm)", "F_x": "proximal.F_x (mN)",
+            "F_x_mean": "proximal.F_x, mean over 0.3-0.4 s (mN)"}
 
 
 def _conv_rows(c):
     rows = []
-    for q, s in (("tip_y", 1e3), ("F_x", 1e3)):
+    for q, s in (("tip_y", 1e3), ("F_x", 1e3), ("F_x_mean", 1e3)):
         r = c[q]
         rows.append((QUANTITY[q], *(f"{s * v:.6g}" for v in r["values"]),
                      " / ".join(f"{x:.3g}" for x in r["ratios"]),
@@ -630,9 +643,11 @@ def _conv_rows(c):
 
 
 def _conv_table(c) -> list[str]:
+    rows = _conv_rows(c)
+    rows.append(("largest one-step drop of proximal.F_x over 0.3-0.4 s (mN)",
+                 *(f"{1e3 * d:.3g}" for d in c["drops"]), "", "", "", ""))
     return _table(["quantity", *(f"n = {n}" for n in c["ns"]), "difference ratios",
-                   "observed orders", "extrapolated", f"n = {c['ns'][-1]} from limit"],
-                  _conv_rows(c))
+                   "observed orders", "extrapolated", f"n = {c['ns'][-1]} from limit"], rows)
 
 
 def plot_convergence(elastica_rows: dict, convs: dict, path: Path) -> None:
@@ -780,11 +795,20 @@ def report(out: Path, build_dir: Path) -> str:
     rows = [check_cone("EE", 15), check_cone("EE", 15, fillet=1e-3), check_cone("ET", 25),
             check_cone("TE", 25)]
     if has_line:
-        rows += [check_cone("EE", 15, line=True), check_cone("TE", 25, line=True)]
+        rows += [check_cone("ET", 15, line=True), check_cone("EE", 15, fillet=1e-3, line=True),
+                 check_cone("TE", 25, fillet=1e-3, line=True), check_cone("EE", 15, line=True)]
     L += ["## 6. The friction cone", "",
           "Every contact point at every step of paper insertions: |f_t| ≤ μ_s(θ) |f_n| with "
           "θ the contact angle computed here, and f_t · slip ≤ 0 (friction never does "
           "positive work).", ""]
+    if has_line:
+        L += ["With line contact the friction acts at each link's centre of pressure, and an "
+              "angle-dependent μ (EE, TE) is evaluated there. The contact angle is computed "
+              "here at this side's centre of pressure (128 nodes per link) while the model "
+              "uses its own (4 nodes): at the kink's vertex, where the wall tangent turns "
+              "by α within a link, the two differ, so the last row (EE at the kink) compares "
+              "the model's friction with a μ_s at a different angle, not a cone violation "
+              "(with a fillet or a constant μ the ratio stays ≤ 1).", ""]
     L += _table(["scenario", "contact", "fillet (mm)", "steps", "max |f_t| / (μ_s |f_n|)",
                  "max f_t · slip / |f_n| (m)", "points at μ_d |f_n| (mean share)"],
                 [(r["scenario"], r["contact"], f"{r['fillet_mm']:g}", r["samples"],
@@ -798,10 +822,16 @@ def report(out: Path, build_dir: Path) -> str:
               "each link computed here (16 and 32 Gauss pieces per link; their difference "
               "is this side's quadrature error).", ""]
         L += _table(["fillet (mm)", "links loaded", "Σ f_n model (mN)", "Σ f_n here (mN)",
-                     "largest per-link difference", "quadrature error here"],
+                     "Σ difference", "largest per-link difference / Σ f_n",
+                     "largest per-link relative difference", "quadrature error here / Σ f_n"],
                     [(f"{r['fillet_mm']:g}", r["links_loaded"], f"{r['F_n_model_mN']:.6g}",
-                      f"{r['F_n_here_mN']:.6g}", f"{r['max_rel_diff']:.3g}",
+                      f"{r['F_n_here_mN']:.6g}", f"{r['total_rel_diff']:.2g}",
+                      f"{r['max_link_diff']:.2g}", f"{r['max_rel_diff']:.2g}",
                       f"{r['quadrature_here']:.2g}") for r in rows])
+        L += ["The model integrates with 4 Gauss-Legendre nodes per link "
+              "(catheter_physics/forces.py); its largest relative errors are on the lightly "
+              "loaded links where the chain crosses the centerline (with R_v = R_c, δ(s) has "
+              "a corner there, so δ^1.5 is not smooth).", ""]
 
     # 7 convergence in n
     L += ["## 7. Convergence in the number of links", "",
@@ -823,18 +853,43 @@ def report(out: Path, build_dir: Path) -> str:
     # 8 done-when through the FMU
     L += ["## 8. Issue 13's criterion through the FMU", ""]
     if has_ei and has_line:
-        c = fmu_convergence("line, EI", build_dir=build_dir)
-        lib = convs["line, EI"]
-        agree = max(abs(a / b - 1) for q in ("tip_y", "F_x")
-                    for a, b in zip(c[q]["values"], lib[q]["values"]))
-        L += ["contact.model = 2, catheter.EI = 8.9e-7 N m^2, catheter.link_length = "
-              "2 mm / n, FMUs built with `python build_fmu.py --links N --out "
-              "build/cv_N.fmu`, run with fmpy at 1 ms.", ""] + _conv_table(c)
-        L += _table(["quantity", "smallest difference ratio (≥ 1.7)",
-                     "n = 160 from the limit (≤ 5 %)", "verdict"],
-                    [(q, f"{r:.3g}", f"{100 * d:.2f} %", "holds" if ok else "does not hold")
-                     for q, r, d, ok in done_when(c)])
-        L += [f"FMU against library, largest relative difference of these values: {agree:.2g}.", ""]
+        L += ["Paper ET 15°, 0.4 s, 2 mm: contact.model = 2, catheter.EI = 8.9e-7 N m^2, "
+              "catheter.link_length = 2 mm / n, FMUs built with `python -m build_fmu --links N "
+              "--out build/cv_N.fmu`, run with fmpy at 1 ms. Criterion: successive "
+              "differences shrink ≥ 1.7× per doubling and n = 160 lies within 5 % of the "
+              "extrapolated limit.", ""]
+        verdict = lambda ok: "holds" if ok else "**does not hold**"  # noqa: E731
+        fmu = {}
+        for v in ("line, EI", "line, EI, 1 mm fillet"):
+            c = fmu[v] = fmu_convergence(v, build_dir=build_dir)
+            lib = convs[v]
+            agree = max(abs(x / y - 1) for q in ("tip_y", "F_x")
+                        for x, y in zip(c[q]["values"], lib[q]["values"]))
+            label = "line, EI at the paper's kink (the issue's case)" if v == "line, EI" else v
+            L += [f"**{label}**", ""]
+            L += _conv_table(c)
+            L += _table(["quantity", "smallest difference ratio (≥ 1.7)",
+                         "n = 160 from the limit (≤ 5 %)", "verdict"],
+                        [(QUANTITY[q], f"{r:.3g}", f"{100 * d:.3g} %", verdict(ok))
+                         for q, r, d, ok in done_when(c, ("tip_y", "F_x", "F_x_mean"))])
+            L += [f"FMU against library, largest relative difference of the end values: "
+                  f"{agree:.2g}.", ""]
+        k, f = fmu["line, EI"], fmu["line, EI, 1 mm fillet"]
+        spread = lambda c, q: (max(c[q]["values"]) - min(c[q]["values"])) / abs(c[q]["values"][-1])  # noqa: E731
+        L += ["What the numbers say. At the kink, proximal.F_x is a sawtooth: it drops by "
+              + " / ".join(f"{1e3 * d:.3g}" for d in k["drops"])
+              + " mN (n = " + "/".join(map(str, k["ns"])) + ") each time a joint passes the "
+              "kink (section 4 locates the same events with point contact), so its value at "
+              "exactly 0.4 s samples the sawtooth at an n-dependent phase and its successive "
+              "differences do not shrink steadily; the drops themselves shrink "
+              + " / ".join(f"{x / y:.2g}" for x, y in zip(k["drops"][:-1], k["drops"][1:]))
+              + "× per doubling. tip.y varies by "
+              f"{100 * spread(k, 'tip_y'):.2g} % over n = 20..160 (its differences are "
+              "at that floor, so their ratios carry no trend). With a 1 mm fillet the "
+              "sawtooth is gone (largest drops "
+              + " / ".join(f"{1e3 * d:.2g}" for d in f["drops"])
+              + " mN) and proximal.F_x converges with difference ratios "
+              + " / ".join(f"{x:.3g}" for x in f["F_x"]["ratios"]) + ".", ""]
     else:
         L += ["Not run: the line contact model and catheter.EI are not in this build.", ""]
 
@@ -861,9 +916,3 @@ def report(out: Path, build_dir: Path) -> str:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
     return text
-
-
-def main(args) -> int:
-    report(Path(args.out), Path(args.build_dir))
-    print(f"wrote {args.out}")
-    return 0

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from fmu_util import ROOT, built_fmu
+from fmu_util import ROOT
 from harness import paper, scenario
 
 
@@ -46,6 +46,7 @@ def test_friction_angle_readings():
     assert z["vessel.mu_s0"] == z["vessel.mu_d0"] == 0
 
 
+@pytest.mark.slow
 def test_explicit_solver_at_the_literal_density_is_stable_and_step_converged():
     # the inertia study's step (INERTIA) at the literal density, 20 ms: the explicit run
     # stays near the quasi-static one, and halving its step changes the tip by far less
@@ -68,10 +69,10 @@ def _png_dpi(path):
     return ppm * 0.0254
 
 
-def test_paper_report_figures_and_new_sections(tmp_path):
+def test_paper_report_figures_and_new_sections(tmp_path, fmu):
     out = tmp_path / "paper"
     p = subprocess.run([sys.executable, "-m", "harness", "paper", "--out", str(out), "--alphas",
-                        "5", "25", "--variants", "--fmu", str(built_fmu(20)), "--no-progress"],
+                        "5", "25", "--variants", "--fmu", str(fmu), "--no-progress"],
                        cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stdout + p.stderr
     assert "UserWarning" not in p.stderr
