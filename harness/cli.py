@@ -134,6 +134,10 @@ def _args_paper(p) -> None:
     variants = [v for v in paper.VARIANTS if v != "baseline"]
     p.add_argument("--variants", nargs="*", default=variants, choices=variants,
                    help="variants besides the baseline (default: all)")
+    p.add_argument("--inertia-window", type=float, default=paper.INERTIA["window"],
+                   metavar="S", help="time window of the density variant's inertia runs "
+                   f"(explicit solver, library; default {paper.INERTIA['window']:g} s, "
+                   "0.4 s costs ~20 CPU minutes)")
     _add_fmu(p)
     _add_jobs(p)
 
@@ -142,6 +146,23 @@ def cmd_paper(a) -> int:
     from . import paper
 
     return paper.main(a)
+
+
+# ---- validation ----------------------------------------------------------------------------
+def _args_validation(p) -> None:
+    p.add_argument("--out", type=Path, required=True,
+                   help="report file (e.g. docs/validation.md); its figures go to the folder "
+                        "of the same name without .md")
+    p.add_argument("--build-dir", type=Path, default=Path("build"), metavar="DIR",
+                   help="where the per-n FMUs are built (default build/)")
+
+
+def cmd_validation(a) -> int:
+    from . import validation
+
+    validation.report(a.out, a.build_dir)
+    print(f"wrote {a.out}")
+    return EXIT_OK
 
 
 # ---- identify / apparatus ----------------------------------------------------------------
@@ -407,6 +428,9 @@ COMMANDS = {
             "goldens", None, _args_run, cmd_run),
     "paper": ("reproduce the paper's simulation results (Fig. 14, shapes, variants) through "
               "the FMU: OUT/report.md", "plots", _args_paper, cmd_paper),
+    "validation": ("the model against the elastica, beam theory, energy and friction-work "
+                   "balances and the friction cone; convergence in n and in the step size: "
+                   "OUT (markdown)", "plots", _args_validation, cmd_validation),
     "identify": ("reduce friction-apparatus trials to K_v, mu_s, mu_d with plots and a report",
                  "plots", _args_identify, cmd_identify),
     "apparatus": ("virtual friction apparatus: write synthetic trials for identify", None,
