@@ -69,6 +69,18 @@ def _add_jobs(p) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def _need(*modules: str) -> None:
+    """Fail early (exit 3, naming the extra) if an optional module that the command will
+    import, maybe only in a child process, is not installed."""
+    import importlib.util
+
+    from .plotstyle import MissingExtra
+
+    for m in modules:
+        if importlib.util.find_spec(m) is None:
+            raise MissingExtra(m, EXTRA_OF_MODULE[m])
+
+
 def _default_in_checkout(rel: str):
     """A default output path inside the checkout, or None (then the option is required)."""
     return None if paths.ROOT is None else paths.ROOT / rel
@@ -283,6 +295,7 @@ def _args_cosim(p) -> None:
 def cmd_cosim(a) -> int:
     from .cosim import analysis, engines, report, ssp
 
+    _need("matplotlib", *(["libcosimpy"] if a.report or a.engine != "fmpy" else []))
     if a.build_ssp or not Path(a.ssp).is_file():
         print(f"building {a.ssp} (FMUs via build_fmu.py)", file=sys.stderr)
         ssp.build_ssp(a.ssp)
@@ -346,6 +359,7 @@ def _args_sweep(p) -> None:
 
 
 def cmd_sweep(a) -> int:
+    _need("dask", "distributed", *([] if a.no_report else ["matplotlib"]))
     from . import sensitivity
     from .sweep import driver, spec
 

@@ -402,3 +402,13 @@ def test_only_the_command_line_parses_arguments():
     users = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "harness").rglob("*.py")
                    if "argparse" in p.read_text())
     assert users == ["harness/cli.py"], users
+
+
+def test_missing_extra_of_a_child_is_found_before_running(monkeypatch, capsys):
+    import importlib.util
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "libcosimpy" else real(name, *a))
+    assert cli.main(["cosim", "--engine", "libcosim", "--ssp", "nowhere.ssp"]) == 3
+    assert "error: libcosimpy is not installed; `cosim` needs the 'cosim' extra" in \
+        capsys.readouterr().err
