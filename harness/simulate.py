@@ -156,9 +156,10 @@ def read_result(csv):
 
 
 # ---- worker side ------------------------------------------------------------------------
-def _run_job(unzipdir, md, spec, log, fmu_instance=None) -> "np.ndarray":
-    """One run of job `spec`; `fmu_instance`: an instantiated (and reset) FMU2Slave to reuse
-    (its logger is the one given at instantiation, not this `log`)."""
+def _run_job(unzipdir, md, spec, log, fmu_instance=None):
+    """One run of job `spec` (a structured array of the outputs); `fmu_instance`: an
+    instantiated (and reset) FMU2Slave to reuse (its logger is the one given at
+    instantiation, not this `log`)."""
     import numpy as np
     from fmpy import simulate_fmu
 
