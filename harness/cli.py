@@ -170,12 +170,15 @@ def _args_identify(p) -> None:
                    help="contact radius R_c for Eq. 11, mm (default 0.5, the ball)")
     p.add_argument("--d-window", type=float, default=D_WINDOW_MM, metavar="MM",
                    help="max d_n, d_t also up to this descent y, mm (Figs. 10-11: 0.2)")
+    p.add_argument("--method", choices=("eiv", "ls"), default="eiv",
+                   help="eiv: errors-in-variables reduction (default); ls: the earlier "
+                        "least-squares one")
 
 
 def cmd_identify(a) -> int:
     from . import identify, identify_report
 
-    result = identify.identify(a.trials_dir, a.d_window)
+    result = identify.identify(a.trials_dir, a.d_window, a.method)
     paths_ = identify.write_outputs(result, a.out, a.E, a.R_c)
     paths_["report"] = identify_report.write_report(result, a.out, a.E, a.R_c)
     k, s, d = result["K_v"], result["mu_s"], result["mu_d"]
@@ -183,11 +186,47 @@ def cmd_identify(a) -> int:
           f"rms residual {k['rms_N']:.3g} N); Eq. 11: "
           f"{identify.hertz_K_v(a.E, a.R_c):.4g} N/mm^1.5")
     for name, f in (("mu_s", s), ("mu_d", d)):
-        print(f"{name} = {f['a']:.4g} + ({f['b_per_deg']:.4g})*alpha_deg  ({f['n']} trials)")
+        if "error" in f:
+            print(f"{name}: not identified: {f['error']}")
+            continue
+        print(f"{name} = {f['a']:.4g} + ({f['b_per_deg']:.4g})*alpha_deg  ({f['n']} trials; "
+              f"intercept 95% CI {f['ci_a'][0]:.4g}..{f['ci_a'][1]:.4g})")
     for r in result["table"][~result["table"]["slides"]]:
         print(f"never slides: {r['file']} (alpha {r['alpha_deg']:g}): mu_s >= {r['mu_max']:.4g}")
     for p in paths_.values():
         print(f"wrote {p}")
+    return EXIT_OK
+
+
+def _args_identify_coverage(p) -> None:
+    from .coverage import DEFAULT_SEED
+
+    p.add_argument("--datasets", type=int, required=True, help="datasets per noise model (>= 2)")
+    p.add_argument("--out", required=True, type=Path,
+                   help="output folder (report.md, summary.json, datasets.csv, plots)")
+    p.add_argument("--seed", type=int, default=DEFAULT_SEED,
+                   help=f"base noise seed (default {DEFAULT_SEED})")
+    p.add_argument("--boot", type=int, default=499,
+                   help="bootstrap resamples per K_v interval (default 499)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+
+
+def cmd_identify_coverage(a) -> int:
+    from . import coverage
+
+    if a.datasets < 2 or a.boot < 2 or a.workers < 1:
+        raise UsageError("--datasets and --boot must be >= 2, --workers >= 1")
+    command = (f"python -m harness identify-coverage --datasets {a.datasets} --out {a.out}"
+               + (f" --seed {a.seed}" if a.seed != coverage.DEFAULT_SEED else "")
+               + (f" --boot {a.boot}" if a.boot != 499 else "")
+               + (f" --workers {a.workers}" if a.workers != 2 else ""))
+    path, summary = coverage.study(a.datasets, a.out, command, a.seed, a.boot, a.workers)
+    for r in summary:
+        if r["param"] in ("K_v", "mu_d_a"):
+            print(f"{r['model']:>20} {r['method']:>4} {r['param']:>7}: bias "
+                  f"{100 * r['bias_rel']:+.3f} %, coverage {100 * r['coverage']:.1f} ± "
+                  f"{100 * r['coverage_mc']:.1f} %")
+    print(f"wrote {path}")
     return EXIT_OK
 
 
@@ -386,6 +425,9 @@ COMMANDS = {
                  "plots", _args_identify, cmd_identify),
     "apparatus": ("virtual friction apparatus: write synthetic trials for identify", None,
                   _args_apparatus, cmd_apparatus),
+    "identify-coverage": ("coverage study of identify's estimates and confidence intervals on "
+                          "virtual-apparatus datasets (bias, RMSE, coverage; both methods)",
+                          "plots", _args_identify_coverage, cmd_identify_coverage),
     "crosscheck": ("write the FMI cross-check layout for the FMU and validate it with fmpy",
                    None, _args_crosscheck, cmd_crosscheck),
     "cosim": ("co-simulate CatheterVessel with its insertion drive (SSP; libcosim and fmpy): "

@@ -1,4 +1,4 @@
-"""Friction-apparatus trial folders (SPEC 5): reading with validation, writing.
+"""Friction-apparatus trial folders (docs/model.md §5.2): reading with validation, writing.
 
 A folder holds `trials.csv` (columns `file,alpha_deg,specimen`) and one CSV per trial with
 columns `t_s,y_mm,theta_deg,F_a_N,F_v_N`: time (s), descent of the shaft's pivot from first
