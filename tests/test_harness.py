@@ -285,7 +285,7 @@ def test_help_texts(capsys):
 def test_missing_extra_names_it(tmp_path, monkeypatch, capsys):
     from harness.apparatus import generate
 
-    generate(tmp_path / "t", 32.0, (0.13, 0.0), (0.05, 0.0), alphas=(12,), specimens=1,
+    generate(tmp_path / "t", 32.0, (0.13, 0.0), (0.05, 0.0), alphas=(8, 12), specimens=1,
              rate=50)
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib raises
     monkeypatch.delitem(sys.modules, "harness.identify_report", raising=False)
