@@ -77,7 +77,11 @@ def _need(*modules: str) -> None:
     from .plotstyle import MissingExtra
 
     for m in modules:
-        if importlib.util.find_spec(m) is None:
+        try:
+            found = importlib.util.find_spec(m) is not None
+        except ValueError:  # in sys.modules as None: imports of it fail
+            found = False
+        if not found:
             raise MissingExtra(m, EXTRA_OF_MODULE[m])
 
 
@@ -151,6 +155,7 @@ def _args_paper(p) -> None:
 
 
 def cmd_paper(a) -> int:
+    _need("matplotlib", "PIL")
     from . import paper
 
     return paper.main(a)
@@ -176,6 +181,7 @@ def _args_identify(p) -> None:
 
 
 def cmd_identify(a) -> int:
+    _need("matplotlib")  # before the reduction, not after it
     from . import identify, identify_report
 
     result = identify.identify(a.trials_dir, a.d_window, a.method)

@@ -13,7 +13,7 @@ units with a real µ (`si_prefix`, `axis_label`, `format_si`).
     ax.set(xlabel=plotstyle.axis_label("t", "s"), ylabel=plotstyle.axis_label("tip y", unit))
     plotstyle.save(fig, out / "tip")                     # tip.png + tip.svg
 
-matplotlib is an optional dependency (the `harness` extra); `pyplot()` raises
+matplotlib is an optional dependency (the `plots` extra); `pyplot()` raises
 `MissingExtra` naming it when it is absent.
 """
 from __future__ import annotations
@@ -77,7 +77,7 @@ def pyplot():
     try:
         import matplotlib
     except ImportError:
-        raise MissingExtra("matplotlib", "harness") from None
+        raise MissingExtra("matplotlib", "plots") from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from cycler import cycler

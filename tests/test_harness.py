@@ -283,16 +283,17 @@ def test_help_texts(capsys):
 
 
 def test_missing_extra_names_it(tmp_path, monkeypatch, capsys):
-    from harness.apparatus import generate
-
-    generate(tmp_path / "t", 32.0, (0.13, 0.0), (0.05, 0.0), alphas=(8, 12), specimens=1,
-             rate=50)
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib raises
-    monkeypatch.delitem(sys.modules, "harness.identify_report", raising=False)
-    assert cli.main(["identify", str(tmp_path / "t"), "--out", str(tmp_path / "o")]) == 3
-    assert capsys.readouterr().err == (
-        "error: matplotlib is not installed; `identify` needs the 'plots' extra: "
-        "pip install 'catheter-vessel[plots]'\n")
+    for argv in (["identify", str(tmp_path), "--out", str(tmp_path / "o")],
+                 ["paper", "--out", str(tmp_path / "p")]):
+        assert cli.main(argv) == 3
+        assert capsys.readouterr().err == (
+            f"error: matplotlib is not installed; `{argv[0]}` needs the 'plots' extra: "
+            "pip install 'catheter-vessel[plots]'\n")
+    # where it is imported, plotstyle raises the error that names the extra
+    from harness import plotstyle
+    with pytest.raises(plotstyle.MissingExtra, match=r"catheter-vessel\[plots\]"):
+        plotstyle.pyplot()
 
 
 # ---- the plotting style ----------------------------------------------------------------------
