@@ -1,4 +1,4 @@
-"""Issue 6 long run: a long insertion through a tortuous polyline vessel, with the built FMU.
+"""Long run: a long insertion through a tortuous polyline vessel, with the built FMU.
 
     python benchmarks/long_run.py [--links 200] [--vessel models/vessels/tortuous.csv]
                                   [--insert 0.05] [--retract 0.01] [--speed 5e-3] [--dt 1e-3]
@@ -140,8 +140,8 @@ def report(a, res, build_s, dt) -> str:
          f"steps ({sim:g} s simulated), refused steps {res['bad'] or 'none'}, first NaN/inf "
          f"output: {res['nan_at'] or 'none'}.",
          f"- Wall time: {res['wall_s']:.1f} s ({res['wall_s'] / res['steps'] * 1e3:.2f} ms per "
-         f"communication step; {res['wall_s'] / sim:.1f} x slower than real time: "
-         f"{res['wall_s']:.1f} s of wall time for {sim:g} s simulated).",
+         f"communication step; {pace(res['wall_s'], sim)}: {res['wall_s']:.1f} s of wall "
+         f"time for {sim:g} s simulated).",
          f"- Forces: max |proximal.F_x| {m['F_x'] * 1e3:.3g} mN, max contact.F_n "
          f"{m['F_n'] * 1e3:.3g} mN, max contact.F_t {m['F_t'] * 1e3:.3g} mN; up to "
          f"{m['count']} points in contact, max penetration {m['pen'] * 1e6:.3g} µm, "
@@ -166,6 +166,12 @@ def report(a, res, build_s, dt) -> str:
     if res["errors"]:
         L += ["", "FMU errors: " + "; ".join(res["errors"])]
     return "\n".join(L) + "\n"
+
+
+def pace(wall: float, sim: float) -> str:
+    """'7.3 x slower than real time' (wall > simulated) or '2 x faster than real time'."""
+    return (f"{wall / sim:.1f} x slower than real time" if wall >= sim
+            else f"{sim / wall:.1f} x faster than real time")
 
 
 def main(argv=None):
