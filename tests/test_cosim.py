@@ -1,4 +1,4 @@
-"""The co-simulation system (issue 7): the SSP package validates and loads in libcosim and
+"""The co-simulation system: the SSP package validates and loads in libcosim and
 fmpy, the two engines agree, the drive's force balance holds with the catheter's load, and
 the coupling does what the connections say. FMU runs happen in child processes
 (harness.cosim.engines)."""

@@ -1,4 +1,4 @@
-"""CatheterDrive (issue 7): the PI design against the analytic closed loop, the exact
+"""CatheterDrive: the PI design against the analytic closed loop, the exact
 hybrid step (friction modes, saturation), and the FMU (build, fmpy validate, the step
 response of the FMU alone in a child process)."""
 import math
