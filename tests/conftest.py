@@ -2,8 +2,10 @@
 
 Fixtures (built once per test session into a temp folder, never into the repository):
 `fmu` (CatheterVessel, 20 links), `fmu5` (5 links), `drive_fmu` (CatheterDrive),
-`profile_fmu` (InsertionProfile), `repo_clean` (checks that a test left `git status`
-as it found it).
+`profile_fmu` (InsertionProfile).
+
+A test run must not write tracked files: the session compares `git status` before and
+after and names, in the summary, every tracked file the run changed.
 
 Markers (pyproject.toml): `unit` (fast, no FMU), `fmu` (builds or runs FMUs), `slow`.
 A test gets `fmu` if it uses an FMU fixture or lives in an FMU module (FMU_MODULES),
@@ -11,9 +13,11 @@ A test gets `fmu` if it uses an FMU fixture or lives in an FMU module (FMU_MODUL
 """
 from __future__ import annotations
 
+import subprocess
+
 import pytest
 
-from fmu_util import built_fmu, built_target
+from fmu_util import ROOT, built_fmu, built_target
 
 FMU_FIXTURES = {"fmu", "fmu5", "drive_fmu", "profile_fmu", "md", "ssp", "et_runs", "client",
                 "small", "paper_runs", "paper_fmpy", "bad_runs", "fuzz_server", "installed"}
@@ -62,3 +66,28 @@ def pytest_collection_modifyitems(config, items):
         module = item.module.__name__.rpartition(".")[2] if item.module else ""
         uses = FMU_FIXTURES & set(getattr(item, "fixturenames", ()))
         item.add_marker(pytest.mark.fmu if uses or module in FMU_MODULES else pytest.mark.unit)
+
+
+def _tracked_changes() -> set | None:
+    try:
+        p = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+                           capture_output=True, text=True, timeout=60)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return set(p.stdout.splitlines()) if p.returncode == 0 else None
+
+
+def pytest_sessionstart(session):
+    session.config._tracked_before = _tracked_changes()
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    before = getattr(config, "_tracked_before", None)
+    after = _tracked_changes()
+    if before is None or after is None:
+        return
+    changed = sorted(line[3:] for line in after - before)
+    if changed:
+        terminalreporter.write_sep("=", "tracked files written by this test run", red=True)
+        for f in changed:
+            terminalreporter.write_line(f"  {f}")
