@@ -69,6 +69,22 @@ def _add_jobs(p) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def _need(*modules: str) -> None:
+    """Fail early (exit 3, naming the extra) if an optional module that the command will
+    import, maybe only in a child process, is not installed."""
+    import importlib.util
+
+    from .plotstyle import MissingExtra
+
+    for m in modules:
+        try:
+            found = importlib.util.find_spec(m) is not None
+        except ValueError:  # in sys.modules as None: imports of it fail
+            found = False
+        if not found:
+            raise MissingExtra(m, EXTRA_OF_MODULE[m])
+
+
 def _default_in_checkout(rel: str):
     """A default output path inside the checkout, or None (then the option is required)."""
     return None if paths.ROOT is None else paths.ROOT / rel
@@ -143,6 +159,7 @@ def _args_paper(p) -> None:
 
 
 def cmd_paper(a) -> int:
+    _need("matplotlib", "PIL")
     from . import paper
 
     return paper.main(a)
@@ -185,6 +202,7 @@ def _args_identify(p) -> None:
 
 
 def cmd_identify(a) -> int:
+    _need("matplotlib")  # before the reduction, not after it
     from . import identify, identify_report
 
     result = identify.identify(a.trials_dir, a.d_window, a.method)
@@ -343,6 +361,7 @@ def _args_cosim(p) -> None:
 def cmd_cosim(a) -> int:
     from .cosim import analysis, engines, report, ssp
 
+    _need("matplotlib", *(["libcosimpy"] if a.report or a.engine != "fmpy" else []))
     if a.build_ssp or not Path(a.ssp).is_file():
         print(f"building {a.ssp} (FMUs via build_fmu.py)", file=sys.stderr)
         ssp.build_ssp(a.ssp)
@@ -406,6 +425,7 @@ def _args_sweep(p) -> None:
 
 
 def cmd_sweep(a) -> int:
+    _need("dask", "distributed", *([] if a.no_report else ["matplotlib"]))
     from . import sensitivity
     from .sweep import driver, spec
 
