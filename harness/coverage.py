@@ -248,6 +248,8 @@ def study(n_datasets: int, out, command: str, seed: int = DEFAULT_SEED, n_boot: 
           workers: int = 2) -> tuple[Path, list]:
     """Run the study and write datasets.csv, summary.json, report.md and the plots in
     `out`; returns the report's path and the summary."""
+    from . import plotstyle
+    plotstyle.pyplot()          # the plots' extra is there before a long run, not after
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     machine = _machine()

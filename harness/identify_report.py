@@ -12,6 +12,8 @@ import numpy as np
 
 from . import plotstyle
 
+plt = plotstyle.pyplot()   # matplotlib (an extra) at import: a missing one fails before the reduction
+
 from .apparatus import noise_text
 from .identify import (D_WINDOW_MM, K_N_PER_MM, L_MM, displacements, fmu_values, hertz_K_v,
                        reduce_samples, FMU_UNITS)
@@ -96,8 +98,6 @@ def _plots(result, out: Path, truth) -> dict:
     table, trials = result["table"], result["trials"]
     alphas = np.unique(table["alpha_deg"])
     figs = {}
-
-    plt = plotstyle.pyplot()
 
     def save(fig, name, caption):
         fig.tight_layout()
