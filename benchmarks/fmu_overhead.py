@@ -145,7 +145,8 @@ def worker(fmus, noops, backend):
         f.terminate(); f.freeInstance()
         out[n] = r
     if backend == "numba":
-        out["threads"] = threads(fmus[200 if 200 in fmus else min(fmus)], 200 if 200 in fmus else min(fmus))
+        tn = 200 if 200 in fmus else min(fmus)
+        out["threads"] = threads(fmus[tn], tn)
     print("@@" + json.dumps(out), flush=True)
     sys.stdout.flush()
     os._exit(0)     # an FMU process may abort at exit (pythonfmu, SPEC 8): the result is out
@@ -194,13 +195,19 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="n = 20 and 1000, 2 rounds, no file")
+    ap.add_argument("--ns", help="comma-separated link counts (default: all)")
+    ap.add_argument("--window", type=int, help="timed steps per n (default: per-n table)")
+    ap.add_argument("--out", type=Path, default=Path(__file__).with_name("fmu_overhead.md"))
     ap.add_argument("--worker", nargs=2, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.worker:
         spec = json.loads(Path(a.worker[1]).read_text())
+        WINDOW.update({int(k): v for k, v in spec["window"].items()})
         return worker({int(k): v for k, v in spec["fmus"].items()},
                       {int(k): v for k, v in spec["noops"].items()}, a.worker[0])
-    ns = (20, 1000) if a.quick else NS
+    ns = (20, 1000) if a.quick else tuple(int(x) for x in a.ns.split(",")) if a.ns else NS
+    if a.window:
+        WINDOW.update({n: a.window for n in ns})
     rounds = 2 if a.quick else a.rounds
     sys.path.insert(0, str(ROOT))
     import build_fmu
@@ -217,7 +224,7 @@ def main(argv=None):
         (d / "fmu_overhead_noop.py").write_text(NOOP_SRC.format(n_out=n_out))
         noops[n] = str(FmuBuilder.build_FMU(d / "fmu_overhead_noop.py", dest=d / "FmuOverheadNoOp.fmu"))
     spec = tmp / "spec.json"
-    spec.write_text(json.dumps({"fmus": fmus, "noops": noops}))
+    spec.write_text(json.dumps({"fmus": fmus, "noops": noops, "window": WINDOW}))
     load0 = load()
     res = {}
     for r in range(rounds):
@@ -238,7 +245,8 @@ def main(argv=None):
              f"Load average (1, 5, 15 min): {load0} at the start, {load()} at the end — this 2-core machine is "
              "shared by eight sessions today: absolute times are inflated and noisy, the ratios are "
              "measured side by side (alternated child processes).", "",
-             f"`python benchmarks/fmu_overhead.py --rounds {rounds}` — setReal(v_proximal) + doStep(1 ms) + "
+             f"`python benchmarks/fmu_overhead.py --rounds {rounds}"
+             + (f" --ns {a.ns}" if a.ns else "") + (f" --window {a.window}" if a.window else "") + "` — setReal(v_proximal) + doStep(1 ms) + "
              f"getReal(tip.x, tip.y, proximal.F_x), paper scenario ET 12°, x_bend = n l; {WARMUP} steps "
              "untimed from a fresh instance, then " + ", ".join(str(WINDOW[n]) for n in ns)
              + f" timed steps for n = {', '.join(map(str, ns))}; {rounds} rounds. µs per step, min / median "
@@ -277,12 +285,12 @@ def main(argv=None):
                        f"machine), target <= {goal * 1e6:.0f} µs: "
                        + ("met" if c <= goal else f"NOT met, {c / goal:.2f}x the target (CPU)"))
     lines += ["", "## Targets (issue 12)", "", *tgt,
-              f"- FMU overhead (stubbed) vs the no-op floor at n = 20: {cpu_med[20, 'stubbed'] / cpu_med[20, 'no-op']:.1f}x CPU "
-              "(target <= 2x; the face's lean buffers are the binary helper's part)", ""]
+              *([f"- FMU overhead (stubbed) vs the no-op floor at n = 20: {cpu_med[20, 'stubbed'] / cpu_med[20, 'no-op']:.1f}x CPU "
+                 "(target <= 2x; the face's lean buffers are the binary helper's part)"] if 20 in ns else []), ""]
     text = "\n".join(lines) + "\n"
     print(text)
     if not a.quick:
-        Path(__file__).with_name("fmu_overhead.md").write_text(text)
+        a.out.write_text(text)
     sys.stdout.flush()
     os._exit(0)
 

@@ -106,7 +106,8 @@ def test_fmu_carries_the_physics_package_as_in_the_tree(fmu, tmp_path):
     match, mismatch, errors = filecmp.cmpfiles(src, tmp_path / "resources" / "catheter_physics",
                                               ours, shallow=False)
     assert mismatch == [] and errors == []
-    assert (tmp_path / "resources" / "requirements.txt").read_text().split() == ["numpy", "scipy"]
+    reqs = (tmp_path / "resources" / "requirements.txt").read_text().splitlines()
+    assert [r.split("#")[0].strip() for r in reqs] == ["numpy", "numba", "scipy"]
 
 
 def test_spec7_variables(md):

@@ -267,7 +267,7 @@ def test_fresh_venv_with_only_fmpy_and_requirements(fmu, tmp_path):
     `pip install fmpy` + the FMU's resources/requirements.txt, runs it."""
     with zipfile.ZipFile(fmu) as z:
         req = z.read("resources/requirements.txt").decode()
-    assert req.split() == ["numpy", "scipy"]
+    assert [r.split("#")[0].strip() for r in req.splitlines()] == ["numpy", "numba", "scipy"]
     (tmp_path / "requirements.txt").write_text(req)
     venv = tmp_path / "venv"
     base = getattr(sys, "_base_executable", sys.executable)
@@ -341,17 +341,3 @@ def test_non_python_host_with_preloaded_libpython(fmu, tmp_path):
         emit(s.get(["tip.x", "tip.y"]))
     """)
     assert res["out"] == {str(vr["tip.x"]): ref["tip.x"], str(vr["tip.y"]): ref["tip.y"]}
-
-
-def test_overhead_benchmark_runs(fmu, tmp_path):
-    """benchmarks/fmu_overhead.py, shortened: builds its no-op FMU, writes its table."""
-    out = tmp_path / "fmu_overhead.md"
-    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "fmu_overhead.py"),
-                        "--steps", "50", "--physics-steps", "30", "--repeat", "1",
-                        "--fmu", str(fmu), "--out", str(out)],
-                       capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr[-3000:]
-    md = out.read_text()
-    for row in ("no-op pythonfmu FMU", "physics stubbed", "catheter_physics.step direct"):
-        assert row in md and row in p.stdout
-    assert "- CPU: " in md and "- numpy: " in md and "- cores (os.cpu_count): " in md

@@ -51,8 +51,10 @@ _instances = {}   # id(model) -> (weakref to the model, Compiled or None)
 
 def compiled_for(model):
     """The compiled step for `model` (a kernel.compiled.Compiled, made once per model), or
-    None where the numpy reference runs: numba off or missing (BACKEND), or parameters
-    the kernel does not implement (logged once per model, with the reason)."""
+    None where the numpy reference runs: numba off or missing (BACKEND), parameters the
+    kernel does not implement, or numba failing to compile or load (logged once per
+    model, with the reason). One instance per model object: its buffers are not for
+    stepping one model from two threads at once (each FMU instance builds its own)."""
     key = id(model)
     entry = _instances.get(key)
     if entry is not None and entry[0]() is model:
@@ -61,9 +63,14 @@ def compiled_for(model):
     if BACKEND == "numba":
         from .compiled import Compiled, unsupported
         why = unsupported(model.p)
-        if why:
-            log.warning("physics kernel: this model runs on the numpy reference: %s", why)
+        if why:   # the explicit solver was asked for; anything else is a gap of the kernel
+            (log.info if model.p.solver != "implicit" else log.warning)(
+                "physics kernel: this model runs on the numpy reference: %s", why)
         else:
-            inst = Compiled(model)
+            try:
+                inst = Compiled(model)
+            except Exception as e:   # numba present but unusable here: say so, run numpy
+                log.error("physics kernel: numba failed (%s: %s); this model runs on the numpy "
+                          "reference", type(e).__name__, e)
     _instances[key] = (weakref.ref(model, lambda _, key=key: _instances.pop(key, None)), inst)
     return inst
