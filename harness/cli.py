@@ -18,6 +18,7 @@ Exit codes:
   2  bad input: a usage error, a bad scenario/sweep/trial file, an unknown name, a missing
      file or FMU
   3  an optional dependency is missing (the message names the extra to install)
+  130 interrupted (Ctrl-C)
 """
 from __future__ import annotations
 
@@ -33,11 +34,11 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_MISSING = 0, 1, 2, 3
 # optional packages -> the extra that installs them (pyproject.toml)
 EXTRA_OF_MODULE = {"matplotlib": "plots", "PIL": "plots", "libcosimpy": "cosim",
                    "dask": "sweep", "distributed": "sweep", "pyarrow": "sweep"}
-# exception classes meaning "bad input" (exit 2), by module: looked up only in modules
-# that the command imported, so that this module imports nothing heavy
+# exception classes meaning "bad input" (exit 2) and "a run failed" (exit 1), by module:
+# looked up only in modules that the command imported, so that this one imports nothing
 USER_ERRORS = {"harness.scenario": ["ScenarioError"], "harness.sweep.spec": ["SweepError"],
-               "harness.simulate": ["SimulationError"], "harness.trials": ["TrialDataError"],
-               "harness.cosim.engines": ["EngineFailed"]}
+               "harness.simulate": ["SimulationError"], "harness.trials": ["TrialDataError"]}
+RUN_ERRORS = {"harness.cosim.engines": ["EngineFailed"], "harness.child": ["ChildFailed"]}
 
 
 class UsageError(ValueError):
@@ -157,12 +158,15 @@ def _args_identify(p) -> None:
                    help="contact radius R_c for Eq. 11, mm (default 0.5, the ball)")
     p.add_argument("--d-window", type=float, default=D_WINDOW_MM, metavar="MM",
                    help="max d_n, d_t also up to this descent y, mm (Figs. 10-11: 0.2)")
+    p.add_argument("--method", choices=("eiv", "ls"), default="eiv",
+                   help="eiv: errors-in-variables reduction (default); ls: the earlier "
+                        "least-squares one")
 
 
 def cmd_identify(a) -> int:
     from . import identify, identify_report
 
-    result = identify.identify(a.trials_dir, a.d_window)
+    result = identify.identify(a.trials_dir, a.d_window, a.method)
     paths_ = identify.write_outputs(result, a.out, a.E, a.R_c)
     paths_["report"] = identify_report.write_report(result, a.out, a.E, a.R_c)
     k, s, d = result["K_v"], result["mu_s"], result["mu_d"]
@@ -170,11 +174,47 @@ def cmd_identify(a) -> int:
           f"rms residual {k['rms_N']:.3g} N); Eq. 11: "
           f"{identify.hertz_K_v(a.E, a.R_c):.4g} N/mm^1.5")
     for name, f in (("mu_s", s), ("mu_d", d)):
-        print(f"{name} = {f['a']:.4g} + ({f['b_per_deg']:.4g})*alpha_deg  ({f['n']} trials)")
+        if "error" in f:
+            print(f"{name}: not identified: {f['error']}")
+            continue
+        print(f"{name} = {f['a']:.4g} + ({f['b_per_deg']:.4g})*alpha_deg  ({f['n']} trials; "
+              f"intercept 95% CI {f['ci_a'][0]:.4g}..{f['ci_a'][1]:.4g})")
     for r in result["table"][~result["table"]["slides"]]:
         print(f"never slides: {r['file']} (alpha {r['alpha_deg']:g}): mu_s >= {r['mu_max']:.4g}")
     for p in paths_.values():
         print(f"wrote {p}")
+    return EXIT_OK
+
+
+def _args_identify_coverage(p) -> None:
+    from .coverage import DEFAULT_SEED
+
+    p.add_argument("--datasets", type=int, required=True, help="datasets per noise model (>= 2)")
+    p.add_argument("--out", required=True, type=Path,
+                   help="output folder (report.md, summary.json, datasets.csv, plots)")
+    p.add_argument("--seed", type=int, default=DEFAULT_SEED,
+                   help=f"base noise seed (default {DEFAULT_SEED})")
+    p.add_argument("--boot", type=int, default=499,
+                   help="bootstrap resamples per K_v interval (default 499)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+
+
+def cmd_identify_coverage(a) -> int:
+    from . import coverage
+
+    if a.datasets < 2 or a.boot < 2 or a.workers < 1:
+        raise UsageError("--datasets and --boot must be >= 2, --workers >= 1")
+    command = (f"python -m harness identify-coverage --datasets {a.datasets} --out {a.out}"
+               + (f" --seed {a.seed}" if a.seed != coverage.DEFAULT_SEED else "")
+               + (f" --boot {a.boot}" if a.boot != 499 else "")
+               + (f" --workers {a.workers}" if a.workers != 2 else ""))
+    path, summary = coverage.study(a.datasets, a.out, command, a.seed, a.boot, a.workers)
+    for r in summary:
+        if r["param"] in ("K_v", "mu_d_a"):
+            print(f"{r['model']:>20} {r['method']:>4} {r['param']:>7}: bias "
+                  f"{100 * r['bias_rel']:+.3f} %, coverage {100 * r['coverage']:.1f} ± "
+                  f"{100 * r['coverage_mc']:.1f} %")
+    print(f"wrote {path}")
     return EXIT_OK
 
 
@@ -371,6 +411,9 @@ COMMANDS = {
                  "plots", _args_identify, cmd_identify),
     "apparatus": ("virtual friction apparatus: write synthetic trials for identify", None,
                   _args_apparatus, cmd_apparatus),
+    "identify-coverage": ("coverage study of identify's estimates and confidence intervals on "
+                          "virtual-apparatus datasets (bias, RMSE, coverage; both methods)",
+                          "plots", _args_identify_coverage, cmd_identify_coverage),
     "crosscheck": ("write the FMI cross-check layout for the FMU and validate it with fmpy",
                    None, _args_crosscheck, cmd_crosscheck),
     "cosim": ("co-simulate CatheterVessel with its insertion drive (SSP; libcosim and fmpy): "
@@ -405,9 +448,9 @@ def build_parser(prog: str = "catheter-vessel", only: str | None = None) -> argp
     return parser
 
 
-def _user_error_types() -> tuple:
-    types = [UsageError]
-    for mod, names in USER_ERRORS.items():
+def _error_types(table: dict, *extra) -> tuple:
+    types = list(extra)
+    for mod, names in table.items():
         m = sys.modules.get(mod)
         types += [getattr(m, n) for n in names if m is not None and hasattr(m, n)]
     return tuple(types)
@@ -452,9 +495,12 @@ def main(argv=None, prog: str | None = None) -> int:
         _error("interrupted")
         return 130
     except Exception as e:
-        if isinstance(e, _user_error_types()):
+        if isinstance(e, _error_types(USER_ERRORS, UsageError)):
             _error(str(e))
             return EXIT_USAGE
+        if isinstance(e, _error_types(RUN_ERRORS)):
+            _error(str(e))
+            return EXIT_FAILED
         raise
 
 

@@ -4,8 +4,9 @@ and mixed communication step sizes, rollback with another input, serialized stat
 across processes, determinism across processes, many instances, instantiate/free
 memory, hard runs, and a hypothesis fuzz of input sequences through one instance.
 
-Counts and measured figures go to docs/reliability.json (`python -m harness
-reliability` renders docs/reliability.md from it)."""
+Counts and measured figures are recorded (harness.reliability.record) only when
+`python -m harness.reliability --out DIR` runs these tests; a plain test run writes
+nothing."""
 import json
 import math
 import os
@@ -18,23 +19,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fmu_util import ROOT, TESTS, built_fmu, run_py
+from harness.reliability import record   # no-op unless `python -m harness.reliability`
 
-RELIABILITY = ROOT / "docs" / "reliability.json"
 N = 20
 SCALARS = ["tip.x", "tip.y", "tip.angle", "proximal.x", "proximal.F_x", "contact.F_n",
            "contact.F_t", "contact.count", "contact.max_penetration"]
 DEG = math.pi / 180
-
-
-def record(section: str, data: dict) -> None:
-    """Merge one test's counts/figures into docs/reliability.json."""
-    try:
-        doc = json.loads(RELIABILITY.read_text())
-    except (OSError, ValueError):
-        doc = {}
-    doc[section] = data
-    RELIABILITY.parent.mkdir(exist_ok=True)
-    RELIABILITY.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
 
 
 # Child-side helpers, prepended to every child script.
@@ -106,7 +96,8 @@ def bad_runs(fmu):
     """Bad inputs set while stepping: the step is refused (discard/error) with a log
     message naming variable and value, outputs stay finite and unchanged, setFMUstate
     rolls back and the run continues. Bad inputs and parameters set in initialization
-    mode: refused at exitInitializationMode or the first doStep, reset + good value runs."""
+    mode: exitInitializationMode refuses (fmi2Error, the instance stays in
+    Initialization Mode, where doStep is an error too), reset + good value runs."""
     return child(f"""
         fmu = {str(fmu)!r}
         ud = extract(fmu)
@@ -132,7 +123,7 @@ def bad_runs(fmu):
                                       after_rollback=rc2))
         for k, (name, x) in enumerate({BAD_INPUTS + BAD_PARAMS + BAD_INTS!r}):
             b = Slave(fmu, unzip_dir=ud, initialize=False, instance_name=f"b{{k}}")
-            pre = finite(b.get(all_outputs(b)))     # before initialization
+            pre = call(b.get, all_outputs(b))       # before initialization: not allowed
             b.fmu.setupExperiment(startTime=0.0)
             b.fmu.enterInitializationMode()
             sr = call(b.set, {{name: x}})
@@ -165,7 +156,7 @@ def test_bad_values_rejected_with_message_never_fatal(bad_runs):
             fails.append(("stepping", c))
     for c in res["init"]:
         statuses = (c["set"], c["exit_init"], c["step"])
-        refused = any(x in (2, 3) for x in statuses)
+        refused = c["exit_init"] == 3 and c["step"] == 3
         if not (refused and 4 not in statuses and c["after_reset"] == [0, 0]
                 and _named(c["msgs"], c["name"], c["x"])):
             fails.append(("initialization", c))
@@ -179,9 +170,12 @@ def test_bad_values_rejected_with_message_never_fatal(bad_runs):
 def test_outputs_finite_after_refused_initialization(bad_runs):
     """Was a bug (every Real output NaN after a refused initialization, and before
     initialization). Now the outputs read those of the start-value model at t = 0
-    (straight catheter, tip at n l, base at 0), while doStep keeps refusing."""
+    (straight catheter, tip at n l, base at 0), while doStep keeps refusing; before
+    initialization a get is refused (fmi2Error: FMI 2.0 allows it from Initialization
+    Mode on)."""
     init = bad_runs["init"]
-    nan_cases = [(c["name"], c["x"]) for c in init if not (c["finite"] and c["pre_finite"])]
+    assert {c["pre_finite"] for c in init} == {3}   # get before initialization: fmi2Error
+    nan_cases = [(c["name"], c["x"]) for c in init if not c["finite"]]
     assert nan_cases == [], f"{len(nan_cases)} cases with NaN outputs: {nan_cases[:5]}"
     for c in init:
         if c["step"] in (2, 3):                   # refused at doStep: refused again
@@ -190,7 +184,7 @@ def test_outputs_finite_after_refused_initialization(bad_runs):
                                  "contact.count": 0}, c
     assert sum(c["step"] in (2, 3) for c in init) > 50
     record("refused_initialization", {
-        "cases": len(init), "finite_outputs": sum(c["finite"] and c["pre_finite"] for c in init),
+        "cases": len(init), "finite_outputs": sum(c["finite"] for c in init),
         "refused_at_doStep": sum(c["step"] in (2, 3) for c in init)})
 
 
@@ -475,7 +469,6 @@ for line in sys.stdin:
         r["msgs"] = [m for lv, m in s.log[n0:] if lv >= 2]
         res.append(r)
     sys.stdout.write("@@FUZZ@@" + json.dumps(res) + "\\n"); sys.stdout.flush()
-os._exit(0)
 """
 DEFAULTS = {"v_proximal": 1e-3, "vessel.K_v": 1e6, "vessel.mu_s0": 0.08, "vessel.mu_d0": 0.04,
             "vessel.mu_s_slope": 0.0, "vessel.mu_d_slope": 0.0}
