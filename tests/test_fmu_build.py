@@ -115,7 +115,8 @@ def test_fmu_carries_the_physics_package_as_in_the_tree(fmu, tmp_path):
     assert sorted(p.name for p in shipped.glob("*.py")) == ours
     match, mismatch, errors = filecmp.cmpfiles(src, shipped, ours, shallow=False)
     assert mismatch == [] and errors == []
-    assert (tmp_path / "resources" / "requirements.txt").read_text().split() == ["numpy", "scipy"]
+    reqs = (tmp_path / "resources" / "requirements.txt").read_text().splitlines()
+    assert [r.split("#")[0].strip() for r in reqs] == ["numpy", "numba", "scipy"]
 
 
 def test_documented_variables(md):
