@@ -82,7 +82,7 @@ def test_zero_pivot_is_reported_like_lapack():
 
 
 def test_newton_matrices_of_the_implicit_solver():
-    """The matrices the numpy reference really factors (bend, line contact, static
+    """The matrices the numpy reference really factors (filleted bend, static
     multipliers)."""
     import catheter_physics as cp
     from catheter_physics.solvers import implicit
@@ -95,7 +95,7 @@ def test_newton_matrices_of_the_implicit_solver():
 
     implicit.solve_banded = spy
     try:
-        model = cp.build_model(cp.Params(n_links=20, alpha=0.21, contact_model=2))
+        model = cp.build_model(cp.Params(n_links=20, alpha=0.21, fillet_radius=2e-4))
         s = cp.initial_state(model)
         for _ in range(300):
             s = implicit.advance(model, s, cp.Inputs(K_v=32 * cp.N_PER_MM15), 1e-3)
