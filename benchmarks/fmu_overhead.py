@@ -7,11 +7,13 @@ Each step is what a master does: setReal(v_proximal) + doStep(1 ms) + getReal(3 
 tip.x, tip.y, proximal.F_x), paper scenario (Table 1 catheter, ET set, alpha = 12 deg,
 x_bend = n l) for n = 20 ... 1000, from a fresh instance: 50 steps untimed, then a timed
 window. Rows per n:
-  no-op        a pythonfmu FMU with as many Real outputs as CatheterVessel at that n, whose
-               do_step does nothing (the floor; built here)
-  stubbed      CatheterVessel with catheter_physics.step replaced by a stub returning a
-               fixed result (the FMU shares the host's Python modules): what the face and
-               the binary layer add above the floor
+  no-op        a pythonfmu slave with as many Real outputs as CatheterVessel at that n, whose
+               do_step does nothing, built by build_fmu.build: the product's own binary
+               layer (fmu_src/binary): the floor
+  no-op, pythonfmu binary   the same slave on pythonfmu's own binary, for reference
+  stubbed      CatheterVessel with its catheter_physics.step replaced by a stub returning a
+               fixed result (the FMU runs in the host's Python; its modules are found in
+               sys.modules): what the face and the binary layer add above the floor
   numpy        CatheterVessel, CATHETER_VESSEL_KERNEL=numpy (the reference)
   numba        CatheterVessel, the compiled kernel
 The numpy and numba rows need separate processes (the switch is read once per process):
@@ -19,8 +21,6 @@ child processes, alternated per round; each child measures no-op/stubbed/product
 in turn. The table gives the min and median over rounds of the CPU and wall time per
 step, the real-time factor, the kernel's p99 and maximum step, and two instances stepped
 from two threads against one thread. Writes fmu_overhead.md with the machine and load.
-Binary layer: pythonfmu's own, for the product and the floor alike (the project's own C
-layer is not in main yet).
 """
 from __future__ import annotations
 
@@ -61,6 +61,10 @@ class FmuOverheadNoOp(Fmi2Slave):
             setattr(self, f"y{{i}}", 0.0)
             self.register_variable(Real(f"y{{i}}", causality=Fmi2Causality.output,
                                         variability=Fmi2Variability.continuous))
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        # the project's C layer passes only the arguments the master set
+        pass
 
     def do_step(self, current_time, step_size):
         return True
@@ -118,26 +122,35 @@ def worker(fmus, noops, backend):
     """One round in this process (backend: its CATHETER_VESSEL_KERNEL): per n, the no-op
     FMU, the stubbed FMU (numba child only) and the product. Prints JSON."""
     sys.path.insert(0, str(ROOT / "fmu_src"))
-    import catheter_physics as cp   # before the FMU: the FMU then shares this module
+    import catheter_physics as cp   # the host's copy (the FMU loads its own, renamed)
     out = {}
     for n, path in fmus.items():
         start = start_values(n)
         r = {}
         if backend == "numba":
-            nf, nvr, _ = open_fmu(noops[n])
-            r["no-op"] = measure(nf, nvr["u"], [nvr["y0"], nvr["y1"], nvr["y2"]], n)
-            nf.terminate(); nf.freeInstance()
-            params, inputs = cp.apply(cp.Params(n_links=n), cp.Inputs(), start)
-            model = cp.build_model(params)
-            fixed = cp.step(model, cp.initial_state(model), inputs, 1e-3)
-            real = cp.step
-            cp.step = lambda model, state, inputs, dt: fixed
+            for key, path_ in (("no-op", noops[n]), ("no-op, pythonfmu binary", noops[str(n) + "py"])):
+                nf, nvr, _ = open_fmu(path_)
+                r[key] = measure(nf, nvr["u"], [nvr["y0"], nvr["y1"], nvr["y2"]], n)
+                nf.terminate(); nf.freeInstance()
+            # the FMU's own copy of the physics (build_fmu gives its modules names unique to
+            # the build): stub its step, with a result made by that copy
+            f, vr, _ = open_fmu(path, start)
+            copies = [m for k, m in list(sys.modules.items())
+                      if k.startswith("catheter_physics") and "." not in k and hasattr(m, "step")]
+            stubbed = []
+            for phys in copies:
+                params, inputs = phys.apply(phys.Params(n_links=n), phys.Inputs(),
+                                            {k: v for k, v in start.items() if k in phys.NAMES})
+                model = phys.build_model(params)
+                fixed = phys.step(model, phys.initial_state(model), inputs, 1e-3)
+                stubbed.append((phys, phys.step))
+                phys.step = (lambda fixed: lambda model, state, inputs, dt: fixed)(fixed)
             try:
-                f, vr, _ = open_fmu(path, start)
                 r["stubbed"] = measure(f, vr["v_proximal"], [vr[x] for x in THREE], n)
-                f.terminate(); f.freeInstance()
             finally:
-                cp.step = real
+                for phys, real in stubbed:
+                    phys.step = real
+            f.terminate(); f.freeInstance()
         f, vr, _ = open_fmu(path, start)
         per = []
         r[backend] = measure(f, vr["v_proximal"], [vr[x] for x in THREE], n, per)
@@ -204,7 +217,7 @@ def main(argv=None):
         spec = json.loads(Path(a.worker[1]).read_text())
         WINDOW.update({int(k): v for k, v in spec["window"].items()})
         return worker({int(k): v for k, v in spec["fmus"].items()},
-                      {int(k): v for k, v in spec["noops"].items()}, a.worker[0])
+                      {(int(k) if k.isdigit() else k): v for k, v in spec["noops"].items()}, a.worker[0])
     ns = (20, 1000) if a.quick else tuple(int(x) for x in a.ns.split(",")) if a.ns else NS
     if a.window:
         WINDOW.update({n: a.window for n in ns})
@@ -222,7 +235,8 @@ def main(argv=None):
         d = tmp / f"noop{n}"
         d.mkdir()
         (d / "fmu_overhead_noop.py").write_text(NOOP_SRC.format(n_out=n_out))
-        noops[n] = str(FmuBuilder.build_FMU(d / "fmu_overhead_noop.py", dest=d / "FmuOverheadNoOp.fmu"))
+        noops[n] = str(build_fmu.build(d / "fmu_overhead_noop.py", [], d / "FmuOverheadNoOp.fmu"))
+        noops[str(n) + "py"] = str(FmuBuilder.build_FMU(d / "fmu_overhead_noop.py", dest=d / "py" / "FmuOverheadNoOp.fmu"))
     spec = tmp / "spec.json"
     spec.write_text(json.dumps({"fmus": fmus, "noops": noops, "window": WINDOW}))
     load0 = load()
@@ -257,7 +271,7 @@ def main(argv=None):
     for n in ns:
         row = res[str(n)]
         floor = med(x[0] for x in row["no-op"])
-        for k in ("no-op", "stubbed", "numpy", "numba"):
+        for k in ("no-op", "no-op, pythonfmu binary", "stubbed", "numpy", "numba"):
             cpu = [x[0] for x in row[k]]
             wall = [x[1] for x in row[k]]
             summary[n, k] = med(wall)

@@ -52,20 +52,24 @@ class _Target(registry.CPUTarget):
         return typing.Context()
 
 
-class CPU(target_extension.CPU):
-    """numba's CPU target, under its own name: every CPU overload applies to it."""
+if NAME in target_extension.target_registry:
+    # a second copy of this package in the process (e.g. an FMU's resources/ next to the
+    # installed one): numba's registries are process-wide, so share the first copy's target
+    CPU = target_extension.target_registry[NAME]
+    Dispatcher = target_extension.dispatcher_registry[CPU]
+    _target = Dispatcher.targetdescr
+else:
+    class CPU(target_extension.CPU):
+        """numba's CPU target, under its own name: every CPU overload applies to it."""
 
+    _target = _Target(NAME)
 
-_target = _Target(NAME)
+    class Dispatcher(dispatcher.Dispatcher):
+        targetdescr = _target
 
-
-class Dispatcher(dispatcher.Dispatcher):
-    targetdescr = _target
-
-
-target_extension.target_registry[NAME] = CPU
-target_extension.dispatcher_registry[CPU] = Dispatcher
-target_extension.jit_registry[CPU] = functools.partial(numba.jit, _target=NAME)
+    target_extension.target_registry[NAME] = CPU
+    target_extension.dispatcher_registry[CPU] = Dispatcher
+    target_extension.jit_registry[CPU] = functools.partial(numba.jit, _target=NAME)
 
 
 FUNCTIONS = []   # every kernel function, in definition order (cache.py compiles them)
