@@ -43,6 +43,7 @@ class Target:
     config_file: str                 # resources/<config_file>: the build settings (JSON)
     requirements: list = field(default_factory=list)  # resources/requirements.txt
     default_out: Path = None
+    numba_cache: bool = False        # ship the numba kernel's cache (resources/numba_cache)
 
 
 TARGETS = {
@@ -52,6 +53,7 @@ TARGETS = {
         config_file="catheter_vessel_build.json",
         requirements=["numpy", "numba", "scipy  # only for the numpy reference path (no numba, or CATHETER_VESSEL_KERNEL=numpy)"],
         default_out=ROOT / "build" / "CatheterVessel.fmu",
+        numba_cache=True,
     ),
     "CatheterDrive": Target(  # issue 7: the insertion stage (python build_fmu.py --drive)
         script=FMU_SRC / "catheter_drive_fmu.py",
@@ -70,11 +72,14 @@ TARGETS = {
 }
 
 
-def build(script, project_files, out, extra_resources: dict | None = None) -> Path:
+def build(script, project_files, out, extra_resources: dict | None = None,
+          numba_cache: bool = False) -> Path:
     """Build an FMU with pythonfmu from `script` (the slave module), `project_files`
     (modules/packages it imports; packages are copied without caches) and
     `extra_resources` ({file name in resources/: text}, e.g. build settings and
-    requirements.txt). Returns the path written."""
+    requirements.txt); with `numba_cache`, the kernel's compiled cache in
+    resources/numba_cache (catheter_physics.kernel.build_cache). Returns the path
+    written, with the project's binary layer (binary_layer)."""
     from pythonfmu.builder import FmuBuilder
 
     script, out = Path(script), Path(out)
@@ -93,6 +98,8 @@ def build(script, project_files, out, extra_resources: dict | None = None) -> Pa
         for name, text in (extra_resources or {}).items():
             (stage / name).write_text(text)
             files.append(stage / name)
+        if numba_cache:
+            files += kernel_cache(stage / "numba_cache")
         # pythonfmu imports the script by its module name: don't let a stale import of
         # the same name (an earlier build in this process) stand in for it
         sys.modules.pop(script.stem, None)
@@ -214,7 +221,8 @@ def binary_layer(fmu: Path) -> None:
         entries = {i.filename: z.read(i) for i in z.infolist() if not i.is_dir()}
     root = ET.fromstring(entries["modelDescription.xml"])
     model_id = root.find("CoSimulation").get("modelIdentifier")
-    req = entries.get("resources/requirements.txt", b"").decode().split()
+    req = [r for r in (ln.split("#")[0].strip() for ln in
+                       entries.get("resources/requirements.txt", b"").decode().splitlines()) if r]
     root.set("description", (root.get("description", "") + (
         f". Runtime: Python {sys.version_info[0]}.{sys.version_info[1]} as a shared library "
         f"(libpython: the FMU finds and starts it; CATHETER_FMU_PYTHON=/path/to/python3 "
@@ -259,13 +267,29 @@ def binary_layer(fmu: Path) -> None:
             z.writestr(name, out[name])
 
 
+def kernel_cache(dest: Path) -> list:
+    """[dest] with the numba kernel's cache built in it (the same sources as the FMU's:
+    the cache keys on file names and contents, not on the package name, which
+    binary_layer makes unique), or [] with a warning where it cannot be built (numba
+    missing, a kernel error: the FMU then compiles at its first step, or runs numpy)."""
+    try:
+        from catheter_physics.kernel import build_cache
+        build_cache(dest)
+    except Exception as exc:   # the FMU still runs: compiled at its first step, or numpy
+        print(f"warning: no numba kernel cache in the FMU ({type(exc).__name__}: {exc})",
+              file=sys.stderr)
+        return []
+    return [dest]
+
+
 def build_target(name: str, out=None, config: dict | None = None,
                  resources: dict | None = None) -> Path:
     t = TARGETS[name]
     extra = {t.config_file: json.dumps(config or {}, indent=1, sort_keys=True) + "\n"}
     if t.requirements:
         extra["requirements.txt"] = "\n".join(t.requirements) + "\n"
-    return build(t.script, t.project_files, out or t.default_out, {**extra, **(resources or {})})
+    return build(t.script, t.project_files, out or t.default_out, {**extra, **(resources or {})},
+                 t.numba_cache)
 
 
 def build_catheter_vessel(n_links: int = 20, out=None, vessel=None) -> Path:
