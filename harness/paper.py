@@ -272,8 +272,11 @@ def inertia_rows(res: dict) -> list[dict]:
         k = len(E["t"])
         dist = np.hypot(*(E["tip"] - I["tip"][:k]).T)
         j = int(np.argmax(dist))
+        dy = E["tip"][:, 1] - I["tip"][:k, 1]
+        spec = np.abs(np.fft.rfft(dy - dy.mean()))
+        ring = float(np.fft.rfftfreq(k, 1e-3)[1 + int(np.argmax(spec[1:]))]) if k > 8 else math.nan
         rows.append({"case": label, "density": rho, "substep": h, "window": float(E["t"][-1]),
-                     "diverged": E["diverged"],
+                     "diverged": E["diverged"], "ring_hz": ring,
                      "d_end_m": float(dist[-1]), "d_max_m": float(dist[j]), "t_max": float(E["t"][j]),
                      "F_x_impl": float(I["F_x"][k - 1]), "F_x_expl": float(E["F_x"][-1]),
                      "seconds": E["seconds"], "ref": i, "run": e})
@@ -533,18 +536,20 @@ def _inertia_section(inertia) -> list[str]:
         "joints ring √1000 × slower): "
         f"sets {', '.join(c['sets'])} at α = {', '.join(map(str, c['alphas']))}° over "
         f"0..{window:g} s with {c['substep'] * 1e6:g} µs sub-steps (a 0.4 s window, "
-        "`--inertia-window 0.4`, costs ~20 CPU minutes); {s_chk} {a_chk}° again at {h_chk * 1e6:g} µs "
+        f"`--inertia-window 0.4`, costs ~20 CPU minutes); {s_chk} {a_chk}° again at {h_chk * 1e6:g} µs "
         f"over {w_chk:g} s (the step's own effect); and at the baseline density "
         f"6.5e3 kg/m³ {s_b} {a_b}° over the first {w_b * 1e3:g} ms at {h_b * 1e6:g} µs "
         "(a 0.4 s run there costs ~3 h).", "",
         "![inertia](inertia.png)", "",
         _md_table(["case", "density (kg/m³)", "explicit sub-step (µs)", "window (s)",
                    "tip distance at the end (µm)", "largest tip distance (µm), at t (s)",
-                   "F_x implicit / explicit at the end (mN)", "explicit wall time (s)",
+                   "F_x implicit / explicit at the end (mN)",
+                   "main frequency of the tip y difference (Hz)", "explicit wall time (s)",
                    "diverged"],
                   [(r["case"], f"{r['density']:g}", f"{r['substep'] * 1e6:g}", f"{r['window']:g}",
                     f"{1e6 * r['d_end_m']:.3g}", f"{1e6 * r['d_max_m']:.3g} at {r['t_max']:.3g}",
-                    f"{1e3 * r['F_x_impl']:.4g} / {1e3 * r['F_x_expl']:.4g}", f"{r['seconds']:.0f}",
+                    f"{1e3 * r['F_x_impl']:.4g} / {1e3 * r['F_x_expl']:.4g}", f"{r['ring_hz']:.3g}",
+                    f"{r['seconds']:.0f}",
                     "no" if r["diverged"] is None else f"at t = {r['diverged']:.3g} s")
                    for r in rows]), "",
         f"Fig. 14's quantity, the ET − TT tip distance, at t = {window:g} s with and without "
@@ -554,7 +559,10 @@ def _inertia_section(inertia) -> list[str]:
                     f"{UM * (r['explicit_mm'] - r['implicit_mm']):.3g}") for r in f14]), "",
         f"What inertia changes: at 1 mm/s the tips with inertia stay within "
         f"{1e6 * worst['d_max_m']:.3g} µm of the quasi-static ones over 0..{window:g} s "
-        f"(largest in {worst['case']} at t = {worst['t_max']:.3g} s), and Fig. 14's "
+        f"(largest in {worst['case']} at t = {worst['t_max']:.3g} s); the difference "
+        "oscillates (the chain rings after the start, at "
+        + "/".join(f"{r['ring_hz']:.3g}" for r in main_rows) + " Hz in the four runs: "
+        "the inertia the quasi-static solver leaves out), and Fig. 14's "
         f"distances move by at most "
         f"{np.nanmax([abs(UM * (r['explicit_mm'] - r['implicit_mm'])) for r in f14]):.3g} µm, against "
         "the 0.076 mm the paper reports. The explicit runs also differ from the implicit "

@@ -198,7 +198,7 @@ def test_paper_report_on_two_alphas(tmp_path, fmu):
         data = (out / png).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 2000, png
     text = (out / "report.md").read_text()
-    assert "| K_v effect / mu effect, min(ET, EE)/TE (SPEC 6) | > 100 |" in text
+    assert "| K_v effect / mu effect, min(ET, EE)/TE (docs/model.md §6.1) | > 100 |" in text
     assert "**holds**" in text
     assert f"{rows['d_ET_mm'][0]:.4g}" in text
 

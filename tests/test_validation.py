@@ -10,10 +10,6 @@ import pytest
 
 from harness import validation as V
 
-needs_ei = pytest.mark.skipif(not V.available("catheter.EI"),
-                              reason="catheter.EI is not a model parameter yet")
-needs_line = pytest.mark.skipif(not V.available("contact.model", "contact.l_ref"),
-                                reason="the line contact model is not in the model yet")
 slow = pytest.mark.slow   # library runs of seconds each (no FMU)
 
 
@@ -78,7 +74,6 @@ def test_paper_chain_is_first_order_against_the_elastica():
 
 
 @slow
-@needs_ei
 def test_beam_stiffness_matches_the_elastica():
     rows = V.check_elastica(ns=(20, 40, 80), beam_stiffness=True)
     assert rows[-1]["error"] < 0.01
@@ -87,10 +82,11 @@ def test_beam_stiffness_matches_the_elastica():
 
 
 @slow
-@needs_ei
 def test_small_deflection_wall_force_is_beam_theory():
     rows = V.check_beam_force(ns=(80,), beam_stiffness=True)
     assert rows[0]["error"] < 0.01
+    # what is left is the wall's axial push (beam-column): with it, within 0.2 %
+    assert rows[0]["error_column"] < 0.002 and rows[0]["error_column"] < rows[0]["error"]
 
 
 @slow
@@ -124,7 +120,6 @@ def test_friction_cone(set_name, alpha):
 
 
 @slow
-@needs_line
 def test_line_contact_force_is_the_integral_along_the_link():
     # the model's 4 Gauss nodes per link against 128 here: per link within 0.1 % of the
     # total (the largest relative errors sit on the nearly unloaded links)
@@ -135,7 +130,6 @@ def test_line_contact_force_is_the_integral_along_the_link():
 
 
 @slow
-@needs_line
 def test_line_contact_energy_and_friction_work():
     (e,) = V.check_energy(hs=(1e-3,), fillets=(1e-3,), line=True)
     assert abs(e["residual_rel"]) < 1e-4
@@ -163,8 +157,6 @@ def test_paper_chain_does_not_converge_in_n():
 
 
 @pytest.mark.fmu
-@needs_ei
-@needs_line
 def test_with_a_fillet_line_contact_and_beam_stiffness_converge_through_the_fmu(tmp_path):
     # ET 15 deg, 0.4 s, 2 mm at n = 20..160, the kink rounded by 1 mm
     c = V.fmu_convergence("line, EI, 1 mm fillet", build_dir=tmp_path)
@@ -179,8 +171,6 @@ def test_with_a_fillet_line_contact_and_beam_stiffness_converge_through_the_fmu(
 
 
 @pytest.mark.fmu
-@needs_ei
-@needs_line
 @pytest.mark.xfail(strict=True, reason="issue 13's criterion at the paper's kink: proximal.F_x "
                    "is a sawtooth there (docs/validation.md section 8)")
 def test_line_contact_and_beam_stiffness_converge_at_the_kink_through_the_fmu(tmp_path):
