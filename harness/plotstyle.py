@@ -13,7 +13,7 @@ units with a real µ (`si_prefix`, `axis_label`, `format_si`).
     ax.set(xlabel=plotstyle.axis_label("t", "s"), ylabel=plotstyle.axis_label("tip y", unit))
     plotstyle.save(fig, out / "tip")                     # tip.png + tip.svg
 
-matplotlib is an optional dependency (the `harness` extra); `pyplot()` raises
+matplotlib is an optional dependency (the `plots` extra); `pyplot()` raises
 `MissingExtra` naming it when it is absent.
 """
 from __future__ import annotations
@@ -77,7 +77,7 @@ def pyplot():
     try:
         import matplotlib
     except ImportError:
-        raise MissingExtra("matplotlib", "harness") from None
+        raise MissingExtra("matplotlib", "plots") from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from cycler import cycler
@@ -133,7 +133,8 @@ def format_si(value: float, unit: str, digits: int = 3) -> str:
         return f"{value} {unit}".strip()
     if value == 0:
         return f"0 {unit}".strip()
-    if abs(value) < _PREFIXES[-1][0]:  # below the smallest prefix: plain exponent
+    if abs(value) < _PREFIXES[-1][0] or unit.startswith("kg"):
+        # below the smallest prefix, or kilogram-based (prefixes go on the gram): as it is
         return f"{value:.{digits}g} {unit}".strip()
     k, u = si_prefix(value, unit)
     return f"{value * k:.{digits}g} {u}".strip()

@@ -1,0 +1,76 @@
+"""The compiled path of the physics (numba), beside the numpy reference.
+
+Which one runs is decided once per process (`BACKEND`, with `REASON` saying why):
+numba when it is importable and not switched off with CATHETER_VESSEL_KERNEL=numpy;
+the numpy reference otherwise. Nothing falls back silently: the choice and its reason
+are logged (logger "catheter_physics.kernel": INFO when numba runs or numpy was asked
+for, WARNING when numba was wanted but cannot run).
+
+    target.py   the private generic-CPU numba target (the host's numba is left alone)
+    banded.py   banded LU factor and solve (LAPACK's dgbtf2/dgbtrs, no scipy)
+    cache.py    the shipped on-disk cache: build_cache(dest_dir) at FMU build time,
+                load() at run time
+    implicit.py the implicit step (solvers/implicit.py) compiled, into per-model buffers
+    compiled.py that step behind the reference's interface; compiled_for(model) below
+"""
+import logging
+import os
+import weakref
+
+log = logging.getLogger("catheter_physics.kernel")
+
+ENV = "CATHETER_VESSEL_KERNEL"     # "numpy": the reference; "numba" or unset: compiled
+
+
+def _choose():
+    want = os.environ.get(ENV, "").strip().lower()
+    if want == "numpy":
+        return "numpy", f"{ENV}=numpy"
+    if want not in ("", "numba"):
+        log.warning("%s=%r is not 'numba' or 'numpy'; taken as unset", ENV, want)
+    try:
+        import numba  # noqa: F401
+    except ImportError as e:
+        return "numpy", f"numba is not importable ({e})"
+    return "numba", "numba is importable" + (f" and {ENV}=numba" if want == "numba" else "")
+
+
+BACKEND, REASON = _choose()
+(log.warning if BACKEND == "numpy" and not REASON.startswith(ENV) else log.info)(
+    "physics kernel: %s (%s)", BACKEND, REASON)
+
+
+def build_cache(dest_dir):
+    """Compile the kernel for the generic CPU into dest_dir (cache.build_cache)."""
+    from .cache import build_cache as build
+    return build(dest_dir)
+
+
+_instances = {}   # id(model) -> (weakref to the model, Compiled or None)
+
+
+def compiled_for(model):
+    """The compiled step for `model` (a kernel.compiled.Compiled, made once per model), or
+    None where the numpy reference runs: numba off or missing (BACKEND), parameters the
+    kernel does not implement, or numba failing to compile or load (logged once per
+    model, with the reason). One instance per model object: its buffers are not for
+    stepping one model from two threads at once (each FMU instance builds its own)."""
+    key = id(model)
+    entry = _instances.get(key)
+    if entry is not None and entry[0]() is model:
+        return entry[1]
+    inst = None
+    if BACKEND == "numba":
+        from .compiled import Compiled, unsupported
+        why = unsupported(model.p)
+        if why:   # the explicit solver was asked for; anything else is a gap of the kernel
+            (log.info if model.p.solver != "implicit" else log.warning)(
+                "physics kernel: this model runs on the numpy reference: %s", why)
+        else:
+            try:
+                inst = Compiled(model)
+            except Exception as e:   # numba present but unusable here: say so, run numpy
+                log.error("physics kernel: numba failed (%s: %s); this model runs on the numpy "
+                          "reference", type(e).__name__, e)
+    _instances[key] = (weakref.ref(model, lambda _, key=key: _instances.pop(key, None)), inst)
+    return inst
