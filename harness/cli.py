@@ -197,11 +197,17 @@ def _args_identify_coverage(p) -> None:
     p.add_argument("--boot", type=int, default=499,
                    help="bootstrap resamples per K_v interval (default 499)")
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--report-only", action="store_true",
+                   help="rewrite report.md and the plots from OUT/datasets.csv (no new runs)")
 
 
 def cmd_identify_coverage(a) -> int:
     from . import coverage
 
+    if a.report_only:
+        path, _ = coverage.rerender(a.out)
+        print(f"wrote {path}")
+        return EXIT_OK
     if a.datasets < 2 or a.boot < 2 or a.workers < 1:
         raise UsageError("--datasets and --boot must be >= 2, --workers >= 1")
     command = (f"python -m harness identify-coverage --datasets {a.datasets} --out {a.out}"

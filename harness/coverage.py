@@ -144,8 +144,13 @@ def _plots(summary, res, out: Path) -> list[tuple[str, str]]:
     for ax, (k, plabel, *_) in zip(axes, PARAMS):
         for method in METHODS:
             rows = [r for r in summary if r["param"] == k and r["method"] == method]
-            ax.errorbar(x + (0.08 if method == "eiv" else -0.08), [r["coverage"] for r in rows],
+            none = np.array([r["failed"] == r["n"] for r in rows])     # not identified at all
+            xs = x + (0.08 if method == "eiv" else -0.08)
+            ax.errorbar(xs, np.where(none, np.nan, [r["coverage"] for r in rows]),
                         yerr=[1.96 * r["coverage_mc"] for r in rows], capsize=3, **style[method])
+            for xi in xs[none]:
+                ax.annotate("not\nidentified", (xi, 0.02), ha="center", va="bottom", fontsize=6.5,
+                            color=style[method]["color"])
         ax.axhline(0.95, color="k", lw=0.8)
         ax.axhline(0.90, color="k", lw=0.8, ls=":")
         ax.set_xticks(x, labels, rotation=45, ha="right", fontsize=7)
@@ -160,8 +165,9 @@ def _plots(summary, res, out: Path) -> list[tuple[str, str]]:
     for ax, (k, plabel, truth, *_) in zip(axes, (PARAMS[0], PARAMS[3])):
         for method in METHODS:
             rows = [r for r in summary if r["param"] == k and r["method"] == method]
-            data = [100 * (res[(res["model"] == m) & (res["method"] == method) & res["ok"]][k] / truth - 1)
-                    for m in range(len(MODELS))]
+            data = [100 * (v / truth - 1) for v in
+                    (res[(res["model"] == m) & (res["method"] == method) & res["ok"]][k] for m in range(len(MODELS)))]
+            data = [d[np.isfinite(d)] for d in data]
             ax.boxplot(data, positions=x + (0.18 if method == "eiv" else -0.18), widths=0.3,
                        showfliers=False, patch_artist=False,
                        boxprops=dict(color=style[method]["color"]), medianprops=dict(color=style[method]["color"]),
@@ -230,10 +236,32 @@ def write_report(res, summary, out, meta) -> Path:
         md.append(f"| {label} | {100 * rk['bias_rel']:+.3f} % | {100 * rk['coverage']:.1f} ± "
                   f"{100 * rk['coverage_mc']:.1f} % | {100 * rd['bias_rel']:+.3f} % | {100 * rd['coverage']:.1f} ± "
                   f"{100 * rd['coverage_mc']:.1f} % | {'yes' if met else '**no**'} |")
+    missing = [r for r in summary if r["method"] == "eiv" and r["failed"]]
+    if missing:
+        md += ["", "## Estimates eiv did not return", "",
+               "eiv returns no μ_s line (nan, counted as a miss above) when the breakaway is seen at fewer "
+               "than two α; it says so rather than fit one: "
+               + "; ".join(f"{r['label']} under {r['model']}: {r['failed']} of {r['n']} datasets" for r in missing)
+               + ". Why: in the virtual apparatus the ball breaks away after a descent of ~280 µm at 8°, ~15 µm "
+               "at 12°, ~4 µm at 15° and below 1 µm at 20-25°, i.e. at normal loads of about 1 N, 12 mN, 2 mN "
+               "and below 0.2 mN. Absolute noise on θ enters F_n through the spring, L k sin α δθ/cos²θ "
+               "(1.9 mN at 20° for δθ = 0.2°), so at 0.2° only the 8° breakaway stands 5 standard errors "
+               "above the sliding level; one α cannot make a line. μ_d is unaffected (it needs no stick "
+               "phase)."]
     md += ["", "## Plots", ""] + [f"![{cap}]({name})\n\n{cap}\n" for name, cap in figs]
     path = out / "report.md"
     path.write_text("\n".join(md) + "\n")
     return path
+
+
+def rerender(out) -> tuple[Path, list]:
+    """report.md and the plots again from OUT/datasets.csv and OUT/summary.json's meta (the
+    run's command, timing and machine): no new runs."""
+    out = Path(out)
+    res = np.genfromtxt(out / "datasets.csv", delimiter=",", names=True, dtype=RESULT_DTYPE, encoding=None)
+    meta = json.loads((out / "summary.json").read_text())["meta"]
+    summary = summarise(res)
+    return write_report(res, summary, out, meta), summary
 
 
 def _machine() -> str:

@@ -452,3 +452,7 @@ def test_coverage_study_small(tmp_path):
     assert "identify-coverage --datasets 3 --out" in text
     for name in ("coverage.png", "coverage.svg", "errors.png", "errors.svg"):
         assert (tmp_path / name).is_file(), name
+    # --report-only re-renders the same report from the saved datasets
+    (tmp_path / "report.md").unlink()
+    assert run_cli(["identify-coverage", "--datasets", "3", "--out", str(tmp_path), "--report-only"]) == 0
+    assert (tmp_path / "report.md").read_text() == text
