@@ -2,7 +2,7 @@
 
 A slave derives from `FmiFace`, lists its interface as a table of `Var` (one place: the
 modelDescription, the getters/setters and the docs are all generated from it) and fills in
-a handful of hooks. The face does what pythonfmu leaves out or gets wrong (SPEC 8):
+a handful of hooks. The face does what pythonfmu leaves out or gets wrong (docs/model.md §8):
 
 - registration of the table with explicit causality / variability / initial, arrays
   expanded to structured names `name[1]..name[n]`;
@@ -404,7 +404,8 @@ class FmiFace(Fmi2Slave):
 
     @property
     def outputs(self) -> dict:
-        """The latest outputs by base name (arrays as tuples)."""
+        """The latest outputs by base name (arrays as tuples, or as the step returned
+        them: numpy arrays, maybe views of the buffers)."""
         return self._outputs
 
     @outputs.setter
@@ -434,7 +435,7 @@ class FmiFace(Fmi2Slave):
         self._rows[v.name] = v
         setter = None
         if v.causality == "output":
-            # never a silent NaN (SPEC 7): an output the model has not computed yet (before
+            # never a silent NaN (docs/model.md §7): an output the model has not computed yet (before
             # initialization, after a refused one) reads the start-value outputs
             if index is None:
                 def getter(base=base):
@@ -634,8 +635,9 @@ class FmiFace(Fmi2Slave):
                 self.log_msg(Fmi2Status.warning, f"{where}: the FMU is at t = {self.time!r}; "
                              f"stepping from there")
                 t = self.time
-            out = self.step_model(t, float(step_size))
-            self.outputs = self._keep_outputs(out)
+            # as returned (arrays may be views of the buffers, written in place): no copy
+            # or conversion per step; a saved state converts (_get_fmu_state)
+            self.outputs = self.step_model(t, float(step_size))
             self.time = t + float(step_size)
             return True
         except Exception as exc:
@@ -742,7 +744,7 @@ class FmiFace(Fmi2Slave):
         try:
             self._collect_changed()
             return FaceState(self._owner(), self.time, self.phase, dict(self.values),
-                             dict(self.outputs),
+                             self._keep_outputs(self.outputs),
                              self.get_model_state() if self.ready else None)
         except Exception as exc:
             if self._fmi_binary == C_BINARY:
@@ -887,7 +889,7 @@ def _fmt(x) -> str:
 
 
 def finish_model_description(root: ET.Element, slave: FmiFace) -> ET.Element:
-    """Complete pythonfmu's modelDescription (SPEC 7-8): capability flags, units, min/max,
+    """Complete pythonfmu's modelDescription (docs/model.md §7-8): capability flags, units, min/max,
     exact starts, ModelStructure with Outputs/InitialUnknowns, content-derived GUID."""
     cs = root.find("CoSimulation")
     for k, v in slave.COSIMULATION.items():

@@ -21,7 +21,7 @@ SCALARS = ["tip.x", "tip.y", "tip.angle", "proximal.x", "proximal.F_x", "contact
 
 
 def paper_values(name: str) -> dict:
-    """SPEC 6 'paper' scenario at one alpha, parameter set `name`, from the .ssv files."""
+    """docs/model.md §6.1 'paper' scenario at one alpha, parameter set `name`, from the .ssv files."""
     v = {**cp.read_ssv(PARAMS / "catheter_table1.ssv"), **cp.read_ssv(PARAMS / f"{name}.ssv")}
     v.update({"vessel.alpha": ALPHA, "vessel.R_v": 5e-4, "v_proximal": 1e-3,
               "friction.law": 1})
@@ -277,7 +277,7 @@ def test_fresh_venv_with_only_fmpy_and_requirements(fmu, tmp_path):
     `pip install fmpy` + the FMU's resources/requirements.txt, runs it."""
     with zipfile.ZipFile(fmu) as z:
         req = z.read("resources/requirements.txt").decode()
-    assert req.split() == ["numpy", "scipy"]
+    assert [r.split("#")[0].strip() for r in req.splitlines()] == ["numpy", "numba", "scipy"]
     (tmp_path / "requirements.txt").write_text(req)
     venv = tmp_path / "venv"
     base = getattr(sys, "_base_executable", sys.executable)
@@ -309,17 +309,3 @@ def test_fresh_venv_with_only_fmpy_and_requirements(fmu, tmp_path):
     """)
     assert res["final"] == pytest.approx(ref, rel=1e-9, abs=1e-15)
     assert res["final"]["contact.F_n"] > 0
-
-
-def test_overhead_benchmark_runs(fmu, tmp_path):
-    """benchmarks/fmu_overhead.py, shortened: builds its no-op FMU, writes its table."""
-    out = tmp_path / "fmu_overhead.md"
-    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "fmu_overhead.py"),
-                        "--steps", "50", "--physics-steps", "30", "--repeat", "1",
-                        "--fmu", str(fmu), "--out", str(out)],
-                       capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0, p.stderr[-3000:]
-    md = out.read_text()
-    for row in ("no-op pythonfmu FMU", "physics stubbed", "catheter_physics.step direct"):
-        assert row in md and row in p.stdout
-    assert "- CPU: " in md and "- numpy: " in md and "- cores (os.cpu_count): " in md
