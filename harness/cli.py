@@ -69,6 +69,22 @@ def _add_jobs(p) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def _need(*modules: str) -> None:
+    """Fail early (exit 3, naming the extra) if an optional module that the command will
+    import, maybe only in a child process, is not installed."""
+    import importlib.util
+
+    from .plotstyle import MissingExtra
+
+    for m in modules:
+        try:
+            found = importlib.util.find_spec(m) is not None
+        except ValueError:  # in sys.modules as None: imports of it fail
+            found = False
+        if not found:
+            raise MissingExtra(m, EXTRA_OF_MODULE[m])
+
+
 def _default_in_checkout(rel: str):
     """A default output path inside the checkout, or None (then the option is required)."""
     return None if paths.ROOT is None else paths.ROOT / rel
@@ -134,14 +150,36 @@ def _args_paper(p) -> None:
     variants = [v for v in paper.VARIANTS if v != "baseline"]
     p.add_argument("--variants", nargs="*", default=variants, choices=variants,
                    help="variants besides the baseline (default: all)")
+    p.add_argument("--inertia-window", type=float, default=paper.INERTIA["window"],
+                   metavar="S", help="time window of the density variant's inertia runs "
+                   f"(explicit solver, library; default {paper.INERTIA['window']:g} s, "
+                   "0.4 s costs ~20 CPU minutes)")
     _add_fmu(p)
     _add_jobs(p)
 
 
 def cmd_paper(a) -> int:
+    _need("matplotlib", "PIL")
     from . import paper
 
     return paper.main(a)
+
+
+# ---- validation ----------------------------------------------------------------------------
+def _args_validation(p) -> None:
+    p.add_argument("--out", type=Path, required=True,
+                   help="report file (e.g. docs/validation.md); its figures go to the folder "
+                        "of the same name without .md")
+    p.add_argument("--build-dir", type=Path, default=Path("build"), metavar="DIR",
+                   help="where the per-n FMUs are built (default build/)")
+
+
+def cmd_validation(a) -> int:
+    from . import validation
+
+    validation.report(a.out, a.build_dir)
+    print(f"wrote {a.out}")
+    return EXIT_OK
 
 
 # ---- identify / apparatus ----------------------------------------------------------------
@@ -164,6 +202,7 @@ def _args_identify(p) -> None:
 
 
 def cmd_identify(a) -> int:
+    _need("matplotlib")  # before the reduction, not after it
     from . import identify, identify_report
 
     result = identify.identify(a.trials_dir, a.d_window, a.method)
@@ -322,6 +361,7 @@ def _args_cosim(p) -> None:
 def cmd_cosim(a) -> int:
     from .cosim import analysis, engines, report, ssp
 
+    _need("matplotlib", *(["libcosimpy"] if a.report or a.engine != "fmpy" else []))
     if a.build_ssp or not Path(a.ssp).is_file():
         print(f"building {a.ssp} (FMUs via build_fmu.py)", file=sys.stderr)
         ssp.build_ssp(a.ssp)
@@ -385,6 +425,7 @@ def _args_sweep(p) -> None:
 
 
 def cmd_sweep(a) -> int:
+    _need("dask", "distributed", *([] if a.no_report else ["matplotlib"]))
     from . import sensitivity
     from .sweep import driver, spec
 
@@ -407,6 +448,9 @@ COMMANDS = {
             "goldens", None, _args_run, cmd_run),
     "paper": ("reproduce the paper's simulation results (Fig. 14, shapes, variants) through "
               "the FMU: OUT/report.md", "plots", _args_paper, cmd_paper),
+    "validation": ("the model against the elastica, beam theory, energy and friction-work "
+                   "balances and the friction cone; convergence in n and in the step size: "
+                   "OUT (markdown)", "plots", _args_validation, cmd_validation),
     "identify": ("reduce friction-apparatus trials to K_v, mu_s, mu_d with plots and a report",
                  "plots", _args_identify, cmd_identify),
     "apparatus": ("virtual friction apparatus: write synthetic trials for identify", None,
