@@ -173,7 +173,9 @@ def test_run_passes_the_golden_and_catches_kv_off_by_10_percent_and_by_1e4(tmp_p
     assert "1 of 3 compared scenarios passed, 2 failed; 1 could not be simulated" in p.stdout
     # a parameter the FMU refuses: reported with the FMU's message, not compared
     assert summary["refused"]["status"] == "ERROR"
-    assert "before stop_time" in summary["refused"]["error"]
+    # refused at exitInitializationMode (or, by an FMU that accepts it there, at a step)
+    assert ("exitInitializationMode" in summary["refused"]["error"]
+            or "before stop_time" in summary["refused"]["error"])
     assert "vessel.R_v = 0.0004" in summary["refused"]["error"]
     res = scenario.read_table(out / "kv_off.csv")
     assert res["time"][-1] == pytest.approx(0.4) and len(res) == 401
