@@ -60,23 +60,27 @@ CHILD = textwrap.dedent("""
     y = f.getReal([vr["tip.x"]])[0]
     t4 = time.perf_counter()
     print("@@" + json.dumps({"imports": t1 - t0, "extract": t2 - t1, "instantiate+init": t3 - t2,
-                             "first step": t4 - t3, "tip.x": y}), flush=True)
+                             "first step": t4 - t3, "tip.x": y,
+                             "host copy": "catheter_physics" in sys.modules}), flush=True)
     f.terminate()
     f.freeInstance()
 """)
 
 
 def with_cache(fmu: Path, out: Path) -> Path:
-    """A copy of `fmu` with resources/numba_cache built from the FMU's own sources (what
-    build_fmu.py ships once it calls kernel.build_cache)."""
+    """A copy of `fmu` with resources/numba_cache built from the FMU's own copy of the
+    physics, under the module name the FMU gives it (numba's cache entries name their
+    module: an entry compiled from catheter_physics would make the FMU's run import that
+    module): what build_fmu.py ships once it calls kernel.build_cache."""
     tmp = Path(tempfile.mkdtemp(prefix="cold_cache_"))
     with zipfile.ZipFile(fmu) as z:
         z.extractall(tmp / "fmu")
     res = tmp / "fmu" / "resources"
-    code = ("import sys; sys.path.insert(0, sys.argv[1]); from catheter_physics import kernel; "
-            "kernel.build_cache(sys.argv[2])")
-    subprocess.run([sys.executable, "-c", code, str(res), str(res / "numba_cache")], check=True,
-                   env={**os.environ, "XDG_CACHE_HOME": str(tmp / "xdg")})
+    pkg = next(p.name for p in res.iterdir() if p.is_dir() and p.name.startswith("catheter_physics"))
+    code = ("import importlib, sys; sys.path.insert(0, sys.argv[1]); "
+            "importlib.import_module(sys.argv[2] + '.kernel').build_cache(sys.argv[3])")
+    subprocess.run([sys.executable, "-c", code, str(res), pkg, str(res / "numba_cache")], check=True,
+                   env={**os.environ, "XDG_CACHE_HOME": str(tmp / "xdg")}, cwd=tmp)
     shutil.copy(fmu, out)
     with zipfile.ZipFile(out, "a") as z:
         for f in sorted((res / "numba_cache").iterdir()):
@@ -172,12 +176,13 @@ def main(argv=None):
                 "resources/numba_cache added from kernel.build_cache run on the FMU's own sources, as the "
                 "build will do."), "",
              "| case | runs | spawn -> first step s (med) | of which imports / extract / instantiate+init / first step | "
-             "process CPU s (med) | exit code | miss logged |", "|---|---|---|---|---|---|---|"]
+             "process CPU s (med) | exit code | miss logged | un-renamed catheter_physics imported |",
+             "|---|---|---|---|---|---|---|---|"]
     for k, rows in res.items():
         ph = " / ".join(f"{med(x[p] for x in rows):.2f}" for p in ("imports", "extract", "instantiate+init", "first step"))
         lines.append(f"| {k} | {len(rows)} | {med(x['spawn to first step'] for x in rows):.2f} | {ph} | "
                      f"{med(x['process CPU'] for x in rows):.2f} | {sorted({x['rc'] for x in rows})} | "
-                     f"{sorted({x['miss logged'] for x in rows})} |")
+                     f"{sorted({x['miss logged'] for x in rows})} | {sorted({x['host copy'] for x in rows})} |")
     best = med(x["spawn to first step"] for x in res["shipped cache"])
     lines += ["", f"Target: <= {TARGET_S} s with the shipped cache: "
               + (f"met ({best:.2f} s)." if best <= TARGET_S else f"NOT met: {best:.2f} s, {best / TARGET_S:.2f}x."),

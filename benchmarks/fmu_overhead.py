@@ -295,9 +295,15 @@ def main(argv=None):
     for n, goal in ((20, 20e-6), (1000, 500e-6)):
         if n in ns:
             c, w = cpu_med[n, "numba"], summary[n, "numba"]
+            floor, face = cpu_med[n, "no-op"], cpu_med[n, "stubbed"]
             tgt.append(f"- n = {n}: {c * 1e6:.0f} µs CPU per step (median; wall {w * 1e6:.0f} µs on the loaded "
                        f"machine), target <= {goal * 1e6:.0f} µs: "
-                       + ("met" if c <= goal else f"NOT met, {c / goal:.2f}x the target (CPU)"))
+                       + ("met" if c <= goal else f"NOT met, {c / goal:.2f}x the target (CPU)")
+                       + f". Where it goes (CPU, medians): fmpy + binary layer floor {floor * 1e6:.0f} µs, the "
+                       f"face above it {(face - floor) * 1e6:.0f} µs (stubbed − no-op), the physics step "
+                       f"through catheter_physics.step {(c - face) * 1e6:.0f} µs (numba − stubbed; "
+                       "benchmarks/physics_speed.md splits that into the compiled kernel and its "
+                       "State/dict conversion)")
     lines += ["", "## Targets (issue 12)", "", *tgt,
               *([f"- FMU overhead (stubbed) vs the no-op floor at n = 20: {cpu_med[20, 'stubbed'] / cpu_med[20, 'no-op']:.1f}x CPU "
                  "(target <= 2x; the face's lean buffers are the binary helper's part)"] if 20 in ns else []), ""]

@@ -59,13 +59,13 @@ def big_sweep(tmp: Path, n: int, stop: float) -> sweep.Sweep:
     return sweep.load(p)
 
 
-def measure(sw, workers, fmu, tmp) -> dict:
+def measure(sw, workers, fmu, tmp, tag="") -> dict:
     t0 = time.perf_counter()
     client = sweep.client_for(workers=workers)
     client.wait_for_workers(workers)
     start = time.perf_counter() - t0
     try:
-        s = sweep.run(sw, tmp / f"{sw.name}_{workers}", client=client, fmu=fmu, progress=False)
+        s = sweep.run(sw, tmp / f"{sw.name}{tag}_{workers}", client=client, fmu=fmu, progress=False)
     finally:
         sweep.close(client)
     rows = [r for r in sweep.read_results(s["table"]) if r["status"]]
@@ -122,7 +122,7 @@ def main(argv=None) -> int:
             os.environ["CATHETER_VESSEL_KERNEL"] = backend
             for w in (1, cores):
                 print(f"{sw.name} ({backend}): {w} worker(s) ...", file=sys.stderr, flush=True)
-                m = measure(sw, w, fmu, tmp)
+                m = measure(sw, w, fmu, tmp, "_" + backend)   # a fresh table per backend
                 m["backend"] = backend
                 results.append((sw, m))
         os.environ.pop("CATHETER_VESSEL_KERNEL")
