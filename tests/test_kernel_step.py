@@ -130,6 +130,14 @@ CASES = {
                               const(cp.Inputs(K_v=8 * N)), 200),
     "beam stiffness EI, filleted bend": (cp.Params(alpha=0.3, EI=2e-6, fillet_radius=5e-4),
                                          const(cp.Inputs(K_v=32 * N)), 300),
+    "line contact": (cp.Params(alpha=0.21, contact_model=2), const(cp.Inputs(K_v=32 * N)), 300),
+    "line contact, EI, retraction": (cp.Params(alpha=0.26, contact_model=2, EI=8.9e-7),
+                                     lambda i, t: (cp.Inputs(K_v=32 * N, mu_s0=0.2, v_proximal=2e-3 if i < 150 else -2e-3), 1e-3), 250),
+    "line contact, coulomb, arc": (cp.Params(geometry="arc", alpha=0.35, fillet_radius=1e-3, R_v=6e-4, contact_model=2,
+                                             friction_law="coulomb"), const(cp.Inputs(K_v=32 * N, mu_s_slope=0.2)), 250),
+    "line contact, polyline kinks": (cp.Params(n_links=20, geometry="polyline", R_v=6e-4, contact_model=2,
+                                               polyline=((0.0, 0.0), (1.6e-3, 0.0), (2.6e-3, 3e-4), (4e-3, 2e-4))),
+                                     const(cp.Inputs(K_v=32 * N, v_proximal=3e-3)), 300),
     "large steps (halving, sub-steps)": (cp.Params(alpha=0.3, max_substep=2e-3), const(cp.Inputs(K_v=1e6, v_proximal=3e-3), 2e-2), 15),
 }
 
@@ -179,8 +187,8 @@ def test_random_input_and_step_sequences(seed, reference_on_kernel_lu):
 def test_unimplemented_parameters_are_refused_with_a_reason(monkeypatch, caplog):
     assert compiled.unsupported(cp.Params()) is None
     assert "solver" in compiled.unsupported(cp.Params(solver="paper"))
-    # not ported yet: the line model's split quadrature, tapered walls
-    assert "contact.model = 2" in compiled.unsupported(cp.Params(contact_model=2))
+    # not ported yet: tapered walls
+    assert compiled.unsupported(cp.Params(contact_model=2)) is None
     assert "tapered" in compiled.unsupported(cp.Params(radius_table=((0.0, 6e-4), (1e-3, 5e-4))))
     assert compiled.unsupported(cp.Params(radius_table=((0.0, 6e-4), (1e-3, 6e-4)))) is None
     # a parameter the kernel does not know of (new physics) at a non-default value

@@ -23,7 +23,7 @@ log = logging.getLogger("catheter_physics.kernel")
 IMPLEMENTED = {"n_links", "link_length", "K_c", "R_c", "R_v", "density", "damping", "alpha",
                "x_bend", "geometry", "fillet_radius", "polyline", "radius_table", "q0",
                "friction_law", "k_t", "max_substep", "paper_substep", "solver", "EI",
-               "l_ref", "contact_model"}   # contact_model 2 and tapered tables: unsupported()
+               "l_ref", "contact_model"}   # tapered tables: unsupported()
 INPUTS = {"v_proximal", "K_v", "mu_s0", "mu_d0", "mu_s_slope", "mu_d_slope"}
 OUTPUT_SCALARS = ("time", "tip.x", "tip.y", "tip.angle", "proximal.x", "proximal.F_x",
                   "contact.F_n", "contact.F_t", "contact.count", "contact.max_penetration",
@@ -34,9 +34,6 @@ def unsupported(p: Params):
     """Why the kernel cannot run these parameters, or None."""
     if p.solver != "implicit":
         return f"solver {p.solver!r} (the kernel is the implicit solver)"
-    if p.contact_model != 1:
-        return (f"contact.model = {p.contact_model}: the line contact model's quadrature split at "
-                "the kinks is not ported to the kernel yet")
     tab = np.asarray(p.radius_table, float).reshape(-1, 2)
     if tab.shape[0] > 1 and np.any(np.diff(tab[:, 1]) != 0):
         return "a tapered vessel.radius_table (the inclined wall's frame) is not ported to the kernel yet"
@@ -56,7 +53,8 @@ def pack_geometry(model):
     arc = (np.column_stack((cl.arc_c, cl.arc_r, cl.arc_a0, cl.arc_sweep, cl.arc_s0, cl.arc_sl))
            if cl.arc_r.size else np.zeros((0, 7)))
     return np.concatenate(([seg.shape[0], arc.shape[0], cl.radius_s.size, cl.s_lo, cl.s_hi, model.p.n_links],
-                           seg.ravel(), arc.ravel(), cl.radius_s, cl.radius_R, model.q0, model.K)).astype(float)
+                           seg.ravel(), arc.ravel(), cl.radius_s, cl.radius_R, model.q0, model.K,
+                           [len(model.kinks[0])], np.column_stack(model.kinks).ravel())).astype(float)
 
 
 class Compiled:
@@ -68,9 +66,9 @@ class Compiled:
         n = p.n_links
         self.n = n
         self.par = np.zeros(k.P_SIZE)
-        self.par[[k.P_N, k.P_L, k.P_DAMP, k.P_RC, k.P_RV, k.P_KT, k.P_MAXSUB, k.P_LAW]] = (
+        self.par[[k.P_N, k.P_L, k.P_DAMP, k.P_RC, k.P_RV, k.P_KT, k.P_MAXSUB, k.P_LAW, k.P_LINE, k.P_LREF]] = (
             n, p.link_length, p.damping, p.R_c, p.R_v, p.k_t, p.max_substep,
-            k.LAW_IKUTA if p.friction_law == "ikuta" else k.LAW_COULOMB)
+            k.LAW_IKUTA if p.friction_law == "ikuta" else k.LAW_COULOMB, p.contact_model == 2, p.l_ref)
         self.geo = pack_geometry(model)
         self.st = np.zeros(k.S_HEAD + 6 * n)
         self.wk = np.zeros((k.W_ROWS, n))

@@ -10,7 +10,8 @@ the two paths agree to round-off (tests/test_kernel_step.py).
 
 Arrays (layouts: the constants below; kernel/__init__.py packs them):
     par   float64  parameters and the held inputs
-    geo   float64  the centerline (segments, arcs, radius table) and the rest angles q0
+    geo   float64  the centerline (segments, arcs, radius table), rest angles q0, joint
+                   stiffnesses K, the kinks (vertex, inner bisector) for the line model
     st    float64  the state: t, x_b, v_b, F_x, jammed, then q, qd, mode, u_t, lam, g
     wk    float64  (W_ROWS, n) work rows; lu (19, 6n), rhs (6n), piv (6n) int64
     out   float64  the outputs: OUT_* scalars, then q, f_n, f_t (n each)
@@ -21,7 +22,7 @@ import math
 
 import numpy as np
 
-from .. import friction
+from .. import forces, friction
 from ..solvers import implicit as ref
 from . import banded
 from .target import njit
@@ -32,10 +33,12 @@ EPS_DP = friction.EPS_DP
 FREE, STATIC, KP, KN, HOLD = (friction.FREE, friction.STATIC, friction.KINETIC_POS,
                               friction.KINETIC_NEG, friction.HOLD)
 STICK, SLIDE = friction.STICK, friction.SLIDE
+_A = tuple(float(a) for a in forces._A)     # the line model's Gauss nodes and weights on [0, 1]
+_WA = tuple(float(w) for w in forces._WA)
 
 # par
-(P_N, P_L, P_DAMP, P_RC, P_RV, P_KT, P_MAXSUB, P_LAW,
- P_V, P_KV, P_MUS0, P_MUD0, P_MUS_SLOPE, P_MUD_SLOPE, P_SIZE) = range(15)
+(P_N, P_L, P_DAMP, P_RC, P_RV, P_KT, P_MAXSUB, P_LAW, P_LINE, P_LREF,
+ P_V, P_KV, P_MUS0, P_MUD0, P_MUS_SLOPE, P_MUD_SLOPE, P_SIZE) = range(17)
 LAW_IKUTA, LAW_COULOMB = 1.0, 2.0
 # st
 S_T, S_XB, S_VB, S_FX, S_JAM, S_HEAD = range(6)
@@ -48,7 +51,10 @@ S_Q, S_QD, S_MODE, S_UT, S_LAM, S_G = range(6)          # blocks of n after the 
  W_NX, W_NY, W_KRHO, W_DELTA, W_THETA, W_F, W_FP, W_MUS, W_MUD, W_DPX, W_DPY, W_G,
  W_DGX, W_DGY, W_C, W_DCX, W_DCY, W_DCL, W_FX, W_FY, W_A00, W_A01, W_A10, W_A11,
  W_NX_SUM, W_NY_SUM, W_LAM, W_LAM_CUR, W_Q, W_TMP, W_ACTIVE, W_MULT, W_STICK,
- W_MODE, W_MODE_NEW, W_MODE_TMP, W_COS, W_SIN, W_KBAR, W_ST2) = range(50)
+ W_MODE, W_MODE_NEW, W_MODE_TMP, W_COS, W_SIN, W_KBAR,
+ W_A02, W_A12, W_DC2, W_HX, W_HY, W_DH00, W_DH01, W_DH02, W_DH10, W_DH11, W_DH12, W_ARM,
+ W_ST2) = range(62)
+# W_A02..W_ARM: the line contact model's (dF/dphi_k, dc/dphi_k, H_k, dH_k/dz_k, arm a_c)
 W_ROWS = W_ST2 + 6   # W_ST2.. : the trial state of a sub-step (q, qd, mode, u_t, lam, g)
 KL = KU = 6
 
@@ -152,15 +158,17 @@ def _interp(x, xs, ys):
 @njit()
 def _geometry(geo):
     """Views of the packed centerline and chain (compiled.pack_geometry): segments, arcs,
-    radius table, rest angles q0, joint stiffnesses K; geo[3:5] is the modelled arclength
-    range (s_lo, s_hi)."""
+    radius table, rest angles q0, joint stiffnesses K, kinks (vx, vy, bx, by); geo[3:5] is
+    the modelled arclength range (s_lo, s_hi)."""
     ms, ma, nr, n = int(geo[0]), int(geo[1]), int(geo[2]), int(geo[5])
     o = 6
     seg = geo[o:o + 5 * ms].reshape((ms, 5)); o += 5 * ms      # ax, ay, dx, dy, s0
     arc = geo[o:o + 7 * ma].reshape((ma, 7)); o += 7 * ma      # cx, cy, r, a0, sweep, s0, s per rad
     rs = geo[o:o + nr]; o += nr
     rR = geo[o:o + nr]; o += nr
-    return seg, arc, rs, rR, geo[o:o + n], geo[o + n:o + 2 * n]
+    o2 = o + 2 * n
+    nk = int(geo[o2])
+    return seg, arc, rs, rR, geo[o:o + n], geo[o + n:o2], geo[o2 + 1:o2 + 1 + 4 * nk].reshape((nk, 4))
 
 
 @njit()
@@ -262,7 +270,7 @@ def _frame_at(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
 def _wall(par, geo, wk, x_b, phi):
     """Points, contact frame, |f_n| and its derivative at link angles phi (forces.wall)."""
     n = phi.size
-    seg, arc, rs, rR, _, _ = _geometry(geo)
+    seg, arc, rs, rR, _, _, kinks = _geometry(geo)
     px, py = wk[W_PX], wk[W_PY]
     cs, sn = wk[W_COS], wk[W_SIN]
     _points(x_b, phi, par[P_L], px, py, cs, sn)
@@ -281,6 +289,9 @@ def _wall(par, geo, wk, x_b, phi):
 @njit()
 def _evaluate(par, geo, wk, x_b, phi, mode, lam, u_t):
     """forces.evaluate at fixed modes: friction, F = -|f_n| n + g t and A = dF/dP."""
+    if par[P_LINE] != 0.0:
+        _evaluate_line(par, geo, wk, x_b, phi, mode, lam, u_t)
+        return
     n = phi.size
     _wall(par, geo, wk, x_b, phi)
     ikuta = par[P_LAW] == LAW_IKUTA
@@ -355,11 +366,220 @@ def _evaluate(par, geo, wk, x_b, phi, mode, lam, u_t):
 
 
 @njit()
+def _line_link(seg, arc, rs, rR, kinks, par, Px, Py, Ux, Uy):
+    """The quadrature over link k (forces.line_split, line_nodes, _evaluate_line): split
+    where the link crosses a kink's inner bisector (else in the middle), the Gauss nodes
+    of both pieces, and their sums (f, S, F_n, H_n) with derivatives (df, dS, dF_n, dH_n;
+    z = (p_k, phi_k)), and the nodes' largest penetration."""
+    l, K_v, R_c, R_v = par[P_L], par[P_KV], par[P_RC], par[P_RV]
+    dUx, dUy = -Uy, Ux
+    a_s, ds0, ds1, ds2 = 0.5, 0.0, 0.0, 0.0
+    for q in range(kinks.shape[0]):
+        Vx, Vy, bx, by = kinks[q, 0], kinks[q, 1], kinks[q, 2], kinks[q, 3]
+        bpx, bpy = -by, bx
+        rx, ry = Px - Vx, Py - Vy
+        ub = Ux * bpx + Uy * bpy
+        ubs = ub if ub != 0 else 1.0
+        a = (rx * bpx + ry * bpy) / (l * ubs)
+        t = (rx * bx + ry * by) - a * l * (Ux * bx + Uy * by)
+        if ub != 0 and a > 0 and a < 1 and t > 0:
+            a_s = a
+            ds0, ds1 = bpx / (l * ubs), bpy / (l * ubs)
+            ds2 = -a * (dUx * bpx + dUy * bpy) / ubs
+            break
+    lw = l / par[P_LREF]
+    Fx = Fy = Hx = Hy = 0.0
+    df0 = df1 = df2 = dS0 = dS1 = dS2 = 0.0
+    F00 = F01 = F02 = F10 = F11 = F12 = 0.0
+    G00 = G01 = G02 = G10 = G11 = G12 = 0.0
+    w0 = w1 = w2 = w3 = w4 = w5 = w6 = w7 = 0.0      # fw_j and a_j fw_j: numpy sums them pairwise
+    v0 = v1 = v2 = v3 = v4 = v5 = v6 = v7 = 0.0
+    maxd = -np.inf
+    nan = False
+    m = len(_A)
+    for j in range(2 * m):
+        if j < m:
+            arm, W, darm, dW = a_s * _A[j], a_s * _WA[j], _A[j], _WA[j]
+        else:
+            arm, W = a_s + (1 - a_s) * _A[j - m], (1 - a_s) * _WA[j - m]
+            darm, dW = 1 - _A[j - m], -_WA[j - m]
+        al = arm * l
+        Xx, Xy = Px - al * Ux, Py - al * Uy
+        nx, ny, tx, ty, kk, delta, _, _ = _frame_at(seg, arc, rs, rR, R_c, R_v, Xx, Xy, Ux, Uy)
+        if delta > maxd:
+            maxd = delta
+        nan |= math.isnan(delta)
+        d = max(delta, 0.0)
+        r = math.sqrt(d)
+        f = K_v * d * r
+        Wn = W * lw
+        fw, fpw, f_unit = f * Wn, (1.5 * K_v * r) * Wn, f * lw
+        da0, da1, da2 = darm * ds0, darm * ds1, darm * ds2
+        lUx, lUy = l * Ux, l * Uy
+        D00, D01, D02 = 1.0 - lUx * da0, 0.0 - lUx * da1, (-al) * dUx - lUx * da2
+        D10, D11, D12 = 0.0 - lUy * da0, 1.0 - lUy * da1, (-al) * dUy - lUy * da2
+        fWd = f_unit * dW
+        d0 = fpw * (nx * D00 + ny * D10) + fWd * ds0
+        d1 = fpw * (nx * D01 + ny * D11) + fWd * ds1
+        d2 = fpw * (nx * D02 + ny * D12) + fWd * ds2
+        t0, t1, t2 = tx * D00 + ty * D10, tx * D01 + ty * D11, tx * D02 + ty * D12
+        fk = fw * kk
+        A00, A01, A02 = -(nx * d0) - (fk * tx) * t0, -(nx * d1) - (fk * tx) * t1, -(nx * d2) - (fk * tx) * t2
+        A10, A11, A12 = -(ny * d0) - (fk * ty) * t0, -(ny * d1) - (fk * ty) * t1, -(ny * d2) - (fk * ty) * t2
+        Fnx, Fny = -(fw * nx), -(fw * ny)
+        Fx += Fnx; Fy += Fny
+        Hx += arm * Fnx; Hy += arm * Fny
+        F00 += A00; F01 += A01; F02 += A02; F10 += A10; F11 += A11; F12 += A12
+        G00 += arm * A00 + Fnx * da0; G01 += arm * A01 + Fnx * da1; G02 += arm * A02 + Fnx * da2
+        G10 += arm * A10 + Fny * da0; G11 += arm * A11 + Fny * da1; G12 += arm * A12 + Fny * da2
+        df0 += d0; df1 += d1; df2 += d2
+        dS0 += arm * d0 + fw * da0; dS1 += arm * d1 + fw * da1; dS2 += arm * d2 + fw * da2
+        af = arm * fw
+        if j == 0:
+            w0, v0 = fw, af
+        elif j == 1:
+            w1, v1 = fw, af
+        elif j == 2:
+            w2, v2 = fw, af
+        elif j == 3:
+            w3, v3 = fw, af
+        elif j == 4:
+            w4, v4 = fw, af
+        elif j == 5:
+            w5, v5 = fw, af
+        elif j == 6:
+            w6, v6 = fw, af
+        else:
+            w7, v7 = fw, af
+    f = ((w0 + w1) + (w2 + w3)) + ((w4 + w5) + (w6 + w7))
+    S = ((v0 + v1) + (v2 + v3)) + ((v4 + v5) + (v6 + v7))
+    return (f, S, Fx, Fy, Hx, Hy, df0, df1, df2, dS0, dS1, dS2,
+            F00, F01, F02, F10, F11, F12, G00, G01, G02, G10, G11, G12, np.nan if nan else maxd)
+
+
+@njit()
+def _evaluate_line(par, geo, wk, x_b, phi, mode, lam, u_t):
+    """forces._evaluate_line: per link, the nodes' resultant and first moment, friction
+    at the centre of pressure, and their derivatives along z_k = (p_k, phi_k)."""
+    n = phi.size
+    seg, arc, rs, rR, _, _, kinks = _geometry(geo)
+    l, k_t = par[P_L], par[P_KT]
+    px, py, cs, sn = wk[W_PX], wk[W_PY], wk[W_COS], wk[W_SIN]
+    _points(x_b, phi, l, px, py, cs, sn)
+    ikuta = par[P_LAW] == LAW_IKUTA
+    for k in range(n):
+        Ux, Uy = cs[k], sn[k]
+        dUx, dUy = -Uy, Ux
+        Px, Py = px[k], py[k]
+        (f, S, Fnx, Fny, Hnx, Hny, df0, df1, df2, dS0, dS1, dS2,
+         F00, F01, F02, F10, F11, F12, G00, G01, G02, G10, G11, G12, _) = _line_link(
+            seg, arc, rs, rR, kinks, par, Px, Py, Ux, Uy)
+        on = f > 0
+        fs = f if on else 1.0
+        arm = S / fs if on else 0.5
+        if on:
+            da0, da1, da2 = (dS0 - arm * df0) / fs, (dS1 - arm * df1) / fs, (dS2 - arm * df2) / fs
+        else:
+            da0 = da1 = da2 = 0.0
+        arml = arm * l
+        xcx, xcy = Px - arml * Ux, Py - arml * Uy
+        lUx, lUy = l * Ux, l * Uy
+        D00, D01, D02 = 1.0 - lUx * da0, 0.0 - lUx * da1, (-arml) * dUx - lUx * da2
+        D10, D11, D12 = 0.0 - lUy * da0, 1.0 - lUy * da1, (-arml) * dUy - lUy * da2
+        po = wk[W_PHI_OLD, k]
+        Uox, Uoy = math.cos(po), math.sin(po)
+        dpx = (Px - wk[W_POLD_X, k]) - arml * (Ux - Uox)
+        dpy = (Py - wk[W_POLD_Y, k]) - arml * (Uy - Uoy)
+        lUox, lUoy = l * Uox, l * Uoy
+        E00, E01, E02 = D00 + lUox * da0, D01 + lUox * da1, D02 + lUox * da2
+        E10, E11, E12 = D10 + lUoy * da0, D11 + lUoy * da1, D12 + lUoy * da2
+        nx, ny, tx, ty, kc, _, theta, _ = _frame_at(seg, arc, rs, rR, par[P_RC], par[P_RV], xcx, xcy, Ux, Uy)
+        mu_s = max(par[P_MUS0] + par[P_MUS_SLOPE] * theta, 0.0)
+        mu_d = min(max(par[P_MUD0] + par[P_MUD_SLOPE] * theta, 0.0), mu_s)
+        vn = nx * dpx + ny * dpy
+        vt = tx * dpx + ty * dpy
+        t0, t1, t2 = tx * D00 + ty * D10, tx * D01 + ty * D11, tx * D02 + ty * D12
+        kvt, kvn = kc * vt, kc * vn
+        dvn0 = (nx * E00 + ny * E10) + kvt * t0
+        dvn1 = (nx * E01 + ny * E11) + kvt * t1
+        dvn2 = (nx * E02 + ny * E12) + kvt * t2
+        dvt0 = (tx * E00 + ty * E10) - kvn * t0
+        dvt1 = (tx * E01 + ty * E11) - kvn * t1
+        dvt2 = (tx * E02 + ty * E12) - kvn * t2
+        c = dcl = 0.0
+        dc0 = dc1 = dc2 = 0.0
+        mult = stick = False
+        if ikuta:
+            md = mode[k]
+            g_f = c_f = c_vt = c_vn = 0.0
+            if md == KP or md == KN:
+                sg = 1.0 if md == KP else -1.0
+                g = -sg * mu_d * f
+                g_f = -sg * mu_d
+            elif md == STATIC:
+                g = lam[k]
+                c = f * vt + lam[k] * vn
+                c_f, c_vt, c_vn = vt, f, lam[k]
+                dcl = vn
+                mult = on
+            elif md == HOLD:
+                g = lam[k]
+                c = vt
+                c_vt = 1.0
+                mult = on
+            else:
+                g = 0.0
+            if not on:
+                g = 0.0
+                dg0 = dg1 = dg2 = 0.0
+            else:
+                dg0, dg1, dg2 = g_f * df0, g_f * df1, g_f * df2
+            dc0 = (c_f * df0 + c_vt * dvt0) + c_vn * dvn0
+            dc1 = (c_f * df1 + c_vt * dvt1) + c_vn * dvn1
+            dc2 = (c_f * df2 + c_vt * dvt2) + c_vn * dvn2
+        else:
+            mu_lim = mu_s if mode[k] != SLIDE else mu_d
+            trial = -k_t * (u_t[k] + vt)
+            lim = mu_lim * f
+            stick = abs(trial) <= lim
+            sg = _sign(trial)
+            if stick:
+                g, g_f, g_vt = trial, 0.0, -k_t
+            else:
+                g, g_f, g_vt = sg * lim, sg * mu_lim, 0.0
+            dg0, dg1, dg2 = g_f * df0 + g_vt * dvt0, g_f * df1 + g_vt * dvt1, g_f * df2 + g_vt * dvt2
+        Ftx, Fty = g * tx, g * ty
+        gk = g * kc
+        T00, T01, T02 = tx * dg0 - (gk * nx) * t0, tx * dg1 - (gk * nx) * t1, tx * dg2 - (gk * nx) * t2
+        T10, T11, T12 = ty * dg0 - (gk * ny) * t0, ty * dg1 - (gk * ny) * t1, ty * dg2 - (gk * ny) * t2
+        wk[W_NX, k], wk[W_NY, k], wk[W_TX, k], wk[W_TY, k], wk[W_KRHO, k] = nx, ny, tx, ty, kc
+        wk[W_F, k], wk[W_MUS, k], wk[W_MUD, k] = f, mu_s, mu_d
+        wk[W_DPX, k], wk[W_DPY, k] = dpx, dpy
+        wk[W_G, k] = g
+        wk[W_C, k], wk[W_DCX, k], wk[W_DCY, k], wk[W_DC2, k], wk[W_DCL, k] = c, dc0, dc1, dc2, dcl
+        wk[W_ACTIVE, k] = 1.0 if on else 0.0
+        wk[W_MULT, k] = 1.0 if mult else 0.0
+        wk[W_STICK, k] = 1.0 if stick else 0.0
+        wk[W_FX, k], wk[W_FY, k] = Fnx + Ftx, Fny + Fty
+        wk[W_HX, k], wk[W_HY, k] = Hnx + arm * Ftx, Hny + arm * Fty
+        wk[W_A00, k], wk[W_A01, k], wk[W_A02, k] = F00 + T00, F01 + T01, F02 + T02
+        wk[W_A10, k], wk[W_A11, k], wk[W_A12, k] = F10 + T10, F11 + T11, F12 + T12
+        wk[W_DH00, k] = (G00 + arm * T00) + Ftx * da0
+        wk[W_DH01, k] = (G01 + arm * T01) + Ftx * da1
+        wk[W_DH02, k] = (G02 + arm * T02) + Ftx * da2
+        wk[W_DH10, k] = (G10 + arm * T10) + Fty * da0
+        wk[W_DH11, k] = (G11 + arm * T11) + Fty * da1
+        wk[W_DH12, k] = (G12 + arm * T12) + Fty * da2
+        wk[W_ARM, k] = arm
+
+
+@njit()
 def _solve(par, geo, wk, lu, rhs, piv, x_b1, q_old, q0, mode, lam_in, u_t, h):
     """Newton at fixed modes from wk[W_PHI] and lam_in; the result in wk[W_PHI],
     wk[W_LAM] and the evaluation rows. Returns True when it converged."""
     n = q_old.size
     l, damp = par[P_L], par[P_DAMP]
+    line = par[P_LINE] != 0.0
     K = _geometry(geo)[5]
     kbar = wk[W_KBAR]
     for k in range(n):
@@ -382,7 +602,10 @@ def _solve(par, geo, wk, lu, rhs, piv, x_b1, q_old, q0, mode, lam_in, u_t, h):
         tau_next = 0.0
         for k in range(n - 1, -1, -1):
             tau = K[k] * (q[k] - q0[k]) + damp * (q[k] - q_old[k]) / h
-            R = (tau - tau_next) - l * ((-wk[W_SIN, k]) * Nx[k] + wk[W_COS, k] * Ny[k])
+            if line:
+                R = (tau - tau_next) - l * ((-wk[W_SIN, k]) * (Nx[k] - wk[W_HX, k]) + wk[W_COS, k] * (Ny[k] - wk[W_HY, k]))
+            else:
+                R = (tau - tau_next) - l * ((-wk[W_SIN, k]) * Nx[k] + wk[W_COS, k] * Ny[k])
             tau_next = tau
             rhs[6 * k] = -R
             if not (abs(R) <= TOL_R * kbar[k]):
@@ -395,7 +618,7 @@ def _solve(par, geo, wk, lu, rhs, piv, x_b1, q_old, q0, mode, lam_in, u_t, h):
                     c_ok = False
         if r_ok and c_ok:
             return True
-        _newton_matrix(wk, lu, kbar, l, phi)
+        _newton_matrix(wk, lu, kbar, l, phi, line)
         for k in range(n):
             b = 6 * k
             rhs[b + 1] = rhs[b + 2] = rhs[b + 3] = rhs[b + 4] = 0.0
@@ -423,7 +646,7 @@ def _solve(par, geo, wk, lu, rhs, piv, x_b1, q_old, q0, mode, lam_in, u_t, h):
 
 
 @njit()
-def _newton_matrix(wk, lu, kbar, l, phi):
+def _newton_matrix(wk, lu, kbar, l, phi, line):
     """The banded augmented Newton matrix (solvers/implicit._pattern's layout), written
     straight into the factor array (kl rows of fill-in above scipy's layout)."""
     n = phi.size
@@ -444,7 +667,20 @@ def _newton_matrix(wk, lu, kbar, l, phi):
                 lu[off - 6, b + 6 + 3 + a] = -1.0        # A[b+3+a, b+6+3+a]
         diag = kbar[k] + (kbar[k + 1] if k < n - 1 else 0.0)   # joint k's and k+1's stiffness
         mult = wk[W_MULT, k] != 0.0
-        lu[off, b] = diag + l * (ux * wk[W_NX_SUM, k] + uy * wk[W_NY_SUM, k])
+        if line:
+            # R_k = ... - l u'_k . (N_k - H_k): d/dphi_k of u'_k, and of H_k through z_k
+            ld0 = l * (dux * wk[W_DH00, k] + duy * wk[W_DH10, k])
+            ld1 = l * (dux * wk[W_DH01, k] + duy * wk[W_DH11, k])
+            ld2 = l * (dux * wk[W_DH02, k] + duy * wk[W_DH12, k])
+            lu[off, b] = diag + (l * (ux * (wk[W_NX_SUM, k] - wk[W_HX, k]) + uy * (wk[W_NY_SUM, k] - wk[W_HY, k])) + ld2)
+            lu[off - 1, b + 1] = ld0
+            lu[off - 2, b + 2] = ld1
+            lu[off - 5, b + 5] = l * wk[W_ARM, k] * (dux * wk[W_TX, k] + duy * wk[W_TY, k]) if mult else 0.0
+            lu[off + 3, b] = -wk[W_A02, k]
+            lu[off + 4, b] = -wk[W_A12, k]
+            lu[off + 5, b] = wk[W_DC2, k] if mult else 0.0
+        else:
+            lu[off, b] = diag + l * (ux * wk[W_NX_SUM, k] + uy * wk[W_NY_SUM, k])
         if k > 0:
             lu[off + 6, b - 6] = -kbar[k]
         if k < n - 1:
@@ -681,6 +917,17 @@ def outputs(par, geo, st, wk, out):
         phi[k] = a
     x_b = st[S_XB]
     _wall(par, geo, wk, x_b, phi)
+    line = par[P_LINE] != 0.0
+    if line:   # per link: the resultant of its nodes (model.outputs)
+        seg, arc, rs, rR, _, _, kinks = _geometry(geo)
+        maxd = -np.inf
+        nan_n = False
+        for k in range(n):
+            res = _line_link(seg, arc, rs, rR, kinks, par, wk[W_PX, k], wk[W_PY, k], wk[W_COS, k], wk[W_SIN, k])
+            wk[W_F, k] = res[0]
+            if res[24] > maxd:
+                maxd = res[24]
+            nan_n |= math.isnan(res[24])
     gt = wk[W_TMP]
     count = 0
     pen = -np.inf
@@ -688,7 +935,7 @@ def outputs(par, geo, st, wk, out):
     beyond = 0
     for i in range(n):
         d = wk[W_DELTA, i]
-        if d > 0:
+        if (wk[W_F, i] > 0) if line else (d > 0):
             count += 1
             g = g_s[i]
         else:
@@ -708,6 +955,8 @@ def outputs(par, geo, st, wk, out):
     out[O_FN] = _pairwise(wk[W_F], 0, n, 1)
     out[O_FT] = _pairwise(gt, 0, n, 1)
     out[O_COUNT] = count
+    if line:
+        pen, nan = maxd, nan_n
     out[O_MAXPEN] = np.nan if nan else max(pen, 0.0)
     out[O_JAM] = st[S_JAM]
     out[O_BEYOND] = beyond
