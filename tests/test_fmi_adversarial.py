@@ -358,24 +358,12 @@ def test_python_discovery_in_a_bare_host(fmu, tmp_path):
     on PATH, and with CATHETER_FMU_PYTHON pointing nowhere, fmi2Instantiate returns NULL
     with a message that says what to do (no crash); CATHETER_FMU_PYTHON pointing at this
     interpreter runs the FMU."""
-    import shutil
     import subprocess
     import sys
-    import zipfile
-    from pathlib import Path
-    import fmpy
     from fmpy import read_model_description
-    from fmu_util import ROOT
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        pytest.skip("no C compiler")
-    exe = tmp_path / "fmi2_host"
-    subprocess.run([cc, "-O1", "-o", str(exe), str(ROOT / "tests" / "c_host" / "fmi2_host.c"),
-                    f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-ldl"], check=True,
-                   capture_output=True, timeout=120)
-    unz = tmp_path / "fmu"
-    with zipfile.ZipFile(fmu) as z:
-        z.extractall(unz)
+    from test_hosts import c_host, unzipped
+    exe = c_host(tmp_path)
+    unz = unzipped(fmu, tmp_path / "fmu")
     rt = unz / "resources" / "python_runtime.txt"
     rt.write_text("\n".join("libpython=/nonexistent/libpython.so" if ln.startswith("libpython=")
                             else ln for ln in rt.read_text().splitlines()) + "\n")

@@ -141,18 +141,28 @@ def test_fmpy_20_runs_exit_0(fmpy_runs, ref):
     assert ref["contact.F_n"] > 0 and ref["tip.y"] > 0   # the bend is reached
 
 
-def test_c_host_bare_environment_20_runs(fmu, md, reals, ref, tmp_path):
+def c_host(dest: Path) -> Path:
+    """tests/c_host/fmi2_host.c compiled into dest (skips the test without a compiler)."""
     import fmpy
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         pytest.skip("no C compiler")
-    exe = tmp_path / "fmi2_host"
+    exe = dest / "fmi2_host"
     subprocess.run([cc, "-O1", "-o", str(exe), str(ROOT / "tests" / "c_host" / "fmi2_host.c"),
                     f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-ldl"], check=True,
                    capture_output=True, timeout=120)
-    unz = tmp_path / "fmu"
+    return exe
+
+
+def unzipped(fmu, dest: Path) -> Path:
     with zipfile.ZipFile(fmu) as z:
-        z.extractall(unz)
+        z.extractall(dest)
+    return dest
+
+
+def test_c_host_bare_environment_20_runs(fmu, md, reals, ref, tmp_path):
+    exe = c_host(tmp_path)
+    unz = unzipped(fmu, tmp_path / "fmu")
     names = list(reals)
     cmd = ["env", "-i", "PATH=/usr/bin:/bin", str(exe), str(unz), "CatheterVessel", md.guid,
            str(STEPS), repr(DT), "--", *(str(reals[n]) for n in names)]

@@ -726,6 +726,14 @@ static FmuState *find_state(Instance *S, fmi2FMUstate p) {
     return NULL;
 }
 
+/* The state p if it is one of this instance's; else logs and NULL (never dereferenced). */
+static FmuState *owned_state(Instance *S, const char *fn, fmi2FMUstate p) {
+    FmuState *s = find_state(S, p);
+    if (!s)
+        logf_(S, fmi2Error, "%s: %p is not an FMU state of this instance", fn, p);
+    return s;
+}
+
 static void drop_blob(FmuState *s) {
     if (s->blob) bridge->state_free(s->blob);
     s->blob = NULL;
@@ -735,13 +743,8 @@ static void drop_blob(FmuState *s) {
 
 /* The state *p if it is one of this instance's, a new one if *p is NULL; else NULL. */
 static FmuState *state_slot(Instance *S, const char *fn, fmi2FMUstate *p) {
-    if (*p) {
-        FmuState *s = find_state(S, *p);
-        if (!s)
-            logf_(S, fmi2Error, "%s: %p is not an FMU state of this instance (pass NULL for "
-                  "a new one)", fn, *p);
-        return s;
-    }
+    if (*p)
+        return owned_state(S, fn, *p);
     FmuState *s = calloc(1, sizeof *s);
     if (!s) {
         logf_(S, fmi2Error, "%s: out of memory", fn);
@@ -779,12 +782,8 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     ENTER("fmi2SetFMUstate", S_ANY)
     NOT_NULL("fmi2SetFMUstate", FMUstate)
-    FmuState *s = find_state(S, FMUstate);
-    if (!s) {
-        logf_(S, fmi2Error, "fmi2SetFMUstate: %p is not an FMU state of this instance",
-              FMUstate);
-        return fmi2Error;
-    }
+    FmuState *s = owned_state(S, "fmi2SetFMUstate", FMUstate);
+    if (!s) return fmi2Error;
     if (bridge->state_set(S->slave, s->py) > fmi2Warning)
         return fmi2Error;    /* the face left the instance as it was */
     if (S->state & (S_STEP_FAILED | S_TERMINATED))
@@ -796,12 +795,8 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     ENTER("fmi2FreeFMUstate", S_ANY)
     if (!FMUstate || !*FMUstate) return fmi2OK;
-    FmuState *s = find_state(S, *FMUstate);
-    if (!s) {
-        logf_(S, fmi2Error, "fmi2FreeFMUstate: %p is not an FMU state of this instance",
-              *FMUstate);
-        return fmi2Error;
-    }
+    FmuState *s = owned_state(S, "fmi2FreeFMUstate", *FMUstate);
+    if (!s) return fmi2Error;
     unlink_state(S, s);
     bridge->state_free(s->py);
     drop_blob(s);
@@ -820,12 +815,8 @@ static int state_blob(Instance *S, FmuState *s) {
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
     ENTER("fmi2SerializedFMUstateSize", S_ANY)
     NOT_NULL("fmi2SerializedFMUstateSize", FMUstate) NOT_NULL("fmi2SerializedFMUstateSize", size)
-    FmuState *s = find_state(S, FMUstate);
-    if (!s) {
-        logf_(S, fmi2Error, "fmi2SerializedFMUstateSize: %p is not an FMU state of this "
-              "instance", FMUstate);
-        return fmi2Error;
-    }
+    FmuState *s = owned_state(S, "fmi2SerializedFMUstateSize", FMUstate);
+    if (!s) return fmi2Error;
     if (state_blob(S, s) != fmi2OK) return fmi2Error;
     *size = s->n;
     return fmi2OK;
@@ -835,12 +826,8 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
                                  size_t size) {
     ENTER("fmi2SerializeFMUstate", S_ANY)
     NOT_NULL("fmi2SerializeFMUstate", FMUstate) NOT_NULL("fmi2SerializeFMUstate", serialized)
-    FmuState *s = find_state(S, FMUstate);
-    if (!s) {
-        logf_(S, fmi2Error, "fmi2SerializeFMUstate: %p is not an FMU state of this instance",
-              FMUstate);
-        return fmi2Error;
-    }
+    FmuState *s = owned_state(S, "fmi2SerializeFMUstate", FMUstate);
+    if (!s) return fmi2Error;
     if (state_blob(S, s) != fmi2OK) return fmi2Error;
     if (size < s->n) {
         logf_(S, fmi2Error, "fmi2SerializeFMUstate: buffer of %zu bytes, the state needs %zu "
@@ -860,13 +847,11 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serialized[],
     void *py = NULL;
     if (bridge->state_from_bytes(S->slave, size ? serialized : "", size, &py) > fmi2Warning)
         return fmi2Error;   /* the face says why (truncated, another build, ...) */
-    int fresh = *FMUstate == NULL;
     FmuState *s = state_slot(S, "fmi2DeSerializeFMUstate", FMUstate);
     if (!s) {
         bridge->state_free(py);
         return fmi2Error;
     }
-    (void)fresh;
     bridge->state_free(s->py);
     drop_blob(s);
     s->py = py;
