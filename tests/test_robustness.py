@@ -9,7 +9,6 @@ Counts and measured figures are recorded (harness.reliability.record) only when
 nothing."""
 import json
 import math
-import os
 import subprocess
 import sys
 import textwrap
@@ -442,6 +441,7 @@ def test_hard_runs_finite(fmu):
 # ---- hypothesis fuzz: input sequences through ONE instance in one child ------------------
 FUZZ_SERVER = CHILD + """
 import json, sys, os
+from harness.child import report
 s = Slave({fmu!r}, start={{"vessel.K_v": 1e6}}, instance_name="fuzz")
 names = all_outputs(s)
 t0, bad = run(s, 0.0, 10)
@@ -468,7 +468,7 @@ for line in sys.stdin:
         r["finite"] = finite(s.get(names))
         r["msgs"] = [m for lv, m in s.log[n0:] if lv >= 2]
         res.append(r)
-    sys.stdout.write("@@FUZZ@@" + json.dumps(res) + "\\n"); sys.stdout.flush()
+    report(res)
 """
 DEFAULTS = {"v_proximal": 1e-3, "vessel.K_v": 1e6, "vessel.mu_s0": 0.08, "vessel.mu_d0": 0.04,
             "vessel.mu_s_slope": 0.0, "vessel.mu_d_slope": 0.0}
@@ -497,24 +497,23 @@ def _invalid(u: dict) -> set:
 
 @pytest.fixture(scope="module")
 def fuzz_server(fmu):
+    """One child instance for all fuzz examples (harness.child's report protocol); at
+    the end it exits normally, with status 0 (no abort at exit)."""
+    from harness.child import child_env, reports
     code = f"import sys; sys.path.insert(0, {str(TESTS)!r})\n" + FUZZ_SERVER.format(fmu=str(fmu))
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-                         cwd=ROOT, env=env)
+                         cwd=ROOT, env=child_env())
+    answers = reports(p)
 
     def ask(seq):
         p.stdin.write(json.dumps(seq) + "\n"); p.stdin.flush()
-        for line in p.stdout:
-            if line.startswith("@@FUZZ@@"):
-                return json.loads(line[8:])
+        for res in answers:
+            return res
         raise AssertionError(f"fuzz child died (rc {p.wait()})")
     yield ask
-    try:
-        p.stdin.write("null\n"); p.stdin.flush()
-        p.wait(timeout=30)
-    except Exception:
-        p.kill()
+    p.stdin.write("null\n"); p.stdin.flush()
+    assert p.wait(timeout=60) == 0
     record("fuzz", dict(FUZZ, max_examples=25, instances=1))
 
 
