@@ -164,6 +164,7 @@ class CatheterVessel(FmiFace):
 
     def __init__(self, **kwargs):
         self.model = None
+        self._new_model = False   # set when a model is built: its first step may log
         self.state = None
         self._model_key = None
         self._pnames = [k for k, (which, _) in cp.NAMES.items() if which == "params"]
@@ -221,6 +222,7 @@ class CatheterVessel(FmiFace):
         key = repr(params)
         if key != repr(self._model_key):
             self.model = cp.build_model(params)  # validates params (cp.ModelError)
+            self._new_model = True    # its first step chooses the kernel: forward that log
         self._model_key = params
         return self.model
 
@@ -235,7 +237,12 @@ class CatheterVessel(FmiFace):
     def step_model(self, t, dt):
         params, inputs = self._params_inputs()
         model = self._ensure_model(params)
-        state, out = cp.step(model, self.state, inputs, dt)
+        if self._new_model:   # the kernel's warnings (numba missing, a cache miss) go to the FMU log
+            with _face.forward_log("catheter_physics.kernel", self):
+                state, out = cp.step(model, self.state, inputs, dt)
+            self._new_model = False
+        else:
+            state, out = cp.step(model, self.state, inputs, dt)
         beyond, before = out.get("vessel.beyond_end", 0), self.outputs.get("vessel.beyond_end", 0)
         if beyond > 0 and not before > 0:
             self.log_msg(_face.Fmi2Status.warning,

@@ -43,9 +43,11 @@ so that two FMUs shipping different versions of it can run in one process.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
+import logging
 import math
 import re
 import struct
@@ -236,6 +238,23 @@ class _Values(MutableMapping):
 
     def __len__(self):
         return len(self._slots)
+
+
+@contextlib.contextmanager
+def forward_log(name: str, slave, level=logging.WARNING):
+    """Within the block, records of Python logger `name` at `level` and above go to the
+    slave's FMU log (warnings as fmi2Warning, errors as fmi2Error)."""
+    class _Forward(logging.Handler):
+        def emit(self, record):
+            status = Fmi2Status.error if record.levelno >= logging.ERROR else Fmi2Status.warning
+            slave.log_msg(status, f"{record.name}: {record.getMessage()}")
+    handler = _Forward(level)
+    logger = logging.getLogger(name)
+    logger.addHandler(handler)
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
 
 
 # ---- the codec of a dataclass model state -------------------------------------------------

@@ -327,3 +327,23 @@ def test_warning_when_the_catheter_passes_the_vessel_end(tmp_path):
     beyond = s.get_integer([s.vr["vessel.beyond_end"]])[0]
     warnings = [m for m in messages(s, Fmi2Status.warning) if "past the end" in m]
     assert beyond > 0 and len(warnings) == 1, (beyond, messages(s, Fmi2Status.warning))
+
+
+def test_kernel_warnings_reach_the_fmu_log(tmp_path, monkeypatch):
+    """What the physics kernel logs at a model's first step (logger
+    catheter_physics.kernel: numba missing, a cache miss) is an FMU log message; later
+    steps add no handler."""
+    import logging
+    step = cvf.cp.step
+    calls = []
+
+    def logging_step(*a, **kw):
+        calls.append(1)
+        logging.getLogger("catheter_physics.kernel").warning("physics kernel: cache miss %d", len(calls))
+        return step(*a, **kw)
+    monkeypatch.setattr(cvf.cp, "step", logging_step)
+    s = make(tmp_path)
+    run(s, 0.0, 3)
+    got = [m for m in messages(s, Fmi2Status.warning) if "cache miss" in m]
+    assert got == ["catheter_physics.kernel: physics kernel: cache miss 1"], got
+    assert len(calls) == 3 and not logging.getLogger("catheter_physics.kernel").handlers
