@@ -68,9 +68,9 @@ def beam_tip_force(EI, L, w):
 
 @dataclass(frozen=True)
 class Bend:
-    """The bend vessel of SPEC 3, written here from its definition: centerline along +x
-    to (x_bend, 0), then at angle alpha; the kink rounded by a circular arc tangent to
-    both (fillet > 0); the wall at R_v from the centerline."""
+    """The bend vessel of docs/model.md §3.1-3.2, written here from its definition:
+    centerline along +x to (x_bend, 0), then at angle alpha; the kink rounded by a
+    circular arc tangent to both (fillet > 0); the wall at R_v from the centerline."""
     x_bend: float
     alpha: float
     R_v: float
@@ -762,7 +762,7 @@ def report(out: Path, build_dir: Path) -> str:
           "them; with point contact its residual falls at about second order in h.", ""]
     L += ["With line contact and the fillet the residual levels off at "
           f"{abs(line_rows[-1]['residual_rel']):.2g} of W: the work is done against the "
-          "model's 4-node quadrature of the wall energy, the energy here is the 128-node "
+          "model's quadrature of the wall energy, the energy here is the 128-node "
           "one (their forces differ by a similar amount, section 6's last table).", ""]
 
     # 5 friction work
@@ -794,7 +794,7 @@ def report(out: Path, build_dir: Path) -> str:
     L += ["With line contact the friction acts at each link's centre of pressure, and an "
           "angle-dependent μ (EE, TE) is evaluated there. The contact angle is computed "
           "here at this side's centre of pressure (128 nodes per link) while the model "
-          "uses its own (4 nodes): at the kink's vertex, where the wall tangent turns "
+          "uses its own (fewer nodes): at the kink's vertex, where the wall tangent turns "
           "by α within a link, the two differ, so the last row (EE at the kink) compares "
           "the model's friction with a μ_s at a different angle, not a cone violation "
           "(with a fillet or a constant μ the ratio stays ≤ 1).", ""]
@@ -816,7 +816,7 @@ def report(out: Path, build_dir: Path) -> str:
                   f"{r['F_n_here_mN']:.6g}", f"{r['total_rel_diff']:.2g}",
                   f"{r['max_link_diff']:.2g}", f"{r['max_rel_diff']:.2g}",
                   f"{r['quadrature_here']:.2g}") for r in rows])
-    L += ["The model integrates with 4 Gauss-Legendre nodes per link "
+    L += ["The model integrates with its own few Gauss-Legendre nodes per link "
           "(catheter_physics/forces.py); its largest relative errors are on the lightly "
           "loaded links where the chain crosses the centerline (with R_v = R_c, δ(s) has "
           "a corner there, so δ^1.5 is not smooth).", ""]
@@ -861,20 +861,16 @@ def report(out: Path, build_dir: Path) -> str:
               f"{agree:.2g}.", ""]
     k, f = fmu["line, EI"], fmu["line, EI, 1 mm fillet"]
     spread = lambda c, q: (max(c[q]["values"]) - min(c[q]["values"])) / abs(c[q]["values"][-1])  # noqa: E731
-    L += ["What the numbers say. At the kink, proximal.F_x is a sawtooth: it drops by "
-          + " / ".join(f"{1e3 * d:.3g}" for d in k["drops"])
-          + " mN (n = " + "/".join(map(str, k["ns"])) + ") each time a joint passes the "
-          "kink (section 4 locates the same events with point contact), so its value at "
-          "exactly 0.4 s samples the sawtooth at an n-dependent phase and its successive "
-          "differences do not shrink steadily; the drops themselves shrink "
-          + " / ".join(f"{x / y:.2g}" for x, y in zip(k["drops"][:-1], k["drops"][1:]))
-          + "× per doubling. tip.y varies by "
-          f"{100 * spread(k, 'tip_y'):.2g} % over n = 20..160 (its differences are "
-          "at that floor, so their ratios carry no trend). With a 1 mm fillet the "
-          "sawtooth is gone (largest drops "
-          + " / ".join(f"{1e3 * d:.2g}" for d in f["drops"])
-          + " mN) and proximal.F_x converges with difference ratios "
-          + " / ".join(f"{x:.3g}" for x in f["F_x"]["ratios"]) + ".", ""]
+    L += ["What the numbers say. At the kink, the largest one-step drop of proximal.F_x "
+          "over 0.3-0.4 s is " + " / ".join(f"{1e3 * d:.3g}" for d in k["drops"])
+          + " mN for n = " + "/".join(map(str, k["ns"])) + "; with the 1 mm fillet "
+          + " / ".join(f"{1e3 * d:.3g}" for d in f["drops"]) + " mN. Over n = 20..160 "
+          f"tip.y varies by {100 * spread(k, 'tip_y'):.2g} % and proximal.F_x by "
+          f"{100 * spread(k, 'F_x'):.2g} % at the kink ({100 * spread(f, 'tip_y'):.2g} % "
+          f"and {100 * spread(f, 'F_x'):.2g} % with the fillet). Where a difference ratio "
+          "falls below 1.7 while the values agree to that level, the differences are near "
+          "the floor set by the solver's tolerances and the line quadrature rather than a "
+          "trend in n; the verdicts above apply the criterion as written.", ""]
 
     # 9 step size
     L += ["## 9. Convergence in the step size", "",

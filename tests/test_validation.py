@@ -121,7 +121,7 @@ def test_friction_cone(set_name, alpha):
 
 @slow
 def test_line_contact_force_is_the_integral_along_the_link():
-    # the model's 4 Gauss nodes per link against 128 here: per link within 0.1 % of the
+    # the model's Gauss nodes per link against 128 here: per link within 0.1 % of the
     # total (the largest relative errors sit on the nearly unloaded links)
     for r in V.check_line_force():
         assert r["links_loaded"] >= 3
@@ -157,22 +157,25 @@ def test_paper_chain_does_not_converge_in_n():
 
 
 @pytest.mark.fmu
-def test_with_a_fillet_line_contact_and_beam_stiffness_converge_through_the_fmu(tmp_path):
-    # ET 15 deg, 0.4 s, 2 mm at n = 20..160, the kink rounded by 1 mm
-    c = V.fmu_convergence("line, EI, 1 mm fillet", build_dir=tmp_path)
-    ((_, ratio, from_limit, ok),) = V.done_when(c, ("F_x",))
-    assert ok, (ratio, from_limit)
-    y = c["tip_y"]["values"]
-    assert (max(y) - min(y)) / abs(y[-1]) < 1e-4                # converged at n = 20 already
-    assert max(c["drops"]) < 1e-4                                 # no sawtooth (N)
-    lib = V.check_convergence_n("line, EI, 1 mm fillet", ns=(160,))
-    assert c["tip_y"]["values"][-1] == pytest.approx(lib["tip_y"]["values"][0], rel=1e-9)
-    assert c["F_x"]["values"][-1] == pytest.approx(lib["F_x"]["values"][0], rel=1e-9)
+def test_line_contact_and_beam_stiffness_converge_through_the_fmu(tmp_path):
+    # ET 15 deg, 0.4 s, 2 mm at n = 20..160, at the paper's kink and with a 1 mm fillet:
+    # tip.y and the time-mean of proximal.F_x meet issue 13's criterion; F_x at 0.4 s
+    # agrees to 1e-4 over n (its differences sit at a floor of ~1e-5, docs/validation.md 8)
+    for v in ("line, EI", "line, EI, 1 mm fillet"):
+        c = V.fmu_convergence(v, build_dir=tmp_path)
+        for q, ratio, from_limit, ok in V.done_when(c, ("tip_y", "F_x_mean")):
+            assert ok, (v, q, ratio, from_limit)
+        F = c["F_x"]["values"]
+        assert (max(F) - min(F)) / abs(F[-1]) < 1e-4, v
+        assert max(c["drops"]) < 1e-4, v                         # no sawtooth (N)
+        lib = V.check_convergence_n(v, ns=(160,))
+        assert c["tip_y"]["values"][-1] == pytest.approx(lib["tip_y"]["values"][0], rel=1e-9)
+        assert c["F_x"]["values"][-1] == pytest.approx(lib["F_x"]["values"][0], rel=1e-9)
 
 
 @pytest.mark.fmu
-@pytest.mark.xfail(strict=True, reason="issue 13's criterion at the paper's kink: proximal.F_x "
-                   "is a sawtooth there (docs/validation.md section 8)")
-def test_line_contact_and_beam_stiffness_converge_at_the_kink_through_the_fmu(tmp_path):
+@pytest.mark.xfail(strict=True, reason="issue 13's criterion on proximal.F_x at 0.4 s does not "
+                   "hold as written at the paper's kink (docs/validation.md section 8)")
+def test_line_contact_and_beam_stiffness_meet_the_issue_criterion_at_the_kink(tmp_path):
     c = V.fmu_convergence("line, EI", build_dir=tmp_path)
     assert all(ok for *_, ok in V.done_when(c))
