@@ -760,8 +760,10 @@ def report(out: Path, build_dir: Path) -> str:
           + ", ".join(f"{1e3 * a:.3g} → {1e3 * b:.3g} mN at {t:.3g} s" for t, a, b in snaps["drops"])
           + ". The jumps halve with h (table), as does the residual. The fillet removes "
           "them; with point contact its residual falls at about second order in h.", ""]
-    L += ["With line contact and the fillet the residual levels off at "
-          f"{abs(line_rows[-1]['residual_rel']):.2g} of W: the work is done against the "
+    kink_line = [r for r in line_rows if r["fillet_mm"] == 0][-1]
+    L += ["With line contact the residual levels off, at "
+          f"{abs(kink_line['residual_rel']):.2g} of W at the kink and "
+          f"{abs(line_rows[-1]['residual_rel']):.2g} with the fillet: the work is done against the "
           "model's quadrature of the wall energy, the energy here is the 128-node "
           "one (their forces differ by a similar amount, section 6's last table).", ""]
 
@@ -868,9 +870,10 @@ def report(out: Path, build_dir: Path) -> str:
           f"tip.y varies by {100 * spread(k, 'tip_y'):.2g} % and proximal.F_x by "
           f"{100 * spread(k, 'F_x'):.2g} % at the kink ({100 * spread(f, 'tip_y'):.2g} % "
           f"and {100 * spread(f, 'F_x'):.2g} % with the fillet). Where a difference ratio "
-          "falls below 1.7 while the values agree to that level, the differences are near "
-          "the floor set by the solver's tolerances and the line quadrature rather than a "
-          "trend in n; the verdicts above apply the criterion as written.", ""]
+          "falls below 1.7 while the values agree to that level, the differences are at a "
+          "floor of that size that this report does not trace to its cause (candidates: the "
+          "solver's tolerances, the line quadrature); the verdicts above apply the "
+          "criterion as written.", ""]
 
     # 9 step size
     L += ["## 9. Convergence in the step size", "",
