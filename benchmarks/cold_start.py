@@ -12,7 +12,7 @@ repository on its path: the FMU's own resources/ copy of the physics runs):
   numpy reference    CATHETER_VESSEL_KERNEL=numpy
 For each: wall time from spawning the process to its first step's return, the phases
 inside (imports, extract, instantiate + initialize, first step), the process's CPU time,
-its exit code (whether the process ends cleanly: the exit-time abort of SPEC 8), and
+its exit code (whether the process ends cleanly: the exit-time abort of docs/model.md §8), and
 whether the kernel logged a cache miss. Writes cold_start.md with the machine and load.
 """
 from __future__ import annotations

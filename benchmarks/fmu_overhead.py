@@ -162,7 +162,7 @@ def worker(fmus, noops, backend):
         out["threads"] = threads(fmus[tn], tn)
     print("@@" + json.dumps(out), flush=True)
     sys.stdout.flush()
-    os._exit(0)     # an FMU process may abort at exit (pythonfmu, SPEC 8): the result is out
+    os._exit(0)     # an FMU process may abort at exit (pythonfmu, docs/model.md §8): the result is out
 
 
 def threads(path, n, steps=150):

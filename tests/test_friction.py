@@ -80,7 +80,7 @@ def test_previous_mode_kept_when_both_are_consistent():
 
 
 def test_reversal_while_unloading_is_held_then_released():
-    # sliding forward, the solution reverses while leaving the wall: hold it (SPEC 4)
+    # sliding forward, the solution reverses while leaving the wall: hold it (docs/model.md §4)
     assert _modes(fr_.KINETIC_POS, -1e-7, -1e-6) == fr_.HOLD
     # held with a load below mu_d |f_n|: stays held
     assert _modes(fr_.HOLD, 0.0, -1e-6, lam=0.5 * 0.04 * 0.02) == fr_.HOLD

@@ -123,7 +123,7 @@ def test_results_converge_as_the_step_is_halved():
 
 @pytest.mark.slow   # the explicit scheme's 2 ms at 1e-7 s sub-steps: ~10 s
 def test_default_solver_agrees_with_paper_explicit_scheme():
-    """SPEC 6: the explicit scheme (sub-steps 1e-7 s) and the quasi-static default agree on
+    """docs/model.md §6: the explicit scheme (sub-steps 1e-7 s) and the quasi-static default agree on
     the tip within 1e-4 mm on a short window, and on the proximal force."""
     imp = _short_window("implicit")[2]
     exp = _short_window("paper")[2]

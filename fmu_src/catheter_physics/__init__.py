@@ -1,4 +1,4 @@
-"""Catheter-vessel contact and friction physics (SPEC sections 2-4, 6). No FMI here.
+"""Catheter-vessel contact and friction physics (docs/model.md §2-4, 6). No FMI here.
 
 The step is a pipeline of stages, each in its own module, plain arrays between them:
   kinematics (link angles -> points, Jacobians, mass matrix)

@@ -1,4 +1,4 @@
-"""Stage 2b, collision: penetration, contact frame and the normal force of Eq. 10 (SPEC 4).
+"""Stage 2b, collision: penetration, contact frame and the normal force of Eq. 10 (docs/model.md §4).
 
 For each contact point p_i: c_i the nearest centerline point, l_i = p_i - c_i,
 delta_i = |l_i| + R_c - R_v. The normal force on the catheter, Eq. 10 with the physical

@@ -1,4 +1,4 @@
-"""Stages 2-3 together: the wall's forces on the chain at given link angles (SPEC 4).
+"""Stages 2-3 together: the wall's forces on the chain at given link angles (docs/model.md §4).
 
 `wall` gives the contact geometry and the normal forces of Eq. 10 at the link ends;
 `evaluate` adds the friction law at fixed friction modes and the local force Jacobian
@@ -68,7 +68,7 @@ def wall(model, u, x_b, phi):
 
 
 def evaluate(model, u, x_b, phi, P_old, phi_old, mode, lam, u_t) -> Forces:
-    """Contact and friction forces of the chain at link angles phi (SPEC 4).
+    """Contact and friction forces of the chain at link angles phi (docs/model.md §4).
 
     P_old, phi_old: the points p_1..p_n and link angles at the start of the step (the
     friction laws use the displacement over the step); mode, lam, u_t are the friction

@@ -1,5 +1,5 @@
 """Stage 3, constraint forces: friction coefficients (Eq. 15-16) and the two friction laws
-(SPEC 4). Everything per contact point, vectorised; the tangential force is a signed scalar
+(docs/model.md §4). Everything per contact point, vectorised; the tangential force is a signed scalar
 g along the wall's forward tangent t, so the contact force is F = -|f_n| n + g t (N).
 
 dp is the point's displacement over the step (m); v = dp/dt, and both laws only use the
@@ -44,14 +44,14 @@ def ikuta_velocity(f, fr, v, mu_s, mu_d):
 
 
 def ikuta_law(mode, f, vn, vt, lam, mu_s, mu_d):
-    """Appendix A (SPEC 4) at the end of an implicit step, for points in fixed modes, in
+    """Appendix A (docs/model.md §4) at the end of an implicit step, for points in fixed modes, in
     terms of |f_n| and the normal and tangential displacements vn, vt of the step.
 
     KINETIC_POS/NEG: g = -/+ mu_d|f_n| (sliding forward/backward).
     STATIC: g = lam, a multiplier with the constraint |f_n| v_t + lam v_n = 0, i.e. the
     force collinear with -v (A.1, tan beta = v_t/v_n); written this way it stays well posed
     as v -> 0, where it holds the point (v_t = 0) instead of dividing by v_n.
-    HOLD: g = lam with the constraint v_t = 0 (SPEC 4's reversal while unloading).
+    HOLD: g = lam with the constraint v_t = 0 (docs/model.md §4's reversal while unloading).
     FREE: no friction.
     Returns g, the multiplier mask, the constraint c, the partials (dg/d|f_n|, dc/d|f_n|,
     dc/dvt, dc/dvn) and dc/dlam.
@@ -92,7 +92,7 @@ def ikuta_next_modes(mode, active, f, fr, dp, lam, mu_s, mu_d):
     ok_static = (mode == STATIC) & (vn >= -EPS_DP) & (np.abs(lam) <= mu_s * f * (1 + 1e-9) + 1e-300)
     ok_hold = (mode == HOLD) & (vn <= EPS_DP) & (np.abs(lam) <= mu_d * f * (1 + 1e-9) + 1e-300)
     new = by_velocity.copy()
-    # a kinetic point that reversed while unloading stops first (SPEC 4: hold it)
+    # a kinetic point that reversed while unloading stops first (docs/model.md §4: hold it)
     reversed_ = kin & ~ok_kin & ~in_cone
     new = np.where(reversed_, HOLD, new)
     # a static point that is unloading is held; one whose load leaves the cone slides
@@ -107,7 +107,7 @@ def ikuta_next_modes(mode, active, f, fr, dp, lam, mu_s, mu_d):
 
 
 def coulomb_law(stuck, f, vt, u_old, k_t, mu_s, mu_d):
-    """Regularised stick-slip (SPEC 4): a tangential spring k_t (N/m) with elongation u
+    """Regularised stick-slip (docs/model.md §4): a tangential spring k_t (N/m) with elongation u
     (m) sticks while |k_t u| <= mu_lim |f_n| and slides at mu_lim |f_n| otherwise, with
     mu_lim = mu_s for a point stuck at the start of the step, mu_d for a sliding one.
     Returns g, the stick mask and the partials dg/d|f_n|, dg/dvt."""

@@ -1,4 +1,4 @@
-"""Stage 1, positions: the planar serial chain (SPEC 2, Eq. 7-9).
+"""Stage 1, positions: the planar serial chain (docs/model.md §2, Eq. 7-9).
 
 Joint angles q (n,) are relative; link k points along phi_k = q_1 + ... + q_k (the base
 points along +x). Point p_0 is the base b = (x_b, 0); p_k = p_{k-1} + l u(phi_k) is the

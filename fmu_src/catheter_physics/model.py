@@ -1,11 +1,11 @@
 """The model: parameters -> Model (precomputed, immutable), and the step, dispatching to a
-solver through SOLVERS (SPEC 2-4, 6).
+solver through SOLVERS (docs/model.md §2-4, 6).
 
     model = build_model(Params())
     state = initial_state(model)
     state, out = step(model, state, Inputs(), 1e-3)
 
-`out` is keyed by the FMU's variable names (SPEC 7); arrays are per point/joint.
+`out` is keyed by the FMU's variable names (docs/model.md §7); arrays are per point/joint.
 Imports run one way: params, state, forces -> solvers -> model.
 """
 from __future__ import annotations
@@ -107,7 +107,7 @@ def step(model: Model, state: State, u: Inputs, dt: float):
 
 
 def outputs(model: Model, s: State, u: Inputs) -> dict:
-    """The FMU's outputs (SPEC 7) for state s; friction and F_x are those of its last step."""
+    """The FMU's outputs (docs/model.md §7) for state s; friction and F_x are those of its last step."""
     phi = kinematics.link_angles(s.q)
     pts, fr, f, _ = forces.wall(model, u, s.x_b, phi)
     max_delta = fr.delta.max()

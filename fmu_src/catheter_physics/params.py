@@ -1,4 +1,4 @@
-"""Parameters and inputs of the catheter-vessel model, by their SPEC section 7 names.
+"""Parameters and inputs of the catheter-vessel model, by their docs/model.md §7 names.
 
 All values are SI (m, kg, s, N, rad). `Params` is fixed for a run (FMI parameters);
 `Inputs` may change at every step (FMI inputs). `NAMES` maps each FMI variable name to
@@ -35,7 +35,7 @@ RANGES = {
 
 @dataclass(frozen=True)
 class Params:
-    """Fixed parameters (SPEC 2-4). Geometry: 'bend' (kink at x_bend, angle alpha),
+    """Fixed parameters (docs/model.md §2-4). Geometry: 'bend' (kink at x_bend, angle alpha),
     'arc' (the bend with a circular fillet of radius fillet_radius), 'polyline' (points)."""
     n_links: int = 20
     link_length: float = 1e-4          # l, m
@@ -46,7 +46,7 @@ class Params:
     q0: tuple = ()                     # rest angles, rad (empty: all zero)
     R_v: float = 5e-4                  # vessel radius, m (constant part)
     alpha: float = math.radians(5.0)   # bend angle, rad
-    x_bend: float = float("nan")       # kink x, m (nan: default_x_bend, the SPEC 3 formula)
+    x_bend: float = float("nan")       # kink x, m (nan: default_x_bend, the docs/model.md §3 formula)
     geometry: str = "bend"
     fillet_radius: float = 0.0         # m, for geometry 'arc'
     polyline: tuple = ()               # ((x, y), ...) m, for geometry 'polyline'
@@ -66,7 +66,7 @@ class Params:
 
 @dataclass(frozen=True)
 class Inputs:
-    """Inputs held constant over a communication step (SPEC 7)."""
+    """Inputs held constant over a communication step (docs/model.md §7)."""
     v_proximal: float = 1e-3           # m/s
     K_v: float = 0.5 * N_PER_MM15      # N/m^1.5
     mu_s0: float = 0.08
@@ -106,9 +106,9 @@ CONTACT_MODELS = {1: "points at link ends", 2: "line"}
 
 
 def default_x_bend(p: Params) -> float:
-    """SPEC 3: the straight catheter's tip touches the inclined wall at t = 0, i.e.
+    """docs/model.md §3: the straight catheter's tip touches the inclined wall at t = 0, i.e.
     n l - (R_v - R_c)/sin|alpha|; n l where that is undefined (alpha = 0, no bend) or the
-    same (R_v = R_c). The FMU takes x_bend as given instead (SPEC 7)."""
+    same (R_v = R_c). The FMU takes x_bend as given instead (docs/model.md §7)."""
     nl = p.n_links * p.link_length
     if p.alpha == 0 or p.R_v == p.R_c:
         return nl

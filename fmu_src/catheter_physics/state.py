@@ -1,4 +1,4 @@
-"""The State a step advances (SPEC 7: the FMU state), the initial state, and its byte codec.
+"""The State a step advances (docs/model.md §7: the FMU state), the initial state, and its byte codec.
 
 Plain arrays, immutable: a solver returns a new State, so a saved state is never changed.
 """
@@ -27,7 +27,7 @@ class State:
 
 
 def initial_state(model) -> State:
-    """SPEC 2: straight along +x, base at the origin, at rest (model: a model.Model)."""
+    """docs/model.md §2: straight along +x, base at the origin, at rest (model: a model.Model)."""
     n = model.p.n_links
     z = np.zeros(n)
     return State(0.0, 0.0, 0.0, z.copy(), z.copy(), np.zeros(n, np.int8), z.copy(), z.copy(), z.copy(), 0.0, 0)

@@ -1,4 +1,4 @@
-"""Stage 2a, geometry: vessel centerlines and nearest-point queries (SPEC 3).
+"""Stage 2a, geometry: vessel centerlines and nearest-point queries (docs/model.md §3).
 
 A centerline is a chain of primitives (straight segments, circular arcs) from the
 proximal end on. Its first and last segments continue as unbounded straight rays, so
@@ -68,7 +68,7 @@ def _build(pieces, R_v_table=(), s_start=0.0, s_range=(-math.inf, math.inf)):
 
 
 def bend(x_bend, alpha, radius_table=()):
-    """SPEC 3 'bend': along +x to (x_bend, 0), then straight at angle alpha (a kink)."""
+    """docs/model.md §3 'bend': along +x to (x_bend, 0), then straight at angle alpha (a kink)."""
     B = np.array([x_bend, 0.0])
     return _build([("seg", (x_bend - FAR, 0.0), B),
                    ("seg", B, B + FAR * np.array([math.cos(alpha), math.sin(alpha)]))],

@@ -1,4 +1,4 @@
-"""Stage 4 (reference solver "paper"): the explicit scheme of Eq. 12-14 (SPEC 6).
+"""Stage 4 (reference solver "paper"): the explicit scheme of Eq. 12-14 (docs/model.md §6).
 
     qdd = M^-1 [tau - h],  qd(t+dt) = qd + qdd dt,  q(t+dt) = q + qd dt + dt^2 qdd / 2
 

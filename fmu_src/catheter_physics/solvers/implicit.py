@@ -1,4 +1,4 @@
-"""Stage 4 (default solver): implicit quasi-static stepping (SPEC 6).
+"""Stage 4 (default solver): implicit quasi-static stepping (docs/model.md §6).
 
 Insertion at mm/s is quasi-static: the joints ring at ~1e6 rad/s, so inertia is left out
 and each step solves, at the end of the step, the equilibrium of the damped chain
@@ -6,7 +6,7 @@ and each step solves, at the end of the step, the equilibrium of the damped chai
     K (q - q0) + c_j (q - q_old)/h = sum_i J_i^T F_i(q)            (Eq. 9 with qdd = 0)
 
 with the friction law evaluated with v_i = (p_i(t+h) - p_i(t))/h and normals, tangents
-and forces taken at t+h (SPEC 4). It is backward Euler for the damping term, so stable at
+and forces taken at t+h (docs/model.md §4). It is backward Euler for the damping term, so stable at
 any step. Newton's method runs on the absolute link angles phi; its linear system is
 made banded (O(n)) by carrying, per link, the point displacement w_k and the force sum
 N_k = sum_{i>=k} dF_i as extra unknowns, and the friction multiplier of STATIC and HOLD
