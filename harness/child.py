@@ -1,9 +1,11 @@
 """FMUs run in child processes, and the fmpy FMU2Slave set-up, written once.
 
-A process that loaded a numpy-using pythonfmu FMU often aborts at exit (rc 134 in the
-interpreter's teardown), so the calling process never loads one: it runs the work in a
-child Python and reads back what the child `emit`ted (one marked JSON line on stdout),
-after which the child ends at once with os._exit(0).
+The calling process runs FMUs in a child Python and reads back what the child `emit`ted
+(one marked JSON line on stdout): a run that crashes or hangs cannot take the caller with
+it. The child then ends normally, through the interpreter's teardown, and a child that
+does not exit with status 0 after its result is a failure too (the exit-time abort of
+pythonfmu's own binary is gone with the project's binary layer, fmu_src/binary/README.md;
+this keeps it gone).
 
 Parent side:
 - `call("module:function", timeout=..., **kwargs)`: the function's JSON result, run in a
@@ -56,11 +58,15 @@ def parse(stdout: str):
 
 def _result(p, what: str):
     try:
-        return parse(p.stdout)
+        obj = parse(p.stdout)
     except KeyError:
         raise ChildFailed(f"{what}: the child emitted no result (rc {p.returncode})\n"
                           f"--- stdout\n{p.stdout[-4000:]}\n--- stderr\n{p.stderr[-4000:]}"
                           ) from None
+    if p.returncode != 0:
+        raise ChildFailed(f"{what}: the child emitted its result, then exited with status "
+                          f"{p.returncode}\n--- stderr\n{p.stderr[-4000:]}")
+    return obj
 
 
 def _run(argv, what, timeout, env=None, cwd=None):
@@ -85,7 +91,7 @@ def run_code(code: str, timeout: float = 300, python: str | None = None,
              env: dict | None = None, cwd=None, with_output: bool = False, path=()):
     """Run the snippet `code` (dedented) in a fresh `python` (default: this interpreter),
     with the folders `path` first on its sys.path, and return what it emitted
-    (with_output: (object, stdout, stderr)). The exit status after emit is ignored."""
+    (with_output: (object, stdout, stderr)); a non-zero exit status is a ChildFailed."""
     prelude = "".join(f"import sys; sys.path.insert(0, {str(p)!r})\n" for p in path)
     with tempfile.NamedTemporaryFile("w", suffix="_child.py", delete=False) as f:
         f.write(prelude + textwrap.dedent(code))
@@ -135,19 +141,9 @@ def report(obj) -> None:
 
 
 def emit(obj) -> None:
-    """Write obj as the child's result and end the process at once (os._exit(0): no
-    interpreter teardown, which is where pythonfmu+numpy processes abort)."""
+    """Write obj as the child's result and end the process (normally: sys.exit(0))."""
     report(obj)
-    sys.stderr.flush()
-    os._exit(0)
-
-
-def exit_now() -> None:
-    """End this process without the interpreter's teardown (for atexit in a process that
-    loaded an FMU)."""
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0)
+    sys.exit(0)
 
 
 class Slave:

@@ -1,11 +1,11 @@
 """Run scenarios through the FMU with fmpy, in worker processes.
 
-A process that loaded a numpy-using pythonfmu FMU often aborts at exit (docs/model.md §8), so no
-FMU is ever loaded in the calling process: `simulate` starts worker subprocesses
+No FMU is loaded in the calling process (a run that crashes cannot take the caller with
+it): `simulate` starts worker subprocesses
 (`python -m harness.simulate FMU`, one per core, harness.child), each of which extracts the FMU once,
 takes jobs from its stdin one at a time, runs each with `fmpy.simulate_fmu`, writes its
-result CSV (the FMI cross-check format), reports it on stdout, and at the end of its
-stdin ends with os._exit(0). The caller reads the CSVs back as structured arrays.
+result CSV (the FMI cross-check format), reports it on stdout, and ends normally at the
+end of its stdin. The caller reads the CSVs back as structured arrays.
 """
 from __future__ import annotations
 
@@ -188,7 +188,7 @@ def _run_job(unzipdir, md, spec, log, fmu_instance=None):
 
 def worker(fmu) -> None:
     """Run the jobs read from stdin (one JSON line each) on `fmu`, report each on stdout,
-    and at the end of stdin os._exit(0) (docs/model.md §8)."""
+    and end normally at the end of stdin."""
     from fmpy import extract, read_model_description
 
     from .scenario import write_table
@@ -210,7 +210,6 @@ def worker(fmu) -> None:
         report.update(name=j["name"], seconds=time.perf_counter() - t0)
         child.report(report)
     shutil.rmtree(unzipdir, ignore_errors=True)
-    child.exit_now()
 
 
 if __name__ == "__main__":

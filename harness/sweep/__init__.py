@@ -30,8 +30,7 @@ with the TT set); the table then has `tip_dev@t`, the tip's distance from its ba
 The runs go to dask.distributed workers (a LocalCluster of single-threaded processes, or
 the scheduler at --scheduler). The calling process never loads the FMU: each worker
 extracts it once, instantiates one FMU2Slave per FMU path (module-level cache) and resets
-it between runs; the worker process ends with os._exit at interpreter exit (docs/model.md §8: a
-process that loaded the FMU can abort at exit).
+it between runs.
 
 Modules by job, imports one way: spec (the file) <- design (the points) <- worker (a
 run) <- table (results.csv) <- driver (dask). The names below are the package's API.

@@ -98,8 +98,8 @@ def _has_bokeh() -> bool:
 
 
 def close(client) -> None:
-    """Close the client and its LocalCluster; a worker that aborts at exit (docs/model.md §8) does
-    not fail the sweep (the workers end with os._exit, see _instance)."""
+    """Close the client and its LocalCluster (errors while closing do not fail the sweep:
+    its results are already written)."""
     cluster = client.cluster
     try:
         client.close()

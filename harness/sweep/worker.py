@@ -1,9 +1,7 @@
 """The dask worker side of a sweep: one extracted FMU and one instance per FMU path in
-each worker process (reset between runs); the process ends with os._exit at interpreter
-exit (a process that loaded the FMU can abort in its teardown)."""
+each worker process (reset between runs)."""
 from __future__ import annotations
 
-import atexit
 import contextlib
 import io
 import os
@@ -28,8 +26,6 @@ def _instance(fmu: str) -> dict:
         md = read_model_description(unzipdir)
         t1 = time.perf_counter()
         slave = child.Slave(fmu, unzip_dir=unzipdir, model_description=md, initialize=False)
-        if not _CACHE:
-            atexit.register(child.exit_now)
         c = _CACHE[fmu] = {"unzipdir": unzipdir, "md": md, "slave": slave,
                            "extract_s": t1 - t0, "instantiate_s": time.perf_counter() - t1,
                            "runs": 0}
