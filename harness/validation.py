@@ -793,13 +793,14 @@ def report(out: Path, build_dir: Path) -> str:
           "Every contact point at every step of paper insertions: |f_t| ≤ μ_s(θ) |f_n| with "
           "θ the contact angle computed here, and f_t · slip ≤ 0 (friction never does "
           "positive work).", ""]
+    caveat = ("" if rows[-1]["max_ft_over_mu_s_fn"] <= 1 + 1e-9 else
+              " The model takes θ at its own centre of pressure (fewer nodes): at the kink's "
+              "vertex, where the wall tangent turns by α within a link, the two differ, so "
+              "the last row (EE at the kink) compares the model's friction with a μ_s at a "
+              "different angle (with a fillet or a constant μ the ratio stays ≤ 1).")
     L += ["With line contact the friction acts at each link's centre of pressure, and an "
-          "angle-dependent μ (EE, TE) is evaluated there. The contact angle is computed "
-          "here at this side's centre of pressure (128 nodes per link) while the model "
-          "uses its own (fewer nodes): at the kink's vertex, where the wall tangent turns "
-          "by α within a link, the two differ, so the last row (EE at the kink) compares "
-          "the model's friction with a μ_s at a different angle, not a cone violation "
-          "(with a fillet or a constant μ the ratio stays ≤ 1).", ""]
+          "angle-dependent μ (EE, TE) is evaluated there; θ is computed here at this "
+          "side's centre of pressure (128 nodes per link)." + caveat, ""]
     L += _table(["scenario", "contact", "fillet (mm)", "steps", "max |f_t| / (μ_s |f_n|)",
                  "max f_t · slip / |f_n| (m)", "points at μ_d |f_n| (mean share)"],
                 [(r["scenario"], r["contact"], f"{r['fillet_mm']:g}", r["samples"],

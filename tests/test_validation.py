@@ -136,7 +136,8 @@ def test_line_contact_energy_and_friction_work():
     (f,) = V.check_energy(hs=(1e-3,), fillets=(1e-3,), friction=True, line=True)
     assert f["D_f_uJ"] > 0.3 * f["W_uJ"]
     assert abs(f["friction_rel"]) < 5e-3
-    for c in (V.check_cone("ET", 15, line=True), V.check_cone("EE", 15, fillet=1e-3, line=True)):
+    for c in (V.check_cone("ET", 15, line=True), V.check_cone("EE", 15, line=True),
+              V.check_cone("EE", 15, fillet=1e-3, line=True)):
         assert 0 < c["max_ft_over_mu_s_fn"] <= 1 + 1e-9 and c["max_positive_work_m"] <= 1e-15
 
 
