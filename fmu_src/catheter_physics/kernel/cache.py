@@ -137,7 +137,9 @@ def choose_folder(shipped=SHIPPED):
     if env:
         return Path(env), "CATHETER_VESSEL_KERNEL_CACHE"
     if not (shipped / MANIFEST).is_file():
-        return user_folder() / "kernel", f"no shipped cache in {shipped}"
+        # numba's cache entries name the module they were compiled in: one folder per
+        # package name (an FMU's per-build catheter_physics_<tag>, or the plain package)
+        return user_folder() / "kernel" / __name__.split(".")[0], f"no shipped cache in {shipped}"
     if _writable(shipped):
         return shipped, "the shipped cache"
     # a read-only FMU folder: the same files in the user's cache, keyed by their content
