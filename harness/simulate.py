@@ -173,12 +173,20 @@ def _run_job(unzipdir, md, spec, log, fmu_instance=None):
         signals = np.zeros(len(cols["time"]), dtype=[(n, np.float64) for n in cols])
         for n, v in cols.items():
             signals[n] = v
+    # a refused step (fmi2Discard) leaves fmi2Terminated false (the FMU can go on), and fmpy
+    # then retries the same step for ever: stop once time has not advanced three times
+    last = [None, 0]
+
+    def step_finished(time, recorder):
+        last[1] = last[1] + 1 if time == last[0] else 0
+        last[0] = time
+        return last[1] < 3
+
     result = simulate_fmu(unzipdir, model_description=md, start_time=0.0,
                           stop_time=spec["stop_time"], output_interval=spec["output_interval"],
                           start_values=spec["start_values"], input=signals,
                           output=spec["outputs"], logger=logger, debug_logging=True,
-                          fmu_instance=fmu_instance)
-    # fmpy ends a co-simulation quietly when the FMU refuses a step (fmi2Discard)
+                          fmu_instance=fmu_instance, step_finished=step_finished)
     end = result["time"][-1]
     if end < spec["stop_time"] - 1e-9 * max(1.0, spec["stop_time"]):
         raise SimulationError(f"the run ended at t = {end:g} s, before stop_time = "

@@ -420,3 +420,18 @@ def test_missing_extra_of_a_child_is_found_before_running(monkeypatch, capsys):
     assert cli.main(["cosim", "--engine", "libcosim", "--ssp", "nowhere.ssp"]) == 3
     assert "error: libcosimpy is not installed; `cosim` needs the 'cosim' extra" in \
         capsys.readouterr().err
+
+
+def test_a_step_the_fmu_refuses_mid_run_ends_the_run_with_an_error(tmp_path, fmu):
+    """fmi2Discard with fmi2Terminated false makes fmpy retry the same step for ever: the
+    harness stops such a run and reports it, with the FMU's message (no hang)."""
+    bad = scenario_file(tmp_path, "refused_mid_run", reference=None, tolerances=None,
+                        inputs={"time": [0, 0.05, 0.05, 0.4],
+                                "vessel.mu_d0": [0.04, 0.04, 0.5, 0.5]})
+    p = harness("run", bad, "--fmu", fmu, "--out", tmp_path / "res", "--no-progress",
+                timeout=180)
+    assert p.returncode == 1, p.stdout + p.stderr
+    summary = {s["scenario"]: s for s in json.loads((tmp_path / "res" / "summary.json")
+                                                   .read_text())["scenarios"]}
+    err = summary["refused_mid_run"]["error"]
+    assert "before stop_time" in err and "vessel.mu_d0" in err, err

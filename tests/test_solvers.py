@@ -224,3 +224,13 @@ def test_escape_past_the_polyline_end_follows_the_ray_and_is_counted():
     assert beyond[0] == 0 and beyond[-1] >= 9 and all(np.diff(beyond) >= 0)
     assert max(o["contact.max_penetration"] for o in outs) < 2e-5      # m: no runaway
     assert max(o["proximal.F_x"] for o in outs) < 0.05                  # N
+
+
+def test_explicit_scheme_that_diverges_raises_instead_of_returning_nan():
+    """An unstable sub-step is a SolverError naming it, never a NaN state (no silent NaN)."""
+    model = cp.build_model(cp.Params(solver="paper", paper_substep=1e-4))
+    s = cp.initial_state(model)
+    with pytest.raises(cp.SolverError, match="paper_substep"):
+        for _ in range(200):
+            s, out = cp.step(model, s, cp.Inputs(), 1e-3)
+            assert np.isfinite(out["tip.y"])

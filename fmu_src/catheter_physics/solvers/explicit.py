@@ -11,6 +11,7 @@ reference the default solver is checked against, not for production use.
 import numpy as np
 
 from .. import friction, kinematics
+from ..errors import SolverError
 from ..forces import wall
 from ..state import State
 
@@ -47,5 +48,10 @@ def advance(model, s: State, u, dt: float) -> State:
         q = q + qd * h + 0.5 * h * h * qdd
         qd = qd + qdd * h
         x_b = x_b + v_b * h
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd)) and np.isfinite(F_x)):
+        # the scheme went unstable (sub-step too large for the stiffest mode): say so, keep s
+        raise SolverError(f"explicit scheme diverged in the step at t = {s.t:.6g} s: "
+                          f"Params.paper_substep = {p.paper_substep:g} s is above its stability "
+                          f"limit here (about 1e-6 s at Table 1's values; smaller with density)")
     return State(t=s.t + dt, x_b=x_b, v_b=v_b, q=q, qd=qd, mode=s.mode, u_t=s.u_t, lam=s.lam,
                  g=g, F_x=F_x, jammed=0)
