@@ -403,6 +403,9 @@ def _args_reliability(p) -> None:
     p.add_argument("--out", type=Path, default=_default_in_checkout("docs/reliability.md"),
                    required=src is None,
                    help="markdown to write (default docs/reliability.md)")
+    p.add_argument("--run-tests", action="store_true",
+                   help="first run the reliability tests (hosts, adversarial calls, robustness), "
+                        "which write --json; without it, only render an existing --json")
 
 
 def cmd_reliability(a) -> int:
@@ -410,8 +413,14 @@ def cmd_reliability(a) -> int:
 
     from . import reliability
 
+    if a.run_tests:
+        rc = reliability.run_tests(a.json)
+        if rc != 0:
+            print(f"error: the reliability tests failed (pytest exit status {rc}); {a.out} not "
+                  "written", file=sys.stderr)
+            return EXIT_FAILED
     if not a.json.is_file():
-        raise UsageError(f"{a.json}: no such file (written by pytest tests/test_robustness.py)")
+        raise UsageError(f"{a.json}: no such file (written by --run-tests)")
     a.out.write_text(reliability.render(json.loads(a.json.read_text())))
     print(f"wrote {a.out}")
     return EXIT_OK

@@ -1,10 +1,9 @@
-"""The reliability report: `python -m harness.reliability --out docs` runs the
+"""The reliability report: `python -m harness reliability --run-tests` runs the
 reliability tests (tests/test_robustness.py, tests/test_fmi_adversarial.py,
-tests/test_hosts.py) with CATHETER_RELIABILITY_JSON pointing at OUT/reliability.json,
-where they record their counts and figures (`record`), and renders OUT/reliability.md
-from it (`render`; `python -m harness reliability --json J --out MD` renders only). A
+tests/test_hosts.py) with CATHETER_RELIABILITY_JSON pointing at --json (default
+docs/reliability.json), where they record their counts and figures (`record`), and renders
+--out (default docs/reliability.md) from it (`render`; without --run-tests it renders only). A
 plain test run records nothing, so it never writes the repository."""
-import argparse
 import json
 import os
 import subprocess
@@ -45,7 +44,7 @@ def run_tests(json_path: Path) -> int:
 
 def render(doc: dict) -> str:
     lines = ["## Reliability", "",
-             "Figures recorded by `python -m harness.reliability --out docs` (it runs "
+             "Figures recorded by `python -m harness reliability --run-tests` (it runs "
              + ", ".join(f"`{t}`" for t in TESTS) + " on a fresh build).", ""]
     hosts = {k.split(":", 1)[1]: v for k, v in doc.items() if k.startswith("hosts:")}
     if hosts:
@@ -119,24 +118,3 @@ def render(doc: dict) -> str:
         lines.append(f"- Hypothesis fuzz: {f['examples']} input sequences ({f['ops']} operations, "
                      f"{f['refused_steps']} refused steps) through {f['instances']} instance.")
     return "\n".join(lines) + "\n"
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m harness.reliability",
-                                 description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", type=Path, default=ROOT / "docs",
-                    help="folder for reliability.json and reliability.md (default docs)")
-    a = ap.parse_args(argv)
-    src = a.out / "reliability.json"
-    rc = run_tests(src)
-    if rc != 0:
-        print(f"error: the reliability tests failed (pytest exit status {rc}); "
-              f"{a.out / 'reliability.md'} not written", file=sys.stderr)
-        return 1
-    (a.out / "reliability.md").write_text(render(json.loads(src.read_text())))
-    print(f"wrote {src} and {a.out / 'reliability.md'}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

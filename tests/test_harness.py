@@ -401,15 +401,10 @@ def test_harness_imports_run_one_way():
     assert [m for m, e in graph.items() if "harness.cli" in e] == ["harness.__main__"]
 
 
-# command-line code still outside cli.py, to be moved there (each with who owns it)
-NOT_YET_IN_CLI = {"harness/reliability.py": "`python -m harness.reliability --out docs` "
-                                            "(binary): should become an option of cli's reliability"}
-
-
 def test_only_the_command_line_parses_arguments():
     users = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "harness").rglob("*.py")
                    if "argparse" in p.read_text())
-    assert users == sorted(["harness/cli.py", *NOT_YET_IN_CLI]), users
+    assert users == ["harness/cli.py"], users
 
 
 def test_missing_extra_of_a_child_is_found_before_running(monkeypatch, capsys):

@@ -5,7 +5,7 @@ across processes, determinism across processes, many instances, instantiate/free
 memory, hard runs, and a hypothesis fuzz of input sequences through one instance.
 
 Counts and measured figures are recorded (harness.reliability.record) only when
-`python -m harness.reliability --out DIR` runs these tests; a plain test run writes
+`python -m harness reliability --run-tests` runs these tests; a plain test run writes
 nothing."""
 import json
 import math
@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fmu_util import ROOT, TESTS, built_fmu, run_py
-from harness.reliability import record   # no-op unless `python -m harness.reliability`
+from harness.reliability import record   # no-op unless `python -m harness reliability --run-tests`
 
 N = 20
 SCALARS = ["tip.x", "tip.y", "tip.angle", "proximal.x", "proximal.F_x", "contact.F_n",
