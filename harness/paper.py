@@ -200,7 +200,7 @@ def _library_run(spec) -> dict:
     """One library run (a worker process): spec = (set, alpha, solver, density, substep,
     window). Samples every 1 ms: t, tip (K, 2) m, F_x N; the wall seconds; and the time
     at which the run left finite numbers (None: it did not), where it stops."""
-    from catheter_physics import build_model, initial_state, outputs, step
+    from catheter_physics import SolverError, build_model, initial_state, outputs, step
 
     from . import validation
 
@@ -217,7 +217,11 @@ def _library_run(spec) -> dict:
     t0 = time.perf_counter()
     with np.errstate(all="ignore"):
         for _ in range(int(round(window / 1e-3))):
-            s, o = step(model, s, u, 1e-3)
+            try:
+                s, o = step(model, s, u, 1e-3)
+            except SolverError:     # the explicit scheme diverged in this step
+                diverged = round(s.t + 1e-3, 9)
+                break
             if not (np.isfinite(o["tip.y"]) and np.isfinite(o["proximal.F_x"])
                     and abs(o["tip.y"]) < 1e-2):
                 diverged = o["time"]

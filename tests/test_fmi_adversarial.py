@@ -380,10 +380,24 @@ def test_python_discovery_in_a_bare_host(fmu, tmp_path):
     assert "CATHETER_FMU_PYTHON" in gone.stderr
     bad = host("PATH=/nonexistent", "CATHETER_FMU_PYTHON=/nonexistent/python3")
     assert bad.returncode == 3 and "CATHETER_FMU_PYTHON=/nonexistent/python3" in bad.stderr
+    # interpreters that answer the FMU's question like another Python would: of another
+    # minor version, and without a shared libpython (a shell script stands in for each)
+    for name, answer in (("py39", "version=3.9\nlibpython=/usr/lib/libpython3.9.so.1.0\n"),
+                         ("static", f"version=3.{sys.version_info.minor}\nlibpython=\n")):
+        fake = tmp_path / name
+        fake.write_text(f"#!/bin/sh\nprintf '{answer}'\n")
+        fake.chmod(0o755)
+        r = host("PATH=/nonexistent", f"CATHETER_FMU_PYTHON={fake}")
+        assert r.returncode == 3, r.stderr                   # NULL with a message, no crash
+        want = ("built for Python 3.%d" % sys.version_info.minor if name == "py39"
+                else "has no shared libpython")
+        assert want in r.stderr and "CATHETER_FMU_PYTHON" in r.stderr, r.stderr
     ok = host("PATH=/nonexistent", f"CATHETER_FMU_PYTHON={sys.executable}")
     assert ok.returncode == 0, ok.stderr
     assert '"status": [0, 0, 0, 0]' in ok.stdout
     record("adversarial:finding Python", {
         "recorded Python gone, no python3 on PATH (NULL, message)": None,
         "CATHETER_FMU_PYTHON pointing nowhere (NULL, message)": None,
+        "CATHETER_FMU_PYTHON pointing at a Python of another minor version (NULL, message)": None,
+        "CATHETER_FMU_PYTHON pointing at a Python without a shared libpython (NULL, message)": None,
         "CATHETER_FMU_PYTHON pointing at a Python with the requirements (runs)": OK})
