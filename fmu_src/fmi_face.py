@@ -631,27 +631,29 @@ class FmiFace(Fmi2Slave):
             return False
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        # the call's name for messages, built only when one is logged (this is the hot path)
+        def where():
+            return f"doStep(t = {current_time!r}, h = {step_size!r})"
         try:
-            where = f"doStep(t = {current_time!r}, h = {step_size!r})"
             if not (isinstance(step_size, (int, float)) and math.isfinite(step_size)
                     and step_size > 0):
-                self.log_msg(Fmi2Status.error, f"{where}: bad value communicationStepSize = "
+                self.log_msg(Fmi2Status.error, f"{where()}: bad value communicationStepSize = "
                              f"{step_size!r}: must be a finite number > 0")
                 return False
             if self.phase != "stepping":
                 self.phase = "stepping"
-            if not self.ready and not self._start(where):
+            if not self.ready and not self._start(where()):
                 return False
             self._collect_changed()
             if self._dirty:
                 bad = self.check_values(self._dirty)
                 if bad:
-                    self.log_msg(Fmi2Status.error, f"{where}: {bad}")
+                    self.log_msg(Fmi2Status.error, f"{where()}: {bad}")
                     return False
                 self._dirty.clear()
             t = float(current_time)
             if not abs(t - self.time) <= 1e-9 * max(1.0, abs(self.time)):
-                self.log_msg(Fmi2Status.warning, f"{where}: the FMU is at t = {self.time!r}; "
+                self.log_msg(Fmi2Status.warning, f"{where()}: the FMU is at t = {self.time!r}; "
                              f"stepping from there")
                 t = self.time
             # as returned (arrays may be views of the buffers, written in place): no copy
@@ -660,7 +662,7 @@ class FmiFace(Fmi2Slave):
             self.time = t + float(step_size)
             return True
         except Exception as exc:
-            self.log_exception(where if "where" in locals() else "doStep", exc)
+            self.log_exception(where(), exc)
             return False
 
     def terminate(self):
