@@ -156,6 +156,21 @@ def wall_energy(bend: Bend, pts, R_c, K_v, l_ref=None, sub=16):
     return 0.4 * K_v / l_ref * float(np.sum(ll[:, None] * w * delta ** 2.5))
 
 
+def _line_slip(bend: Bend, before, after, R_c, sub=16):
+    """Line contact: each link's slip along the wall over a step (m), the mean over the
+    link of the tangential displacement of its material points weighted by the normal
+    force per length at the end of the step (how the model spreads a link's friction);
+    0 where the link carries nothing."""
+    s, w, delta, _ = _line_nodes(bend, after, R_c, sub)
+    pw = w * delta ** 1.5
+    tot = pw.sum(axis=1)
+    X = after[:-1, None] + s[None, :, None] * np.diff(after, axis=0)[:, None]
+    X0 = before[:-1, None] + s[None, :, None] * np.diff(before, axis=0)[:, None]
+    _, _, t = bend.frame(X.reshape(-1, 2))
+    along = np.einsum("ij,ij->i", t, (X - X0).reshape(-1, 2)).reshape(pw.shape)
+    return np.sum(pw * along, axis=1) / np.where(tot > 0, tot, 1.0)
+
+
 def line_forces(bend: Bend, pts, R_c, K_v, l_ref, sub=16):
     """Line contact per link: the normal force (N), the integral of (K_v/l_ref)
     delta(s)^1.5 along the link, and its centre of pressure as a fraction of the link
@@ -332,8 +347,8 @@ def _bookkeeping(r, p, u, bend: Bend, joint_k, l_ref=None):
     energy U_j, wall energy U_w, damping dissipation D_c = sum c_j dq^2 / h (the
     backward-Euler damping force times its displacement), friction dissipation D_f =
     -sum g (t . dp) (the friction force at the end of each step times the slip of the
-    point it acts at: the link's end, or with line contact the material point at the
-    link's centre of pressure), and the per-step slip (for the cone check)."""
+    point it acts at: the link's end, or with line contact the link's slip by
+    _line_slip), and the per-step slip (for the cone check)."""
     l = p.link_length
     pts = np.array([chain_points(x, q, l) for x, q in zip(r["x_b"], r["q"])])
     K = len(r["t"])
@@ -345,15 +360,10 @@ def _bookkeeping(r, p, u, bend: Bend, joint_k, l_ref=None):
     dq = np.diff(r["q"], axis=0)
     D_c = np.concatenate(([0.0], np.cumsum(p.damping * np.sum(dq ** 2, axis=1) / dt)))
     if l_ref is None:       # friction acts at the link ends
-        end = pts[1:, 1:]
-        moved = np.diff(pts[:, 1:], axis=0)
-    else:                   # at each link's centre of pressure, a material point
-        frac = np.array([line_forces(bend, pts[k], p.R_c, u.K_v, l_ref)[1] for k in range(1, K)])
-        along = np.diff(pts, axis=1)
-        end = pts[1:, :-1] + frac[..., None] * along[1:]
-        moved = end - (pts[:-1, :-1] + frac[..., None] * along[:-1])
-    tan = np.array([bend.frame(e)[2] for e in end])
-    slip = np.einsum("kij,kij->ki", tan, moved)
+        tan = np.array([bend.frame(e)[2] for e in pts[1:, 1:]])
+        slip = np.einsum("kij,kij->ki", tan, np.diff(pts[:, 1:], axis=0))
+    else:                   # spread over each link by its normal force, along the wall there
+        slip = np.array([_line_slip(bend, pts[k - 1], pts[k], p.R_c) for k in range(1, K)])
     D_f = np.concatenate(([0.0], np.cumsum(-np.sum(r["f_t"][1:] * slip, axis=1))))
     return dict(W=W, U_j=U_j, U_w=U_w, D_c=D_c, D_f=D_f, slip=slip)
 
@@ -488,6 +498,8 @@ CONV_VARIANTS = {
     "line, EI": {"contact.model": 2, "catheter.EI": EI_PAPER},
     "line, EI, 1 mm fillet": {"contact.model": 2, "catheter.EI": EI_PAPER,
                               "vessel.fillet_radius": 1e-3},
+    "line, EI, frictionless": {"contact.model": 2, "catheter.EI": EI_PAPER,
+                               "vessel.mu_s0": 0.0, "vessel.mu_d0": 0.0},
 }
 TAIL = (0.3, 0.4)   # s: the window of the sawtooth measures (sawtooth())
 
@@ -519,15 +531,34 @@ def richardson(ns, f) -> dict:
 
 
 def sawtooth(t, F_x) -> dict:
-    """proximal.F_x over TAIL: its largest one-sample drop (N) and its time mean (N)."""
+    """proximal.F_x over TAIL: its largest one-sample drop (N) and its time mean (N); and
+    the series over RIPPLE (for ripple())."""
     w = (t >= TAIL[0] - 1e-12) & (t <= TAIL[1] + 1e-12)
-    return {"drop": float(max(-np.min(np.diff(F_x[w])), 0.0)), "mean": float(np.mean(F_x[w]))}
+    r = (t >= RIPPLE[0] - 1e-12) & (t <= RIPPLE[1] + 1e-12)
+    return {"drop": float(max(-np.min(np.diff(F_x[w])), 0.0)), "mean": float(np.mean(F_x[w])),
+            "t": np.asarray(t)[r], "F_x": np.asarray(F_x)[r]}
+
+
+RIPPLE = (0.1, 0.4)   # s: the window of ripple()
+
+
+def ripple(a, b) -> dict:
+    """F_x(n) - F_x(2n) over RIPPLE (series of sawtooth(), the same samples): its largest
+    magnitude over the last 0.2 s (N), and the period of its strongest component after
+    removing a quadratic trend (s; Hann-windowed spectrum)."""
+    t, d = a["t"], a["F_x"] - b["F_x"]
+    late = t >= RIPPLE[1] - 0.2 - 1e-12
+    rest = d - np.polyval(np.polyfit(t, d, 2), t)
+    spec = np.abs(np.fft.rfft(rest * np.hanning(rest.size)))
+    freq = np.fft.rfftfreq(rest.size, float(np.mean(np.diff(t))))
+    return {"max": float(np.max(np.abs(d[late]))), "period": float(1 / freq[1 + np.argmax(spec[1:])])}
 
 
 def _convergence(variant, ns, ys, Fs, tails, secs) -> dict:
     return {"variant": variant, "ns": list(ns), "tip_y": richardson(ns, ys),
             "F_x": richardson(ns, Fs), "F_x_mean": richardson(ns, [c["mean"] for c in tails]),
-            "drops": [c["drop"] for c in tails], "seconds": secs}
+            "drops": [c["drop"] for c in tails], "seconds": secs,
+            "ripple": [ripple(a, b) for a, b in zip(tails, tails[1:])]}
 
 
 def check_convergence_n(variant="line, EI", ns=NS) -> dict:
@@ -640,6 +671,12 @@ def _conv_table(c) -> list[str]:
     rows = _conv_rows(c)
     rows.append(("largest one-step drop of proximal.F_x over 0.3-0.4 s (mN)",
                  *(f"{1e3 * d:.3g}" for d in c["drops"]), "", "", "", ""))
+    rip = [r["max"] for r in c["ripple"]]
+    rows.append(("largest \\|F_x(n/2) − F_x(n)\\| over 0.2-0.4 s (mN)", "",
+                 *(f"{1e3 * x:.3g}" for x in rip),
+                 " / ".join(f"{x / y:.3g}" for x, y in zip(rip, rip[1:])), "", "", ""))
+    rows.append(("strongest period of F_x(n/2) − F_x(n) (ms)", "",
+                 *(f"{1e3 * r['period']:.3g}" for r in c["ripple"]), "", "", "", ""))
     return _table(["quantity", *(f"n = {n}" for n in c["ns"]), "difference ratios",
                    "observed orders", "extrapolated", f"n = {c['ns'][-1]} from limit"], rows)
 
@@ -781,8 +818,10 @@ def report(out: Path, build_dir: Path) -> str:
                 [(r["fillet_mm"] if isinstance(r["fillet_mm"], str) else f"{r['fillet_mm']:g}",
                   f"{r['h_ms']:g}", f"{r['W_uJ']:.5f}", f"{r['U_uJ']:.5f}",
                   f"{r['D_f_uJ']:.5f}", f"{r['friction_rel']:.3g}") for r in rows])
-    L += ["With line contact the friction acts at each link's centre of pressure (computed "
-          "here from δ(s)^1.5), and the slip is that material point's.", ""]
+    L += ["With line contact each link's friction is spread over the link by its normal "
+          "force per length, along the wall tangent at each point (as the model does): the "
+          "slip is the mean over the link of its points' tangential displacement weighted by "
+          "δ(s)^1.5, computed here with 128 nodes per link.", ""]
 
     # 6 cone
     rows = [check_cone("EE", 15), check_cone("EE", 15, fillet=1e-3), check_cone("ET", 25),
@@ -863,6 +902,8 @@ def report(out: Path, build_dir: Path) -> str:
         L += [f"FMU against library, largest relative difference of the end values: "
               f"{agree:.2g}.", ""]
     k, f = fmu["line, EI"], fmu["line, EI, 1 mm fillet"]
+    free = convs["line, EI, frictionless"]
+    v_ins = conv_values(20, {})["v_proximal"]
     spread = lambda c, q: (max(c[q]["values"]) - min(c[q]["values"])) / abs(c[q]["values"][-1])  # noqa: E731
     L += ["What the numbers say. At the kink, the largest one-step drop of proximal.F_x "
           "over 0.3-0.4 s is " + " / ".join(f"{1e3 * d:.3g}" for d in k["drops"])
@@ -870,11 +911,30 @@ def report(out: Path, build_dir: Path) -> str:
           + " / ".join(f"{1e3 * d:.3g}" for d in f["drops"]) + " mN. Over n = 20..160 "
           f"tip.y varies by {100 * spread(k, 'tip_y'):.2g} % and proximal.F_x by "
           f"{100 * spread(k, 'F_x'):.2g} % at the kink ({100 * spread(f, 'tip_y'):.2g} % "
-          f"and {100 * spread(f, 'F_x'):.2g} % with the fillet). Where a difference ratio "
-          "falls below 1.7 while the values agree to that level, the differences are at a "
-          "floor of that size that this report does not trace to its cause (candidates: the "
-          "solver's tolerances, the line quadrature); the verdicts above apply the "
-          "criterion as written.", ""]
+          f"and {100 * spread(f, 'F_x'):.2g} % with the fillet).", "",
+          "Why proximal.F_x at 0.4 s misses the criterion: its differences over n are a "
+          "ripple in time, not a trend. F_x(n/2) − F_x(n) oscillates with the period l/v "
+          "of the coarser chain (strongest period " + " / ".join(
+              f"{1e3 * r['period']:.3g}" for r in k["ripple"]) + " ms for n = "
+          + "/".join(map(str, k["ns"][1:])) + ", against l/v = " + " / ".join(
+              f"{1e3 * L_FIXED / (m * v_ins):.3g}" for m in k["ns"][:-1]) + " ms): the chain "
+          "of rigid links repeats its configuration in the bend each time it advances one "
+          "link. Its largest amplitude over 0.2-0.4 s shrinks " + " / ".join(
+              f"{x['max'] / y['max']:.3g}" for x, y in zip(k["ripple"], k["ripple"][1:]))
+          + "× per doubling at the kink (" + " / ".join(
+              f"{x['max'] / y['max']:.3g}" for x, y in zip(f["ripple"], f["ripple"][1:]))
+          + "× with the fillet, whose strongest period is shorter, " + " / ".join(
+              f"{1e3 * r['period']:.3g}" for r in f["ripple"]) + " ms, still halving with "
+          "l: not traced further), and frictionless it is as large at n = 20 ("
+          f"{1e3 * free['ripple'][0]['max']:.3g} mN against {1e3 * k['ripple'][0]['max']:.3g} mN "
+          "with friction; section 7): it belongs to the chain, not to the friction. One "
+          "sample at 0.4 s falls at an arbitrary phase of it, so there the ratio of "
+          "successive differences measures the phase as much as the convergence; the "
+          "time mean over 0.3-0.4 s, which averages the ripple, converges at order 2. The "
+          "verdicts above apply the criterion as written. (Friction is spread over each "
+          "link's nodes along their own tangents, catheter_physics/forces.py; applied at the "
+          "centre of pressure along one tangent, as before, the ripple at the kink shrank "
+          "only 2.9 / 2.6× per doubling: measured with the library, not rerun here.)", ""]
 
     # 9 step size
     L += ["## 9. Convergence in the step size", "",

@@ -161,13 +161,21 @@ def test_paper_chain_does_not_converge_in_n():
 def test_line_contact_and_beam_stiffness_converge_through_the_fmu(tmp_path):
     # ET 15 deg, 0.4 s, 2 mm at n = 20..160, at the paper's kink and with a 1 mm fillet:
     # tip.y and the time-mean of proximal.F_x meet issue 13's criterion; F_x at 0.4 s
-    # agrees to 1e-4 over n (its differences sit at a floor of ~1e-5, docs/validation.md 8)
+    # agrees to 1e-4 over n: its differences are a ripple in time (docs/validation.md 8)
+    # whose amplitude shrinks faster than the criterion asks, at the kink with the
+    # period l/v of the coarser chain
     for v in ("line, EI", "line, EI, 1 mm fillet"):
         c = V.fmu_convergence(v, build_dir=tmp_path)
         for q, ratio, from_limit, ok in V.done_when(c, ("tip_y", "F_x_mean")):
             assert ok, (v, q, ratio, from_limit)
         F = c["F_x"]["values"]
         assert (max(F) - min(F)) / abs(F[-1]) < 1e-4, v
+        amp = [r["max"] for r in c["ripple"]]
+        assert all(a > 3 * b for a, b in zip(amp, amp[1:])), (v, amp)
+        if v == "line, EI":
+            for n, r in zip(c["ns"], c["ripple"]):
+                v_ins = V.conv_values(n, {})["v_proximal"]
+                assert abs(r["period"] * n * v_ins / V.L_FIXED - 1) < 0.01, (n, r["period"])
         assert max(c["drops"]) < 1e-4, v                         # no sawtooth (N)
         lib = V.check_convergence_n(v, ns=(160,))
         assert c["tip_y"]["values"][-1] == pytest.approx(lib["tip_y"]["values"][0], rel=1e-9)

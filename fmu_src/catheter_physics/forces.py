@@ -13,13 +13,19 @@ Two contact models (Params.contact_model):
    split there, the rule integrates each smooth side, and the force stays continuous).
    Links that cross no bisector are split in the middle; one split per link (links much
    shorter than the vessel's bends). Its error: tests/test_physics_line_contact.py.
-   Friction stays one mode
-   and multiplier per link: it acts at the link's centre of pressure x_c (the normal
-   forces' centroid, at arm a_c l behind p_k) along the wall tangent there, with the
-   link's resultant normal force |f_n,k| = the sum of the nodes' |f_n|, and the step's
-   displacement of the material point at x_c. The link's force is returned as its
-   resultant F_k and its first moment H_k = sum a F (the arm a l measured back from p_k),
-   so that its moment about p_{k-1} is l u_k x (F_k - H_k).
+   Friction stays one mode and multiplier per link: its law sees the link's resultant
+   normal force |f_n,k| = the sum of the nodes' |f_n| and the step's displacement of the
+   material point at the link's centre of pressure x_c (the normal forces' centroid, at
+   arm a_c l behind p_k), with the wall's frame there. Its force g_k (along the wall) is
+   spread over the nodes in proportion to their |f_n|, each node's share along the wall
+   tangent at that node: F_t,k = (g_k / |f_n,k|) sum_j |f_n,j| t_j. Where the tangent
+   turns within a link (a kink, a fillet) this is the integral of the friction along the
+   wall; applied at x_c along one tangent, the friction's direction jumped as x_c
+   crossed a kink's bisector, a ripple of period l/v in proximal.F_x converging at order
+   ~1.4 in n (docs/validation.md). The link's force is returned as its resultant F_k and
+   its first moment H_k = sum a F (the arm a l measured back from p_k), so that its
+   moment about p_{k-1} is l u_k x (F_k - H_k); with dF_k/dg_k and dH_k/dg_k (tg, hg)
+   for the multiplier's column of the Newton matrix.
 """
 from __future__ import annotations
 
@@ -56,6 +62,8 @@ class Forces:
     dH: np.ndarray | None = None   # line: dH/dz (n, 2, 3)
     arm: np.ndarray | None = None  # line: a_c, the centre of pressure's arm (x_c = p_k - a_c l u_k)
     max_delta: float | None = None # line: largest penetration over the nodes, m
+    tg: np.ndarray | None = None   # line: dF/dg (n, 2), the friction's direction (points: t)
+    hg: np.ndarray | None = None   # line: dH/dg (n, 2)
 
 
 def wall(model, u, x_b, phi):
@@ -231,10 +239,19 @@ def _evaluate_line(model, u, x_b, phi, P_old, phi_old, mode, lam, u_t) -> Forces
         mult = np.zeros_like(active)
         c = dcl = np.zeros_like(f)
         dc = np.zeros((n, 3))
-    Ft = g[:, None] * tc
-    dFt = tc[:, :, None] * dg[:, None, :] - (g * kc)[:, None, None] * nc[:, :, None] * tDx[:, None, :]
-    F = F_n + Ft
-    H = H_n + arm[:, None] * Ft
-    dH = dH_n + arm[:, None, None] * dFt + Ft[:, :, None] * darm[:, None, :]
-    return Forces(frc, f, active, mu_s, mu_d, dp, g, mult, c, dc, dcl, stick, F, dF_n + dFt,
-                  H, dH, arm, float(max(fr.delta.max(), 0.0)))
+    # g spread over the nodes by |f_n|, along each node's tangent (module docstring):
+    # T = sum_j |f_n,j| t_j and Q = sum_j a_j |f_n,j| t_j, with the tangents turning
+    # (dt = -inv_rho n (tc . dx)) as the nodes move
+    dTj = tt[..., :, None] * dfj[..., None, :] - (fw * kk)[..., None, None] * nn[..., :, None] * tDx_j[..., None, :]
+    T, dT = (fw[..., None] * tt).sum(axis=1), dTj.sum(axis=1)
+    Q = ((a * fw)[..., None] * tt).sum(axis=1)
+    dQ = (a[..., None, None] * dTj + (fw[..., None] * tt)[..., :, None] * da[..., None, :]).sum(axis=1)
+    gam = np.where(on, g / fs, 0.0)                                      # g / |f_n,k|
+    dgam = np.where(on[:, None], (dg - gam[:, None] * df) / fs[:, None], 0.0)
+    tg, hg = T / fs[:, None], Q / fs[:, None]
+    F = F_n + gam[:, None] * T
+    H = H_n + gam[:, None] * Q
+    dF = dF_n + T[:, :, None] * dgam[:, None, :] + gam[:, None, None] * dT
+    dH = dH_n + Q[:, :, None] * dgam[:, None, :] + gam[:, None, None] * dQ
+    return Forces(frc, f, active, mu_s, mu_d, dp, g, mult, c, dc, dcl, stick, F, dF,
+                  H, dH, arm, float(max(fr.delta.max(), 0.0)), tg, hg)

@@ -53,8 +53,9 @@ S_Q, S_QD, S_MODE, S_UT, S_LAM, S_G = range(6)          # blocks of n after the 
  W_NX_SUM, W_NY_SUM, W_LAM, W_LAM_CUR, W_Q, W_TMP, W_ACTIVE, W_MULT, W_STICK,
  W_MODE, W_MODE_NEW, W_MODE_TMP, W_COS, W_SIN, W_KBAR,
  W_A02, W_A12, W_DC2, W_HX, W_HY, W_DH00, W_DH01, W_DH02, W_DH10, W_DH11, W_DH12, W_ARM,
- W_ST2) = range(62)
-# W_A02..W_ARM: the line contact model's (dF/dphi_k, dc/dphi_k, H_k, dH_k/dz_k, arm a_c)
+ W_TGX, W_TGY, W_HGX, W_HGY, W_ST2) = range(66)
+# W_A02..W_HGY: the line contact model's (dF/dphi_k, dc/dphi_k, H_k, dH_k/dz_k, arm a_c,
+# dF_k/dg_k, dH_k/dg_k)
 W_ROWS = W_ST2 + 6   # W_ST2.. : the trial state of a sub-step (q, qd, mode, u_t, lam, g)
 KL = KU = 6
 
@@ -370,7 +371,8 @@ def _line_link(seg, arc, rs, rR, kinks, par, Px, Py, Ux, Uy):
     """The quadrature over link k (forces.line_split, line_nodes, _evaluate_line): split
     where the link crosses a kink's inner bisector (else in the middle), the Gauss nodes
     of both pieces, and their sums (f, S, F_n, H_n) with derivatives (df, dS, dF_n, dH_n;
-    z = (p_k, phi_k)), and the nodes' largest penetration."""
+    z = (p_k, phi_k)), the friction's spread over the nodes (T = sum |f_n,j| t_j,
+    Q = sum a_j |f_n,j| t_j) with derivatives, and the nodes' largest penetration."""
     l, K_v, R_c, R_v = par[P_L], par[P_KV], par[P_RC], par[P_RV]
     dUx, dUy = -Uy, Ux
     a_s, ds0, ds1, ds2 = 0.5, 0.0, 0.0, 0.0
@@ -392,6 +394,9 @@ def _line_link(seg, arc, rs, rR, kinks, par, Px, Py, Ux, Uy):
     df0 = df1 = df2 = dS0 = dS1 = dS2 = 0.0
     F00 = F01 = F02 = F10 = F11 = F12 = 0.0
     G00 = G01 = G02 = G10 = G11 = G12 = 0.0
+    Tx = Ty = Qx = Qy = 0.0
+    T00 = T01 = T02 = T10 = T11 = T12 = 0.0
+    Q00 = Q01 = Q02 = Q10 = Q11 = Q12 = 0.0
     w0 = w1 = w2 = w3 = w4 = w5 = w6 = w7 = 0.0      # fw_j and a_j fw_j: numpy sums them pairwise
     v0 = v1 = v2 = v3 = v4 = v5 = v6 = v7 = 0.0
     maxd = -np.inf
@@ -433,6 +438,15 @@ def _line_link(seg, arc, rs, rR, kinks, par, Px, Py, Ux, Uy):
         G00 += arm * A00 + Fnx * da0; G01 += arm * A01 + Fnx * da1; G02 += arm * A02 + Fnx * da2
         G10 += arm * A10 + Fny * da0; G11 += arm * A11 + Fny * da1; G12 += arm * A12 + Fny * da2
         df0 += d0; df1 += d1; df2 += d2
+        # the friction's share of this node along its own tangent (forces._evaluate_line)
+        fwx, fwy = fw * tx, fw * ty
+        Tx += fwx; Ty += fwy
+        Qx += (arm * fw) * tx; Qy += (arm * fw) * ty
+        e00, e01, e02 = tx * d0 - (fk * nx) * t0, tx * d1 - (fk * nx) * t1, tx * d2 - (fk * nx) * t2
+        e10, e11, e12 = ty * d0 - (fk * ny) * t0, ty * d1 - (fk * ny) * t1, ty * d2 - (fk * ny) * t2
+        T00 += e00; T01 += e01; T02 += e02; T10 += e10; T11 += e11; T12 += e12
+        Q00 += arm * e00 + fwx * da0; Q01 += arm * e01 + fwx * da1; Q02 += arm * e02 + fwx * da2
+        Q10 += arm * e10 + fwy * da0; Q11 += arm * e11 + fwy * da1; Q12 += arm * e12 + fwy * da2
         dS0 += arm * d0 + fw * da0; dS1 += arm * d1 + fw * da1; dS2 += arm * d2 + fw * da2
         af = arm * fw
         if j == 0:
@@ -454,13 +468,16 @@ def _line_link(seg, arc, rs, rR, kinks, par, Px, Py, Ux, Uy):
     f = ((w0 + w1) + (w2 + w3)) + ((w4 + w5) + (w6 + w7))
     S = ((v0 + v1) + (v2 + v3)) + ((v4 + v5) + (v6 + v7))
     return (f, S, Fx, Fy, Hx, Hy, df0, df1, df2, dS0, dS1, dS2,
-            F00, F01, F02, F10, F11, F12, G00, G01, G02, G10, G11, G12, np.nan if nan else maxd)
+            F00, F01, F02, F10, F11, F12, G00, G01, G02, G10, G11, G12,
+            (Tx, Ty, Qx, Qy, T00, T01, T02, T10, T11, T12, Q00, Q01, Q02, Q10, Q11, Q12),
+            np.nan if nan else maxd)
 
 
 @njit()
 def _evaluate_line(par, geo, wk, x_b, phi, mode, lam, u_t):
-    """forces._evaluate_line: per link, the nodes' resultant and first moment, friction
-    at the centre of pressure, and their derivatives along z_k = (p_k, phi_k)."""
+    """forces._evaluate_line: per link, the nodes' resultant and first moment, the
+    friction's law at the centre of pressure and its force spread over the nodes, and
+    their derivatives along z_k = (p_k, phi_k)."""
     n = phi.size
     seg, arc, rs, rR, _, _, kinks = _geometry(geo)
     l, k_t = par[P_L], par[P_KT]
@@ -472,7 +489,8 @@ def _evaluate_line(par, geo, wk, x_b, phi, mode, lam, u_t):
         dUx, dUy = -Uy, Ux
         Px, Py = px[k], py[k]
         (f, S, Fnx, Fny, Hnx, Hny, df0, df1, df2, dS0, dS1, dS2,
-         F00, F01, F02, F10, F11, F12, G00, G01, G02, G10, G11, G12, _) = _line_link(
+         F00, F01, F02, F10, F11, F12, G00, G01, G02, G10, G11, G12,
+         (Tx, Ty, Qx, Qy, T00, T01, T02, T10, T11, T12, Q00, Q01, Q02, Q10, Q11, Q12), _) = _line_link(
             seg, arc, rs, rR, kinks, par, Px, Py, Ux, Uy)
         on = f > 0
         fs = f if on else 1.0
@@ -548,10 +566,12 @@ def _evaluate_line(par, geo, wk, x_b, phi, mode, lam, u_t):
             else:
                 g, g_f, g_vt = sg * lim, sg * mu_lim, 0.0
             dg0, dg1, dg2 = g_f * df0 + g_vt * dvt0, g_f * df1 + g_vt * dvt1, g_f * df2 + g_vt * dvt2
-        Ftx, Fty = g * tx, g * ty
-        gk = g * kc
-        T00, T01, T02 = tx * dg0 - (gk * nx) * t0, tx * dg1 - (gk * nx) * t1, tx * dg2 - (gk * nx) * t2
-        T10, T11, T12 = ty * dg0 - (gk * ny) * t0, ty * dg1 - (gk * ny) * t1, ty * dg2 - (gk * ny) * t2
+        # g spread over the nodes: F_t = gam T, H_t = gam Q, gam = g / |f_n,k|
+        if on:
+            gam = g / fs
+            dgam0, dgam1, dgam2 = (dg0 - gam * df0) / fs, (dg1 - gam * df1) / fs, (dg2 - gam * df2) / fs
+        else:
+            gam = dgam0 = dgam1 = dgam2 = 0.0
         wk[W_NX, k], wk[W_NY, k], wk[W_TX, k], wk[W_TY, k], wk[W_KRHO, k] = nx, ny, tx, ty, kc
         wk[W_F, k], wk[W_MUS, k], wk[W_MUD, k] = f, mu_s, mu_d
         wk[W_DPX, k], wk[W_DPY, k] = dpx, dpy
@@ -560,17 +580,23 @@ def _evaluate_line(par, geo, wk, x_b, phi, mode, lam, u_t):
         wk[W_ACTIVE, k] = 1.0 if on else 0.0
         wk[W_MULT, k] = 1.0 if mult else 0.0
         wk[W_STICK, k] = 1.0 if stick else 0.0
-        wk[W_FX, k], wk[W_FY, k] = Fnx + Ftx, Fny + Fty
-        wk[W_HX, k], wk[W_HY, k] = Hnx + arm * Ftx, Hny + arm * Fty
-        wk[W_A00, k], wk[W_A01, k], wk[W_A02, k] = F00 + T00, F01 + T01, F02 + T02
-        wk[W_A10, k], wk[W_A11, k], wk[W_A12, k] = F10 + T10, F11 + T11, F12 + T12
-        wk[W_DH00, k] = (G00 + arm * T00) + Ftx * da0
-        wk[W_DH01, k] = (G01 + arm * T01) + Ftx * da1
-        wk[W_DH02, k] = (G02 + arm * T02) + Ftx * da2
-        wk[W_DH10, k] = (G10 + arm * T10) + Fty * da0
-        wk[W_DH11, k] = (G11 + arm * T11) + Fty * da1
-        wk[W_DH12, k] = (G12 + arm * T12) + Fty * da2
+        wk[W_FX, k], wk[W_FY, k] = Fnx + gam * Tx, Fny + gam * Ty
+        wk[W_HX, k], wk[W_HY, k] = Hnx + gam * Qx, Hny + gam * Qy
+        wk[W_A00, k] = (F00 + Tx * dgam0) + gam * T00
+        wk[W_A01, k] = (F01 + Tx * dgam1) + gam * T01
+        wk[W_A02, k] = (F02 + Tx * dgam2) + gam * T02
+        wk[W_A10, k] = (F10 + Ty * dgam0) + gam * T10
+        wk[W_A11, k] = (F11 + Ty * dgam1) + gam * T11
+        wk[W_A12, k] = (F12 + Ty * dgam2) + gam * T12
+        wk[W_DH00, k] = (G00 + Qx * dgam0) + gam * Q00
+        wk[W_DH01, k] = (G01 + Qx * dgam1) + gam * Q01
+        wk[W_DH02, k] = (G02 + Qx * dgam2) + gam * Q02
+        wk[W_DH10, k] = (G10 + Qy * dgam0) + gam * Q10
+        wk[W_DH11, k] = (G11 + Qy * dgam1) + gam * Q11
+        wk[W_DH12, k] = (G12 + Qy * dgam2) + gam * Q12
         wk[W_ARM, k] = arm
+        wk[W_TGX, k], wk[W_TGY, k] = Tx / fs, Ty / fs
+        wk[W_HGX, k], wk[W_HGY, k] = Qx / fs, Qy / fs
 
 
 @njit()
@@ -675,7 +701,7 @@ def _newton_matrix(wk, lu, kbar, l, phi, line):
             lu[off, b] = diag + (l * (ux * (wk[W_NX_SUM, k] - wk[W_HX, k]) + uy * (wk[W_NY_SUM, k] - wk[W_HY, k])) + ld2)
             lu[off - 1, b + 1] = ld0
             lu[off - 2, b + 2] = ld1
-            lu[off - 5, b + 5] = l * wk[W_ARM, k] * (dux * wk[W_TX, k] + duy * wk[W_TY, k]) if mult else 0.0
+            lu[off - 5, b + 5] = l * (dux * wk[W_HGX, k] + duy * wk[W_HGY, k]) if mult else 0.0
             lu[off + 3, b] = -wk[W_A02, k]
             lu[off + 4, b] = -wk[W_A12, k]
             lu[off + 5, b] = wk[W_DC2, k] if mult else 0.0
@@ -693,8 +719,9 @@ def _newton_matrix(wk, lu, kbar, l, phi, line):
         lu[off + 1, b + 2] = -wk[W_A01, k]
         lu[off + 3, b + 1] = -wk[W_A10, k]
         lu[off + 2, b + 2] = -wk[W_A11, k]
-        lu[off - 2, b + 5] = -wk[W_TX, k] if mult else 0.0
-        lu[off - 1, b + 5] = -wk[W_TY, k] if mult else 0.0
+        tg = W_TGX if line else W_TX     # the friction's direction dF/dg
+        lu[off - 2, b + 5] = -wk[tg, k] if mult else 0.0
+        lu[off - 1, b + 5] = -wk[tg + 1, k] if mult else 0.0
         lu[off + 4, b + 1] = wk[W_DCX, k] if mult else 0.0
         lu[off + 3, b + 2] = wk[W_DCY, k] if mult else 0.0
         lu[off, b + 5] = wk[W_DCL, k] if mult else 1.0
@@ -925,9 +952,9 @@ def outputs(par, geo, st, wk, out):
         for k in range(n):
             res = _line_link(seg, arc, rs, rR, kinks, par, wk[W_PX, k], wk[W_PY, k], wk[W_COS, k], wk[W_SIN, k])
             wk[W_F, k] = res[0]
-            if res[24] > maxd:
-                maxd = res[24]
-            nan_n |= math.isnan(res[24])
+            if res[25] > maxd:
+                maxd = res[25]
+            nan_n |= math.isnan(res[25])
     gt = wk[W_TMP]
     count = 0
     pen = -np.inf

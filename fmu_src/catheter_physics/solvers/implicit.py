@@ -67,8 +67,9 @@ def _pattern(n, line=False):
 
 
 def _newton_matrix(kbar, l, u, du, N, A, t, mult, dc, dcl, ev=None):
-    """Banded (6, 6) matrix of the augmented Newton system (layout: _pattern); ev: the
-    line model's Forces (its H, dH and arm enter the moment rows)."""
+    """Banded (6, 6) matrix of the augmented Newton system (layout: _pattern); t: the
+    friction's direction dF/dg; ev: the line model's Forces (its H, dH and dH/dg enter
+    the moment rows)."""
     n = u.shape[0]
     ab0, idx = _pattern(n, ev is not None)
     ab = ab0.copy()
@@ -81,7 +82,7 @@ def _newton_matrix(kbar, l, u, du, N, A, t, mult, dc, dcl, ev=None):
         # R_k = ... - l u'_k . (N_k - H_k): d/dphi_k of u'_k, and of H_k through z_k
         lduH = l * np.einsum("ia,iaz->iz", du, ev.dH)
         moment = l * np.einsum("ij,ij->i", u, N - ev.H) + lduH[:, 2]
-        extra = (lduH[:, 0], lduH[:, 1], np.where(mult, l * ev.arm * np.einsum("ij,ij->i", du, t), 0.0),
+        extra = (lduH[:, 0], lduH[:, 1], np.where(mult, l * np.einsum("ij,ij->i", du, ev.hg), 0.0),
                  -A[:, 0, 2], -A[:, 1, 2], np.where(mult, dc[:, 2], 0.0))
     ab[idx] = np.concatenate((
         diag + moment, off, off,
@@ -109,8 +110,8 @@ def residual(model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h):
     uvec = np.stack((np.cos(phi), np.sin(phi)), axis=1)
     du = np.stack((-uvec[:, 1], uvec[:, 0]), axis=1)
     R = tau - np.append(tau[1:], 0.0) - l * np.einsum("ij,ij->i", du, N - ev.H if line else N)
-    ab = lambda: _newton_matrix(kbar, l, uvec, du, N, ev.A, ev.frame.t, ev.mult, ev.dc, ev.dcl,
-                                ev if line else None)
+    ab = lambda: _newton_matrix(kbar, l, uvec, du, N, ev.A, ev.tg if line else ev.frame.t,
+                                ev.mult, ev.dc, ev.dcl, ev if line else None)
     return R, ev, N, ab
 
 
