@@ -78,6 +78,14 @@ def test_committed_sources_are_in_sync():
         assert (ssp_mod.COSIM / name).read_text() == text, f"models/cosim/{name}: run --build-ssp"
 
 
+def test_catheter_bindings_carry_the_units_of_table2():
+    # SSP tools convert by unit: each Real binding says its unit, as models/parameters does
+    for s in ssp_mod.SETS:
+        units = ssp_mod.ssv_units(ssp_mod.COSIM / f"catheter_{s}.ssv")
+        assert units == ssp_mod.ssv_units(ssp_mod.PARAMETERS / f"{s}.ssv")
+        assert units["vessel.K_v"] == "N/m1.5" and units["vessel.mu_s0"] == "1"
+
+
 def test_drive_binding_is_the_design():
     ssp_mod.fmu_src()
     import drive_physics as dp

@@ -61,6 +61,16 @@ def ssv_values(path) -> dict:
     return read_ssv(path)
 
 
+def ssv_units(path) -> dict:
+    """{parameter: unit} of the Real values of an SSP 1.0 parameter set that carry one."""
+    units = {}
+    for par in ET.parse(path).getroot().iter(f"{{{_SSV}}}Parameter"):
+        real = par.find(f"{{{_SSV}}}Real")
+        if real is not None and real.get("unit"):
+            units[par.get("name")] = real.get("unit")
+    return units
+
+
 def ssv_text(name: str, rows: list, description: str = "") -> str:
     """An SSP 1.0 parameter set (prefix ssv:, as libcosim's parser needs) of rows
     [(name, type, value, unit)]."""
@@ -109,7 +119,8 @@ def source_texts(overrides: dict | None = None) -> dict:
                                     "standstill, retraction at 1 mm/s, stop")
     for s in SETS:
         values = {**ssv_values(PARAMETERS / f"{s}.ssv"), **overrides}
-        rows = [(n, "Integer" if isinstance(v, int) else "Real", v, None)
+        units = ssv_units(PARAMETERS / f"{s}.ssv")
+        rows = [(n, "Integer" if isinstance(v, int) else "Real", v, units.get(n))
                 for n, v in values.items()]
         texts[f"catheter_{s}.ssv"] = ssv_text(
             s, rows, f"Table 2 set {s} (models/parameters/{s}.ssv) with the "
