@@ -7,13 +7,17 @@ Each step is what a master does: setReal(v_proximal) + doStep(1 ms) + getReal(3 
 tip.x, tip.y, proximal.F_x), paper scenario (Table 1 catheter, ET set, alpha = 12 deg,
 x_bend = n l) for n = 20 ... 1000, from a fresh instance: 50 steps untimed, then a timed
 window. Rows per n:
-  no-op        a pythonfmu slave with as many Real outputs as CatheterVessel at that n, whose
-               do_step does nothing, built by build_fmu.build: the product's own binary
-               layer (fmu_src/binary): the floor
-  no-op, pythonfmu binary   the same slave on pythonfmu's own binary, for reference
-  stubbed      CatheterVessel with its catheter_physics.step replaced by a stub returning a
-               fixed result (the FMU runs in the host's Python; its modules are found in
-               sys.modules): what the face and the binary layer add above the floor
+  no-op        a pythonfmu slave with as many Real and Integer outputs as CatheterVessel at
+               that n, whose do_step does nothing, built by build_fmu.build: the product's
+               own binary layer (fmu_src/binary), which calls its get_real/set_real: the
+               floor the issue's target is set against
+  no-op, buffers   the same with _fmi_buffers() (as fmi_face.py): the binary layer serves
+               get/set from the arrays, Python runs only doStep, as for the product
+  no-op, pythonfmu binary   the plain no-op on pythonfmu's own binary, for reference
+  stubbed      CatheterVessel with its compiled stepper's step (kernel.compiled.Compiled.step
+               of the FMU's own copy, found in sys.modules: the FMU runs in the host's
+               Python) made a no-op: what the face, the stepper's Python and the binary
+               layer cost above the floor
   numpy        CatheterVessel, CATHETER_VESSEL_KERNEL=numpy (the reference)
   numba        CatheterVessel, the compiled kernel
 The numpy and numba rows need separate processes (the switch is read once per process):
@@ -42,18 +46,27 @@ NS = (20, 50, 100, 200, 500, 1000)
 WARMUP = 50
 WINDOW = {20: 300, 50: 200, 100: 150, 200: 100, 500: 60, 1000: 40}
 THREE = ["tip.x", "tip.y", "proximal.F_x"]
+# the no-op floors: row -> FMU (suffix of its key in `noops`)
+NOOPS = {"no-op": "", "no-op, buffers": "buf", "no-op, pythonfmu binary": "py"}
 
 NOOP_SRC = '''
-from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
+import numpy as np
+from pythonfmu import Fmi2Slave, Fmi2Causality, Fmi2Variability, Integer, Real
 
-N_OUT = {n_out}
+N_OUT, N_INT = {n_out}, {n_int}
+BUFFERS = {buffers}
 
 
 class FmuOverheadNoOp(Fmi2Slave):
-    """One input, N_OUT Real outputs, a do_step that does nothing."""
+    """One input, as many Real and Integer outputs as CatheterVessel, a do_step that
+    does nothing. With BUFFERS, the values live in _fmi_buffers() arrays (as the face's):
+    the project's C layer serves get/set from them without calling Python."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        n = 1 + N_OUT + N_INT
+        self._b = {{"Real": np.zeros(n), "Integer": np.zeros(n, np.int32),
+                   "Boolean": np.zeros(n, np.int32), "Changed": np.zeros(n, np.uint8)}}
         self.u = 0.0
         self.register_variable(Real("u", causality=Fmi2Causality.input,
                                     variability=Fmi2Variability.continuous))
@@ -61,6 +74,14 @@ class FmuOverheadNoOp(Fmi2Slave):
             setattr(self, f"y{{i}}", 0.0)
             self.register_variable(Real(f"y{{i}}", causality=Fmi2Causality.output,
                                         variability=Fmi2Variability.continuous))
+        for i in range(N_INT):
+            setattr(self, f"k{{i}}", 0)
+            self.register_variable(Integer(f"k{{i}}", causality=Fmi2Causality.output,
+                                           variability=Fmi2Variability.discrete))
+
+    if BUFFERS:
+        def _fmi_buffers(self):
+            return self._b
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         # the project's C layer passes only the arguments the master set
@@ -128,28 +149,23 @@ def worker(fmus, noops, backend):
         start = start_values(n)
         r = {}
         if backend == "numba":
-            for key, path_ in (("no-op", noops[n]), ("no-op, pythonfmu binary", noops[str(n) + "py"])):
-                nf, nvr, _ = open_fmu(path_)
+            for key, suffix in NOOPS.items():
+                nf, nvr, _ = open_fmu(noops[str(n) + suffix])
                 r[key] = measure(nf, nvr["u"], [nvr["y0"], nvr["y1"], nvr["y2"]], n)
                 nf.terminate(); nf.freeInstance()
-            # the FMU's own copy of the physics (build_fmu gives its modules names unique to
-            # the build): stub its step, with a result made by that copy
+            # the FMU's own copy of the kernel (build_fmu gives its modules names unique to
+            # the build): its stepper's step made a no-op, the outputs those of the start
             f, vr, _ = open_fmu(path, start)
-            copies = [m for k, m in list(sys.modules.items())
-                      if k.startswith("catheter_physics") and "." not in k and hasattr(m, "step")]
-            stubbed = []
-            for phys in copies:
-                params, inputs = phys.apply(phys.Params(n_links=n), phys.Inputs(),
-                                            {k: v for k, v in start.items() if k in phys.NAMES})
-                model = phys.build_model(params)
-                fixed = phys.step(model, phys.initial_state(model), inputs, 1e-3)
-                stubbed.append((phys, phys.step))
-                phys.step = (lambda fixed: lambda model, state, inputs, dt: fixed)(fixed)
+            kernels = [m.Compiled for k, m in list(sys.modules.items())
+                       if k.startswith("catheter_physics") and k.endswith(".kernel.compiled")]
+            real = [K.__dict__["step"] for K in kernels]
+            for K in kernels:
+                K.step = lambda self, dt: None
             try:
                 r["stubbed"] = measure(f, vr["v_proximal"], [vr[x] for x in THREE], n)
             finally:
-                for phys, real in stubbed:
-                    phys.step = real
+                for K, fn in zip(kernels, real):
+                    K.step = fn
             f.terminate(); f.freeInstance()
         f, vr, _ = open_fmu(path, start)
         per = []
@@ -162,7 +178,9 @@ def worker(fmus, noops, backend):
         out["threads"] = threads(fmus[tn], tn)
     print("@@" + json.dumps(out), flush=True)
     sys.stdout.flush()
-    os._exit(0)     # an FMU process may abort at exit (pythonfmu, docs/model.md §8): the result is out
+    # the "no-op, pythonfmu binary" row loaded pythonfmu's own binary, whose exit-time
+    # destructors corrupt the heap (fmu_src/binary/README.md): skip them
+    os._exit(0)
 
 
 def threads(path, n, steps=150):
@@ -216,8 +234,7 @@ def main(argv=None):
     if a.worker:
         spec = json.loads(Path(a.worker[1]).read_text())
         WINDOW.update({int(k): v for k, v in spec["window"].items()})
-        return worker({int(k): v for k, v in spec["fmus"].items()},
-                      {(int(k) if k.isdigit() else k): v for k, v in spec["noops"].items()}, a.worker[0])
+        return worker({int(k): v for k, v in spec["fmus"].items()}, spec["noops"], a.worker[0])
     ns = (20, 1000) if a.quick else tuple(int(x) for x in a.ns.split(",")) if a.ns else NS
     if a.window:
         WINDOW.update({n: a.window for n in ns})
@@ -230,13 +247,16 @@ def main(argv=None):
     for n in ns:
         fmus[n] = str(build_fmu.build_catheter_vessel(n, tmp / f"CatheterVessel{n}.fmu"))
         from fmpy import read_model_description
-        n_out = sum(1 for v in read_model_description(fmus[n]).modelVariables
-                    if v.causality == "output" and v.type == "Real")
-        d = tmp / f"noop{n}"
-        d.mkdir()
-        (d / "fmu_overhead_noop.py").write_text(NOOP_SRC.format(n_out=n_out))
-        noops[n] = str(build_fmu.build(d / "fmu_overhead_noop.py", [], d / "FmuOverheadNoOp.fmu"))
-        noops[str(n) + "py"] = str(FmuBuilder.build_FMU(d / "fmu_overhead_noop.py", dest=d / "py" / "FmuOverheadNoOp.fmu"))
+        outs = [v.type for v in read_model_description(fmus[n]).modelVariables if v.causality == "output"]
+        for suffix, buffers in (("", False), ("buf", True)):
+            d = tmp / f"noop{n}{suffix}"
+            d.mkdir()
+            (d / "fmu_overhead_noop.py").write_text(NOOP_SRC.format(
+                n_out=outs.count("Real"), n_int=outs.count("Integer"), buffers=buffers))
+            noops[str(n) + suffix] = str(build_fmu.build(d / "fmu_overhead_noop.py", [], d / "FmuOverheadNoOp.fmu"))
+        plain = tmp / f"noop{n}"
+        noops[str(n) + "py"] = str(FmuBuilder.build_FMU(plain / "fmu_overhead_noop.py",
+                                                         dest=plain / "py" / "FmuOverheadNoOp.fmu"))
     spec = tmp / "spec.json"
     spec.write_text(json.dumps({"fmus": fmus, "noops": noops, "window": WINDOW}))
     load0 = load()
@@ -271,7 +291,7 @@ def main(argv=None):
     for n in ns:
         row = res[str(n)]
         floor = med(x[0] for x in row["no-op"])
-        for k in ("no-op", "no-op, pythonfmu binary", "stubbed", "numpy", "numba"):
+        for k in (*NOOPS, "stubbed", "numpy", "numba"):
             cpu = [x[0] for x in row[k]]
             wall = [x[1] for x in row[k]]
             summary[n, k] = med(wall)
@@ -295,24 +315,23 @@ def main(argv=None):
     for n, goal in ((20, 20e-6), (1000, 500e-6)):
         if n in ns:
             c, w = cpu_med[n, "numba"], summary[n, "numba"]
-            floor, face = cpu_med[n, "no-op"], cpu_med[n, "stubbed"]
-            tgt.append(f"- n = {n}: {c * 1e6:.0f} µs CPU per step (median; wall {w * 1e6:.0f} µs on the loaded "
-                       f"machine), target <= {goal * 1e6:.0f} µs: "
+            floor, buf, face = cpu_med[n, "no-op"], cpu_med[n, "no-op, buffers"], cpu_med[n, "stubbed"]
+            tgt.append(f"- n = {n}: {c * 1e6:.0f} µs CPU per step (median; wall {w * 1e6:.0f} µs), target "
+                       f"<= {goal * 1e6:.0f} µs: "
                        + ("met" if c <= goal else f"NOT met, {c / goal:.2f}x the target (CPU)")
-                       + f". Where it goes (CPU, medians): fmpy + binary layer floor {floor * 1e6:.0f} µs, the "
-                       f"face above it {(face - floor) * 1e6:.0f} µs (stubbed − no-op), the physics step "
-                       f"through catheter_physics.step {(c - face) * 1e6:.0f} µs (numba − stubbed; "
-                       "benchmarks/physics_speed.md splits that into the compiled kernel and its "
-                       "State/dict conversion)")
-    lines += ["", "## Targets (issue 12)", "", *tgt,
-              *([f"- FMU overhead (stubbed) vs the no-op floor at n = 20: {cpu_med[20, 'stubbed'] / cpu_med[20, 'no-op']:.1f}x CPU "
-                 "(target <= 2x; the face's lean buffers are the binary helper's part)"] if 20 in ns else []), ""]
+                       + f". Where it goes (CPU, medians): fmpy + binary layer + one Python doStep call "
+                       f"{buf * 1e6:.1f} µs (no-op, buffers), the face and the stepper's Python around the "
+                       f"kernel {(face - buf) * 1e6:.1f} µs (stubbed − no-op, buffers), the kernel's step "
+                       f"{(c - face) * 1e6:.1f} µs (numba − stubbed: the compiled arithmetic, "
+                       "benchmarks/physics_speed.md)")
+            tgt.append(f"- n = {n}: FMU overhead (stubbed) vs the no-op floor: {face / floor:.2f}x CPU "
+                       f"(target <= 2x: " + ("met" if face <= 2 * floor else "NOT met") + f"); vs the "
+                       f"no-op with buffers (the same get/set path as the product): {face / buf:.2f}x")
+    lines += ["", "## Targets (issue 12)", "", *tgt, ""]
     text = "\n".join(lines) + "\n"
     print(text)
     if not a.quick:
         a.out.write_text(text)
-    sys.stdout.flush()
-    os._exit(0)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import catheter_physics as cp
 import fmi_bootstrap
+import numpy as np
 from pythonfmu.default_experiment import DefaultExperiment
 
 
@@ -164,14 +165,23 @@ class CatheterVessel(FmiFace):
 
     def __init__(self, **kwargs):
         self.model = None
-        self._new_model = False   # set when a model is built: its first step may log
-        self.state = None
+        self.stepper = None       # cp.stepper_for(model): the live state, inputs and outputs
         self._model_key = None
         self._pnames = [k for k, (which, _) in cp.NAMES.items() if which == "params"]
-        self._inames = [k for k, (which, _) in cp.NAMES.items() if which == "inputs"]
-        self._pcache = self._icache = (None, None)
+        self._pcache = (None, None)
+        self._iv = self._u = None  # the input values (Inputs' field order) and their Inputs
+        self._pending = False      # values set since the stepper got them (values_set)
+        self._params_set = False   # ... among them a parameter
         super().__init__(**kwargs)
         self._pnames = [k for k in self._pnames if k in self.values]  # polyline: fewer
+        fmi = {fld: name for name, (which, fld) in cp.NAMES.items() if which == "inputs"}
+        self._input_names = frozenset(fmi.values())
+        self._input_vrs = np.array([self._slots[fmi[f.name]][1] for f in dataclasses.fields(cp.Inputs)])
+        self._real = self._fmi_buffers()["Real"]
+        self._layout = cp.output_layout(int(self.config["n_links"]))
+        # vessel.beyond_end: (its offset in the flat outputs, its buffer, its value reference)
+        self._beyond = (next(off for name, off, _ in self._layout if name == "vessel.beyond_end"),
+                        self._fmi_buffers()["Integer"], self._out_slots["vessel.beyond_end"][1])
 
     def variables(self):
         self.vessel = None  # polyline builds: (points (k, 2) in m, radius table or ())
@@ -194,9 +204,12 @@ class CatheterVessel(FmiFace):
                 + (", radius from its R_v_m column" if self.vessel[1] else "") + ")"))
         return _face.finish_model_description(root, self)
 
+    def output_layout(self):
+        return self._layout
+
     # ---- FMI values -> physics ---------------------------------------------------------
-    def _params_inputs(self):
-        """(Params, Inputs) of the current values, rebuilt only when they changed."""
+    def _params(self):
+        """Params of the current values, rebuilt only when they changed."""
         v = self.values
         pv = tuple(v[n] for n in self._pnames)
         if pv != self._pcache[0]:
@@ -210,49 +223,74 @@ class CatheterVessel(FmiFace):
                     polyline=tuple((float(x), float(y)) for x, y in pts),
                     R_v=min(r for _, r in table) if table else params.R_v)
             self._pcache = (pv, params)
-        iv = tuple(v[n] for n in self._inames)
-        if iv != self._icache[0]:
-            self._icache = (iv, cp.apply(self._pcache[1], cp.Inputs(),
-                                         dict(zip(self._inames, iv)))[1])
-        return self._pcache[1], self._icache[1]
+        return self._pcache[1]
+
+    def _inputs(self):
+        """Inputs of the current values: read from the buffer in one go, a new Inputs only
+        when they changed."""
+        iv = self._real[self._input_vrs].tolist()
+        if iv != self._iv:
+            self._u, self._iv = cp.Inputs(*iv), iv
+        return self._u
 
     def _ensure_model(self, params):
+        """The model and stepper of `params` (built when they changed; validates them,
+        cp.ModelError); a running state carries over to a rebuilt model."""
         if params is self._model_key:
             return self.model
         key = repr(params)
         if key != repr(self._model_key):
-            self.model = cp.build_model(params)  # validates params (cp.ModelError)
-            self._new_model = True    # its first step chooses the kernel: forward that log
+            model = cp.build_model(params)
+            # the kernel's warnings (numba missing, a cache miss) go to the FMU log
+            with _face.forward_log("catheter_physics.kernel", self):
+                stepper = cp.stepper_for(model)
+            if self.stepper is not None:
+                stepper.load(self.stepper.state())
+            self.model, self.stepper = model, stepper
         self._model_key = params
         return self.model
 
+    def _sync(self):
+        """Give the stepper the values set since the last step (cp.ModelError: refused,
+        and tried again at the next step)."""
+        if self._params_set:
+            self._ensure_model(self._params())
+        self.stepper.set_inputs(self._inputs())
+        self._pending = self._params_set = False
+
     # ---- hooks -------------------------------------------------------------------------
+    def values_set(self, names):
+        self._pending = True
+        self._params_set = self._params_set or not names <= self._input_names
+
     def start_model(self):
-        params, inputs = self._params_inputs()
-        model = self._ensure_model(params)
-        cp.check_inputs(inputs)
-        self.state = cp.initial_state(model)
-        return cp.outputs(model, self.state, inputs)
+        self._ensure_model(self._params())
+        st = self.stepper
+        st.set_inputs(self._inputs())
+        st.load(cp.initial_state(self.model))
+        st.update_outputs()
+        self._pending = self._params_set = False
+        return st.out
 
     def step_model(self, t, dt):
-        params, inputs = self._params_inputs()
-        model = self._ensure_model(params)
-        if self._new_model:   # the kernel's warnings (numba missing, a cache miss) go to the FMU log
-            with _face.forward_log("catheter_physics.kernel", self):
-                state, out = cp.step(model, self.state, inputs, dt)
-            self._new_model = False
-        else:
-            state, out = cp.step(model, self.state, inputs, dt)
-        beyond, before = out.get("vessel.beyond_end", 0), self.outputs.get("vessel.beyond_end", 0)
-        if beyond > 0 and not before > 0:
+        if self._pending:
+            self._sync()
+        st = self.stepper
+        st.step(dt)      # in place; raises with the state unchanged
+        out = st.out
+        i, ibuf, vr = self._beyond
+        if out[i] > 0 and not ibuf[vr] > 0:   # the buffers still hold the last step's outputs
             self.log_msg(_face.Fmi2Status.warning,
-                         f"doStep(t = {t!r}, h = {dt!r}): {beyond} point(s) past the end of the "
-                         "modelled vessel centerline: there the wall is the end segment's "
+                         f"doStep(t = {t!r}, h = {dt!r}): {int(out[i])} point(s) past the end of "
+                         "the modelled vessel centerline: there the wall is the end segment's "
                          "straight extension (output vessel.beyond_end)")
-        self.state = state  # only after a successful step
         return out
 
+    def get_model_state(self):
+        return self.stepper.state()   # a cp.State owning copies
+
     def set_model_state(self, state):
-        model = self._ensure_model(self._params_inputs()[0])
+        model = self._ensure_model(self._params())
         _face.check_layout(state, cp.initial_state(model))   # n links, dtypes
-        self.state = state   # cp.State is immutable: saved states share nothing mutable
+        self.stepper.load(state)
+        self._pending = True     # the restored inputs reach the stepper at the next step

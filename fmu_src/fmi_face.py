@@ -35,8 +35,13 @@ Hooks of a slave (see catheter_vessel_fmu.py for a complete one):
     def step_model(self, t, dt) -> dict    # one communication step, return outputs;
                                            # must not change the state if it raises
     def get_model_state(self) / set_model_state(obj)  # default: self.state
+    def values_set(self, names)            # optional: names set since the last step
+    def output_layout(self)                # optional: [(name, offset, size)] of a flat
+                                           # float array that start/step_model may return
 Values of inputs and parameters are in `self.values` (by FMI name); `self.outputs` holds
-the latest outputs (by base name; arrays as numpy arrays).
+the latest outputs (by base name; arrays as tuples). A slave that returns its outputs as
+one flat array (output_layout) has them copied into the buffers by a few precomputed
+slice copies per step, and turned into the `self.outputs` dict only when it is read.
 
 This module is imported by the slave under a content-derived name (fmi_bootstrap.py)
 so that two FMUs shipping different versions of it can run in one process.
@@ -375,6 +380,7 @@ class FmiFace(Fmi2Slave):
         self.table = list(self.variables())
         check_table([s for v in self.table for s in v.expand()], self.units)
         self._slots: dict = {}         # name -> (buffer, vr, conversion)
+        self._bounds: dict = {}        # name -> (buffer, vr, lowest, highest allowed value)
         self._outputs: dict = {}
         self._out_slots: dict = {}     # output base name -> (buffer, index or slice)
         self.time = 0.0
@@ -399,10 +405,14 @@ class FmiFace(Fmi2Slave):
             if row.causality == "output":
                 buf = self._buffers[row.type]
                 self._out_slots[row.name] = (buf, first if row.size is None
-                                             else slice(first, first + row.size))
+                                             else slice(first, first + row.size),
+                                             {"Real": float, "Integer": int, "Boolean": bool}[row.type])
         self._vr_names = {vr: v.name for vr, v in self.vars.items()}
         self._start_values = dict(self.values)
         self._fallback_outputs = None  # computed on first need (_fallback)
+        self._unchanged = bytes(n_vr)  # Changed as it is with nothing set
+        self._flat = None              # the flat output array _copies reads (output_layout)
+        self._copies = ()              # (buffer view, flat array view) pairs
 
     def _read_config(self) -> dict:
         cfg = dict(self.DEFAULT_CONFIG)
@@ -423,12 +433,23 @@ class FmiFace(Fmi2Slave):
 
     @property
     def outputs(self) -> dict:
-        """The latest outputs by base name (arrays as tuples, or as the step returned
-        them: numpy arrays, maybe views of the buffers)."""
+        """The latest outputs by base name (scalars; arrays as tuples, or as the slave
+        returned them); {} while the model has computed none."""
+        if self._outputs is None:   # the last step wrote them flat: read them back, once
+            self._outputs = {name: (conv(buf[i]) if type(i) is int else tuple(buf[i].tolist()))
+                             for name, (buf, i, conv) in self._out_slots.items()}
         return self._outputs
 
     @outputs.setter
-    def outputs(self, out: dict):
+    def outputs(self, out):
+        """A dict by base name, or the flat array of output_layout."""
+        if type(out) is np.ndarray:
+            if out is not self._flat:
+                self._bind_flat(out)
+            for dst, src in self._copies:
+                dst[...] = src
+            self._outputs = None
+            return
         self._outputs = out
         slots = self._out_slots
         for name, x in out.items():
@@ -436,13 +457,47 @@ class FmiFace(Fmi2Slave):
             if slot is not None:
                 slot[0][slot[1]] = x
 
+    def _bind_flat(self, flat: np.ndarray) -> None:
+        """The copies from `flat` (laid out by output_layout) into the buffers: runs
+        contiguous in both, one slice copy each."""
+        runs = []   # [buffer, first vr, first offset, length]
+        for name, off, size in self.output_layout():
+            slot = self._out_slots.get(name)
+            if slot is None:
+                continue
+            buf, i, _ = slot
+            vr, ln = (i, 1) if type(i) is int else (i.start, size)
+            last = runs[-1] if runs else None
+            if last and last[0] is buf and last[1] + last[3] == vr and last[2] + last[3] == off:
+                last[3] += ln
+            else:
+                runs.append([buf, vr, off, ln])
+        missing = set(self._out_slots) - {name for name, _, _ in self.output_layout()}
+        if missing:
+            raise ValueError(f"output_layout has no {sorted(missing)}")
+        self._copies = tuple((buf[vr:vr + ln], flat[off:off + ln]) for buf, vr, off, ln in runs)
+        self._flat = flat
+
+    def _flat_outputs(self, flat: np.ndarray) -> dict:
+        """A flat output array as an outputs dict (copies)."""
+        out = {}
+        for name, off, size in self.output_layout():
+            slot = self._out_slots.get(name)
+            if slot is not None:
+                out[name] = slot[2](flat[off]) if size is None else tuple(flat[off:off + size].tolist())
+        return out
+
     def _collect_changed(self) -> None:
         """Names set through the C layer's buffers since the last call, into _dirty."""
-        ch = self._changed
-        if ch.any():
-            names = self._vr_names
-            self._dirty.update(names[int(vr)] for vr in np.flatnonzero(ch))
-            ch[:] = 0
+        raw = self._changed.tobytes()     # a copy and a compare: 10x faster than .any()
+        if raw == self._unchanged:
+            return
+        names, dirty = self._vr_names, self._dirty
+        vr = raw.find(1)                  # the C layer sets 1; a few are set per step
+        while vr >= 0:
+            dirty.add(names[vr])
+            vr = raw.find(1, vr + 1)
+        self._changed.fill(0)
 
     def _register(self, v: Var, base: str, index: Optional[int], size: Optional[int]):
         cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean}[v.type]
@@ -470,6 +525,10 @@ class FmiFace(Fmi2Slave):
         if v.causality != "output":
             buf = self._buffers[v.type]
             self._slots[v.name] = (buf, vr, conv)
+            # check_values' one comparison lo <= x <= hi: a Real's finite range by default
+            big = sys.float_info.max if v.type == "Real" else math.inf
+            self._bounds[v.name] = (buf, vr, -big if v.min is None else v.min,
+                                    big if v.max is None else v.max)
             buf[vr] = conv(v.start)
             getter = lambda: conv(buf[vr])
             if v.variability != "constant":
@@ -505,6 +564,15 @@ class FmiFace(Fmi2Slave):
 
     def set_model_state(self, obj) -> None:
         self.state = obj
+
+    def values_set(self, names) -> None:
+        """Parameters/inputs `names` were set since the last step (or since the model was
+        started) and are within their declarations; called before the step that uses them."""
+
+    def output_layout(self) -> list:
+        """[(output base name, offset, size or None)] of the flat float array that
+        start_model/step_model return instead of a dict, if they do."""
+        raise NotImplementedError
 
     @classmethod
     def encode_model_state(cls, obj) -> bytes:
@@ -550,15 +618,21 @@ class FmiFace(Fmi2Slave):
     def check_values(self, names=None) -> Optional[str]:
         """None, or a message naming the first parameter/input (of `names`, default all)
         outside its declaration."""
+        bounds = self._bounds
         for name in (self.values if names is None else sorted(names)):
-            x, v = self.values[name], self._rows[name]
-            if v.type == "Real" and not math.isfinite(x):
-                return f"bad value {name} = {x!r}: must be finite"
-            if v.min is not None and x < v.min:
-                return f"bad value {name} = {x!r}: below its min {v.min!r}"
-            if v.max is not None and x > v.max:
-                return f"bad value {name} = {x!r}: above its max {v.max!r}"
+            buf, vr, lo, hi = bounds[name]
+            if not lo <= buf[vr] <= hi:    # False for nan too
+                return self._bad_value(name)
         return None
+
+    def _bad_value(self, name) -> str:
+        """What check_values says of `name`, outside its declaration."""
+        x, v = self.values[name], self._rows[name]
+        if v.type == "Real" and not math.isfinite(x):
+            return f"bad value {name} = {x!r}: must be finite"
+        if v.min is not None and x < v.min:
+            return f"bad value {name} = {x!r}: below its min {v.min!r}"
+        return f"bad value {name} = {x!r}: above its max {v.max!r}"
 
     def _start(self, where: str) -> bool:
         self._changed[:] = 0
@@ -606,7 +680,10 @@ class FmiFace(Fmi2Slave):
             self._fallback_outputs[base] = x
         return x
 
-    def _keep_outputs(self, out: dict) -> dict:
+    def _keep_outputs(self, out) -> dict:
+        """A snapshot of outputs `out` (a dict or the flat array): immutable values."""
+        if type(out) is np.ndarray:
+            return self._flat_outputs(out)
         names = self._output_names
         return {k: _num(v) for k, v in out.items() if k in names}
 
@@ -635,8 +712,7 @@ class FmiFace(Fmi2Slave):
         def where():
             return f"doStep(t = {current_time!r}, h = {step_size!r})"
         try:
-            if not (isinstance(step_size, (int, float)) and math.isfinite(step_size)
-                    and step_size > 0):
+            if not (isinstance(step_size, (int, float)) and 0.0 < step_size < math.inf):
                 self.log_msg(Fmi2Status.error, f"{where()}: bad value communicationStepSize = "
                              f"{step_size!r}: must be a finite number > 0")
                 return False
@@ -650,16 +726,17 @@ class FmiFace(Fmi2Slave):
                 if bad:
                     self.log_msg(Fmi2Status.error, f"{where()}: {bad}")
                     return False
+                self.values_set(frozenset(self._dirty))
                 self._dirty.clear()
-            t = float(current_time)
+            t, h = float(current_time), float(step_size)
             if not abs(t - self.time) <= 1e-9 * max(1.0, abs(self.time)):
                 self.log_msg(Fmi2Status.warning, f"{where()}: the FMU is at t = {self.time!r}; "
                              f"stepping from there")
                 t = self.time
-            # as returned (arrays may be views of the buffers, written in place): no copy
-            # or conversion per step; a saved state converts (_get_fmu_state)
-            self.outputs = self.step_model(t, float(step_size))
-            self.time = t + float(step_size)
+            # a dict, or the slave's flat array: copied into the buffers, converted to
+            # a dict only when read (a saved state converts, _get_fmu_state)
+            self.outputs = self.step_model(t, h)
+            self.time = t + h
             return True
         except Exception as exc:
             self.log_exception(where(), exc)

@@ -330,20 +330,20 @@ def test_warning_when_the_catheter_passes_the_vessel_end(tmp_path):
 
 
 def test_kernel_warnings_reach_the_fmu_log(tmp_path, monkeypatch):
-    """What the physics kernel logs at a model's first step (logger
-    catheter_physics.kernel: numba missing, a cache miss) is an FMU log message; later
-    steps add no handler."""
+    """What the physics kernel logs when a model's stepper is made (logger
+    catheter_physics.kernel: numba missing, a cache miss) is an FMU log message; steps
+    make no stepper and leave no handler."""
     import logging
-    step = cvf.cp.step
+    make_stepper = cvf.cp.stepper_for
     calls = []
 
-    def logging_step(*a, **kw):
+    def logging_stepper(model):
         calls.append(1)
         logging.getLogger("catheter_physics.kernel").warning("physics kernel: cache miss %d", len(calls))
-        return step(*a, **kw)
-    monkeypatch.setattr(cvf.cp, "step", logging_step)
+        return make_stepper(model)
+    monkeypatch.setattr(cvf.cp, "stepper_for", logging_stepper)
     s = make(tmp_path)
     run(s, 0.0, 3)
     got = [m for m in messages(s, Fmi2Status.warning) if "cache miss" in m]
     assert got == ["catheter_physics.kernel: physics kernel: cache miss 1"], got
-    assert len(calls) == 3 and not logging.getLogger("catheter_physics.kernel").handlers
+    assert len(calls) == 1 and not logging.getLogger("catheter_physics.kernel").handlers

@@ -12,9 +12,11 @@ Imports run one way, down this list; errors, params and state sit below everythi
     model = build_model(Params(...))
     state = initial_state(model)
     state, out = step(model, state, Inputs(...), dt)
+    st = stepper_for(model)    # the same step in place (stepper.py), for many steps
 """
 from .errors import ModelError, SolverError
 from .params import (Params, Inputs, NAMES, FRICTION_LAWS, N_PER_MM15, apply,
                      check_inputs, check_params, read_ssv, write_ssv)
 from .state import State, initial_state, state_to_bytes, state_from_bytes
-from .model import Model, build_model, step, outputs
+from .stepper import Stepper, output_layout
+from .model import Model, build_model, step, stepper_for, outputs

@@ -5,21 +5,25 @@ solver through SOLVERS (docs/model.md §2-4, 6).
     state = initial_state(model)
     state, out = step(model, state, Inputs(), 1e-3)
 
+    st = stepper_for(model)    # the same step in place, for many steps (stepper.py)
+
 `out` is keyed by the FMU's variable names (docs/model.md §7); arrays are per point/joint.
-Imports run one way: params, state, forces -> solvers -> model.
+Imports run one way: params, state, stepper, forces -> solvers -> kernel -> model.
 """
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import contact, forces, kernel, kinematics, vessel
 from .errors import ModelError
-from .params import Inputs, Params, check_inputs, check_params, default_x_bend
+from .params import Inputs, Params, check_params, default_x_bend
 from .solvers import explicit, implicit
-from .state import State
+from .state import State, initial_state
+from .stepper import Stepper, check_step, output_layout
 
 SOLVERS = {"implicit": implicit.advance, "paper": explicit.advance}
 
@@ -93,17 +97,65 @@ def joint_stiffness(p: Params) -> np.ndarray:
     return K
 
 
+class Reference(Stepper):
+    """The numpy reference as a stepper (stepper.py): the live state is a State, each
+    step makes a new one through SOLVERS; the outputs are model.outputs, laid out flat."""
+
+    def __init__(self, model: Model):
+        super().__init__(model.p.n_links)
+        self.model = model
+        self._layout = output_layout(self.n)
+        self._s = initial_state(model)
+        self.set_inputs(Inputs())
+
+    def _put_inputs(self, u):
+        pass    # read from self.inputs by step
+
+    def load(self, s: State) -> None:
+        if s is not self._s:
+            self._s = s
+            self._fresh = False
+
+    def state(self) -> State:
+        return self._s     # immutable: a State is never changed, so it is its own copy
+
+    def step(self, dt: float) -> None:
+        m = self.model
+        self._s = SOLVERS[m.p.solver](m, self._s, self.inputs, check_step(dt))
+        self.update_outputs()
+
+    def update_outputs(self) -> None:
+        d, o = outputs(self.model, self._s, self.inputs), self.out
+        for name, i, size in self._layout:
+            if size is None:
+                o[i] = d[name]
+            else:
+                o[i:i + size] = d[name]
+        self._fresh = True
+
+
+def stepper_for(model: Model) -> Stepper:
+    """A new stepper for `model` (stepper.py: state, inputs and outputs in place): the
+    compiled kernel's (kernel.compiled_for: numba, and parameters it implements), else the
+    numpy reference's; the choice is logged once per model (logger catheter_physics.kernel)."""
+    return kernel.compiled_for(model) or Reference(model)
+
+
+_steppers = {}   # id(model) -> (weakref to the model, its stepper): step's, one per model
+
+
 def step(model: Model, state: State, u: Inputs, dt: float):
-    """Advance by the communication step dt (s) with inputs u held; returns (state, out)."""
-    if not (isinstance(dt, (float, int, np.floating)) and math.isfinite(dt) and dt > 0):
-        raise ModelError("step size", dt, "must be a finite number > 0")
-    check_inputs(u)
-    k = kernel.compiled_for(model)    # the compiled implicit step, or None (numpy; logged)
-    if k is not None:
-        new = k.advance(state, u, float(dt))
-        return new, k.outputs(new, u)
-    new = SOLVERS[model.p.solver](model, state, u, float(dt))
-    return new, outputs(model, new, u)
+    """Advance by the communication step dt (s) with inputs u held; returns (state, out).
+    Built on the model's stepper (made at its first step): stepping on from the state it
+    returned loads nothing; not for one model stepped from two threads at once."""
+    key = id(model)
+    entry = _steppers.get(key)
+    if entry is None or entry[0]() is not model:
+        entry = (weakref.ref(model, lambda _, key=key: _steppers.pop(key, None)), stepper_for(model))
+        _steppers[key] = entry
+    st = entry[1]
+    new = st.advance(state, u, dt)
+    return new, st.outputs(new, u)
 
 
 def outputs(model: Model, s: State, u: Inputs) -> dict:

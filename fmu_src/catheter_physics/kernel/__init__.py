@@ -11,7 +11,7 @@ for, WARNING when numba was wanted but cannot run).
     cache.py    the shipped on-disk cache: build_cache(dest_dir) at FMU build time,
                 load() at run time
     implicit.py the implicit step (solvers/implicit.py) compiled, into per-model buffers
-    compiled.py that step behind the reference's interface; compiled_for(model) below
+    compiled.py that step as a stepper (../stepper.py); compiled_for(model) below
 """
 import logging
 import os
@@ -46,31 +46,35 @@ def build_cache(dest_dir):
     return build(dest_dir)
 
 
-_instances = {}   # id(model) -> (weakref to the model, Compiled or None)
+_why = {}   # id(model) -> (weakref to the model, None or why it runs numpy): logged once
 
 
 def compiled_for(model):
-    """The compiled step for `model` (a kernel.compiled.Compiled, made once per model), or
-    None where the numpy reference runs: numba off or missing (BACKEND), parameters the
+    """A new compiled stepper for `model` (a kernel.compiled.Compiled, its own buffers),
+    or None where the numpy reference runs: numba off or missing (BACKEND), parameters the
     kernel does not implement, or numba failing to compile or load (logged once per
-    model, with the reason). One instance per model object: its buffers are not for
-    stepping one model from two threads at once (each FMU instance builds its own)."""
+    model, with the reason). A stepper's buffers are not for stepping from two threads
+    at once: each FMU instance makes its own."""
+    if BACKEND != "numba":
+        return None
     key = id(model)
-    entry = _instances.get(key)
-    if entry is not None and entry[0]() is model:
-        return entry[1]
-    inst = None
-    if BACKEND == "numba":
-        from .compiled import Compiled, unsupported
-        why = unsupported(model.p)
-        if why:   # the explicit solver was asked for; anything else is a gap of the kernel
+    entry = _why.get(key)
+    known = entry is not None and entry[0]() is model
+    if known and entry[1] is not None:
+        return None
+    from .compiled import Compiled, unsupported
+    why, inst = unsupported(model.p), None
+    if why:   # the explicit solver was asked for; anything else is a gap of the kernel
+        if not known:
             (log.info if model.p.solver != "implicit" else log.warning)(
                 "physics kernel: this model runs on the numpy reference: %s", why)
-        else:
-            try:
-                inst = Compiled(model)
-            except Exception as e:   # numba present but unusable here: say so, run numpy
-                log.error("physics kernel: numba failed (%s: %s); this model runs on the numpy "
-                          "reference", type(e).__name__, e)
-    _instances[key] = (weakref.ref(model, lambda _, key=key: _instances.pop(key, None)), inst)
+    else:
+        try:
+            inst = Compiled(model)
+        except Exception as e:   # numba present but unusable here: say so, run numpy
+            why = f"{type(e).__name__}: {e}"
+            log.error("physics kernel: numba failed (%s); this model runs on the numpy "
+                      "reference", why)
+    if not known:
+        _why[key] = (weakref.ref(model, lambda _, key=key: _why.pop(key, None)), why)
     return inst

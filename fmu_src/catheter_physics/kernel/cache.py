@@ -104,18 +104,33 @@ def _attach(folder):
         d._cache = _Cache(d.py_func)
 
 
+def _compile(d, sig) -> bool:
+    """d compiled for sig: loaded from the folder or compiled (False), or already in this
+    process (True). A function compiled before (build_cache, load, or a parent process
+    this one was forked from: the paper's worker pools) is not compiled again: numba
+    refuses it after disable_compile ("compilation disabled"), and it needs nothing."""
+    args, _ = sigutils.normalize_signature(sig)
+    if tuple(args) in d.overloads:
+        return True
+    d.compile(sig)
+    return False
+
+
 def _compile_all():
-    """Compile (or load) every kernel function's signatures. Returns (hits, misses) as
-    lists of function names."""
-    hits, misses = [], []
+    """Compile (or load) every kernel function's signatures. Returns (hits, misses,
+    present) as lists of function names: loaded from the cache, compiled, already
+    compiled in this process."""
+    hits, misses, present = [], [], []
     for d in target.FUNCTIONS:
         for sig in d.kernel_signatures:
             before = sum(d.stats.cache_hits.values())
-            d.compile(sig)
-            (hits if sum(d.stats.cache_hits.values()) > before else misses).append(d.py_func.__name__)
+            if _compile(d, sig):
+                present.append(d.py_func.__name__)
+            else:
+                (hits if sum(d.stats.cache_hits.values()) > before else misses).append(d.py_func.__name__)
         if d.kernel_signatures:     # helpers (no signature) compile with their callers
             d.disable_compile()
-    return hits, misses
+    return hits, misses, present
 
 
 def _writable(folder):
@@ -175,7 +190,8 @@ def _miss_reason(folder):
 
 def load(folder=None):
     """Point the kernel at its cache folder and compile or load every function, once per
-    process. Returns {folder, why, hits, misses, seconds}; a miss is logged (WARNING)."""
+    process. Returns {folder, why, hits, misses, present, seconds}; a miss is logged
+    (WARNING)."""
     global _loaded
     if _loaded is not None:
         return _loaded
@@ -184,17 +200,20 @@ def load(folder=None):
         folder, why = choose_folder()
     t0 = time.perf_counter()
     _attach(folder)
-    hits, misses = _compile_all()
+    hits, misses, present = _compile_all()
     dt = time.perf_counter() - t0
-    _loaded = dict(folder=str(folder), why=why, hits=hits, misses=misses, seconds=dt)
+    _loaded = dict(folder=str(folder), why=why, hits=hits, misses=misses, present=present, seconds=dt)
     if misses:
         log.warning("numba kernel: %d of %d functions were not in the cache %s (%s; %s): "
-                    "compiled in %.1f s", len(misses), len(hits) + len(misses), folder, why,
-                    _miss_reason(folder), dt)
+                    "compiled in %.1f s", len(misses), len(hits) + len(misses) + len(present),
+                    folder, why, _miss_reason(folder), dt)
         if _writable(folder):
             _write_manifest(folder)
+    elif hits:
+        log.info("numba kernel: %d functions loaded from %s (%s) in %.2f s%s", len(hits), folder, why,
+                 dt, f", {len(present)} already compiled in this process" if present else "")
     else:
-        log.info("numba kernel: %d functions loaded from %s (%s) in %.2f s", len(hits), folder, why, dt)
+        log.info("numba kernel: %d functions already compiled in this process", len(present))
     return _loaded
 
 
@@ -214,7 +233,7 @@ def build_cache(dest_dir):
     _attach(dest)
     for d in target.FUNCTIONS:
         for sig in d.kernel_signatures:
-            d.compile(sig)
+            _compile(d, sig)
             # (re)write the entry: one compiled earlier in this process, or loaded from
             # another folder, is not saved by compile()
             args, _ = sigutils.normalize_signature(sig)

@@ -1,23 +1,19 @@
-"""The compiled implicit step behind the reference's interface: a per-model instance
-holding the packed parameters, geometry and work arrays (allocated once), and
-`advance`/`outputs` with the signatures of solvers/implicit.advance and model.outputs.
+"""The compiled implicit step as a stepper (stepper.py): a per-model instance holding the
+packed parameters, geometry, live state and work arrays (allocated once), stepped in
+place by the kernel; `advance`/`outputs` (State in, State out) come with the interface.
 
 What it implements is checked when the instance is made (`unsupported`): a model it
 does not cover runs on the numpy reference, with a log line saying why.
 """
 import dataclasses
-import logging
-import math
 
 import numpy as np
 
-from .. import friction
 from ..errors import SolverError
 from ..params import Inputs, Params
-from ..state import State
+from ..state import State, initial_state
+from ..stepper import OUTPUT_SCALARS, Stepper, check_step
 from . import cache, implicit as k
-
-log = logging.getLogger("catheter_physics.kernel")
 
 # Params fields the kernel implements, any value (the solver: "implicit" only)
 IMPLEMENTED = {"n_links", "link_length", "K_c", "R_c", "R_v", "density", "damping", "alpha",
@@ -25,9 +21,8 @@ IMPLEMENTED = {"n_links", "link_length", "K_c", "R_c", "R_v", "density", "dampin
                "friction_law", "k_t", "max_substep", "paper_substep", "solver", "EI",
                "l_ref", "contact_model"}   # tapered tables: unsupported()
 INPUTS = {"v_proximal", "K_v", "mu_s0", "mu_d0", "mu_s_slope", "mu_d_slope"}
-OUTPUT_SCALARS = ("time", "tip.x", "tip.y", "tip.angle", "proximal.x", "proximal.F_x",
-                  "contact.F_n", "contact.F_t", "contact.count", "contact.max_penetration",
-                  "contact.jammed", "vessel.beyond_end")
+if len(OUTPUT_SCALARS) != k.O_HEAD:   # the kernel's out layout is stepper.output_layout
+    raise ImportError(f"kernel outputs {k.O_HEAD} scalars, stepper.OUTPUT_SCALARS has {len(OUTPUT_SCALARS)}")
 
 
 def unsupported(p: Params):
@@ -57,14 +52,15 @@ def pack_geometry(model):
                            [len(model.kinks[0])], np.column_stack(model.kinks).ravel())).astype(float)
 
 
-class Compiled:
-    """The kernel's buffers for one model."""
+class Compiled(Stepper):
+    """The kernel's buffers for one model, and its step in place on them (the
+    stepper.Stepper interface): the live state is `st`, the outputs `out`."""
 
     def __init__(self, model):
         cache.load()
         p = model.p
         n = p.n_links
-        self.n = n
+        super().__init__(n)
         self.par = np.zeros(k.P_SIZE)
         self.par[[k.P_N, k.P_L, k.P_DAMP, k.P_RC, k.P_RV, k.P_KT, k.P_MAXSUB, k.P_LAW, k.P_LINE, k.P_LREF]] = (
             n, p.link_length, p.damping, p.R_c, p.R_v, p.k_t, p.max_substep,
@@ -75,15 +71,13 @@ class Compiled:
         self.lu = np.zeros((2 * k.KL + k.KU + 1, 6 * n))
         self.rhs = np.zeros(6 * n)
         self.piv = np.zeros(6 * n, np.int64)
-        self.out = np.zeros(k.O_HEAD + 3 * n)
-        self._u = None        # the Inputs in par, and the State in st (skip re-packing them)
-        self._s = None
+        self._st0 = np.empty_like(self.st)   # st before the step in progress (a failed one is undone)
+        self._s = None        # the State that st holds (load skips re-packing it), or None
         self._args = (self.par, self.geo, self.st, self.wk, self.lu, self.rhs, self.piv)
+        self.set_inputs(Inputs())
+        self.load(initial_state(model))
 
-    def set_inputs(self, u):
-        if u is self._u:      # Inputs are immutable: the same object, the same values
-            return
-        self._u = u
+    def _put_inputs(self, u):
         par = self.par
         par[k.P_V] = u.v_proximal
         par[k.P_KV] = u.K_v
@@ -92,7 +86,8 @@ class Compiled:
         par[k.P_MUS_SLOPE] = u.mu_s_slope
         par[k.P_MUD_SLOPE] = u.mu_d_slope
 
-    def load_state(self, s: State):
+    def load(self, s: State) -> None:
+        """The live state := s (copied in)."""
         if s is self._s:      # States are immutable: st already holds this one
             return
         self._s = None
@@ -102,9 +97,12 @@ class Compiled:
                      (k.S_LAM, s.lam), (k.S_G, s.g)):
             st[h + b * n:h + (b + 1) * n] = a
         self._s = s
+        self._fresh = False
 
     def state(self) -> State:
         """A State owning copies of st (a saved state never changes)."""
+        if self._s is not None:
+            return self._s
         st, n, h = self.st, self.n, k.S_HEAD
         head = st[:h].tolist()
         blk = st[h:].reshape(6, n).copy()
@@ -114,27 +112,25 @@ class Compiled:
         self._s = s
         return s
 
-    def advance(self, s: State, u, dt: float) -> State:
-        self.set_inputs(u)
-        self.load_state(s)
-        self._s = None        # st changes now
-        if k.advance(*self._args, dt):
+    def step(self, dt: float) -> None:
+        """One communication step of dt (s) in place, then its outputs into out.
+        SolverError (or the kernel's exception) with st and out as they were."""
+        dt = check_step(dt)
+        np.copyto(self._st0, self.st)
+        try:
+            failed = k.advance(*self._args, dt)
+        except BaseException:
+            np.copyto(self.st, self._st0)
+            raise
+        if failed:
+            np.copyto(self.st, self._st0)
             h, t = self.wk[k.W_TMP, 0], self.wk[k.W_TMP, 1]
             raise SolverError(f"implicit step of {h:.3g} s at t = {t:.6g} s did not converge "
                               f"after {k.SPLIT_MAX} halvings")
-        return self.state()
+        self._s = None
+        self.update_outputs()
 
-    def outputs(self, s: State, u) -> dict:
-        self.set_inputs(u)
-        self.load_state(s)
+    def update_outputs(self) -> None:
+        """out := the outputs of the live state under the inputs in force."""
         k.outputs(self.par, self.geo, self.st, self.wk, self.out)
-        o, n = self.out, self.n
-        d = dict(zip(OUTPUT_SCALARS, o[:k.O_HEAD].tolist()))
-        d["contact.count"] = int(d["contact.count"])
-        d["contact.jammed"] = int(d["contact.jammed"])
-        beyond = int(d.pop("vessel.beyond_end"))
-        d["joint.q"] = o[k.O_HEAD:k.O_HEAD + n].copy()
-        d["contact.f_n"] = o[k.O_HEAD + n:k.O_HEAD + 2 * n].copy()
-        d["contact.f_t"] = o[k.O_HEAD + 2 * n:].copy()
-        d["vessel.beyond_end"] = beyond
-        return d
+        self._fresh = True

@@ -1,0 +1,92 @@
+"""A model's step in place: the live state, the inputs and the outputs in buffers that
+live as long as the stepper, for callers that step one model many times (the FMU).
+
+    st = stepper_for(m)              # model.py: the compiled kernel's, or the numpy reference's
+    st.set_inputs(Inputs(...))       # checked (ModelError); kept until the next call
+    st.load(initial_state(m))
+    st.step(1e-3)                    # in place; raises with the state unchanged
+    st.out                           # the outputs of the live state, flat (OUTPUTS)
+    saved = st.state()               # a State owning copies, only when asked
+
+The flat outputs are model.outputs' values in one float array, laid out by
+output_layout(n): the scalars of OUTPUT_SCALARS, then the arrays of OUTPUT_ARRAYS (n
+each). Integer outputs (INTEGER_OUTPUTS) are whole numbers there.
+
+`advance(s, u, dt) -> State` and `outputs(s, u) -> dict` give the same step State in,
+State out (model.step is built on them); a State this stepper returned is recognised, so
+stepping on from it loads nothing.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import ModelError
+from .params import Inputs, check_inputs
+from .state import State
+
+OUTPUT_SCALARS = ("time", "tip.x", "tip.y", "tip.angle", "proximal.x", "proximal.F_x",
+                  "contact.F_n", "contact.F_t", "contact.count", "contact.max_penetration",
+                  "contact.jammed", "vessel.beyond_end")
+OUTPUT_ARRAYS = ("joint.q", "contact.f_n", "contact.f_t")
+INTEGER_OUTPUTS = frozenset({"contact.count", "contact.jammed", "vessel.beyond_end"})
+
+
+def output_layout(n: int) -> list:
+    """[(name, offset, size)] of the flat outputs for n links; size None for a scalar."""
+    k = len(OUTPUT_SCALARS)
+    return ([(name, i, None) for i, name in enumerate(OUTPUT_SCALARS)]
+            + [(name, k + j * n, n) for j, name in enumerate(OUTPUT_ARRAYS)])
+
+
+def check_step(dt) -> float:
+    if not (isinstance(dt, (float, int, np.floating)) and 0.0 < dt < math.inf):
+        raise ModelError("step size", dt, "must be a finite number > 0")
+    return float(dt)
+
+
+class Stepper:
+    """What both steppers share: the flat outputs, the inputs, the State-in, State-out
+    calls. A subclass implements _put_inputs, load, step, state and update_outputs."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self.out = np.zeros(len(OUTPUT_SCALARS) + len(OUTPUT_ARRAYS) * n)
+        self.inputs = None     # the Inputs in force (set_inputs)
+        self._fresh = False    # out holds the outputs of the live state under self.inputs
+
+    def set_inputs(self, u: Inputs) -> None:
+        """Inputs from the next step on; ModelError (nothing changed) if out of range."""
+        if u is self.inputs:    # Inputs are immutable: the same object, the same values
+            return
+        check_inputs(u)
+        self._put_inputs(u)
+        self.inputs = u
+        self._fresh = False
+
+    def outputs_dict(self) -> dict:
+        """The flat outputs as model.outputs returns them (arrays as copies)."""
+        o, d = self.out, {}
+        for name, i, size in output_layout(self.n):
+            if size is None:
+                d[name] = int(o[i]) if name in INTEGER_OUTPUTS else float(o[i])
+            else:
+                d[name] = o[i:i + size].copy()
+        return d
+
+    def advance(self, s: State, u: Inputs, dt: float) -> State:
+        """The state after one step of dt (s) from s under u (a new State)."""
+        check_step(dt)     # before the inputs' check, as the reference's step
+        self.set_inputs(u)
+        self.load(s)
+        self.step(dt)
+        return self.state()
+
+    def outputs(self, s: State, u: Inputs) -> dict:
+        """model.outputs(model, s, u); after advance, of its result without recomputing."""
+        self.set_inputs(u)
+        self.load(s)
+        if not self._fresh:
+            self.update_outputs()
+        return self.outputs_dict()
