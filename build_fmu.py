@@ -43,7 +43,7 @@ class Target:
     config_file: str                 # resources/<config_file>: the build settings (JSON)
     requirements: list = field(default_factory=list)  # resources/requirements.txt
     default_out: Path = None
-    numba_cache: bool = False        # ship the numba kernel's cache (resources/numba_cache)
+    numba_cache: bool = False        # ship the numba kernel's cache (kernel_cache)
 
 
 TARGETS = {
@@ -77,8 +77,8 @@ def build(script, project_files, out, extra_resources: dict | None = None,
     """Build an FMU with pythonfmu from `script` (the slave module), `project_files`
     (modules/packages it imports; packages are copied without caches) and
     `extra_resources` ({file name in resources/: text}, e.g. build settings and
-    requirements.txt); with `numba_cache`, the kernel's compiled cache in
-    resources/numba_cache (catheter_physics.kernel.build_cache). Returns the path
+    requirements.txt); with `numba_cache`, the kernel's compiled cache (kernel_cache).
+    Returns the path
     written, with the project's binary layer (binary_layer)."""
     from pythonfmu.builder import FmuBuilder
 
@@ -98,13 +98,13 @@ def build(script, project_files, out, extra_resources: dict | None = None,
         for name, text in (extra_resources or {}).items():
             (stage / name).write_text(text)
             files.append(stage / name)
-        if numba_cache:
-            files += kernel_cache(stage / "numba_cache")
         # pythonfmu imports the script by its module name: don't let a stale import of
         # the same name (an earlier build in this process) stand in for it
         sys.modules.pop(script.stem, None)
         written = Path(FmuBuilder.build_FMU(script, dest=out, project_files=files))
     binary_layer(written)
+    if numba_cache:
+        kernel_cache(written)
     return written
 
 
@@ -267,19 +267,29 @@ def binary_layer(fmu: Path) -> None:
             z.writestr(name, out[name])
 
 
-def kernel_cache(dest: Path) -> list:
-    """[dest] with the numba kernel's cache built in it (the same sources as the FMU's:
-    the cache keys on file names and contents, not on the package name, which
-    binary_layer makes unique), or [] with a warning where it cannot be built (numba
-    missing, a kernel error: the FMU then compiles at its first step, or runs numpy)."""
-    try:
-        from catheter_physics.kernel import build_cache
-        build_cache(dest)
-    except Exception as exc:   # the FMU still runs: compiled at its first step, or numpy
-        print(f"warning: no numba kernel cache in the FMU ({type(exc).__name__}: {exc})",
-              file=sys.stderr)
-        return []
-    return [dest]
+def kernel_cache(fmu: Path) -> None:
+    """Add the numba kernel's cache to the built `fmu`, compiled in a fresh process from
+    the FMU's own copy of the physics under the name binary_layer gave it
+    (catheter_physics_<tag>): numba's cache entries name the module they were compiled
+    in, and loading them imports it; into resources/numba_cache_<tag>, where
+    kernel/cache.py looks (SHIPPED). Where it cannot be built (numba missing, a kernel
+    error) a warning, and the FMU compiles at its first model, or runs numpy."""
+    with tempfile.TemporaryDirectory(prefix="fmu_cache_") as tmp:
+        res = Path(tmp) / "resources"
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(tmp, [n for n in z.namelist() if n.startswith("resources/")])
+        pkg = next(p.name for p in res.iterdir() if p.is_dir() and p.name.startswith("catheter_physics"))
+        dest = res / ("numba_cache" + pkg.removeprefix("catheter_physics"))
+        code = ("import importlib, sys; sys.path.insert(0, sys.argv[1]); "
+                "importlib.import_module(sys.argv[2] + '.kernel').build_cache(sys.argv[3])")
+        p = subprocess.run([sys.executable, "-c", code, str(res), pkg, str(dest)], cwd=tmp,
+                           capture_output=True, text=True)
+        if p.returncode != 0:   # the FMU still runs: compiled at its first model, or numpy
+            print(f"warning: no numba kernel cache in the FMU:\n{p.stderr[-2000:]}", file=sys.stderr)
+            return
+        with zipfile.ZipFile(fmu, "a", zipfile.ZIP_DEFLATED) as z:
+            for f in sorted(dest.iterdir()):
+                z.write(f, f"resources/{dest.name}/{f.name}")
 
 
 def build_target(name: str, out=None, config: dict | None = None,

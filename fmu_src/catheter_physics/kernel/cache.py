@@ -37,7 +37,11 @@ from . import banded, implicit, target  # noqa: F401  (their functions register 
 log = logging.getLogger("catheter_physics.kernel")
 
 MANIFEST = "catheter_kernel_cache.json"
-SHIPPED = Path(__file__).resolve().parents[2] / "numba_cache"   # resources/numba_cache in the FMU
+# resources/numba_cache in the FMU, where build_fmu's renaming of the resources' top-level
+# names (modules unique per build) gives it the package's suffix: numba_cache_<tag> beside
+# catheter_physics_<tag>
+SHIPPED = (Path(__file__).resolve().parents[2]
+           / ("numba_cache" + __name__.split(".")[0].removeprefix("catheter_physics")))
 
 _folder = None     # the folder the kernel's caches point at (set by _attach)
 _loaded = None     # load()'s report, once per process

@@ -22,7 +22,6 @@ explicit solver has it.
 import functools
 
 import numpy as np
-from scipy.linalg import solve_banded
 
 from .. import friction, kinematics
 from ..errors import SolverError
@@ -127,6 +126,7 @@ def _solve(model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h):
         rhs = np.zeros(6 * phi.size)
         rhs[0::6] = -R
         rhs[5::6] = np.where(mult, -ev.c, -lam)
+        from scipy.linalg import solve_banded   # here: the compiled runtime imports no scipy
         try:
             x = solve_banded((6, 6), matrix(), rhs, check_finite=False)
         except (np.linalg.LinAlgError, ValueError):
