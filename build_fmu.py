@@ -51,7 +51,11 @@ TARGETS = {
         script=FMU_SRC / "catheter_vessel_fmu.py",
         project_files=[FMU_SRC / "catheter_physics", FMU_SRC / "fmi_face.py", FMU_SRC / "fmi_bootstrap.py"],
         config_file="catheter_vessel_build.json",
-        requirements=["numpy", "numba", "scipy  # only for the numpy reference path (no numba, or CATHETER_VESSEL_KERNEL=numpy)"],
+        # what the compiled runtime imports; scipy (its banded solver) only on the numpy
+        # reference path: numba missing, CATHETER_VESSEL_KERNEL=numpy, a model the kernel
+        # does not implement (tests/test_runtime_deps.py runs the FMU with scipy blocked)
+        requirements=["numpy", "numba", "# scipy: only for the numpy reference path (no numba, "
+                      "CATHETER_VESSEL_KERNEL=numpy, or a model the kernel does not implement)"],
         default_out=ROOT / "build" / "CatheterVessel.fmu",
         numba_cache=True,
     ),

@@ -274,10 +274,10 @@ def test_two_instances_and_two_builds_in_one_process(fmu):
 
 def test_fresh_venv_with_only_fmpy_and_requirements(fmu, tmp_path):
     """The FMU runs on the importing side's Python: a venv without the project, with
-    `pip install fmpy` + the FMU's resources/requirements.txt, runs it."""
+    `pip install fmpy` + the FMU's resources/requirements.txt (no scipy), runs it."""
     with zipfile.ZipFile(fmu) as z:
         req = z.read("resources/requirements.txt").decode()
-    assert [r.split("#")[0].strip() for r in req.splitlines()] == ["numpy", "numba", "scipy"]
+    assert [r.split("#")[0].strip() for r in req.splitlines()] == ["numpy", "numba", ""]
     (tmp_path / "requirements.txt").write_text(req)
     venv = tmp_path / "venv"
     base = getattr(sys, "_base_executable", sys.executable)

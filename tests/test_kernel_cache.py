@@ -124,3 +124,42 @@ def test_unwritable_folder_still_runs(fmu_resources, tmp_path):
     rep, log = child(fmu_resources, {"CATHETER_VESSEL_KERNEL_CACHE": str(blocker / "cache")})
     assert rep["info"] == 0 and len(rep["misses"]) >= 3
     assert "cannot write the cache" in log and "compiled in" in log
+
+
+def test_load_after_build_in_one_process_and_its_forks(fmu_resources, tmp_path):
+    """What build_cache leaves in its process (every function compiled, compile()
+    disabled; here made by loading a built cache, seconds instead of a compile), then
+    the kernel's own load and a step, in that process and in a forked worker (the
+    paper's inertia runs forked from a process that had built the FMU): no "compilation
+    disabled" (numba refuses compile() after disable_compile, even for a signature it
+    has), the step on numba."""
+    code = textwrap.dedent("""
+        import json, logging, multiprocessing, shutil, sys
+        logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
+        sys.path.insert(0, sys.argv[1])
+        import catheter_physics as cp
+        from catheter_physics import kernel
+        from catheter_physics.kernel import cache
+        shutil.copytree(sys.argv[1] + "/numba_cache", sys.argv[2] + "/built")
+        cache._attach(sys.argv[2] + "/built")
+        cache._compile_all()        # build_cache's end state, without writing a cache
+
+        def run(_=None):
+            model = cp.build_model(cp.Params())
+            s = cp.initial_state(model)
+            for _ in range(5):
+                s, out = cp.step(model, s, cp.Inputs(), 1e-3)
+            return kernel.compiled_for(model) is not None, out["proximal.x"]
+
+        with multiprocessing.get_context("fork").Pool(1) as pool:
+            forked = pool.map(run, [0])[0]
+        here = run()
+        print(json.dumps({"here": here, "forked": list(forked), "present": cache.load()["present"]}))
+    """)
+    r = subprocess.run([sys.executable, "-c", code, str(fmu_resources), str(tmp_path)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout.strip().splitlines()[-1])
+    assert "numba failed" not in r.stderr and "compilation disabled" not in r.stderr, r.stderr
+    assert rep["here"] == [True, pytest.approx(5e-6)] and rep["forked"] == rep["here"]
+    assert len(rep["present"]) >= 3      # load() found them compiled, compiled nothing

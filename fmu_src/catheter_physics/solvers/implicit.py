@@ -37,6 +37,13 @@ MAX_DPHI = 0.05        # rad: largest Newton update taken at once
 SPLIT_MAX = 8          # a failed step is halved up to this many times
 
 
+def solve_banded(l_and_u, ab, b, **kw):
+    """scipy.linalg.solve_banded, imported at the first call: the compiled runtime (the
+    kernel's own banded LU) imports no scipy, and needs none installed."""
+    from scipy.linalg import solve_banded as solve
+    return solve(l_and_u, ab, b, **kw)
+
+
 @functools.lru_cache(maxsize=16)
 def _pattern(n, line=False):
     """The banded layout for n links: the constant entries already in place, and the
@@ -126,7 +133,6 @@ def _solve(model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h):
         rhs = np.zeros(6 * phi.size)
         rhs[0::6] = -R
         rhs[5::6] = np.where(mult, -ev.c, -lam)
-        from scipy.linalg import solve_banded   # here: the compiled runtime imports no scipy
         try:
             x = solve_banded((6, 6), matrix(), rhs, check_finite=False)
         except (np.linalg.LinAlgError, ValueError):
