@@ -21,6 +21,7 @@ import argparse
 import json
 import os
 import platform
+import re
 import resource
 import shutil
 import statistics
@@ -35,10 +36,24 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_S = 1.5
 
+# a meta-path finder that refuses scipy, as in a runtime installed from requirements.txt
+NO_SCIPY = textwrap.dedent("""
+    import sys
+
+    class _NoScipy:
+        def find_spec(self, name, path=None, target=None):
+            if name == "scipy" or name.startswith("scipy."):
+                raise ModuleNotFoundError(f"No module named {name!r} (blocked)", name=name)
+            return None
+
+    sys.meta_path.insert(0, _NoScipy())
+""")
 CHILD = textwrap.dedent("""
     import time
     t0 = time.perf_counter()
-    import json, logging, sys
+    import json, logging, os, sys
+    if os.environ.get("COLD_START_NO_SCIPY"):
+        exec(os.environ["COLD_START_NO_SCIPY"])
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s %(message)s")
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
@@ -61,31 +76,11 @@ CHILD = textwrap.dedent("""
     t4 = time.perf_counter()
     print("@@" + json.dumps({"imports": t1 - t0, "extract": t2 - t1, "instantiate+init": t3 - t2,
                              "first step": t4 - t3, "tip.x": y,
-                             "host copy": "catheter_physics" in sys.modules}), flush=True)
+                             "host copy": "catheter_physics" in sys.modules,
+                             "scipy": any(m.split(".")[0] == "scipy" for m in sys.modules)}), flush=True)
     f.terminate()
     f.freeInstance()
 """)
-
-
-def with_cache(fmu: Path, out: Path) -> Path:
-    """A copy of `fmu` with resources/numba_cache built from the FMU's own copy of the
-    physics, under the module name the FMU gives it (numba's cache entries name their
-    module: an entry compiled from catheter_physics would make the FMU's run import that
-    module): what build_fmu.py ships once it calls kernel.build_cache."""
-    tmp = Path(tempfile.mkdtemp(prefix="cold_cache_"))
-    with zipfile.ZipFile(fmu) as z:
-        z.extractall(tmp / "fmu")
-    res = tmp / "fmu" / "resources"
-    pkg = next(p.name for p in res.iterdir() if p.is_dir() and p.name.startswith("catheter_physics"))
-    code = ("import importlib, sys; sys.path.insert(0, sys.argv[1]); "
-            "importlib.import_module(sys.argv[2] + '.kernel').build_cache(sys.argv[3])")
-    subprocess.run([sys.executable, "-c", code, str(res), pkg, str(res / "numba_cache")], check=True,
-                   env={**os.environ, "XDG_CACHE_HOME": str(tmp / "xdg")}, cwd=tmp)
-    shutil.copy(fmu, out)
-    with zipfile.ZipFile(out, "a") as z:
-        for f in sorted((res / "numba_cache").iterdir()):
-            z.write(f, f"resources/numba_cache/{f.name}")
-    return out
 
 
 def other_numba(fmu: Path, out: Path) -> Path:
@@ -128,6 +123,9 @@ def run(fmu: Path, xdg: Path, env_extra=None):
     d["rc"] = p.returncode
     d["miss logged"] = "were not in the cache" in p.stderr
     d["log"] = [l for l in p.stderr.splitlines() if "catheter_physics.kernel" in l]
+    # the kernel's own report of its cache load (or compile), in instantiate+init
+    took = [float(m.group(1)) for l in d["log"] for m in [re.search(r"(?:loaded from|compiled in) .*?([0-9.]+) s$", l)] if m]
+    d["cache load"] = took[0] if took else 0.0
     return d
 
 
@@ -144,19 +142,23 @@ def main(argv=None):
     import build_fmu
     tmp = Path(tempfile.mkdtemp(prefix="cold_start_"))
     plain = build_fmu.build_catheter_vessel(20, tmp / "CatheterVessel.fmu")
-    with zipfile.ZipFile(plain) as z:
-        shipped = any(n.startswith("resources/numba_cache/") for n in z.namelist())
-    cached = plain if shipped else with_cache(plain, tmp / "CatheterVessel_cache.fmu")
+    with zipfile.ZipFile(plain) as z:   # resources/numba_cache_<tag> (build_fmu.kernel_cache)
+        shipped = any(n.startswith("resources/numba_cache") for n in z.namelist())
+    if not shipped:
+        raise SystemExit(f"{plain} ships no kernel cache (build_fmu.kernel_cache failed: see above)")
+    cached = plain
     other = other_numba(cached, tmp / "CatheterVessel_other.fmu")
     bare = tmp / "CatheterVessel_bare.fmu"          # without a shipped cache
     with zipfile.ZipFile(plain) as zi, zipfile.ZipFile(bare, "w", zipfile.ZIP_DEFLATED) as zo:
         for item in zi.infolist():
-            if not item.filename.startswith("resources/numba_cache/"):
+            if not item.filename.startswith("resources/numba_cache"):
                 zo.writestr(item, zi.read(item))
     load0 = load()
-    res = {k: [] for k in ("shipped cache", "no shipped cache", "user cache warm", "other numba", "numpy reference")}
+    res = {k: [] for k in ("shipped cache", "shipped cache, no scipy", "no shipped cache", "user cache warm",
+                           "other numba", "numpy reference")}
     for r in range(a.repeat):
         res["shipped cache"].append(run(cached, tmp / f"xdg_s{r}"))
+        res["shipped cache, no scipy"].append(run(cached, tmp / f"xdg_ns{r}", {"COLD_START_NO_SCIPY": NO_SCIPY}))
         res["numpy reference"].append(run(cached, tmp / f"xdg_n{r}", {"CATHETER_VESSEL_KERNEL": "numpy"}))
         if r == 0:   # each of these compiles for 10-30 s: once
             res["no shipped cache"].append(run(bare, tmp / "xdg_bare"))
@@ -170,22 +172,30 @@ def main(argv=None):
              f"{platform.python_version()}. Load average (1, 5, 15 min): {load0} at the start, {load()} at "
              "the end — shared by eight sessions today: wall times include waiting for a core.", "",
              f"`python benchmarks/cold_start.py --repeat {a.repeat}` — n = 20. "
-             + ("The FMU as build_fmu.py builds it ships resources/numba_cache."
-                if shipped else "build_fmu.py does not ship the kernel's cache yet (the binary helper wires "
-                "kernel.build_cache into it): the \"shipped cache\" FMU here is build_fmu.py's FMU with "
-                "resources/numba_cache added from kernel.build_cache run on the FMU's own sources, as the "
-                "build will do."), "",
+             + "The FMU as build_fmu.py builds it ships the kernel's cache (resources/numba_cache_<tag>); "
+             "\"no scipy\": the same FMU in a child where scipy cannot be imported (a meta-path finder), as in a "
+             "runtime installed from its requirements.txt.", "",
              "| case | runs | spawn -> first step s (med) | of which imports / extract / instantiate+init / first step | "
-             "process CPU s (med) | exit code | miss logged | un-renamed catheter_physics imported |",
-             "|---|---|---|---|---|---|---|---|"]
+             "of init: kernel cache load or compile s (med) | process CPU s (med) | exit code | miss logged | "
+             "un-renamed catheter_physics imported | scipy imported |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for k, rows in res.items():
         ph = " / ".join(f"{med(x[p] for x in rows):.2f}" for p in ("imports", "extract", "instantiate+init", "first step"))
         lines.append(f"| {k} | {len(rows)} | {med(x['spawn to first step'] for x in rows):.2f} | {ph} | "
-                     f"{med(x['process CPU'] for x in rows):.2f} | {sorted({x['rc'] for x in rows})} | "
-                     f"{sorted({x['miss logged'] for x in rows})} | {sorted({x['host copy'] for x in rows})} |")
+                     f"{med(x['cache load'] for x in rows):.2f} | {med(x['process CPU'] for x in rows):.2f} | {sorted({x['rc'] for x in rows})} | "
+                     f"{sorted({x['miss logged'] for x in rows})} | {sorted({x['host copy'] for x in rows})} | "
+                     f"{sorted({x['scipy'] for x in rows})} |")
     best = med(x["spawn to first step"] for x in res["shipped cache"])
+    sh, ns = res["shipped cache"], res["shipped cache, no scipy"]
+    m = {k: med(x[k] for x in sh) for k in ("imports", "extract", "instantiate+init", "first step", "cache load")}
     lines += ["", f"Target: <= {TARGET_S} s with the shipped cache: "
               + (f"met ({best:.2f} s)." if best <= TARGET_S else f"NOT met: {best:.2f} s, {best / TARGET_S:.2f}x."),
+              "", f"Where the shipped-cache start goes (medians): the host's imports (fmpy, numpy) {m['imports']:.2f} s, "
+              f"extracting {m['extract']:.2f} s, instantiate + initialize {m['instantiate+init']:.2f} s — of which the "
+              f"kernel's cache load {m['cache load']:.2f} s ({med(x['cache load'] for x in ns):.2f} s where scipy cannot "
+              "be imported: numba imports scipy.linalg.cython_blas when its CPU target starts, if scipy is there), "
+              f"the rest numba's own import, the FMU's modules and build_model — and the first step "
+              f"{m['first step'] * 1e3:.1f} ms (the stepper is made at initialization).",
               "", "What the kernel logged (first run of each case):", ""]
     for k, rows in res.items():
         for l in rows[0]["log"][:3]:

@@ -566,8 +566,9 @@ class FmiFace(Fmi2Slave):
         self.state = obj
 
     def values_set(self, names) -> None:
-        """Parameters/inputs `names` were set since the last step (or since the model was
-        started) and are within their declarations; called before the step that uses them."""
+        """Parameters/inputs `names` (a set, valid during the call) were set since the
+        last step (or since the model was started) and are within their declarations;
+        called before the step that uses them."""
 
     def output_layout(self) -> list:
         """[(output base name, offset, size or None)] of the flat float array that
@@ -726,7 +727,7 @@ class FmiFace(Fmi2Slave):
                 if bad:
                     self.log_msg(Fmi2Status.error, f"{where()}: {bad}")
                     return False
-                self.values_set(frozenset(self._dirty))
+                self.values_set(self._dirty)    # read during the call, then cleared
                 self._dirty.clear()
             t, h = float(current_time), float(step_size)
             if not abs(t - self.time) <= 1e-9 * max(1.0, abs(self.time)):
