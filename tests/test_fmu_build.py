@@ -81,6 +81,8 @@ def test_cli_builds_where_asked_and_says_so(tmp_path):
             f"resources/catheter_physics_{tag}/__init__.py",
             f"resources/catheter_physics_{tag}/model.py", f"resources/fmi_bootstrap_{tag}.py",
             "resources/requirements.txt", "binaries/linux64/CatheterVessel.so",
+            # the kernel's cache, where kernel/cache.SHIPPED looks (build_fmu.kernel_cache)
+            f"resources/numba_cache_{tag}/catheter_kernel_cache.json",
             "binaries/linux64/CatheterVessel_py.so", "binaries/win64/CatheterVessel.dll",
             "modelDescription.xml"} <= names
     assert not [n for n in names if n.startswith("resources/catheter_physics/")]
@@ -116,7 +118,8 @@ def test_fmu_carries_the_physics_package_as_in_the_tree(fmu, tmp_path):
     match, mismatch, errors = filecmp.cmpfiles(src, shipped, ours, shallow=False)
     assert mismatch == [] and errors == []
     reqs = (tmp_path / "resources" / "requirements.txt").read_text().splitlines()
-    assert [r.split("#")[0].strip() for r in reqs] == ["numpy", "numba", "scipy"]
+    # scipy only in a comment: the numpy reference path's (tests/test_runtime_deps.py)
+    assert [r.split("#")[0].strip() for r in reqs] == ["numpy", "numba", ""]
 
 
 def test_documented_variables(md):
