@@ -151,7 +151,7 @@ def step(model: Model, state: State, u: Inputs, dt: float):
     key = id(model)
     entry = _steppers.get(key)
     if entry is None or entry[0]() is not model:
-        entry = (weakref.ref(model, lambda _, key=key: _steppers.pop(key, None)), stepper_for(model))
+        entry = (weakref.ref(model, lambda _, key=key, d=_steppers: d.pop(key, None)), stepper_for(model))
         _steppers[key] = entry
     st = entry[1]
     new = st.advance(state, u, dt)

@@ -76,5 +76,5 @@ def compiled_for(model):
             log.error("physics kernel: numba failed (%s); this model runs on the numpy "
                       "reference", why)
     if not known:
-        _why[key] = (weakref.ref(model, lambda _, key=key: _why.pop(key, None)), why)
+        _why[key] = (weakref.ref(model, lambda _, key=key, d=_why: d.pop(key, None)), why)
     return inst
