@@ -22,7 +22,6 @@ explicit solver has it.
 import functools
 
 import numpy as np
-from scipy.linalg import solve_banded
 
 from .. import friction, kinematics
 from ..errors import SolverError
@@ -36,6 +35,13 @@ TOL_R = 1e-12          # rad-equivalent (|R| / stiffness) together with friction
                        # constraints met to friction.EPS_DP (m)
 MAX_DPHI = 0.05        # rad: largest Newton update taken at once
 SPLIT_MAX = 8          # a failed step is halved up to this many times
+
+
+def solve_banded(l_and_u, ab, b, **kw):
+    """scipy.linalg.solve_banded, imported at the first call: the compiled runtime (the
+    kernel's own banded LU) imports no scipy, and needs none installed."""
+    from scipy.linalg import solve_banded as solve
+    return solve(l_and_u, ab, b, **kw)
 
 
 @functools.lru_cache(maxsize=16)
