@@ -12,7 +12,7 @@ cache.load()
 
 def kernel_solve(ab, kl, ku, b):
     n = ab.shape[1]
-    lu = np.empty((2 * kl + ku + 1, n))
+    lu = np.empty((n, 2 * kl + ku + 1))
     piv = np.empty(n, np.int64)
     banded.load(lu, np.ascontiguousarray(ab), kl, ku)
     info = banded.factor(lu, piv, kl, ku)

@@ -35,7 +35,7 @@ def kernel_lu_solve_banded(l_and_u, ab, rhs, **_):
     """scipy.linalg.solve_banded's interface on the kernel's LU."""
     kl, ku = l_and_u
     n = ab.shape[1]
-    lu = np.empty((2 * kl + ku + 1, n))
+    lu = np.empty((n, 2 * kl + ku + 1))
     piv = np.empty(n, np.int64)
     banded.load(lu, np.ascontiguousarray(ab), kl, ku)
     if banded.factor(lu, piv, kl, ku):

@@ -72,7 +72,7 @@ class Compiled:
         self.geo = pack_geometry(model)
         self.st = np.zeros(k.S_HEAD + 6 * n)
         self.wk = np.zeros((k.W_ROWS, n))
-        self.lu = np.zeros((2 * k.KL + k.KU + 1, 6 * n))
+        self.lu = np.zeros((6 * n, 2 * k.KL + k.KU + 1))
         self.rhs = np.zeros(6 * n)
         self.piv = np.zeros(6 * n, np.int64)
         self.out = np.zeros(k.O_HEAD + 3 * n)

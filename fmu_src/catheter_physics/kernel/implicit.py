@@ -186,44 +186,53 @@ def _points(x_b, phi, l, px, py, cs, sn):
         py[k] = l * cy
 
 
-@njit()
+@njit(inline=True)
 def _frame_at(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
     """vessel.nearest and contact.frame at one point P on a link of direction phi (its
     cos and sin): (n_x, n_y, t_x, t_y, inv_rho, delta, theta, s)."""
+    nx, ny, tx, ty, krho, delta, cos_th, s = _frame(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi)
+    return nx, ny, tx, ty, krho, delta, math.acos(cos_th), s
+
+
+@njit(inline=True)
+def _frame(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
+    """_frame_at with cos(theta) (clipped to 1) in place of theta. Inlined into its
+    callers' loops (a call with these 10 arguments and a tuple back costs a third of
+    the work); the nearest segment's and arc's values are kept from the search, not
+    computed again."""
     ms, ma = seg.shape[0], arc.shape[0]
     best = np.inf
     cx = cy = s = tx = ty = krho = 0.0
     if ms:
         kbest = -1
         bd = np.inf
+        ax = ay = dx = dy = L2 = L1 = rx = ry = traw = tau = side = 0.0
         for m in range(ms):
-            ax, ay, dx, dy = seg[m, 0], seg[m, 1], seg[m, 2], seg[m, 3]
-            L2 = dx * dx + dy * dy
-            rx, ry = Px - ax, Py - ay
-            traw = (rx * dx + ry * dy) / L2
-            tau = min(max(traw, -np.inf if m == 0 else 0.0), np.inf if m == ms - 1 else 1.0)
-            if traw == tau:
-                d = abs((ry * dx - rx * dy) / math.sqrt(L2))
+            ax_, ay_, dx_, dy_ = seg[m, 0], seg[m, 1], seg[m, 2], seg[m, 3]
+            L2_ = dx_ * dx_ + dy_ * dy_
+            rx_, ry_ = Px - ax_, Py - ay_
+            traw_ = (rx_ * dx_ + ry_ * dy_) / L2_
+            tau_ = min(max(traw_, -np.inf if m == 0 else 0.0), np.inf if m == ms - 1 else 1.0)
+            L1_ = side_ = 0.0
+            if traw_ == tau_:
+                L1_ = math.sqrt(L2_)
+                side_ = (ry_ * dx_ - rx_ * dy_) / L1_
+                d = abs(side_)
             else:
-                d = math.hypot(Px - (ax + tau * dx), Py - (ay + tau * dy))
+                d = math.hypot(Px - (ax_ + tau_ * dx_), Py - (ay_ + tau_ * dy_))
             if d < bd or kbest < 0:
                 bd, kbest = d, m
+                ax, ay, dx, dy, L2, L1, rx, ry, traw, tau, side = ax_, ay_, dx_, dy_, L2_, L1_, rx_, ry_, traw_, tau_, side_
         m = kbest
-        ax, ay, dx, dy = seg[m, 0], seg[m, 1], seg[m, 2], seg[m, 3]
-        L2 = dx * dx + dy * dy
-        L1 = math.sqrt(L2)
-        rx, ry = Px - ax, Py - ay
-        traw = (rx * dx + ry * dy) / L2
-        tau = min(max(traw, -np.inf if m == 0 else 0.0), np.inf if m == ms - 1 else 1.0)
         best = bd
+        if traw != tau:
+            L1 = math.sqrt(L2)
+        tx, ty = dx / L1, dy / L1
         if traw == tau:
-            side = (ry * dx - rx * dy) / L1
-            cx, cy = Px - side * (-dy / L1), Py - side * (dx / L1)
+            cx, cy = Px - side * (-ty), Py - side * tx     # -ty = -dy / L1 exactly
         else:
             cx, cy = ax + tau * dx, ay + tau * dy
-        L = math.sqrt(L2)
-        s = seg[m, 4] + tau * L
-        tx, ty = dx / L, dy / L
+        s = seg[m, 4] + tau * L1
         if traw != tau and best > 0:
             nvx, nvy = (Px - cx) / best, (Py - cy) / best
             sg = _sign((nvy * tx + (-nvx) * ty) + 1e-300)
@@ -232,21 +241,19 @@ def _frame_at(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
     if ma:
         kbest = -1
         bd = np.inf
+        rvx = rvy = rn = rel = sg = 0.0
         for m in range(ma):
-            rvx, rvy = Px - arc[m, 0], Py - arc[m, 1]
-            rn = math.hypot(rvx, rvy)
-            ang = math.atan2(rvy, rvx)
-            rel = ((ang - arc[m, 3]) * _sign(arc[m, 4])) % (2 * np.pi)
-            d = abs(rn - arc[m, 2]) if (rel <= abs(arc[m, 4]) and rn > 0) else np.inf
+            rvx_, rvy_ = Px - arc[m, 0], Py - arc[m, 1]
+            rn_ = math.hypot(rvx_, rvy_)
+            ang = math.atan2(rvy_, rvx_)
+            sg_ = _sign(arc[m, 4])
+            rel_ = ((ang - arc[m, 3]) * sg_) % (2 * np.pi)
+            d = abs(rn_ - arc[m, 2]) if (rel_ <= abs(arc[m, 4]) and rn_ > 0) else np.inf
             if d < bd or kbest < 0:
                 bd, kbest = d, m
+                rvx, rvy, rn, rel, sg = rvx_, rvy_, rn_, rel_, sg_
         if bd < best:
             m = kbest
-            rvx, rvy = Px - arc[m, 0], Py - arc[m, 1]
-            rn = math.hypot(rvx, rvy)
-            ang = math.atan2(rvy, rvx)
-            sg = _sign(arc[m, 4])
-            rel = ((ang - arc[m, 3]) * sg) % (2 * np.pi)
             hx, hy = rvx / rn, rvy / rn
             best = bd
             cx, cy = arc[m, 0] + arc[m, 2] * hx, arc[m, 1] + arc[m, 2] * hy
@@ -263,7 +270,7 @@ def _frame_at(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
     Rv = R_v if rs.size == 0 else _interp(s, rs, rR)
     delta = dist + R_c - Rv
     cos_th = abs(c_phi * tx + s_phi * ty)
-    return nx, ny, tx, ty, krho, delta, math.acos(min(cos_th, 1.0)), s
+    return nx, ny, tx, ty, krho, delta, min(cos_th, 1.0), s
 
 
 @njit()
@@ -275,8 +282,12 @@ def _wall(par, geo, wk, x_b, phi):
     cs, sn = wk[W_COS], wk[W_SIN]
     _points(x_b, phi, par[P_L], px, py, cs, sn)
     R_c, R_v, K_v = par[P_RC], par[P_RV], par[P_KV]
+    # theta only enters mu_s, mu_d through their slopes: with both 0, slope * theta is the
+    # same zero for any finite theta in [0, pi], so acos is needed only for a NaN
+    flat = par[P_MUS_SLOPE] == 0.0 and par[P_MUD_SLOPE] == 0.0
     for i in range(n):
-        nx, ny, tx, ty, krho, delta, theta, s = _frame_at(seg, arc, rs, rR, R_c, R_v, px[i], py[i], cs[i], sn[i])
+        nx, ny, tx, ty, krho, delta, cos_th, s = _frame(seg, arc, rs, rR, R_c, R_v, px[i], py[i], cs[i], sn[i])
+        theta = 0.0 if flat and not math.isnan(cos_th) else math.acos(cos_th)
         wk[W_NX, i], wk[W_NY, i] = nx, ny
         wk[W_TX, i], wk[W_TY, i], wk[W_KRHO, i] = tx, ty, krho
         wk[W_DELTA, i], wk[W_THETA, i], wk[W_S, i] = delta, theta, s
@@ -623,9 +634,9 @@ def _solve(par, geo, wk, lu, rhs, piv, x_b1, q_old, q0, mode, lam_in, u_t, h):
             b = 6 * k
             rhs[b + 1] = rhs[b + 2] = rhs[b + 3] = rhs[b + 4] = 0.0
             rhs[b + 5] = -wk[W_C, k] if wk[W_MULT, k] != 0.0 else -lam[k]
-        if banded.factor(lu, piv, KL, KU) != 0:
+        if banded.gbtrf(lu, piv, KL, KU) != 0:
             return False
-        banded.solve(lu, piv, KL, KU, rhs)
+        banded.gbtrs(lu, piv, KL, KU, rhs)
         big = 0.0
         for k in range(n):
             a = abs(rhs[6 * k])
@@ -647,24 +658,29 @@ def _solve(par, geo, wk, lu, rhs, piv, x_b1, q_old, q0, mode, lam_in, u_t, h):
 
 @njit()
 def _newton_matrix(wk, lu, kbar, l, phi, line):
-    """The banded augmented Newton matrix (solvers/implicit._pattern's layout), written
-    straight into the factor array (kl rows of fill-in above scipy's layout)."""
+    """The banded augmented Newton matrix (solvers/implicit._pattern's entries), written
+    straight into the factor array (banded.py's layout), one block of 6 columns at a time."""
     n = phi.size
-    for r in range(lu.shape[0]):
-        for c in range(lu.shape[1]):
-            lu[r, c] = 0.0
-    off = KL + KU   # lu[off + r - c, c] = A[r, c]
+    w = lu.shape[1]
+    for c in range(6):
+        for d in range(w):
+            lu[c, d] = 0.0
+    off = KL + KU   # lu[c, off + r - c] = A[r, c]
     for k in range(n):
         b = 6 * k
+        if k < n - 1:   # block k + 1's columns, before block k writes into them
+            for c in range(b + 6, b + 12):
+                for d in range(w):
+                    lu[c, d] = 0.0
         ux, uy = wk[W_COS, k], wk[W_SIN, k]   # of phi: _evaluate just ran
         dux, duy = -uy, ux
         for a in range(2):
-            lu[off, b + 1 + a] = 1.0
-            lu[off, b + 3 + a] = 1.0
+            lu[b + 1 + a, off] = 1.0
+            lu[b + 3 + a, off] = 1.0
             if k > 0:
-                lu[off + 6, b - 6 + 1 + a] = -1.0        # A[b+1+a, b-6+1+a]
+                lu[b - 6 + 1 + a, off + 6] = -1.0        # A[b+1+a, b-6+1+a]
             if k < n - 1:
-                lu[off - 6, b + 6 + 3 + a] = -1.0        # A[b+3+a, b+6+3+a]
+                lu[b + 6 + 3 + a, off - 6] = -1.0        # A[b+3+a, b+6+3+a]
         diag = kbar[k] + (kbar[k + 1] if k < n - 1 else 0.0)   # joint k's and k+1's stiffness
         mult = wk[W_MULT, k] != 0.0
         if line:
@@ -672,32 +688,32 @@ def _newton_matrix(wk, lu, kbar, l, phi, line):
             ld0 = l * (dux * wk[W_DH00, k] + duy * wk[W_DH10, k])
             ld1 = l * (dux * wk[W_DH01, k] + duy * wk[W_DH11, k])
             ld2 = l * (dux * wk[W_DH02, k] + duy * wk[W_DH12, k])
-            lu[off, b] = diag + (l * (ux * (wk[W_NX_SUM, k] - wk[W_HX, k]) + uy * (wk[W_NY_SUM, k] - wk[W_HY, k])) + ld2)
-            lu[off - 1, b + 1] = ld0
-            lu[off - 2, b + 2] = ld1
-            lu[off - 5, b + 5] = l * wk[W_ARM, k] * (dux * wk[W_TX, k] + duy * wk[W_TY, k]) if mult else 0.0
-            lu[off + 3, b] = -wk[W_A02, k]
-            lu[off + 4, b] = -wk[W_A12, k]
-            lu[off + 5, b] = wk[W_DC2, k] if mult else 0.0
+            lu[b, off] = diag + (l * (ux * (wk[W_NX_SUM, k] - wk[W_HX, k]) + uy * (wk[W_NY_SUM, k] - wk[W_HY, k])) + ld2)
+            lu[b + 1, off - 1] = ld0
+            lu[b + 2, off - 2] = ld1
+            lu[b + 5, off - 5] = l * wk[W_ARM, k] * (dux * wk[W_TX, k] + duy * wk[W_TY, k]) if mult else 0.0
+            lu[b, off + 3] = -wk[W_A02, k]
+            lu[b, off + 4] = -wk[W_A12, k]
+            lu[b, off + 5] = wk[W_DC2, k] if mult else 0.0
         else:
-            lu[off, b] = diag + l * (ux * wk[W_NX_SUM, k] + uy * wk[W_NY_SUM, k])
+            lu[b, off] = diag + l * (ux * wk[W_NX_SUM, k] + uy * wk[W_NY_SUM, k])
         if k > 0:
-            lu[off + 6, b - 6] = -kbar[k]
+            lu[b - 6, off + 6] = -kbar[k]
         if k < n - 1:
-            lu[off - 6, b + 6] = -kbar[k + 1]
-        lu[off - 3, b + 3] = -l * dux
-        lu[off - 4, b + 4] = -l * duy
-        lu[off + 1, b] = -l * dux
-        lu[off + 2, b] = -l * duy
-        lu[off + 2, b + 1] = -wk[W_A00, k]
-        lu[off + 1, b + 2] = -wk[W_A01, k]
-        lu[off + 3, b + 1] = -wk[W_A10, k]
-        lu[off + 2, b + 2] = -wk[W_A11, k]
-        lu[off - 2, b + 5] = -wk[W_TX, k] if mult else 0.0
-        lu[off - 1, b + 5] = -wk[W_TY, k] if mult else 0.0
-        lu[off + 4, b + 1] = wk[W_DCX, k] if mult else 0.0
-        lu[off + 3, b + 2] = wk[W_DCY, k] if mult else 0.0
-        lu[off, b + 5] = wk[W_DCL, k] if mult else 1.0
+            lu[b + 6, off - 6] = -kbar[k + 1]
+        lu[b + 3, off - 3] = -l * dux
+        lu[b + 4, off - 4] = -l * duy
+        lu[b, off + 1] = -l * dux
+        lu[b, off + 2] = -l * duy
+        lu[b + 1, off + 2] = -wk[W_A00, k]
+        lu[b + 2, off + 1] = -wk[W_A01, k]
+        lu[b + 1, off + 3] = -wk[W_A10, k]
+        lu[b + 2, off + 2] = -wk[W_A11, k]
+        lu[b + 5, off - 2] = -wk[W_TX, k] if mult else 0.0
+        lu[b + 5, off - 1] = -wk[W_TY, k] if mult else 0.0
+        lu[b + 1, off + 4] = wk[W_DCX, k] if mult else 0.0
+        lu[b + 2, off + 3] = wk[W_DCY, k] if mult else 0.0
+        lu[b + 5, off] = wk[W_DCL, k] if mult else 1.0
 
 
 @njit()

@@ -75,15 +75,19 @@ else:
 FUNCTIONS = []   # every kernel function, in definition order (cache.py compiles them)
 
 
-def njit(*signatures):
+def njit(*signatures, inline=False):
     """numba.njit for the kernel: nopython, on the private target, with explicit
     signatures, numpy's floating-point error model (x/0 is inf, as in the reference, not
     ZeroDivisionError), and the GIL released while compiled code runs (instances stepped
     from several threads run their kernels in parallel; the Python around them does not). Nothing is compiled here: cache.load attaches the cache folder (chosen
     at run time) and compiles (or loads) every signature, then forbids new ones, so a
-    call with other argument types raises instead of compiling for seconds mid-run."""
+    call with other argument types raises instead of compiling for seconds mid-run.
+    inline: numba inlines the function into its callers (constant arguments fold)."""
     def wrap(fn):
-        d = Dispatcher(py_func=fn, locals={}, targetoptions={"nopython": True, "nogil": True, "error_model": "numpy"})
+        opts = {"nopython": True, "nogil": True, "error_model": "numpy"}
+        if inline:
+            opts["inline"] = "always"
+        d = Dispatcher(py_func=fn, locals={}, targetoptions=opts)
         d.kernel_signatures = signatures
         FUNCTIONS.append(d)
         return d
