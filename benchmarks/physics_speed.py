@@ -1,6 +1,6 @@
 """Physics library speed: the numpy reference against the compiled kernel, side by side.
 
-    python benchmarks/physics_speed.py [--rounds 7] [--quick]
+    python benchmarks/physics_speed.py [--rounds 7] [--quick] [--baseline COMMIT]
 
 The paper scenario (Table 1 catheter, ET set, alpha = 12 deg, x_bend = n l, 1 mm/s, 1 ms
 steps) at n = 20 ... 1000 links, no FMI. Per n, both paths start from the same state
@@ -11,19 +11,28 @@ wall time per step. Rows:
   kernel      kernel.compiled.Compiled.advance + .outputs (State in, State and dict out)
   kernel, in place   the compiled entry points on the instance's flat arrays only (what
               a face that keeps the state in the kernel's buffers pays)
-Then: generic vs native-CPU machine code (two child processes, alternated), the p99 and
+  baseline, in place (with --baseline COMMIT) the same for the kernel of another commit:
+              its fmu_src/catheter_physics (git archive) imported in this process as
+              catheter_physics_baseline, stepped from the same state in the same rounds;
+              the table says whether its states and outputs are bit-for-bit this kernel's
+Then: the kernel's cold compile time (child processes compiling into empty cache folders;
+with --baseline, the baseline's too, alternated), generic vs native-CPU machine code (two child processes, alternated), the p99 and
 maximum step time, the solver's worst case, the cost exponent in n, and two threads
 stepping two instances against one thread stepping both. Writes physics_speed.md with
 the machine and its load (this machine is shared: read ratios, not absolute times).
 """
 import argparse
+import dataclasses
 import json
 import math
 import os
 import platform
 import statistics
+import importlib
+import shutil
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -63,18 +72,38 @@ def load():
     return ", ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
+BASELINE = "catheter_physics_baseline"
+
+
+def baseline_package(commit):
+    """The kernel package of `commit` in a temporary folder, imported as BASELINE:
+    (its kernel.compiled, its kernel.implicit, the folder)."""
+    tmp = Path(tempfile.mkdtemp(prefix="physics_speed_baseline_"))
+    tar = subprocess.run(["git", "-C", str(ROOT), "archive", commit, "fmu_src/catheter_physics"],
+                         capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(tmp)], input=tar, check=True)
+    (tmp / "fmu_src" / "catheter_physics").rename(tmp / BASELINE)
+    sys.path.insert(0, str(tmp))
+    return (importlib.import_module(BASELINE + ".kernel.compiled"),
+            importlib.import_module(BASELINE + ".kernel.implicit"), tmp)
+
+
 class Case:
     """One n: the model, the start state, and a step function per path."""
 
-    def __init__(self, n):
+    def __init__(self, n, baseline=None):
         p, u = scenario(n)
         self.n, self.u = n, u
         self.model = cp.build_model(p)
         self.k = compiled.Compiled(self.model)
+        self.base = None if baseline is None else (baseline[0].Compiled(self.model), baseline[1])
         s = cp.initial_state(self.model)
         for _ in range(WARMUP):
             s = implicit.advance(self.model, s, u, DT)
         self.s0 = s
+        self.k.set_inputs(u)
+        self.k.load_state(s)
+        self.st0 = self.k.st.copy()     # the in-place paths restart from it every window
 
     def run(self, path, steps, per_step=None):
         m, u, k = self.model, self.u, self.k
@@ -86,20 +115,30 @@ class Case:
                 cp.outputs(m, s, u)
                 per_step is not None and per_step.append(time.perf_counter() - t)
         elif path == "kernel":
+            s = dataclasses.replace(s)   # a State object it has not seen: loaded, not taken as st's
             for _ in range(steps):
                 t = time.perf_counter()
                 s = k.advance(s, u, DT)
                 k.outputs(s, u)
                 per_step is not None and per_step.append(time.perf_counter() - t)
         else:
+            k, imp = (k, kimp) if path == "kernel, in place" else self.base
             k.set_inputs(u)
-            k.load_state(s)
+            k.st[:] = self.st0
             args = (k.par, k.geo, k.st, k.wk, k.lu, k.rhs, k.piv)
             for _ in range(steps):
                 t = time.perf_counter()
-                kimp.advance(*args, DT)
-                kimp.outputs(k.par, k.geo, k.st, k.wk, k.out)
+                imp.advance(*args, DT)
+                imp.outputs(k.par, k.geo, k.st, k.wk, k.out)
                 per_step is not None and per_step.append(time.perf_counter() - t)
+
+    def baseline_identical(self):
+        """After the same window: the baseline's state and outputs, bit for bit this
+        kernel's?"""
+        self.run("kernel, in place", WINDOW[self.n])
+        self.run("baseline, in place", WINDOW[self.n])
+        b = self.base[0]
+        return np.array_equal(self.k.st, b.st) and np.array_equal(self.k.out, b.out)
 
 
 def timed(fn, steps):
@@ -111,11 +150,11 @@ def timed(fn, steps):
 PATHS = ("numpy", "kernel", "kernel, in place")
 
 
-def side_by_side(cases, rounds):
-    res = {(n, p): {"cpu": [], "wall": []} for n in cases for p in PATHS}
+def side_by_side(cases, rounds, paths):
+    res = {(n, p): {"cpu": [], "wall": []} for n in cases for p in paths}
     for r in range(rounds):
         for n, c in cases.items():
-            order = PATHS[r % 3:] + PATHS[:r % 3]
+            order = paths[r % len(paths):] + paths[:r % len(paths)]
             for p in order:
                 cpu, wall = timed(lambda: c.run(p, WINDOW[n]), WINDOW[n])
                 res[n, p]["cpu"].append(cpu)
@@ -131,6 +170,33 @@ def worker(ns, rounds):
     for n, c in cases.items():
         out["cpu"][n] = min(timed(lambda: c.run("kernel, in place", WINDOW[n]), WINDOW[n])[0] for _ in range(rounds))
     print(json.dumps(out))
+
+
+COMPILE = """
+import importlib, sys, time
+sys.path.insert(0, sys.argv[1])
+cache = importlib.import_module(sys.argv[2] + ".kernel.cache")
+c0 = time.process_time()
+rep = cache.load(sys.argv[3])
+assert not rep["hits"], rep
+print(rep["seconds"], time.process_time() - c0)
+"""
+
+
+def cold_compile(packages, rounds):
+    """Seconds (wall, CPU) to compile each kernel into an empty cache folder, in child
+    processes alternated: packages maps a label to (folder on sys.path, package name)."""
+    res = {label: [] for label in packages}
+    for r in range(rounds):
+        for label, (parent, name) in (list(packages.items())[::1 if r % 2 == 0 else -1]):
+            folder = tempfile.mkdtemp(prefix="physics_speed_cache_")
+            try:
+                out = subprocess.run([sys.executable, "-c", COMPILE, str(parent), name, folder],
+                                     capture_output=True, text=True, check=True)
+            finally:
+                shutil.rmtree(folder, ignore_errors=True)
+            res[label].append(tuple(map(float, out.stdout.split())))
+    return res
 
 
 def generic_vs_native(ns, rounds):
@@ -187,6 +253,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--quick", action="store_true", help="n = 20 and 1000, 3 rounds, no file")
+    ap.add_argument("--baseline", metavar="COMMIT", help="also time the kernel of this commit, side by side")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.worker:
@@ -194,24 +261,28 @@ def main(argv=None):
     ns = (20, 1000) if a.quick else NS
     rounds = 3 if a.quick else a.rounds
     load0 = load()
-    cases = {n: Case(n) for n in ns}
-    res = side_by_side(cases, rounds)
+    baseline = baseline_package(a.baseline) if a.baseline else None
+    paths = PATHS + (("baseline, in place",) if baseline else ())
+    cases = {n: Case(n, baseline) for n in ns}
+    res = side_by_side(cases, rounds, paths)
     med = lambda v: statistics.median(v)
     lines = ["# Physics library speed: numpy reference vs compiled kernel", "",
              f"Machine: {machine()}.", f"Load average (1, 5, 15 min): {load0} at the start, "
-             "{LOAD_END} at the end — this 2-core machine is shared by eight sessions today, so "
+             "{LOAD_END} at the end — this 2-core machine is shared with other sessions, so "
              "absolute times are inflated and noisy; the ratios are measured side by side.", "",
              "`python benchmarks/physics_speed.py` — paper scenario (Table 1, ET, 12 deg, x_bend = n l), "
              f"1 ms steps from the state after {WARMUP} steps, windows of "
              + ", ".join(f"{WINDOW[n]}" for n in ns) + f" steps for n = {', '.join(map(str, ns))}; "
              f"{rounds} rounds, the paths' order rotated per round. µs per step (advance + outputs), "
-             "min / median over rounds; x real time from the median wall time.", "",
+             "min / median over rounds; x real time from the median wall time."
+             + (f" `baseline, in place`: the kernel of commit {a.baseline} (kernel/ as it was there), on the same "
+                "state in the same rounds." if baseline else ""), "",
              "| n | path | CPU µs/step min / med | wall µs/step min / med | x real time | numpy / path (CPU, med) |",
              "|---|---|---|---|---|---|"]
     med_cpu = {}
     for n in ns:
         base = med(res[n, "numpy"]["cpu"])
-        for p in PATHS:
+        for p in paths:
             r = res[n, p]
             med_cpu[n, p] = med(r["cpu"])
             lines.append(f"| {n} | {p} | {min(r['cpu']) * 1e6:.1f} / {med(r['cpu']) * 1e6:.1f} | "
@@ -219,7 +290,24 @@ def main(argv=None):
                          f"{1e-3 / med(r['wall']):.3g} | {base / med(r['cpu']):.1f} |")
     if len(ns) > 2:
         lines += ["", "Cost exponent in n (fit of the median CPU time per step over n = 100 ... 1000): "
-                  + ", ".join(f"{p} n^{exponent(ns, {n: med_cpu[n, p] for n in ns}):.2f}" for p in PATHS) + "."]
+                  + ", ".join(f"{p} n^{exponent(ns, {n: med_cpu[n, p] for n in ns}):.2f}" for p in paths) + "."]
+    if baseline:
+        lines += ["", f"Baseline ({a.baseline}) / this kernel, in place, CPU time per step (min over rounds; median): "
+                  + "; ".join(f"n = {n}: {min(res[n, 'baseline, in place']['cpu']) / min(res[n, 'kernel, in place']['cpu']):.2f}"
+                              f" ({med_cpu[n, 'baseline, in place'] / med_cpu[n, 'kernel, in place']:.2f})" for n in ns)
+                  + ". States and outputs after one window from the same state bit for bit the same: "
+                  + ", ".join(f"n = {n} {'yes' if cases[n].baseline_identical() else 'NO'}" for n in ns) + "."]
+    # cold compile
+    pk = {"this kernel": (ROOT / "fmu_src", "catheter_physics")}
+    if baseline:
+        pk[f"baseline {a.baseline}"] = (baseline[2], BASELINE)
+    cc = cold_compile(pk, 2 if a.quick else 4)
+    lines += ["", "## Cold compile (no cache: what build_fmu.py pays, and a cache miss at run time)", "",
+              "Child processes each compiling the whole kernel into an empty cache folder (kernel.cache.load), "
+              "alternated; seconds.", "", "| kernel | wall s min / med | CPU s min / med |", "|---|---|---|"]
+    for label, v in cc.items():
+        w, c = [x[0] for x in v], [x[1] for x in v]
+        lines.append(f"| {label} | {min(w):.1f} / {med(w):.1f} | {min(c):.1f} / {med(c):.1f} |")
     # tail latency of the kernel path over many steps
     lines += ["", "## Step time distribution (kernel, State in/out, wall)", "",
               "| n | steps | median µs | p99 µs | max µs |", "|---|---|---|---|---|"]

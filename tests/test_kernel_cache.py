@@ -25,7 +25,7 @@ CHILD = textwrap.dedent("""
     import numba
     from catheter_physics.kernel import banded, cache
     rep = cache.load()
-    lu = np.empty((19, 30)); piv = np.empty(30, np.int64)
+    lu = np.empty((30, 19)); piv = np.empty(30, np.int64)
     ab = np.zeros((13, 30)); ab[6] = 2.0; ab[7] = 1.0
     banded.load(lu, ab, 6, 6); info = banded.factor(lu, piv, 6, 6)
     x = np.ones(30); banded.solve(lu, piv, 6, 6, x)

@@ -186,7 +186,7 @@ def _points(x_b, phi, l, px, py, cs, sn):
         py[k] = l * cy
 
 
-@njit(inline=True)
+@njit()
 def _frame_at(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
     """vessel.nearest and contact.frame at one point P on a link of direction phi (its
     cos and sin): (n_x, n_y, t_x, t_y, inv_rho, delta, theta, s)."""
@@ -196,9 +196,10 @@ def _frame_at(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
 
 @njit(inline=True)
 def _frame(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
-    """_frame_at with cos(theta) (clipped to 1) in place of theta. Inlined into its
-    callers' loops (a call with these 10 arguments and a tuple back costs a third of
-    the work); the nearest segment's and arc's values are kept from the search, not
+    """_frame_at with cos(theta) (clipped to 1) in place of theta, inlined into _wall's
+    loop (a call with these 10 arguments and a tuple back costs a third of the point's
+    work; the line model calls it through _frame_at, not inlined, to keep the compile
+    time). The nearest segment's and arc's values are kept from the search, not
     computed again."""
     ms, ma = seg.shape[0], arc.shape[0]
     best = np.inf
