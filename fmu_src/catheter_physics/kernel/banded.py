@@ -15,7 +15,8 @@ apart for every column (at n = 1000, 19 streams through 0.9 MB).
 `gbtrf` and `gbtrs` are written for any band; the kernel calls them with the constants
 KL = KU = 6 (implicit.py) and numba inlines them there, so every inner loop has a trip
 count known at compile time (the columns away from the matrix's end are split off for
-that) and is unrolled: about half the time of the same loops with run-time bounds.
+that) and is unrolled: 0.5-0.6 of the time of the same loops with run-time bounds
+(measured on the paper scenario's Newton matrices, n = 20 and 1000).
 `factor` and `solve` are the same for calls from Python (tests). None of this changes
 the arithmetic: the same operations in the same order, bit for bit.
 """
