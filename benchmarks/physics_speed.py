@@ -25,11 +25,11 @@ import argparse
 import dataclasses
 import json
 import math
+import importlib
 import os
 import platform
-import statistics
-import importlib
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -44,7 +44,8 @@ sys.path.insert(0, str(ROOT / "fmu_src"))
 sys.path.insert(0, str(ROOT))
 
 import catheter_physics as cp  # noqa: E402
-from catheter_physics.kernel import compiled, implicit as kimp  # noqa: E402
+from catheter_physics.kernel import banded, compiled, implicit as kimp  # noqa: E402
+from catheter_physics.kernel.target import njit  # noqa: E402
 from catheter_physics.solvers import implicit  # noqa: E402
 
 NS = (20, 50, 100, 200, 500, 1000)
@@ -139,6 +140,76 @@ class Case:
         self.run("baseline, in place", WINDOW[self.n])
         b = self.base[0]
         return np.array_equal(self.k.st, b.st) and np.array_equal(self.k.out, b.out)
+
+
+# the kernel's stages, each called `reps` times in compiled code on the work arrays as one
+# step left them (the Newton matrix is rebuilt before each factorization)
+@njit()
+def _t_evaluate(par, geo, st, wk, reps):
+    for _ in range(reps):
+        kimp._evaluate(par, geo, wk, st[kimp.S_XB], wk[kimp.W_PHI], wk[kimp.W_MODE], wk[kimp.W_LAM], wk[kimp.W_LAM])
+
+
+@njit()
+def _t_wall(par, geo, st, wk, reps):
+    for _ in range(reps):
+        kimp._wall(par, geo, wk, st[kimp.S_XB], wk[kimp.W_PHI])
+
+
+@njit()
+def _t_matrix(par, wk, lu, reps):
+    for _ in range(reps):
+        kimp._newton_matrix(wk, lu, wk[kimp.W_KBAR], par[kimp.P_L], wk[kimp.W_PHI], par[kimp.P_LINE] != 0.0)
+
+
+@njit()
+def _t_matrix_factor(par, wk, lu, piv, reps):
+    for _ in range(reps):
+        kimp._newton_matrix(wk, lu, wk[kimp.W_KBAR], par[kimp.P_L], wk[kimp.W_PHI], par[kimp.P_LINE] != 0.0)
+        banded.gbtrf(lu, piv, kimp.KL, kimp.KU)
+
+
+@njit()
+def _t_solve(lu, piv, rhs, reps):
+    for _ in range(reps):
+        banded.gbtrs(lu, piv, kimp.KL, kimp.KU, rhs)
+        for i in range(rhs.size):      # rhs back to a bounded vector (x = U^-1 L^-1 ... grows)
+            rhs[i] = 1e-3 if i % 6 == 0 else 0.0
+
+
+def stages(case, reps, rounds=15):
+    """µs per call of the kernel's stages (min over rounds), and per step of the reference
+    over one window: Newton solves, residual evaluations and banded solves."""
+    k = case.k
+    k.set_inputs(case.u)
+    k.st[:] = case.st0
+    args = (k.par, k.geo, k.st, k.wk, k.lu, k.rhs, k.piv)
+    kimp.advance(*args, DT)
+    fns = {"evaluate": (_t_evaluate, (k.par, k.geo, k.st, k.wk)), "wall (in evaluate)": (_t_wall, (k.par, k.geo, k.st, k.wk)),
+           "matrix": (_t_matrix, (k.par, k.wk, k.lu)), "matrix + LU": (_t_matrix_factor, (k.par, k.wk, k.lu, k.piv)),
+           "solve": (_t_solve, (k.lu, k.piv, k.rhs))}
+    out = {}
+    for name, (f, a) in fns.items():
+        f(*a, 1)
+        best = math.inf
+        for _ in range(rounds):
+            t = time.perf_counter()
+            f(*a, reps)
+            best = min(best, (time.perf_counter() - t) / reps)
+        out[name] = best
+    out["LU"] = out.pop("matrix + LU") - out["matrix"]
+    count = {"solves": 0, "evaluations": 0, "LUs": 0}
+    wrap = lambda f, key: (lambda *x, **kw: (count.__setitem__(key, count[key] + 1), f(*x, **kw))[1])
+    saved = implicit._solve, implicit.residual, implicit.solve_banded
+    implicit._solve, implicit.residual, implicit.solve_banded = (
+        wrap(saved[0], "solves"), wrap(saved[1], "evaluations"), wrap(saved[2], "LUs"))
+    try:
+        s = case.s0
+        for _ in range(WINDOW[case.n]):
+            s = implicit.advance(case.model, s, case.u, DT)
+    finally:
+        implicit._solve, implicit.residual, implicit.solve_banded = saved
+    return out, {key: v / WINDOW[case.n] for key, v in count.items()}
 
 
 def timed(fn, steps):
@@ -308,6 +379,22 @@ def main(argv=None):
     for label, v in cc.items():
         w, c = [x[0] for x in v], [x[1] for x in v]
         lines.append(f"| {label} | {min(w):.1f} / {med(w):.1f} | {min(c):.1f} / {med(c):.1f} |")
+    # where the time goes
+    lines += ["", "## Where the kernel's time goes (compiled stages, µs per call, min over 15 rounds)", "",
+              "Each stage called in a compiled loop on the work arrays as one step of the paper scenario left "
+              "them; per step, the reference's counts over the window (the kernel follows the same iterations): "
+              "one evaluation per Newton iteration plus one after the last update, one matrix + LU + solve per "
+              "iteration that does not stop at the residual test, and outputs = one more wall evaluation.", "",
+              "| n | evaluate (wall) | matrix | LU | solve | solves / evaluations / LUs per step | "
+              "estimate per step: evaluations + (matrix + LU + solve) + outputs' wall |", "|---|---|---|---|---|---|---|"]
+    for n in ns:
+        t, c = stages(cases[n], max(1, 20000 // n))
+        est = c["evaluations"] * t["evaluate"] + c["LUs"] * (t["matrix"] + t["LU"] + t["solve"]) + t["wall (in evaluate)"]
+        lines.append(f"| {n} | {t['evaluate'] * 1e6:.2f} ({t['wall (in evaluate)'] * 1e6:.2f}) | {t['matrix'] * 1e6:.2f} | "
+                     f"{t['LU'] * 1e6:.2f} | {t['solve'] * 1e6:.2f} | {c['solves']:.2f} / {c['evaluations']:.2f} / "
+                     f"{c['LUs']:.2f} | {c['evaluations'] * t['evaluate'] * 1e6:.1f} + "
+                     f"{c['LUs'] * (t['matrix'] + t['LU'] + t['solve']) * 1e6:.1f} + {t['wall (in evaluate)'] * 1e6:.1f}"
+                     f" = {est * 1e6:.1f} |")
     # tail latency of the kernel path over many steps
     lines += ["", "## Step time distribution (kernel, State in/out, wall)", "",
               "| n | steps | median µs | p99 µs | max µs |", "|---|---|---|---|---|"]

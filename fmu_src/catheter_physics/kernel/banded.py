@@ -89,40 +89,60 @@ def _eliminate(lu, piv, j, km, ju, kl, ku):
 
 @njit(inline=True)
 def gbtrs(lu, piv, kl, ku, b):
-    """Solve A x = b in place (b (n,)) with the factor from `gbtrf`."""
+    """Solve A x = b in place (b (n,)) with the factor from `gbtrf`. The entry each
+    column's step ends on (b[j + 1] going down, b[j - 1] going up) is the next step's
+    start: it is carried in a register, not stored and loaded again (the two sweeps are
+    chains of dependent steps, each as long as its latency)."""
     n = lu.shape[0]
     kv = kl + ku
-    m = max(0, n - 1 - kl)
-    for j in range(m):                  # L, with its fixed count where it has one
-        _forward(lu, piv, j, kl, kv, b)
-    for j in range(m, n - 1):
-        _forward(lu, piv, j, n - 1 - j, kv, b)
+    if kl > 0 and n > 1:                # L (none for kl = 0: no interchanges either)
+        m = max(0, n - 1 - kl)
+        x = b[0]
+        for j in range(m):              # a fixed count where it has one
+            x = _forward(lu, piv, j, kl, kv, b, x)
+        for j in range(m, n - 1):
+            x = _forward(lu, piv, j, n - 1 - j, kv, b, x)
+        b[n - 1] = x
+    if kv == 0:                         # U diagonal
+        for j in range(n):
+            b[j] /= lu[j, 0]
+        return
+    x = b[n - 1]
     for j in range(n - 1, kv - 1, -1):  # U
-        _backward(lu, j, kv, kv, b)
-    for j in range(min(kv, n) - 1, -1, -1):
-        _backward(lu, j, j, kv, b)
+        x = _backward(lu, j, kv, kv, b, x)
+    for j in range(min(kv, n) - 1, 0, -1):
+        x = _backward(lu, j, j, kv, b, x)
+    b[0] = x / lu[0, kv]
 
 
 @njit(inline=True)
-def _forward(lu, piv, j, km, kv, b):
+def _forward(lu, piv, j, km, kv, b, bj):
+    """Interchange j and column j of L (km >= 1 rows below the diagonal) on b, whose
+    entry j is bj (b[j] itself not yet stored); returns the new b[j + 1]."""
     p = piv[j]
     if p != j:
         a = b[p]
-        b[p] = b[j]
-        b[j] = a
-    bj = b[j]
-    if bj != 0.0:
-        for r in range(1, km + 1):
-            b[j + r] -= lu[j, kv + r] * bj
+        b[p] = bj
+        bj = a
+    b[j] = bj
+    if bj == 0.0:
+        return b[j + 1]
+    for r in range(2, km + 1):
+        b[j + r] -= lu[j, kv + r] * bj
+    return b[j + 1] - lu[j, kv + 1] * bj
 
 
 @njit(inline=True)
-def _backward(lu, j, nu, kv, b):
-    b[j] /= lu[j, kv]
-    bj = b[j]
-    if bj != 0.0:
-        for i in range(j - nu, j):
-            b[i] -= lu[j, kv + i - j] * bj
+def _backward(lu, j, nu, kv, b, bj):
+    """Row j of U (nu >= 1 entries above the diagonal) on b, whose entry j is bj (not
+    yet divided, nor stored); returns the new b[j - 1]."""
+    xj = bj / lu[j, kv]
+    b[j] = xj
+    if xj == 0.0:
+        return b[j - 1]
+    for i in range(j - nu, j - 1):
+        b[i] -= lu[j, kv + i - j] * xj
+    return b[j - 1] - lu[j, kv - 1] * xj
 
 
 @njit("i8(f8[:, ::1], i8[::1], i8, i8)")
