@@ -68,7 +68,7 @@ class Compiled(Stepper):
         self.geo = pack_geometry(model)
         self.st = np.zeros(k.S_HEAD + 6 * n)
         self.wk = np.zeros((k.W_ROWS, n))
-        self.lu = np.zeros((2 * k.KL + k.KU + 1, 6 * n))
+        self.lu = np.zeros((6 * n, 2 * k.KL + k.KU + 1))
         self.rhs = np.zeros(6 * n)
         self.piv = np.zeros(6 * n, np.int64)
         self._st0 = np.empty_like(self.st)   # st before the step in progress (a failed one is undone)
