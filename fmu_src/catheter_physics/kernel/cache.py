@@ -52,21 +52,28 @@ def _versions():
             "python": "%d.%d" % sys.version_info[:2], "cpu": "generic" if target.GENERIC else "host"}
 
 
+# the kernel's modules, and those it takes constants from (compiled in as literals)
+_PKG = Path(__file__).parent.parent
+_KERNEL_STAMP = hashlib.sha256(b"".join(f.read_bytes() for f in (
+    *sorted(Path(__file__).parent.glob("*.py")), _PKG / "forces.py", _PKG / "friction.py",
+    _PKG / "solvers" / "implicit.py"))).hexdigest()
+
+
 class _Locator(caching._CacheLocator):
-    """The chosen folder; freshness by the content of the source file and of target.py
-    (not their paths or mtimes, which extraction changes)."""
+    """The chosen folder; freshness by the content of the kernel's source files (not
+    their paths or mtimes, which extraction changes)."""
 
     def __init__(self, py_func, py_file):
-        self._py_file = py_file
         self._lineno = py_func.__code__.co_firstlineno
 
     def get_cache_path(self):
         return str(_folder)
 
     def get_source_stamp(self):
-        # target.py too: the compile options and codegen live there, and numba's own key
-        # (signature, CPU, bytecode) does not cover them
-        return hashlib.sha256(Path(self._py_file).read_bytes() + Path(target.__file__).read_bytes()).hexdigest()
+        # all of _KERNEL_STAMP's files: functions inline callees from other modules
+        # (banded.py into implicit.py), target.py holds the compile options and codegen,
+        # and numba's own key (signature, CPU, bytecode) covers none of them
+        return _KERNEL_STAMP
 
     def get_disambiguator(self):
         return str(self._lineno)
