@@ -103,7 +103,7 @@ class Case:
             s = implicit.advance(self.model, s, u, DT)
         self.s0 = s
         self.k.set_inputs(u)
-        self.k.load_state(s)
+        self.k.load(s)
         self.st0 = self.k.st.copy()     # the in-place paths restart from it every window
 
     def run(self, path, steps, per_step=None):
@@ -289,7 +289,7 @@ def threads(case, steps):
 
     def run(k):
         k.set_inputs(case.u)
-        k.load_state(case.s0)
+        k.load(case.s0)
         for _ in range(steps):
             kimp.advance(k.par, k.geo, k.st, k.wk, k.lu, k.rhs, k.piv, DT)
 
