@@ -1,6 +1,6 @@
 """The compiled implicit step (kernel/) against the numpy reference (solvers/implicit.py):
 every scenario in models/scenarios and robustness-style runs (no wall, a very stiff
-wall, reversals, retraction, the coulomb law, arc/polyline/radius-table vessels, rest
+wall, reversals, retraction, the coulomb law, arc/polyline/radius-table vessels (tapered too), rest
 angles, halved steps, seeded random input and step-size sequences) give the same
 friction modes at every step and the same state and outputs to 1e-12, relative to each
 quantity's largest magnitude over the run (qd = (q - q_old)/h: relative to max |q| / h). Both follow the reference's rules
@@ -148,6 +148,59 @@ def test_robustness_cases(name):
     compare(params, at, steps)
 
 
+# tapered walls (a radius table whose R_v changes along s): the wall's frame is inclined
+# to the centerline (contact.py), on segments, through a polyline's vertex (m = 0 there)
+# and on arcs (m scaled by ds/dx)
+TAPER = ((0.0, 6.0e-4), (1.5e-3, 5.3e-4), (3.5e-3, 6.4e-4))
+TAPER_POLY = dict(geometry="polyline", polyline=((0.0, 0.0), (1.6e-3, 0.0), (2.6e-3, 3e-4), (4e-3, 2e-4)), R_v=6e-4,
+                  radius_table=((0.0, 6.2e-4), (1.6e-3, 5.4e-4), (2.644e-3, 6.0e-4), (4.1e-3, 5.6e-4)))
+TAPERED = {
+    "tapered bend, point contact": (cp.Params(alpha=0.21, R_v=6e-4, radius_table=TAPER),
+                                    const(cp.Inputs(K_v=32 * N, v_proximal=3e-3, mu_s_slope=0.2, mu_d_slope=0.1)), 300),
+    "tapered bend, line contact, retraction": (
+        cp.Params(alpha=0.21, R_v=6e-4, radius_table=TAPER, contact_model=2),
+        lambda i, t: (cp.Inputs(K_v=32 * N, mu_s0=0.2, v_proximal=3e-3 if i < 200 else -3e-3), 1e-3), 280),
+    "tapered bend, coulomb": (cp.Params(alpha=0.21, R_v=6e-4, radius_table=TAPER, friction_law="coulomb"),
+                              const(cp.Inputs(K_v=32 * N, v_proximal=3e-3)), 300),
+    "tapered polyline through a vertex, point contact": (cp.Params(n_links=20, **TAPER_POLY),
+                                                         const(cp.Inputs(K_v=32 * N, v_proximal=3e-3)), 300),
+    "tapered polyline through a vertex, line contact": (cp.Params(n_links=20, contact_model=2, **TAPER_POLY),
+                                                        const(cp.Inputs(K_v=32 * N, v_proximal=3e-3)), 300),
+    "tapered arc bend, point contact": (cp.Params(geometry="arc", alpha=0.35, fillet_radius=1e-3, R_v=6e-4, radius_table=TAPER),
+                                        const(cp.Inputs(K_v=32 * N, v_proximal=3e-3, mu_s_slope=0.2)), 300),
+    "tapered polyline fillets, line contact, coulomb": (
+        cp.Params(n_links=20, fillet_radius=4e-4, contact_model=2, friction_law="coulomb", **TAPER_POLY),
+        const(cp.Inputs(K_v=32 * N, v_proximal=3e-3)), 300),
+}
+
+
+@pytest.mark.parametrize("name", list(TAPERED))
+def test_tapered_walls(name):
+    """The kernel's wall frame on a tapered wall is the reference's, and the runs do press
+    on the inclined wall (|grad delta| > 1 at points in contact), on arcs where they have one."""
+    from catheter_physics import forces, kinematics
+    params, at, steps = TAPERED[name]
+    compare(params, at, steps)
+    model = cp.build_model(params)
+    s, inclined, on_arc = cp.initial_state(model), False, False
+    cl = model.centerline
+    for i in range(steps):
+        u, dt = at(i, s.t)
+        s = implicit.advance(model, s, u, dt)
+        phi = kinematics.link_angles(s.q)
+        if params.contact_model == 2:
+            fr = forces.line_nodes(model, u, s.x_b, phi)[1]
+        else:
+            fr = forces.wall(model, u, s.x_b, phi)[1]
+        pressed = (fr.delta > 0) & (fr.grad > 1.0) if fr.grad is not None else np.zeros(fr.delta.size, bool)
+        inclined |= bool(np.any(pressed))
+        arc_s = [(s0, s0 + abs(sw) * sl) for s0, sw, sl in zip(cl.arc_s0, cl.arc_sweep, cl.arc_sl)]
+        on_arc |= any(bool(np.any(pressed & (fr.s > a) & (fr.s < b))) for a, b in arc_s)
+    assert inclined
+    if cl.arc_r.size:
+        assert on_arc
+
+
 def test_polyline_vessel():
     from catheter_physics import vessel
     pts, table = vessel.load_polyline_csv(ROOT / "models" / "vessels" / "tortuous.csv")
@@ -187,9 +240,9 @@ def test_random_input_and_step_sequences(seed, reference_on_kernel_lu):
 def test_unimplemented_parameters_are_refused_with_a_reason(monkeypatch, caplog):
     assert compiled.unsupported(cp.Params()) is None
     assert "solver" in compiled.unsupported(cp.Params(solver="paper"))
-    # not ported yet: tapered walls
     assert compiled.unsupported(cp.Params(contact_model=2)) is None
-    assert "tapered" in compiled.unsupported(cp.Params(radius_table=((0.0, 6e-4), (1e-3, 5e-4))))
+    assert compiled.unsupported(cp.Params(radius_table=((0.0, 6e-4), (1e-3, 5e-4)))) is None   # tapered
+    assert compiled.unsupported(cp.Params(radius_table=((0.0, 6e-4), (1e-3, 5e-4)), contact_model=2)) is None
     assert compiled.unsupported(cp.Params(radius_table=((0.0, 6e-4), (1e-3, 6e-4)))) is None
     # a parameter the kernel does not know of (new physics) at a non-default value
     monkeypatch.setattr(compiled, "IMPLEMENTED", compiled.IMPLEMENTED - {"k_t"})

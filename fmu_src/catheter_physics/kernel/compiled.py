@@ -19,7 +19,7 @@ from . import cache, implicit as k
 IMPLEMENTED = {"n_links", "link_length", "K_c", "R_c", "R_v", "density", "damping", "alpha",
                "x_bend", "geometry", "fillet_radius", "polyline", "radius_table", "q0",
                "friction_law", "k_t", "max_substep", "paper_substep", "solver", "EI",
-               "l_ref", "contact_model"}   # tapered tables: unsupported()
+               "l_ref", "contact_model"}
 INPUTS = {"v_proximal", "K_v", "mu_s0", "mu_d0", "mu_s_slope", "mu_d_slope"}
 if len(OUTPUT_SCALARS) != k.O_HEAD:   # the kernel's out layout is stepper.output_layout
     raise ImportError(f"kernel outputs {k.O_HEAD} scalars, stepper.OUTPUT_SCALARS has {len(OUTPUT_SCALARS)}")
@@ -29,9 +29,6 @@ def unsupported(p: Params):
     """Why the kernel cannot run these parameters, or None."""
     if p.solver != "implicit":
         return f"solver {p.solver!r} (the kernel is the implicit solver)"
-    tab = np.asarray(p.radius_table, float).reshape(-1, 2)
-    if tab.shape[0] > 1 and np.any(np.diff(tab[:, 1]) != 0):
-        return "a tapered vessel.radius_table (the inclined wall's frame) is not ported to the kernel yet"
     extra = {f.name for f in dataclasses.fields(Inputs)} - INPUTS
     if extra:
         return f"inputs {sorted(extra)} are not implemented in the kernel"

@@ -53,9 +53,10 @@ S_Q, S_QD, S_MODE, S_UT, S_LAM, S_G = range(6)          # blocks of n after the 
  W_NX_SUM, W_NY_SUM, W_LAM, W_LAM_CUR, W_Q, W_TMP, W_ACTIVE, W_MULT, W_STICK,
  W_MODE, W_MODE_NEW, W_MODE_TMP, W_COS, W_SIN, W_KBAR,
  W_A02, W_A12, W_DC2, W_HX, W_HY, W_DH00, W_DH01, W_DH02, W_DH10, W_DH11, W_DH12, W_ARM,
- W_TGX, W_TGY, W_HGX, W_HGY, W_ST2) = range(66)
+ W_TGX, W_TGY, W_HGX, W_HGY, W_TCX, W_TCY, W_ST2) = range(68)
 # W_A02..W_HGY: the line contact model's (dF/dphi_k, dc/dphi_k, H_k, dH_k/dz_k, arm a_c,
-# dF_k/dg_k, dH_k/dg_k)
+# dF_k/dg_k, dH_k/dg_k); W_TCX, W_TCY: the centerline's tangent at the points (W_TX, W_TY
+# is the wall's: they differ on a tapered wall, contact.py)
 W_ROWS = W_ST2 + 6   # W_ST2.. : the trial state of a sub-step (q, qd, mode, u_t, lam, g)
 KL = KU = 6
 
@@ -157,6 +158,24 @@ def _interp(x, xs, ys):
 
 
 @njit()
+def _slope(s, rs, rR):
+    """vessel.radius_slope at one point of a table of >= 2 rows: dR_v/ds of the table's
+    piece that numpy's searchsorted(side='right'), clipped, picks; 0 outside the table."""
+    m = rs.size
+    if not (s >= rs[0] and s <= rs[m - 1]):
+        return 0.0
+    lo, hi = 0, m                           # lo: the number of rs <= s
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if rs[mid] <= s:
+            lo = mid + 1
+        else:
+            hi = mid
+    i = min(max(lo, 1), m - 1)
+    return (rR[i] - rR[i - 1]) / (rs[i] - rs[i - 1])
+
+
+@njit()
 def _geometry(geo):
     """Views of the packed centerline and chain (compiled.pack_geometry): segments, arcs,
     radius table, rest angles q0, joint stiffnesses K, kinks (vx, vy, bx, by); geo[3:5] is
@@ -190,9 +209,10 @@ def _points(x_b, phi, l, px, py, cs, sn):
 @njit()
 def _frame_at(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
     """vessel.nearest and contact.frame at one point P on a link of direction phi (its
-    cos and sin): (n_x, n_y, t_x, t_y, inv_rho, delta, theta, s)."""
-    nx, ny, tx, ty, krho, delta, cos_th, s = _frame(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi)
-    return nx, ny, tx, ty, krho, delta, math.acos(cos_th), s
+    cos and sin): (n_x, n_y, t_x, t_y, tc_x, tc_y, inv_rho, delta, theta, s, grad): (n, t)
+    the wall's frame, tc the centerline's tangent, grad = |grad delta| (1 unless tapered)."""
+    nx, ny, tx, ty, tcx, tcy, krho, delta, cos_th, s, grad = _frame(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi)
+    return nx, ny, tx, ty, tcx, tcy, krho, delta, math.acos(cos_th), s, grad
 
 
 @njit(inline=True)
@@ -205,6 +225,7 @@ def _frame(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
     ms, ma = seg.shape[0], arc.shape[0]
     best = np.inf
     cx = cy = s = tx = ty = krho = 0.0
+    s_rate = 1.0                     # ds/dx along the centerline (vessel.nearest)
     if ms:
         kbest = -1
         bd = np.inf
@@ -240,6 +261,7 @@ def _frame(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
             sg = _sign((nvy * tx + (-nvx) * ty) + 1e-300)
             tx, ty = nvy * sg, -nvx * sg
             krho = 1.0 / best
+            s_rate = 0.0
     if ma:
         kbest = -1
         bd = np.inf
@@ -262,6 +284,7 @@ def _frame(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
             s = arc[m, 5] + rel * arc[m, 6]
             tx, ty = sg * (-hy), sg * hx
             krho = _sign(rn - arc[m, 2]) / rn
+            s_rate = arc[m, 6] / rn
     lx, ly = Px - cx, Py - cy
     dist = math.hypot(lx, ly)
     if dist == 0:
@@ -271,8 +294,15 @@ def _frame(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
         nx, ny = lx / dist, ly / dist
     Rv = R_v if rs.size == 0 else _interp(s, rs, rR)
     delta = dist + R_c - Rv
+    tcx, tcy, grad = tx, ty, 1.0
+    if rs.size > 1:                  # a tapered wall: its frame (contact.frame)
+        m_w = _slope(s, rs, rR) * s_rate
+        if m_w != 0:
+            grad = math.sqrt(1.0 + m_w * m_w)
+            nx, ny, tx, ty = ((nx - m_w * tcx) / grad, (ny - m_w * tcy) / grad,
+                              (tcx + m_w * nx) / grad, (tcy + m_w * ny) / grad)
     cos_th = abs(c_phi * tx + s_phi * ty)
-    return nx, ny, tx, ty, krho, delta, min(cos_th, 1.0), s
+    return nx, ny, tx, ty, tcx, tcy, krho, delta, min(cos_th, 1.0), s, grad
 
 
 @njit()
@@ -288,15 +318,18 @@ def _wall(par, geo, wk, x_b, phi):
     # same zero for any finite theta in [0, pi], so acos is needed only for a NaN
     flat = par[P_MUS_SLOPE] == 0.0 and par[P_MUD_SLOPE] == 0.0
     for i in range(n):
-        nx, ny, tx, ty, krho, delta, cos_th, s = _frame(seg, arc, rs, rR, R_c, R_v, px[i], py[i], cs[i], sn[i])
+        nx, ny, tx, ty, tcx, tcy, krho, delta, cos_th, s, grad = _frame(seg, arc, rs, rR, R_c, R_v, px[i], py[i],
+                                                                        cs[i], sn[i])
         theta = 0.0 if flat and not math.isnan(cos_th) else math.acos(cos_th)
         wk[W_NX, i], wk[W_NY, i] = nx, ny
         wk[W_TX, i], wk[W_TY, i], wk[W_KRHO, i] = tx, ty, krho
+        wk[W_TCX, i], wk[W_TCY, i] = tcx, tcy
         wk[W_DELTA, i], wk[W_THETA, i], wk[W_S, i] = delta, theta, s
         d = max(delta, 0.0)
         r = math.sqrt(d)
-        wk[W_F, i] = K_v * d * r
-        wk[W_FP, i] = 1.5 * K_v * r
+        # contact.normal_force: times |grad delta| and its square (x 1.0 is exact)
+        wk[W_F, i] = K_v * d * r * grad
+        wk[W_FP, i] = 1.5 * K_v * r * (grad * grad)
 
 
 @njit()
@@ -311,6 +344,7 @@ def _evaluate(par, geo, wk, x_b, phi, mode, lam, u_t):
     k_t = par[P_KT]
     for i in range(n):
         nx, ny, tx, ty, k = wk[W_NX, i], wk[W_NY, i], wk[W_TX, i], wk[W_TY, i], wk[W_KRHO, i]
+        tcx, tcy = wk[W_TCX, i], wk[W_TCY, i]
         f, fp = wk[W_F, i], wk[W_FP, i]
         active = wk[W_DELTA, i] > 0
         th = wk[W_THETA, i]
@@ -319,10 +353,10 @@ def _evaluate(par, geo, wk, x_b, phi, mode, lam, u_t):
         dpx, dpy = wk[W_PX, i] - wk[W_POLD_X, i], wk[W_PY, i] - wk[W_POLD_Y, i]
         vn = nx * dpx + ny * dpy
         vt = tx * dpx + ty * dpy
-        # friction._rates; the centerline's tangent tc is t here (no tapered walls: compiled.py)
-        dvnx, dvny = nx + (k * vt) * tx, ny + (k * vt) * ty
-        dvtx = (1.0 - k * vn) * tx + (k * vn) * (tx - tx)
-        dvty = (1.0 - k * vn) * ty + (k * vn) * (ty - ty)
+        # friction._rates: the frame turns with motion along the centerline's tangent tc
+        dvnx, dvny = nx + (k * vt) * tcx, ny + (k * vt) * tcy
+        dvtx = (1.0 - k * vn) * tx + (k * vn) * (tx - tcx)
+        dvty = (1.0 - k * vn) * ty + (k * vn) * (ty - tcy)
         c = dcx = dcy = dcl = 0.0
         mult = False
         stick = False
@@ -372,10 +406,10 @@ def _evaluate(par, geo, wk, x_b, phi, mode, lam, u_t):
         wk[W_FX, i] = -f * nx + g * tx
         wk[W_FY, i] = -f * ny + g * ty
         fk, gk = f * k, g * k
-        wk[W_A00, i] = (((-fp) * nx) * nx - (fk * tx) * tx) - (gk * nx) * tx + tx * dgx
-        wk[W_A01, i] = (((-fp) * nx) * ny - (fk * tx) * ty) - (gk * nx) * ty + tx * dgy
-        wk[W_A10, i] = (((-fp) * ny) * nx - (fk * ty) * tx) - (gk * ny) * tx + ty * dgx
-        wk[W_A11, i] = (((-fp) * ny) * ny - (fk * ty) * ty) - (gk * ny) * ty + ty * dgy
+        wk[W_A00, i] = (((-fp) * nx) * nx - (fk * tx) * tcx) - (gk * nx) * tcx + tx * dgx
+        wk[W_A01, i] = (((-fp) * nx) * ny - (fk * tx) * tcy) - (gk * nx) * tcy + tx * dgy
+        wk[W_A10, i] = (((-fp) * ny) * nx - (fk * ty) * tcx) - (gk * ny) * tcx + ty * dgx
+        wk[W_A11, i] = (((-fp) * ny) * ny - (fk * ty) * tcy) - (gk * ny) * tcy + ty * dgy
 
 
 @njit()
@@ -422,15 +456,15 @@ def _line_link(seg, arc, rs, rR, kinks, par, Px, Py, Ux, Uy):
             darm, dW = 1 - _A[j - m], -_WA[j - m]
         al = arm * l
         Xx, Xy = Px - al * Ux, Py - al * Uy
-        nx, ny, tx, ty, kk, delta, _, _ = _frame_at(seg, arc, rs, rR, R_c, R_v, Xx, Xy, Ux, Uy)
+        nx, ny, tx, ty, tcx, tcy, kk, delta, _, _, grad = _frame_at(seg, arc, rs, rR, R_c, R_v, Xx, Xy, Ux, Uy)
         if delta > maxd:
             maxd = delta
         nan |= math.isnan(delta)
         d = max(delta, 0.0)
         r = math.sqrt(d)
-        f = K_v * d * r
+        f = K_v * d * r * grad                  # contact.normal_force
         Wn = W * lw
-        fw, fpw, f_unit = f * Wn, (1.5 * K_v * r) * Wn, f * lw
+        fw, fpw, f_unit = f * Wn, ((1.5 * K_v * r) * (grad * grad)) * Wn, f * lw
         da0, da1, da2 = darm * ds0, darm * ds1, darm * ds2
         lUx, lUy = l * Ux, l * Uy
         D00, D01, D02 = 1.0 - lUx * da0, 0.0 - lUx * da1, (-al) * dUx - lUx * da2
@@ -439,7 +473,8 @@ def _line_link(seg, arc, rs, rR, kinks, par, Px, Py, Ux, Uy):
         d0 = fpw * (nx * D00 + ny * D10) + fWd * ds0
         d1 = fpw * (nx * D01 + ny * D11) + fWd * ds1
         d2 = fpw * (nx * D02 + ny * D12) + fWd * ds2
-        t0, t1, t2 = tx * D00 + ty * D10, tx * D01 + ty * D11, tx * D02 + ty * D12
+        # the node's motion along the centerline (tc): the wall's frame turns with it
+        t0, t1, t2 = tcx * D00 + tcy * D10, tcx * D01 + tcy * D11, tcx * D02 + tcy * D12
         fk = fw * kk
         A00, A01, A02 = -(nx * d0) - (fk * tx) * t0, -(nx * d1) - (fk * tx) * t1, -(nx * d2) - (fk * tx) * t2
         A10, A11, A12 = -(ny * d0) - (fk * ty) * t0, -(ny * d1) - (fk * ty) * t1, -(ny * d2) - (fk * ty) * t2
@@ -523,12 +558,14 @@ def _evaluate_line(par, geo, wk, x_b, phi, mode, lam, u_t):
         lUox, lUoy = l * Uox, l * Uoy
         E00, E01, E02 = D00 + lUox * da0, D01 + lUox * da1, D02 + lUox * da2
         E10, E11, E12 = D10 + lUoy * da0, D11 + lUoy * da1, D12 + lUoy * da2
-        nx, ny, tx, ty, kc, _, theta, _ = _frame_at(seg, arc, rs, rR, par[P_RC], par[P_RV], xcx, xcy, Ux, Uy)
+        nx, ny, tx, ty, tcx, tcy, kc, _, theta, _, _ = _frame_at(seg, arc, rs, rR, par[P_RC], par[P_RV], xcx, xcy,
+                                                                 Ux, Uy)
         mu_s = max(par[P_MUS0] + par[P_MUS_SLOPE] * theta, 0.0)
         mu_d = min(max(par[P_MUD0] + par[P_MUD_SLOPE] * theta, 0.0), mu_s)
         vn = nx * dpx + ny * dpy
         vt = tx * dpx + ty * dpy
-        t0, t1, t2 = tx * D00 + ty * D10, tx * D01 + ty * D11, tx * D02 + ty * D12
+        # x_c's motion along the centerline (tc) per dz
+        t0, t1, t2 = tcx * D00 + tcy * D10, tcx * D01 + tcy * D11, tcx * D02 + tcy * D12
         kvt, kvn = kc * vt, kc * vn
         dvn0 = (nx * E00 + ny * E10) + kvt * t0
         dvn1 = (nx * E01 + ny * E11) + kvt * t1
