@@ -180,13 +180,11 @@ def test_tapered_walls(name):
     on the inclined wall (|grad delta| > 1 at points in contact), on arcs where they have one."""
     from catheter_physics import forces, kinematics
     params, at, steps = TAPERED[name]
-    compare(params, at, steps)
+    _, hist = compare(params, at, steps)
     model = cp.build_model(params)
-    s, inclined, on_arc = cp.initial_state(model), False, False
-    cl = model.centerline
-    for i in range(steps):
-        u, dt = at(i, s.t)
-        s = implicit.advance(model, s, u, dt)
+    cl, u = model.centerline, at(0, 0.0)[0]
+    inclined = on_arc = False
+    for s, _ in hist:                # the reference's states (the frame is geometry only)
         phi = kinematics.link_angles(s.q)
         if params.contact_model == 2:
             fr = forces.line_nodes(model, u, s.x_b, phi)[1]
@@ -199,6 +197,47 @@ def test_tapered_walls(name):
     assert inclined
     if cl.arc_r.size:
         assert on_arc
+
+
+@pytest.mark.parametrize("fillet", [0.0, 4e-4], ids=["vertices", "fillets"])
+def test_tapered_wall_frame_at_swept_points(fillet):
+    """The kernel's wall frame (n, t), the centerline's tangent and |f_n| at the link ends
+    of straight chains swept across a tapered polyline's corners equal contact.frame and
+    normal_force's, on segments, in the vertices' regions (m = 0 there) and on the arcs
+    of rounded corners, where m carries ds/dx; the sweep does press there."""
+    from dataclasses import replace
+    from catheter_physics import contact, kinematics, vessel
+    from catheter_physics.kernel import implicit as k
+    params = cp.Params(n_links=20, fillet_radius=fillet, **TAPER_POLY)
+    model = cp.build_model(params)
+    cl, u = model.centerline, cp.Inputs(K_v=32 * N)
+    kern = compiled.Compiled(model)
+    kern.set_inputs(u)
+    s0 = cp.initial_state(model)
+    seen = set()
+    for q1 in (-0.12, 0.0, 0.12, 0.3):                 # chains along angle q1 through the corners
+        for x_b in np.linspace(-1e-3, 1e-3, 101):
+            q = np.zeros(params.n_links)
+            q[0] = q1
+            s = replace(s0, x_b=float(x_b), q=q)
+            kern.load(s)
+            kern.update_outputs()
+            phi = kinematics.link_angles(q)
+            P = kinematics.points(s.x_b, phi, params.link_length)[1:]
+            fr = contact.frame(cl, P, phi, params.R_c, params.R_v)
+            f, _ = contact.normal_force(fr, u.K_v)
+            wk = kern.wk
+            for row, ref in ((k.W_NX, fr.n[:, 0]), (k.W_NY, fr.n[:, 1]), (k.W_TX, fr.t[:, 0]), (k.W_TY, fr.t[:, 1]),
+                             (k.W_TCX, fr.tc[:, 0]), (k.W_TCY, fr.tc[:, 1])):
+                assert np.allclose(wk[row], ref, rtol=0, atol=1e-13)
+            assert np.allclose(wk[k.W_F], f, rtol=1e-12, atol=0)
+            assert np.array_equal(kern.out[k.O_HEAD + params.n_links:k.O_HEAD + 2 * params.n_links], wk[k.W_F])
+            _, s_, _, _, rate = vessel.nearest(cl, P, rate=True)
+            pressed = (fr.delta > 0) & (vessel.radius_slope(cl, s_) != 0)
+            seen |= {"vertex" if r == 0 else ("segment" if r == 1 else "arc") for r in rate[pressed]}
+            if fr.grad is not None:
+                seen |= {"inclined"} if np.any(pressed & (fr.grad > 1)) else set()
+    assert seen >= ({"vertex", "segment", "inclined"} if fillet == 0 else {"arc", "segment", "inclined"})
 
 
 def test_polyline_vessel():

@@ -317,13 +317,15 @@ def _wall(par, geo, wk, x_b, phi):
     # theta only enters mu_s, mu_d through their slopes: with both 0, slope * theta is the
     # same zero for any finite theta in [0, pi], so acos is needed only for a NaN
     flat = par[P_MUS_SLOPE] == 0.0 and par[P_MUD_SLOPE] == 0.0
+    tapered = rs.size > 1            # else tc = t: W_TCX, W_TCY are not kept (_evaluate)
     for i in range(n):
         nx, ny, tx, ty, tcx, tcy, krho, delta, cos_th, s, grad = _frame(seg, arc, rs, rR, R_c, R_v, px[i], py[i],
                                                                         cs[i], sn[i])
         theta = 0.0 if flat and not math.isnan(cos_th) else math.acos(cos_th)
         wk[W_NX, i], wk[W_NY, i] = nx, ny
         wk[W_TX, i], wk[W_TY, i], wk[W_KRHO, i] = tx, ty, krho
-        wk[W_TCX, i], wk[W_TCY, i] = tcx, tcy
+        if tapered:
+            wk[W_TCX, i], wk[W_TCY, i] = tcx, tcy
         wk[W_DELTA, i], wk[W_THETA, i], wk[W_S, i] = delta, theta, s
         d = max(delta, 0.0)
         r = math.sqrt(d)
@@ -342,9 +344,10 @@ def _evaluate(par, geo, wk, x_b, phi, mode, lam, u_t):
     _wall(par, geo, wk, x_b, phi)
     ikuta = par[P_LAW] == LAW_IKUTA
     k_t = par[P_KT]
+    tapered = geo[2] > 1             # a radius table (_wall)
     for i in range(n):
         nx, ny, tx, ty, k = wk[W_NX, i], wk[W_NY, i], wk[W_TX, i], wk[W_TY, i], wk[W_KRHO, i]
-        tcx, tcy = wk[W_TCX, i], wk[W_TCY, i]
+        tcx, tcy = (wk[W_TCX, i], wk[W_TCY, i]) if tapered else (tx, ty)
         f, fp = wk[W_F, i], wk[W_FP, i]
         active = wk[W_DELTA, i] > 0
         th = wk[W_THETA, i]
