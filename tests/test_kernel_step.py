@@ -1,6 +1,6 @@
 """The compiled implicit step (kernel/) against the numpy reference (solvers/implicit.py):
 every scenario in models/scenarios and robustness-style runs (no wall, a very stiff
-wall, reversals, retraction, the coulomb law, arc/polyline/radius-table vessels, rest
+wall, reversals, retraction, the coulomb law, arc/polyline/radius-table vessels (tapered too), rest
 angles, halved steps, seeded random input and step-size sequences) give the same
 friction modes at every step and the same state and outputs to 1e-12, relative to each
 quantity's largest magnitude over the run (qd = (q - q_old)/h: relative to max |q| / h). Both follow the reference's rules
@@ -148,6 +148,98 @@ def test_robustness_cases(name):
     compare(params, at, steps)
 
 
+# tapered walls (a radius table whose R_v changes along s): the wall's frame is inclined
+# to the centerline (contact.py), on segments, through a polyline's vertex (m = 0 there)
+# and on arcs (m scaled by ds/dx)
+TAPER = ((0.0, 6.0e-4), (1.5e-3, 5.3e-4), (3.5e-3, 6.4e-4))
+TAPER_POLY = dict(geometry="polyline", polyline=((0.0, 0.0), (1.6e-3, 0.0), (2.6e-3, 3e-4), (4e-3, 2e-4)), R_v=6e-4,
+                  radius_table=((0.0, 6.2e-4), (1.6e-3, 5.4e-4), (2.644e-3, 6.0e-4), (4.1e-3, 5.6e-4)))
+TAPERED = {
+    "tapered bend, point contact": (cp.Params(alpha=0.21, R_v=6e-4, radius_table=TAPER),
+                                    const(cp.Inputs(K_v=32 * N, v_proximal=3e-3, mu_s_slope=0.2, mu_d_slope=0.1)), 300),
+    "tapered bend, line contact, retraction": (
+        cp.Params(alpha=0.21, R_v=6e-4, radius_table=TAPER, contact_model=2),
+        lambda i, t: (cp.Inputs(K_v=32 * N, mu_s0=0.2, v_proximal=3e-3 if i < 200 else -3e-3), 1e-3), 280),
+    "tapered bend, coulomb": (cp.Params(alpha=0.21, R_v=6e-4, radius_table=TAPER, friction_law="coulomb"),
+                              const(cp.Inputs(K_v=32 * N, v_proximal=3e-3)), 300),
+    "tapered polyline through a vertex, point contact": (cp.Params(n_links=20, **TAPER_POLY),
+                                                         const(cp.Inputs(K_v=32 * N, v_proximal=3e-3)), 300),
+    "tapered polyline through a vertex, line contact": (cp.Params(n_links=20, contact_model=2, **TAPER_POLY),
+                                                        const(cp.Inputs(K_v=32 * N, v_proximal=3e-3)), 300),
+    "tapered arc bend, point contact": (cp.Params(geometry="arc", alpha=0.35, fillet_radius=1e-3, R_v=6e-4, radius_table=TAPER),
+                                        const(cp.Inputs(K_v=32 * N, v_proximal=3e-3, mu_s_slope=0.2)), 300),
+    "tapered polyline fillets, line contact, coulomb": (
+        cp.Params(n_links=20, fillet_radius=4e-4, contact_model=2, friction_law="coulomb", **TAPER_POLY),
+        const(cp.Inputs(K_v=32 * N, v_proximal=3e-3)), 300),
+}
+
+
+@pytest.mark.parametrize("name", list(TAPERED))
+def test_tapered_walls(name):
+    """The kernel's wall frame on a tapered wall is the reference's, and the runs do press
+    on the inclined wall (|grad delta| > 1 at points in contact), on arcs where they have one."""
+    from catheter_physics import forces, kinematics
+    params, at, steps = TAPERED[name]
+    _, hist = compare(params, at, steps)
+    model = cp.build_model(params)
+    cl, u = model.centerline, at(0, 0.0)[0]
+    inclined = on_arc = False
+    for s, _ in hist:                # the reference's states (the frame is geometry only)
+        phi = kinematics.link_angles(s.q)
+        if params.contact_model == 2:
+            fr = forces.line_nodes(model, u, s.x_b, phi)[1]
+        else:
+            fr = forces.wall(model, u, s.x_b, phi)[1]
+        pressed = (fr.delta > 0) & (fr.grad > 1.0) if fr.grad is not None else np.zeros(fr.delta.size, bool)
+        inclined |= bool(np.any(pressed))
+        arc_s = [(s0, s0 + abs(sw) * sl) for s0, sw, sl in zip(cl.arc_s0, cl.arc_sweep, cl.arc_sl)]
+        on_arc |= any(bool(np.any(pressed & (fr.s > a) & (fr.s < b))) for a, b in arc_s)
+    assert inclined
+    if cl.arc_r.size:
+        assert on_arc
+
+
+@pytest.mark.parametrize("fillet", [0.0, 4e-4], ids=["vertices", "fillets"])
+def test_tapered_wall_frame_at_swept_points(fillet):
+    """The kernel's wall frame (n, t), the centerline's tangent and |f_n| at the link ends
+    of straight chains swept across a tapered polyline's corners equal contact.frame and
+    normal_force's, on segments, in the vertices' regions (m = 0 there) and on the arcs
+    of rounded corners, where m carries ds/dx; the sweep does press there."""
+    from dataclasses import replace
+    from catheter_physics import contact, kinematics, vessel
+    from catheter_physics.kernel import implicit as k
+    params = cp.Params(n_links=20, fillet_radius=fillet, **TAPER_POLY)
+    model = cp.build_model(params)
+    cl, u = model.centerline, cp.Inputs(K_v=32 * N)
+    kern = compiled.Compiled(model)
+    kern.set_inputs(u)
+    s0 = cp.initial_state(model)
+    seen = set()
+    for q1 in (-0.12, 0.0, 0.12, 0.3):                 # chains along angle q1 through the corners
+        for x_b in np.linspace(-1e-3, 1e-3, 101):
+            q = np.zeros(params.n_links)
+            q[0] = q1
+            s = replace(s0, x_b=float(x_b), q=q)
+            kern.load(s)
+            kern.update_outputs()
+            phi = kinematics.link_angles(q)
+            P = kinematics.points(s.x_b, phi, params.link_length)[1:]
+            fr = contact.frame(cl, P, phi, params.R_c, params.R_v)
+            f, _ = contact.normal_force(fr, u.K_v)
+            wk = kern.wk
+            for row, ref in ((k.W_NX, fr.n[:, 0]), (k.W_NY, fr.n[:, 1]), (k.W_TX, fr.t[:, 0]), (k.W_TY, fr.t[:, 1]),
+                             (k.W_TCX, fr.tc[:, 0]), (k.W_TCY, fr.tc[:, 1])):
+                assert np.allclose(wk[row], ref, rtol=0, atol=1e-13)
+            assert np.allclose(wk[k.W_F], f, rtol=1e-12, atol=0)
+            assert np.array_equal(kern.out[k.O_HEAD + params.n_links:k.O_HEAD + 2 * params.n_links], wk[k.W_F])
+            _, s_, _, _, rate = vessel.nearest(cl, P, rate=True)
+            pressed = (fr.delta > 0) & (vessel.radius_slope(cl, s_) != 0)
+            seen |= {"vertex" if r == 0 else ("segment" if r == 1 else "arc") for r in rate[pressed]}
+            if fr.grad is not None:
+                seen |= {"inclined"} if np.any(pressed & (fr.grad > 1)) else set()
+    assert seen >= ({"vertex", "segment", "inclined"} if fillet == 0 else {"arc", "segment", "inclined"})
+
+
 def test_polyline_vessel():
     from catheter_physics import vessel
     pts, table = vessel.load_polyline_csv(ROOT / "models" / "vessels" / "tortuous.csv")
@@ -187,9 +279,9 @@ def test_random_input_and_step_sequences(seed, reference_on_kernel_lu):
 def test_unimplemented_parameters_are_refused_with_a_reason(monkeypatch, caplog):
     assert compiled.unsupported(cp.Params()) is None
     assert "solver" in compiled.unsupported(cp.Params(solver="paper"))
-    # not ported yet: tapered walls
     assert compiled.unsupported(cp.Params(contact_model=2)) is None
-    assert "tapered" in compiled.unsupported(cp.Params(radius_table=((0.0, 6e-4), (1e-3, 5e-4))))
+    assert compiled.unsupported(cp.Params(radius_table=((0.0, 6e-4), (1e-3, 5e-4)))) is None   # tapered
+    assert compiled.unsupported(cp.Params(radius_table=((0.0, 6e-4), (1e-3, 5e-4)), contact_model=2)) is None
     assert compiled.unsupported(cp.Params(radius_table=((0.0, 6e-4), (1e-3, 6e-4)))) is None
     # a parameter the kernel does not know of (new physics) at a non-default value
     monkeypatch.setattr(compiled, "IMPLEMENTED", compiled.IMPLEMENTED - {"k_t"})
