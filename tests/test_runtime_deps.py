@@ -1,6 +1,7 @@
 """The compiled runtime needs numpy and numba, not scipy (issue 12): in a child process
 where scipy cannot be imported, the library's step and the built FMU run on the numba
 kernel and give the numpy reference's numbers; the FMU's requirements.txt says so."""
+import importlib.util
 import math
 import textwrap
 import zipfile
@@ -9,22 +10,16 @@ import numpy as np
 import pytest
 
 import catheter_physics as cp
-from fmu_util import run_py
+from fmu_util import ROOT, run_py
 
 pytestmark = pytest.mark.fmu   # child processes loading the kernel
 
-# a meta-path finder that refuses scipy, as in a Python where it is not installed
-NO_SCIPY = textwrap.dedent("""
-    import sys
-
-    class _NoScipy:
-        def find_spec(self, name, path=None, target=None):
-            if name == "scipy" or name.startswith("scipy."):
-                raise ModuleNotFoundError(f"No module named {name!r} (blocked)", name=name)
-            return None
-
-    sys.meta_path.insert(0, _NoScipy())
-""")
+# the meta-path finder that refuses scipy, as in a Python where it is not installed: the
+# one benchmarks/cold_start.py measures its no-scipy start with
+_spec = importlib.util.spec_from_file_location("_cold_start", ROOT / "benchmarks" / "cold_start.py")
+_cold_start = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_cold_start)
+NO_SCIPY = _cold_start.NO_SCIPY
 VALUES = {"vessel.alpha": math.radians(12.0), "vessel.x_bend": 2e-3, "vessel.K_v": 32 * cp.N_PER_MM15}
 STEPS = 60
 
