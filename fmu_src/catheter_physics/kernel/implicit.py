@@ -229,7 +229,7 @@ def _frame(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
     if ms:
         kbest = -1
         bd = np.inf
-        ax = ay = dx = dy = L2 = L1 = rx = ry = traw = tau = side = 0.0
+        ax = ay = dx = dy = L2 = L1 = traw = tau = side = 0.0
         for m in range(ms):
             ax_, ay_, dx_, dy_ = seg[m, 0], seg[m, 1], seg[m, 2], seg[m, 3]
             L2_ = dx_ * dx_ + dy_ * dy_
@@ -245,7 +245,7 @@ def _frame(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
                 d = math.hypot(Px - (ax_ + tau_ * dx_), Py - (ay_ + tau_ * dy_))
             if d < bd or kbest < 0:
                 bd, kbest = d, m
-                ax, ay, dx, dy, L2, L1, rx, ry, traw, tau, side = ax_, ay_, dx_, dy_, L2_, L1_, rx_, ry_, traw_, tau_, side_
+                ax, ay, dx, dy, L2, L1, traw, tau, side = ax_, ay_, dx_, dy_, L2_, L1_, traw_, tau_, side_
         m = kbest
         best = bd
         if traw != tau:
