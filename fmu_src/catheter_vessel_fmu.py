@@ -171,6 +171,7 @@ class CatheterVessel(FmiFace):
         self._pcache = (None, None)
         self._iv = self._u = None  # the input values (Inputs' field order) and their Inputs
         self._pending = False      # values set since the stepper got them (values_set)
+        self._native_of = self._native_entry = None   # the stepper native_entry is for, its dict
         self._params_set = False   # ... among them a parameter
         super().__init__(**kwargs)
         self._pnames = [k for k in self._pnames if k in self.values]  # polyline: fewer
@@ -285,6 +286,24 @@ class CatheterVessel(FmiFace):
                          "the modelled vessel centerline: there the wall is the end segment's "
                          "straight extension (output vessel.beyond_end)")
         return out
+
+    def native_entry(self):
+        """The compiled stepper's C entry (kernel.compiled.Compiled.native), while nothing
+        waits to reach the stepper; None on the numpy reference."""
+        st = self.stepper
+        if self._pending or not hasattr(st, "native"):
+            return None
+        if self._native_of is not st:
+            names = {fld: name for name, (which, fld) in cp.NAMES.items() if which == "inputs"}
+            self._native_of = st
+            self._native_entry = {**st.native(),
+                                  "input_names": [names[f.name] for f in dataclasses.fields(cp.Inputs)]}
+        return self._native_entry
+
+    def native_done(self):
+        st = self.stepper
+        st.native_done()     # its State, outputs and Inputs caches follow st and par
+        self._u, self._iv = st.inputs, self._real[self._input_vrs].tolist()
 
     def get_model_state(self):
         return self.stepper.state()   # a cp.State owning copies

@@ -38,10 +38,22 @@ Hooks of a slave (see catheter_vessel_fmu.py for a complete one):
     def values_set(self, names)            # optional: names set since the last step
     def output_layout(self)                # optional: [(name, offset, size)] of a flat
                                            # float array that start/step_model may return
+    def native_entry(self) / native_done(self)  # optional: a C function the C layer calls
+                                           # for plain steps, without Python (below)
 Values of inputs and parameters are in `self.values` (by FMI name); `self.outputs` holds
 the latest outputs (by base name; arrays as tuples). A slave that returns its outputs as
 one flat array (output_layout) has them copied into the buffers by a few precomputed
 slice copies per step, and turned into the `self.outputs` dict only when it is read.
+
+The native step: a slave whose step exists as a C function (a compiled kernel's entry)
+returns it from native_entry(); after each step the face took in Python with nothing left
+pending, it arms the C layer ("Native" in _fmi_buffers: [armed, generation]) to take the
+next steps itself: inputs set in range go straight into the function's input array, its
+flat outputs into the buffers (_fmi_native: the maps). The function declines any step
+that needs a message, and every step with anything unusual (another step size is fine; a
+time off the FMU's, a parameter set, a restored state) goes through do_step as before.
+Before any other call into Python the C layer calls _fmi_native_done, which brings the
+face's time and caches up to date (and the slave's, native_done).
 
 This module is imported by the slave under a content-derived name (fmi_bootstrap.py)
 so that two FMUs shipping different versions of it can run in one process.
@@ -396,6 +408,11 @@ class FmiFace(Fmi2Slave):
                          "Boolean": np.zeros(n_vr, np.int32),
                          "Changed": np.zeros(n_vr, np.uint8)}
         self._changed = self._buffers["Changed"]
+        # the C layer's switch for native steps (module docstring), if the slave has them
+        self._native = None
+        if type(self).native_entry is not FmiFace.native_entry:
+            self._native = self._buffers["Native"] = np.zeros(2, np.int64)
+        self._native_src = None        # the native_entry() dict the generation stands for
         self.values = _Values(self._slots)
         for row in self.table:
             first = None
@@ -498,6 +515,7 @@ class FmiFace(Fmi2Slave):
             dirty.add(names[vr])
             vr = raw.find(1, vr + 1)
         self._changed.fill(0)
+        self._disarm()                    # the values wait here now: do_step takes them
 
     def _register(self, v: Var, base: str, index: Optional[int], size: Optional[int]):
         cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean}[v.type]
@@ -547,6 +565,7 @@ class FmiFace(Fmi2Slave):
             return
         self.values[v.name] = value
         self._dirty.add(v.name)
+        self._disarm()
 
     # ---- hooks (override) --------------------------------------------------------------
     def variables(self) -> list:
@@ -574,6 +593,21 @@ class FmiFace(Fmi2Slave):
         """[(output base name, offset, size or None)] of the flat float array that
         start_model/step_model return instead of a dict, if they do."""
         raise NotImplementedError
+
+    def native_entry(self) -> Optional[dict]:
+        """The next steps as a C function, or None (the default: every step is do_step's).
+        {"fn": the address of int64 fn(int64 *context, double h, int64 inputs_changed),
+        "context": int64 array (its first argument), "inputs": float64 array it reads when
+        inputs_changed, "input_names": the inputs' names in that array's order, "outputs":
+        the flat float64 array (output_layout) it writes}. fn returns 0 when it took the
+        step (model state and outputs advanced by h); anything else: it changed nothing
+        and declines (do_step takes the step). Asked after each step do_step took; the
+        same dict while it holds (the C layer keeps views of its arrays)."""
+        return None
+
+    def native_done(self) -> None:
+        """Native steps advanced the model state, inputs and outputs behind Python's back:
+        bring the slave's own caches up to date (called before anything else of it)."""
 
     @classmethod
     def encode_model_state(cls, obj) -> bytes:
@@ -636,6 +670,7 @@ class FmiFace(Fmi2Slave):
         return f"bad value {name} = {x!r}: above its max {v.max!r}"
 
     def _start(self, where: str) -> bool:
+        self._disarm()
         self._changed[:] = 0
         bad = self.check_values()
         if bad:
@@ -712,6 +747,7 @@ class FmiFace(Fmi2Slave):
         # the call's name for messages, built only when one is logged (this is the hot path)
         def where():
             return f"doStep(t = {current_time!r}, h = {step_size!r})"
+        self._disarm()
         try:
             if not (isinstance(step_size, (int, float)) and 0.0 < step_size < math.inf):
                 self.log_msg(Fmi2Status.error, f"{where()}: bad value communicationStepSize = "
@@ -738,10 +774,68 @@ class FmiFace(Fmi2Slave):
             # a dict only when read (a saved state converts, _get_fmu_state)
             self.outputs = self.step_model(t, h)
             self.time = t + h
+            self._arm()
             return True
         except Exception as exc:
             self.log_exception(where(), exc)
             return False
+
+    # ---- the native step (module docstring) --------------------------------------------
+    def _disarm(self) -> None:
+        if self._native is not None:
+            self._native[0] = 0
+
+    def _arm(self) -> None:
+        """After a step taken here with nothing left pending: the C layer may take the
+        next ones natively (a new native_entry dict: a new generation, whose maps the C
+        layer asks for with _fmi_native)."""
+        sw = self._native
+        if sw is None or self._dirty:
+            return
+        entry = self.native_entry()
+        if entry is None:
+            return
+        if entry is not self._native_src:
+            self._native_src = entry
+            sw[1] += 1
+        sw[0] = 1
+
+    def _fmi_native(self) -> dict:
+        """The armed native entry with what the C layer needs to feed it: input_index
+        (int32 per value reference: its place in "inputs", or -1), bounds (float64 per
+        value reference: declared min, max), output_map (int32 per flat output: value
+        reference and kind, 0 Real, 1 Integer)."""
+        e, n_vr = self._native_src, len(self._changed)
+        index = np.full(n_vr, -1, np.int32)
+        bounds = np.full(2 * n_vr, math.nan)
+        for i, name in enumerate(e["input_names"]):
+            _, vr, lo, hi = self._bounds[name]
+            index[vr], bounds[2 * vr], bounds[2 * vr + 1] = i, lo, hi
+        kinds = {id(self._buffers["Real"]): 0, id(self._buffers["Integer"]): 1}
+        omap = np.full(2 * len(e["outputs"]), -1, np.int32)
+        seen = set()
+        for name, off, size in self.output_layout():
+            slot = self._out_slots.get(name)
+            if slot is None:
+                continue
+            buf, i, _ = slot
+            if id(buf) not in kinds:
+                raise TypeError(f"output {name}: only Real and Integer outputs can be native")
+            first = i if type(i) is int else i.start
+            for k in range(1 if size is None else size):
+                omap[2 * (off + k)], omap[2 * (off + k) + 1] = first + k, kinds[id(buf)]
+            seen.add(name)
+        if seen != set(self._out_slots):
+            raise ValueError(f"output_layout has no {sorted(set(self._out_slots) - seen)}")
+        return {"fn": e["fn"], "context": e["context"], "inputs": e["inputs"],
+                "outputs": e["outputs"], "input_index": index, "output_map": omap, "bounds": bounds}
+
+    def _fmi_native_done(self, steps: int, time: float) -> None:
+        """`steps` native steps took the FMU to `time`: the C layer wrote the outputs
+        into the buffers and took the inputs set in between."""
+        self.time = time
+        self._outputs = None
+        self.native_done()
 
     def terminate(self):
         pass
@@ -864,6 +958,7 @@ class FmiFace(Fmi2Slave):
                                  f"({self._owner()!r})")
             if set(state.values) != set(self._slots):
                 raise ValueError("the state's variables are not this instance's")
+            self._disarm()
             old = (self.time, self.phase, dict(self.values), self.outputs, self.ready)
             self.time, self.phase = state.time, state.phase
             self.values.update(state.values)

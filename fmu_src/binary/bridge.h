@@ -13,7 +13,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define BRIDGE_ABI 1
+#define BRIDGE_ABI 2
 
 enum { K_REAL = 0, K_INTEGER = 1, K_BOOLEAN = 2, K_STRING = 3 };
 
@@ -32,7 +32,28 @@ typedef struct {
     int32_t *boolean;
     uint8_t *changed;     /* set to 1 by a set of that value reference */
     size_t n;             /* length of each buffer */
+    int64_t *native;      /* the face's switch for the native step: [0] 1 when the layer
+                           * may take the next step natively, [1] generation of the native
+                           * entry (a new one when it changes); NULL: the slave has none */
 } BridgeBuffers;
+
+/* The slave's native step (_fmi_native(), fmi_face.py): a C function that steps the model
+ * in place, without Python, and the arrays around it (views held by the bridge until
+ * the next call, reset or destroy). */
+#define BRIDGE_MAX_INPUTS 64
+typedef int64_t (*native_step_fn)(int64_t *ctx, double h, int64_t inputs_changed);
+typedef struct {
+    native_step_fn fn;     /* 0: stepped (its outputs written); else nothing changed */
+    int64_t *ctx;          /* fn's first argument */
+    double *inputs;        /* fn's inputs: all written by the layer when one changed */
+    const double *outputs; /* fn's flat outputs */
+    const int32_t *input_index;  /* per value reference: its index in inputs, or -1 */
+    const int32_t *output_map;   /* per flat output j: [2j] value reference (or -1),
+                                  * [2j + 1] its kind (K_REAL or K_INTEGER) */
+    const double *bounds;  /* per value reference: [2 vr] min, [2 vr + 1] max */
+    size_t n_inputs, n_outputs;
+    uint32_t input_vr[BRIDGE_MAX_INPUTS];  /* the value reference of each input */
+} BridgeNative;
 
 typedef struct {
     const char *home;            /* sys.prefix of the Python to start (PyConfig.home) */
@@ -64,6 +85,11 @@ typedef struct {
     /* bytes of a state: *blob is a new reference kept by the caller until freed */
     int (*state_bytes)(void *slave, void *state, void **blob, const char **data, size_t *n);
     int (*state_from_bytes)(void *slave, const char *data, size_t n, void **state);
+    /* The slave's native step into *nat: 0, or -1 (logged; *nat zeroed). */
+    int (*native)(void *slave, BridgeNative *nat);
+    /* Tell the slave that `steps` native steps took it to `time` (before any other call
+     * into it, so that Python sees what the native steps did). */
+    int (*native_done)(void *slave, long steps, double time);
 } Bridge;
 
 typedef const Bridge *(*bridge_entry_fn)(void);

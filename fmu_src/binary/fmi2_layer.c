@@ -78,6 +78,10 @@ typedef struct {
     int state;
     void *slave;
     BridgeBuffers buf;
+    BridgeNative nat;           /* the slave's native step, as of generation nat_gen */
+    int native_off;             /* CATHETER_FMU_NATIVE=0: every step through Python */
+    int64_t nat_gen;
+    long nat_steps;             /* native steps Python has not been told of */
     double start_time, last_time;
     FmuState *states;
 } Instance;
@@ -463,6 +467,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->cb = *functions;
     c->logging_on = tmp.logging_on;
     c->state = S_INSTANTIATED;
+    c->nat_gen = -1;
+    const char *nat = getenv("CATHETER_FMU_NATIVE");
+    c->native_off = nat && !strcmp(nat, "0");
     c->slave = bridge->create(res, PY_MODULE, PY_CLASS, instanceName, visible != fmi2False,
                               bridge_logger, c, &c->buf);
     if (!c->slave) {   /* the bridge logged the Python error; say where it ran */
@@ -508,6 +515,66 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
     return fmi2OK;
 }
 
+/* ---- the native step ----------------------------------------------------------------- */
+/* Before any call into Python: tell the slave of the steps taken natively since. */
+static void sync_(Instance *S) {
+    if (S->nat_steps) {
+        bridge->native_done(S->slave, S->nat_steps, S->last_time);
+        S->nat_steps = 0;
+    }
+}
+
+/* Take the step (t, h) with the slave's native step, without Python: only where the face
+ * armed it (nothing is pending on its side), the step is the plain case (at the FMU's
+ * time, a finite h > 0) and every value set since the last step is an input of the
+ * native step within its declared range; the native function itself declines a step
+ * that needs a message (a refused input, a failed step, a warning), changing nothing.
+ * 1: taken (outputs in the buffers, the inputs' Changed flags cleared); 0: the Python
+ * path takes it (fmi_face.do_step), with the Changed flags as they were. */
+static int native_step(Instance *S, double t, double h) {
+    const int64_t *sw = S->buf.native;
+    if (!sw || !sw[0] || S->native_off || !(h > 0 && isfinite(h)) ||
+        !(fabs(t - S->last_time) <= 1e-9 * fmax(1.0, fabs(S->last_time))))
+        return 0;
+    if (sw[1] != S->nat_gen) {   /* a new native entry (a new model): its arrays, once */
+        sync_(S);
+        if (bridge->native(S->slave, &S->nat) != 0)
+            memset(&S->nat, 0, sizeof S->nat);
+        S->nat_gen = sw[1];
+    }
+    const BridgeNative *N = &S->nat;
+    if (!N->fn)
+        return 0;
+    const uint8_t *changed = S->buf.changed, *end = changed + S->buf.n, *p = changed;
+    int64_t inputs_changed = 0;
+    while ((p = memchr(p, 1, (size_t)(end - p)))) {
+        size_t vr = (size_t)(p - changed);
+        double x = S->buf.real[vr];
+        if (N->input_index[vr] < 0 || !(N->bounds[2 * vr] <= x && x <= N->bounds[2 * vr + 1]))
+            return 0;   /* not a native input, or outside its declaration: Python says why */
+        inputs_changed = 1;
+        p++;
+    }
+    if (inputs_changed)   /* all of them: the buffer holds the inputs in force and the new */
+        for (size_t i = 0; i < N->n_inputs; i++)
+            N->inputs[i] = S->buf.real[N->input_vr[i]];
+    if (N->fn(N->ctx, h, inputs_changed) != 0)
+        return 0;
+    if (inputs_changed)
+        memset(S->buf.changed, 0, S->buf.n);
+    for (size_t j = 0; j < N->n_outputs; j++) {
+        int32_t vr = N->output_map[2 * j];
+        if (vr < 0) continue;
+        if (N->output_map[2 * j + 1] == K_REAL)
+            S->buf.real[vr] = N->outputs[j];
+        else
+            S->buf.integer[vr] = (int32_t)N->outputs[j];
+    }
+    S->last_time = t + h;
+    S->nat_steps++;
+    return 1;
+}
+
 /* ---- the lifecycle ------------------------------------------------------------------ */
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                                fmi2Real tolerance, fmi2Real startTime,
@@ -548,6 +615,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 
 fmi2Status fmi2Terminate(fmi2Component c) {
     ENTER("fmi2Terminate", S_STEP_COMPLETE | S_STEP_FAILED)
+    sync_(S);
     int st = bridge->call(S->slave, M_TERMINATE, 0, 0, 0);
     S->state = S_TERMINATED;
     return st <= fmi2Warning ? (fmi2Status)st : fmi2Error;
@@ -560,6 +628,9 @@ fmi2Status fmi2Reset(fmi2Component c) {
     if (st > fmi2Warning)
         return fmi2Error;    /* the old slave object stays */
     S->buf = (nb.real && nb.n >= N_VR) ? nb : (BridgeBuffers){0};
+    memset(&S->nat, 0, sizeof S->nat);   /* the old slave's: gone with it */
+    S->nat_gen = -1;
+    S->nat_steps = 0;
     S->state = S_INSTANTIATED;
     S->start_time = S->last_time = 0.0;
     return fmi2OK;
@@ -570,6 +641,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Boolean noSetFMUStatePriorToCurrentCommunicationPoint) {
     (void)noSetFMUStatePriorToCurrentCommunicationPoint;
     ENTER("fmi2DoStep", S_STEP_COMPLETE)
+    if (native_step(S, currentCommunicationPoint, communicationStepSize))
+        return fmi2OK;
+    sync_(S);
     int st = bridge->call(S->slave, M_DO_STEP, currentCommunicationPoint,
                           communicationStepSize, 0);
     if (st <= fmi2Warning) {
@@ -641,6 +715,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     if (nvr == 0) return fmi2OK;
     NOT_NULL("fmi2GetString", vr) NOT_NULL("fmi2GetString", value)
     if (check_vrs(S, "fmi2GetString", K_STRING, vr, nvr) != 0) return fmi2Error;
+    sync_(S);
     return (fmi2Status)bridge->get(S->slave, K_STRING, vr, nvr, value);
 }
 
@@ -668,6 +743,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     if (check_settable(S, "fmi2SetString", vr, nvr) != 0) return fmi2Error;
     for (size_t i = 0; i < nvr; i++)
         NOT_NULL("fmi2SetString", value[i])
+    sync_(S);
     return (fmi2Status)bridge->set(S->slave, K_STRING, vr, nvr, value);
 }
 
@@ -768,6 +844,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     FmuState *s = state_slot(S, "fmi2GetFMUstate", FMUstate);
     if (!s) return fmi2Error;
     void *py = NULL;
+    sync_(S);
     if (bridge->state_get(S->slave, &py) > fmi2Warning) {
         if (fresh) { unlink_state(S, s); free(s); }
         return fmi2Error;
@@ -784,6 +861,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     NOT_NULL("fmi2SetFMUstate", FMUstate)
     FmuState *s = owned_state(S, "fmi2SetFMUstate", FMUstate);
     if (!s) return fmi2Error;
+    sync_(S);
     if (bridge->state_set(S->slave, s->py) > fmi2Warning)
         return fmi2Error;    /* the face left the instance as it was */
     if (S->state & (S_STEP_FAILED | S_TERMINATED))

@@ -10,12 +10,22 @@
 #include "bridge.h"
 
 enum { ST_OK = 0, ST_WARNING = 1, ST_DISCARD = 2, ST_ERROR = 3, ST_FATAL = 4 };
+#define N_NATIVE 6   /* the arrays of _fmi_native(): NATIVE_KEYS */
+
+typedef struct {                   /* the slave's arrays the layer reads and writes */
+    PyObject *bufs[4];             /* Real, Integer, Boolean, Changed */
+    Py_buffer views[4];
+    int have_views;
+    PyObject *switch_obj;          /* "Native" of _fmi_buffers: [armed, generation] */
+    Py_buffer switch_view;
+    PyObject *nat_objs[N_NATIVE];  /* the arrays of _fmi_native() */
+    Py_buffer nat_views[N_NATIVE];
+    int n_nat_views;
+} Views;
 
 typedef struct {
     PyObject *cls, *obj, *queue;
-    PyObject *bufs[4];             /* Real, Integer, Boolean, Changed: the arrays */
-    Py_buffer views[4];
-    int have_views;
+    Views v;
     bridge_log_fn log;
     void *env;
     char *resources, *instance_name;
@@ -113,13 +123,47 @@ static int start(const BridgeStart *cfg, char *err, size_t n_err) {
 }
 
 /* ---- buffers ----------------------------------------------------------------------- */
-static void release_views(Slave *s) {
-    if (s->have_views)
+static void release_native(Views *v) {
+    for (int k = 0; k < v->n_nat_views; k++) {
+        PyBuffer_Release(&v->nat_views[k]);
+        Py_CLEAR(v->nat_objs[k]);
+    }
+    v->n_nat_views = 0;
+}
+
+static void release_views(Views *v) {
+    if (v->have_views)
         for (int k = 0; k < 4; k++)
-            PyBuffer_Release(&s->views[k]);
+            PyBuffer_Release(&v->views[k]);
     for (int k = 0; k < 4; k++)
-        Py_CLEAR(s->bufs[k]);
-    s->have_views = 0;
+        Py_CLEAR(v->bufs[k]);
+    v->have_views = 0;
+    if (v->switch_obj) {
+        PyBuffer_Release(&v->switch_view);
+        Py_CLEAR(v->switch_obj);
+    }
+    release_native(v);
+}
+
+/* A writable C-contiguous view of d[key] with `format` ("d", "i", "B"; "q": int64, which
+ * numpy spells "l" on LP64) and at least `min_len` items; 0, or -1 (no exception left). */
+static int view_of(PyObject *d, const char *key, const char *format, Py_ssize_t min_len,
+                   PyObject **obj, Py_buffer *v) {
+    PyObject *a = PyDict_Check(d) ? PyDict_GetItemString(d, key) : NULL;
+    if (!a || PyObject_GetBuffer(a, v, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) {
+        PyErr_Clear();
+        return -1;
+    }
+    int is64 = !strcmp(format, "q") && v->itemsize == 8 && (!strcmp(v->format, "l") ||
+                                                            !strcmp(v->format, "q"));
+    Py_ssize_t len = v->len / (v->itemsize ? v->itemsize : 1);
+    if ((!is64 && strcmp(v->format, format) != 0) || len < min_len) {
+        PyBuffer_Release(v);
+        return -1;
+    }
+    Py_INCREF(a);
+    *obj = a;
+    return 0;
 }
 
 /* Take the slave's buffers if it offers them (_fmi_buffers), checking type and size. */
@@ -135,12 +179,12 @@ static int take_views(Slave *s, BridgeBuffers *b) {
     for (int k = 0; k < 4; k++) {
         PyObject *a = PyDict_Check(d) ? PyDict_GetItemString(d, BUF_KEYS[k]) : NULL;
         if (!a) break;
-        if (PyObject_GetBuffer(a, &s->views[k], PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS |
+        if (PyObject_GetBuffer(a, &s->v.views[k], PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS |
                                PyBUF_FORMAT) < 0) {
             PyErr_Clear();
             break;
         }
-        Py_buffer *v = &s->views[k];
+        Py_buffer *v = &s->v.views[k];
         Py_ssize_t len = v->len / (v->itemsize ? v->itemsize : 1);
         if (strcmp(v->format, BUF_FORMATS[k]) != 0 || (n >= 0 && len != n)) {
             PyBuffer_Release(v);
@@ -148,27 +192,115 @@ static int take_views(Slave *s, BridgeBuffers *b) {
         }
         n = len;
         Py_INCREF(a);
-        s->bufs[k] = a;
+        s->v.bufs[k] = a;
         got++;
     }
+    /* optional: the switch of a native step (the face offers one when its slave has one) */
+    if (got == 4 && view_of(d, "Native", "q", 2, &s->v.switch_obj, &s->v.switch_view) != 0)
+        s->v.switch_obj = NULL;
     Py_DECREF(d);
     if (got != 4) {
         for (int k = 0; k < got; k++) {
-            PyBuffer_Release(&s->views[k]);
-            Py_CLEAR(s->bufs[k]);
+            PyBuffer_Release(&s->v.views[k]);
+            Py_CLEAR(s->v.bufs[k]);
         }
         say(s, ST_WARNING, "_fmi_buffers() must return writable contiguous arrays "
             "Real float64, Integer int32, Boolean int32, Changed uint8 of one length: "
             "using the slave's get/set methods instead");
         return 0;
     }
-    s->have_views = 1;
-    b->real = s->views[0].buf;
-    b->integer = s->views[1].buf;
-    b->boolean = s->views[2].buf;
-    b->changed = s->views[3].buf;
+    s->v.have_views = 1;
+    b->real = s->v.views[0].buf;
+    b->integer = s->v.views[1].buf;
+    b->boolean = s->v.views[2].buf;
+    b->changed = s->v.views[3].buf;
     b->n = (size_t)n;
+    if (s->v.switch_obj)
+        b->native = s->v.switch_view.buf;
     return 0;
+}
+
+/* ---- the native step ---------------------------------------------------------------- */
+static const char *NATIVE_KEYS[N_NATIVE] = {"context", "inputs", "outputs", "input_index",
+                                            "output_map", "bounds"};
+static const char *NATIVE_FORMATS[N_NATIVE] = {"q", "d", "d", "i", "i", "d"};
+
+static int native(void *p, BridgeNative *nat) {
+    Slave *s = p;
+    memset(nat, 0, sizeof *nat);
+    PyGILState_STATE g = PyGILState_Ensure();
+    release_native(&s->v);
+    int rc = -1;
+    size_t n_vr = s->v.views[0].len / sizeof(double);
+    PyObject *d = PyObject_CallMethod(s->obj, "_fmi_native", NULL);
+    PyObject *fn = d && PyDict_Check(d) ? PyDict_GetItemString(d, "fn") : NULL;
+    void *addr = fn ? PyLong_AsVoidPtr(fn) : NULL;
+    if (!d) {
+        py_error(s, "the native step (_fmi_native)");
+        goto done;
+    }
+    for (int k = 0; k < N_NATIVE; k++, s->v.n_nat_views++)
+        if (view_of(d, NATIVE_KEYS[k], NATIVE_FORMATS[k], 0, &s->v.nat_objs[k], &s->v.nat_views[k]) != 0)
+            break;
+    if (PyErr_Occurred())
+        PyErr_Clear();
+    size_t len[N_NATIVE];
+    for (int k = 0; k < s->v.n_nat_views; k++)
+        len[k] = s->v.nat_views[k].len / s->v.nat_views[k].itemsize;
+    if (!addr || s->v.n_nat_views != N_NATIVE || len[3] != n_vr || len[5] != 2 * n_vr ||
+        len[4] != 2 * len[2]) {
+        release_native(&s->v);
+        say(s, ST_WARNING, "_fmi_native() must return fn (an address) and the arrays context "
+            "int64, inputs float64, outputs float64, input_index int32 (one per value "
+            "reference), output_map int32 (two per output), bounds float64 (two per value "
+            "reference): every step runs through Python instead");
+        goto done;
+    }
+    const int32_t *idx = s->v.nat_views[3].buf, *map = s->v.nat_views[4].buf;
+    size_t seen = 0;
+    if (len[1] > BRIDGE_MAX_INPUTS) addr = NULL;
+    for (size_t vr = 0; addr && vr < n_vr; vr++) {
+        if (idx[vr] >= (int32_t)len[1]) addr = NULL;
+        else if (idx[vr] >= 0) { nat->input_vr[idx[vr]] = (uint32_t)vr; seen++; }
+    }
+    if (seen != len[1]) addr = NULL;   /* each input exactly once */
+    for (size_t j = 0; j < len[2]; j++)
+        if (map[2 * j] >= (int32_t)n_vr || (map[2 * j + 1] != K_REAL && map[2 * j + 1] != K_INTEGER))
+            addr = NULL;
+    if (!addr) {
+        release_native(&s->v);
+        memset(nat, 0, sizeof *nat);
+        say(s, ST_WARNING, "_fmi_native(): input_index must name each input once (at most "
+            "%d), output_map value references and kinds in range: every step runs through "
+            "Python instead", BRIDGE_MAX_INPUTS);
+        goto done;
+    }
+    nat->fn = (native_step_fn)addr;
+    nat->ctx = s->v.nat_views[0].buf;
+    nat->inputs = s->v.nat_views[1].buf;
+    nat->outputs = s->v.nat_views[2].buf;
+    nat->input_index = idx;
+    nat->output_map = map;
+    nat->bounds = s->v.nat_views[5].buf;
+    nat->n_inputs = len[1];
+    nat->n_outputs = len[2];
+    rc = 0;
+done:
+    Py_XDECREF(d);
+    drain_log(s);
+    PyGILState_Release(g);
+    return rc;
+}
+
+static int native_done(void *p, long steps, double time) {
+    Slave *s = p;
+    PyGILState_STATE g = PyGILState_Ensure();
+    PyObject *r = PyObject_CallMethod(s->obj, "_fmi_native_done", "(ld)", steps, time);
+    int st = r ? ST_OK : py_error(s, "the native steps (_fmi_native_done)");
+    Py_XDECREF(r);
+    drain_log(s);
+    PyGILState_Release(g);
+    return st;
 }
 
 /* ---- slaves ------------------------------------------------------------------------ */
@@ -233,7 +365,7 @@ static void *create(const char *resources, const char *module, const char *cls,
         }
     }
     if (st >= ST_ERROR || !s->obj) {
-        release_views(s);
+        release_views(&s->v);
         Py_CLEAR(s->obj);
         Py_CLEAR(s->queue);
         Py_CLEAR(s->cls);
@@ -251,32 +383,21 @@ static int reset(void *p, BridgeBuffers *buffers) {
     Slave *s = p;
     PyGILState_STATE g = PyGILState_Ensure();
     PyObject *old = s->obj, *oldq = s->queue;
-    PyObject *oldbufs[4];
-    Py_buffer oldviews[4];
-    int had = s->have_views;
-    memcpy(oldbufs, s->bufs, sizeof oldbufs);
-    memcpy(oldviews, s->views, sizeof oldviews);
-    memset(s->bufs, 0, sizeof s->bufs);
-    s->have_views = 0;
+    Views oldv = s->v;
+    memset(&s->v, 0, sizeof s->v);
     s->obj = NULL;
     int st = construct(s, buffers);
     if (st >= ST_ERROR || !s->obj) {   /* keep the old object: the instance is unharmed */
-        release_views(s);
+        release_views(&s->v);
         Py_CLEAR(s->obj);
         Py_CLEAR(s->queue);
         s->obj = old;
         s->queue = oldq;
-        memcpy(s->bufs, oldbufs, sizeof oldbufs);
-        memcpy(s->views, oldviews, sizeof oldviews);
-        s->have_views = had;
+        s->v = oldv;
         PyGILState_Release(g);
         return ST_ERROR;
     }
-    if (had)
-        for (int k = 0; k < 4; k++)
-            PyBuffer_Release(&oldviews[k]);
-    for (int k = 0; k < 4; k++)
-        Py_XDECREF(oldbufs[k]);
+    release_views(&oldv);
     Py_XDECREF(old);
     Py_XDECREF(oldq);
     PyGILState_Release(g);
@@ -287,7 +408,7 @@ static void destroy(void *p) {
     Slave *s = p;
     if (!s) return;
     PyGILState_STATE g = PyGILState_Ensure();   /* objects are released with the GIL */
-    release_views(s);
+    release_views(&s->v);
     Py_CLEAR(s->queue);
     Py_CLEAR(s->obj);
     Py_CLEAR(s->cls);
@@ -496,7 +617,7 @@ static int state_from_bytes(void *p, const char *data, size_t n, void **state) {
 
 static const Bridge BRIDGE = {
     BRIDGE_ABI, PY_VERSION, start, create, reset, destroy, call, get, set, slave_time,
-    state_get, state_set, state_free, state_bytes, state_from_bytes,
+    state_get, state_set, state_free, state_bytes, state_from_bytes, native, native_done,
 };
 
 __attribute__((visibility("default"))) const Bridge *catheter_bridge(void) {
