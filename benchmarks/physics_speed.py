@@ -9,9 +9,11 @@ order of the paths, and the table gives the min and median over rounds of the CP
 wall time per step. Rows:
   numpy       solvers/implicit.advance + model.outputs (the reference)
   kernel      kernel.compiled.Compiled.advance + .outputs (State in, State and dict out)
-  kernel, in place   the compiled entry points on the instance's flat arrays only (what
-              a face that keeps the state in the kernel's buffers pays)
-  baseline, in place (with --baseline COMMIT) the same for the kernel of another commit:
+  kernel, in place   the compiled step (kernel/implicit.step: advance and outputs in one
+              call) on the instance's flat arrays only (what a face that keeps the state
+              in the kernel's buffers pays)
+  baseline, in place (with --baseline COMMIT) the same for the kernel of another commit
+              (its advance + outputs where it has no fused step):
               its fmu_src/catheter_physics (git archive) imported in this process as
               catheter_physics_baseline, stepped from the same state in the same rounds;
               the table says whether its states and outputs are bit-for-bit this kernel's
@@ -122,24 +124,39 @@ class Case:
                 s = k.advance(s, u, DT)
                 k.outputs(s, u)
                 per_step is not None and per_step.append(time.perf_counter() - t)
+        elif path == "kernel, in place":
+            k.set_inputs(u)
+            k.st[:] = self.st0
+            args = (k.par, k.geo, k.st, k._st0, k.wk, k.lu, k.rhs, k.piv, k.out)
+            for _ in range(steps):
+                t = time.perf_counter()
+                kimp.step(*args, DT)
+                per_step is not None and per_step.append(time.perf_counter() - t)
         else:
-            k, imp = (k, kimp) if path == "kernel, in place" else self.base
+            k, imp = self.base
             k.set_inputs(u)
             k.st[:] = self.st0
             args = (k.par, k.geo, k.st, k.wk, k.lu, k.rhs, k.piv)
+            step = getattr(imp, "step", None)   # a kernel with the fused step, or advance + outputs
             for _ in range(steps):
                 t = time.perf_counter()
-                imp.advance(*args, DT)
-                imp.outputs(k.par, k.geo, k.st, k.wk, k.out)
+                if step is not None:
+                    step(k.par, k.geo, k.st, k._st0, k.wk, k.lu, k.rhs, k.piv, k.out, DT)
+                else:
+                    imp.advance(*args, DT)
+                    imp.outputs(k.par, k.geo, k.st, k.wk, k.out)
                 per_step is not None and per_step.append(time.perf_counter() - t)
 
     def baseline_identical(self):
-        """After the same window: the baseline's state and outputs, bit for bit this
-        kernel's?"""
+        """After the same window: is the baseline's state bit for bit this kernel's, and
+        the largest relative difference of their outputs (a baseline without the fused
+        step evaluates the outputs at cumsum(q), this one at the solver's own angles)."""
         self.run("kernel, in place", WINDOW[self.n])
         self.run("baseline, in place", WINDOW[self.n])
         b = self.base[0]
-        return np.array_equal(self.k.st, b.st) and np.array_equal(self.k.out, b.out)
+        a, o = self.k.out, b.out
+        rel = np.abs(a - o) / np.maximum(np.abs(a), np.abs(o))
+        return np.array_equal(self.k.st, b.st), float(np.nanmax(np.where(a == o, 0.0, rel)))
 
 
 # the kernel's stages, each called `reps` times in compiled code on the work arrays as one
@@ -183,8 +200,7 @@ def stages(case, reps, rounds=15):
     k = case.k
     k.set_inputs(case.u)
     k.st[:] = case.st0
-    args = (k.par, k.geo, k.st, k.wk, k.lu, k.rhs, k.piv)
-    kimp.advance(*args, DT)
+    kimp.step(k.par, k.geo, k.st, k._st0, k.wk, k.lu, k.rhs, k.piv, k.out, DT)
     fns = {"evaluate": (_t_evaluate, (k.par, k.geo, k.st, k.wk)), "wall (in evaluate)": (_t_wall, (k.par, k.geo, k.st, k.wk)),
            "matrix": (_t_matrix, (k.par, k.wk, k.lu)), "matrix + LU": (_t_matrix_factor, (k.par, k.wk, k.lu, k.piv)),
            "solve": (_t_solve, (k.lu, k.piv, k.rhs))}
@@ -291,7 +307,7 @@ def threads(case, steps):
         k.set_inputs(case.u)
         k.load(case.s0)
         for _ in range(steps):
-            kimp.advance(k.par, k.geo, k.st, k.wk, k.lu, k.rhs, k.piv, DT)
+            kimp.step(k.par, k.geo, k.st, k._st0, k.wk, k.lu, k.rhs, k.piv, k.out, DT)
 
     def wrapped(k):
         s = case.s0
@@ -366,8 +382,10 @@ def main(argv=None):
         lines += ["", f"Baseline ({a.baseline}) / this kernel, in place, CPU time per step (min over rounds; median): "
                   + "; ".join(f"n = {n}: {min(res[n, 'baseline, in place']['cpu']) / min(res[n, 'kernel, in place']['cpu']):.2f}"
                               f" ({med_cpu[n, 'baseline, in place'] / med_cpu[n, 'kernel, in place']:.2f})" for n in ns)
-                  + ". States and outputs after one window from the same state bit for bit the same: "
-                  + ", ".join(f"n = {n} {'yes' if cases[n].baseline_identical() else 'NO'}" for n in ns) + "."]
+                  + ". After one window from the same state, states bit for bit the same (outputs' largest "
+                  "relative difference): " + ", ".join(
+                      f"n = {n} {'yes' if same else 'NO'} ({rel:.1e})"
+                      for n, (same, rel) in ((n, cases[n].baseline_identical()) for n in ns)) + "."]
     # cold compile
     pk = {"this kernel": (ROOT / "fmu_src", "catheter_physics")}
     if baseline:

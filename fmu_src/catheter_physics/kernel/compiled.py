@@ -20,7 +20,9 @@ IMPLEMENTED = {"n_links", "link_length", "K_c", "R_c", "R_v", "density", "dampin
                "x_bend", "geometry", "fillet_radius", "polyline", "radius_table", "q0",
                "friction_law", "k_t", "max_substep", "paper_substep", "solver", "EI",
                "l_ref", "contact_model"}
-INPUTS = {"v_proximal", "K_v", "mu_s0", "mu_d0", "mu_s_slope", "mu_d_slope"}
+# the Inputs the kernel implements, in the order of par's input slots P_V.. and of
+# native()'s u (that of params.Inputs' fields)
+INPUTS = ("v_proximal", "K_v", "mu_s0", "mu_d0", "mu_s_slope", "mu_d_slope")
 if len(OUTPUT_SCALARS) != k.O_HEAD:   # the kernel's out layout is stepper.output_layout
     raise ImportError(f"kernel outputs {k.O_HEAD} scalars, stepper.OUTPUT_SCALARS has {len(OUTPUT_SCALARS)}")
 
@@ -29,9 +31,9 @@ def unsupported(p: Params):
     """Why the kernel cannot run these parameters, or None."""
     if p.solver != "implicit":
         return f"solver {p.solver!r} (the kernel is the implicit solver)"
-    extra = {f.name for f in dataclasses.fields(Inputs)} - INPUTS
-    if extra:
-        return f"inputs {sorted(extra)} are not implemented in the kernel"
+    names = tuple(f.name for f in dataclasses.fields(Inputs))
+    if names != INPUTS:
+        return f"inputs {names} are not the kernel's {INPUTS}"
     default = Params()
     for f in dataclasses.fields(Params):
         if f.name not in IMPLEMENTED and getattr(p, f.name) != getattr(default, f.name):
@@ -70,7 +72,8 @@ class Compiled(Stepper):
         self.piv = np.zeros(6 * n, np.int64)
         self._st0 = np.empty_like(self.st)   # st before the step in progress (a failed one is undone)
         self._s = None        # the State that st holds (load skips re-packing it), or None
-        self._args = (self.par, self.geo, self.st, self.wk, self.lu, self.rhs, self.piv)
+        self._args = (self.par, self.geo, self.st, self._st0, self.wk, self.lu, self.rhs, self.piv, self.out)
+        self._native = None   # native()'s dict, made on the first call
         self.set_inputs(Inputs())
         self.load(initial_state(model))
 
@@ -110,24 +113,52 @@ class Compiled(Stepper):
         return s
 
     def step(self, dt: float) -> None:
-        """One communication step of dt (s) in place, then its outputs into out.
-        SolverError (or the kernel's exception) with st and out as they were."""
+        """One communication step of dt (s) in place, its outputs into out (one kernel
+        call: implicit.step). SolverError (or the kernel's exception) with st and out as
+        they were."""
         dt = check_step(dt)
-        np.copyto(self._st0, self.st)
         try:
-            failed = k.advance(*self._args, dt)
-        except BaseException:
+            failed = k.step(*self._args, dt)
+        except BaseException:   # only from inside the kernel, after its st0 := st
             np.copyto(self.st, self._st0)
             raise
         if failed:
-            np.copyto(self.st, self._st0)
             h, t = self.wk[k.W_TMP, 0], self.wk[k.W_TMP, 1]
             raise SolverError(f"implicit step of {h:.3g} s at t = {t:.6g} s did not converge "
                               f"after {k.SPLIT_MAX} halvings")
         self._s = None
-        self.update_outputs()
+        self._fresh = True
 
     def update_outputs(self) -> None:
         """out := the outputs of the live state under the inputs in force."""
         k.outputs(self.par, self.geo, self.st, self.wk, self.out)
         self._fresh = True
+
+    def native(self) -> dict:
+        """The step as a C function, for a caller that steps without Python (the FMU's
+        binary layer): {"fn": the address of int64_t native_step(int64_t *ctx, double dt,
+        int64_t inputs_changed) (implicit.native_step: return codes, ctx layout),
+        "context": ctx (int64, pass ctx.ctypes.data), "inputs": u (float64 (6,), the
+        Inputs' fields in order, read when inputs_changed != 0), "outputs": out}. The
+        arrays are the same objects for the stepper's life; after native steps, call
+        native_done before using this object from Python again."""
+        if self._native is None:
+            d = k.native_step
+            cres = d.overloads[d.signatures[0]]
+            # numba's C-ABI wrapper of the compiled function (numba/experimental/function_type.py)
+            fn = cres.library.get_pointer_to_function(cres.fndesc.llvm_cfunc_wrapper_name)
+            u = np.zeros(len(INPUTS))
+            ctx = np.zeros(k.C_SIZE, np.int64)
+            for slot, a in ((k.C_PAR, self.par), (k.C_GEO, self.geo), (k.C_ST, self.st), (k.C_ST0, self._st0),
+                            (k.C_WK, self.wk), (k.C_LU, self.lu), (k.C_RHS, self.rhs), (k.C_PIV, self.piv),
+                            (k.C_OUT, self.out), (k.C_U, u)):
+                ctx[slot], ctx[slot + 1] = a.ctypes.data, a.size
+            self._native = {"fn": fn, "context": ctx, "inputs": u, "outputs": self.out}
+        return self._native
+
+    def native_done(self) -> None:
+        """After native steps taken behind Python's back: st is the live state (no
+        State of it is kept), out its outputs, and the inputs those in par."""
+        self._s = None
+        self._fresh = True
+        self.inputs = Inputs(*self.par[k.P_V:k.P_V + len(INPUTS)].tolist())

@@ -21,6 +21,8 @@ SPLIT_MAX halvings (the state is left as it was).
 import math
 
 import numpy as np
+from numba import carray, types
+from numba.extending import intrinsic
 
 from .. import forces, friction
 from ..solvers import implicit as ref
@@ -53,10 +55,11 @@ S_Q, S_QD, S_MODE, S_UT, S_LAM, S_G = range(6)          # blocks of n after the 
  W_NX_SUM, W_NY_SUM, W_LAM, W_LAM_CUR, W_Q, W_TMP, W_ACTIVE, W_MULT, W_STICK,
  W_MODE, W_MODE_NEW, W_MODE_TMP, W_COS, W_SIN, W_KBAR,
  W_A02, W_A12, W_DC2, W_HX, W_HY, W_DH00, W_DH01, W_DH02, W_DH10, W_DH11, W_DH12, W_ARM,
- W_TGX, W_TGY, W_HGX, W_HGY, W_TCX, W_TCY, W_ST2) = range(68)
+ W_TGX, W_TGY, W_HGX, W_HGY, W_TCX, W_TCY, W_DMAX, W_ST2) = range(69)
 # W_A02..W_HGY: the line contact model's (dF/dphi_k, dc/dphi_k, H_k, dH_k/dz_k, arm a_c,
 # dF_k/dg_k, dH_k/dg_k); W_TCX, W_TCY: the centerline's tangent at the points (W_TX, W_TY
-# is the wall's: they differ on a tapered wall, contact.py)
+# is the wall's: they differ on a tapered wall, contact.py); W_DMAX: the line model's
+# largest penetration of link k's nodes (NaN if one is NaN), for the outputs
 W_ROWS = W_ST2 + 6   # W_ST2.. : the trial state of a sub-step (q, qd, mode, u_t, lam, g)
 KL = KU = 6
 
@@ -540,7 +543,7 @@ def _evaluate_line(par, geo, wk, x_b, phi, mode, lam, u_t):
         Px, Py = px[k], py[k]
         (f, S, Fnx, Fny, Hnx, Hny, df0, df1, df2, dS0, dS1, dS2,
          F00, F01, F02, F10, F11, F12, G00, G01, G02, G10, G11, G12,
-         (Tx, Ty, Qx, Qy, T00, T01, T02, T10, T11, T12, Q00, Q01, Q02, Q10, Q11, Q12), _) = _line_link(
+         (Tx, Ty, Qx, Qy, T00, T01, T02, T10, T11, T12, Q00, Q01, Q02, Q10, Q11, Q12), dmax) = _line_link(
             seg, arc, rs, rR, kinks, par, Px, Py, Ux, Uy)
         on = f > 0
         fs = f if on else 1.0
@@ -625,7 +628,7 @@ def _evaluate_line(par, geo, wk, x_b, phi, mode, lam, u_t):
         else:
             gam = dgam0 = dgam1 = dgam2 = 0.0
         wk[W_NX, k], wk[W_NY, k], wk[W_TX, k], wk[W_TY, k], wk[W_KRHO, k] = nx, ny, tx, ty, kc
-        wk[W_F, k], wk[W_MUS, k], wk[W_MUD, k] = f, mu_s, mu_d
+        wk[W_F, k], wk[W_MUS, k], wk[W_MUD, k], wk[W_DMAX, k] = f, mu_s, mu_d, dmax
         wk[W_DPX, k], wk[W_DPY, k] = dpx, dpy
         wk[W_G, k] = g
         wk[W_C, k], wk[W_DCX, k], wk[W_DCY, k], wk[W_DC2, k], wk[W_DCL, k] = c, dc0, dc1, dc2, dcl
@@ -947,7 +950,7 @@ def _substep(par, geo, st, wk, lu, rhs, piv, h):
     return F_x, jammed, True
 
 
-@njit("i8(f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[::1], i8[::1], f8)")
+@njit()
 def advance(par, geo, st, wk, lu, rhs, piv, dt):
     """solvers/implicit.advance in place on st: equal sub-steps no longer than
     max_substep, each halved up to SPLIT_MAX times where it cannot be solved (an
@@ -988,38 +991,34 @@ def advance(par, geo, st, wk, lu, rhs, piv, dt):
     return 0
 
 
-@njit("void(f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[::1])")
-def outputs(par, geo, st, wk, out):
-    """model.outputs for state st into out: the wall at the state's own link angles."""
+@njit()
+def _beyond(geo, wk, n):
+    """vessel.beyond_end: the points whose nearest centerline point (W_S) lies outside the
+    modelled arclength range (geo[3:5])."""
+    c = 0
+    for i in range(n):
+        if wk[W_S, i] < geo[3] or wk[W_S, i] > geo[4]:
+            c += 1
+    return c
+
+
+@njit()
+def _put_outputs(par, geo, st, wk, out):
+    """model.outputs of state st into out, from the wall's rows at the state's link angles
+    wk[W_PHI]: the points W_PX, W_PY and their arclengths W_S, |f_n| W_F (per link: its
+    nodes' resultant, for the line model), the penetration W_DELTA (point contact) or the
+    links' W_DMAX (line contact)."""
     n = int(par[P_N])
     q = st[S_HEAD + S_Q * n:S_HEAD + (S_Q + 1) * n]
     g_s = st[S_HEAD + S_G * n:S_HEAD + (S_G + 1) * n]
-    phi = wk[W_PHI]
-    a = 0.0
-    for k in range(n):
-        a += q[k]
-        phi[k] = a
-    x_b = st[S_XB]
-    _wall(par, geo, wk, x_b, phi)
     line = par[P_LINE] != 0.0
-    if line:   # per link: the resultant of its nodes (model.outputs)
-        seg, arc, rs, rR, _, _, kinks = _geometry(geo)
-        maxd = -np.inf
-        nan_n = False
-        for k in range(n):
-            res = _line_link(seg, arc, rs, rR, kinks, par, wk[W_PX, k], wk[W_PY, k], wk[W_COS, k], wk[W_SIN, k])
-            wk[W_F, k] = res[0]
-            if res[25] > maxd:
-                maxd = res[25]
-            nan_n |= math.isnan(res[25])
+    depth = wk[W_DMAX] if line else wk[W_DELTA]
     gt = wk[W_TMP]
     count = 0
     pen = -np.inf
     nan = False
-    beyond = 0
     for i in range(n):
-        d = wk[W_DELTA, i]
-        if (wk[W_F, i] > 0) if line else (d > 0):
+        if (wk[W_F, i] > 0) if line else (wk[W_DELTA, i] > 0):
             count += 1
             g = g_s[i]
         else:
@@ -1028,19 +1027,149 @@ def outputs(par, geo, st, wk, out):
         out[O_HEAD + n + i] = wk[W_F, i]
         out[O_HEAD + 2 * n + i] = g
         gt[i] = abs(g)
-        if wk[W_S, i] < geo[3] or wk[W_S, i] > geo[4]:
-            beyond += 1
+        d = depth[i]
         if d > pen:
             pen = d
         nan |= math.isnan(d)
     out[O_TIME] = st[S_T]
-    out[O_TIPX], out[O_TIPY], out[O_TIPA] = wk[W_PX, n - 1], wk[W_PY, n - 1], phi[n - 1]
-    out[O_PX], out[O_PFX] = x_b, st[S_FX]
+    out[O_TIPX], out[O_TIPY], out[O_TIPA] = wk[W_PX, n - 1], wk[W_PY, n - 1], wk[W_PHI, n - 1]
+    out[O_PX], out[O_PFX] = st[S_XB], st[S_FX]
     out[O_FN] = _pairwise(wk[W_F], 0, n, 1)
     out[O_FT] = _pairwise(gt, 0, n, 1)
     out[O_COUNT] = count
-    if line:
-        pen, nan = maxd, nan_n
     out[O_MAXPEN] = np.nan if nan else max(pen, 0.0)
     out[O_JAM] = st[S_JAM]
-    out[O_BEYOND] = beyond
+    out[O_BEYOND] = _beyond(geo, wk, n)
+
+
+@njit("void(f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[::1])")
+def outputs(par, geo, st, wk, out):
+    """model.outputs for state st into out (a loaded or initial state): the wall evaluated
+    at the state's own link angles, then _put_outputs."""
+    n = int(par[P_N])
+    q = st[S_HEAD + S_Q * n:S_HEAD + (S_Q + 1) * n]
+    phi = wk[W_PHI]
+    a = 0.0
+    for k in range(n):
+        a += q[k]
+        phi[k] = a
+    _wall(par, geo, wk, st[S_XB], phi)
+    if par[P_LINE] != 0.0:   # per link: the resultant of its nodes, their deepest point
+        seg, arc, rs, rR, _, _, kinks = _geometry(geo)
+        for k in range(n):
+            res = _line_link(seg, arc, rs, rR, kinks, par, wk[W_PX, k], wk[W_PY, k], wk[W_COS, k], wk[W_SIN, k])
+            wk[W_F, k], wk[W_DMAX, k] = res[0], res[25]
+    _put_outputs(par, geo, st, wk, out)
+
+
+@njit()
+def _advance_kept(par, geo, st, st0, wk, lu, rhs, piv, dt):
+    """advance with st0 := st before it; on failure st := st0 and 1. On success (0) the
+    rows _put_outputs reads hold the final state's wall: the last Newton evaluation was at
+    its link angles (phi_cur = W_PHI), base x_b and inputs (every successful _solve ends on
+    an evaluation at the phi it returns; the last sub-step run is a successful one; the
+    settling loop always leaves by its break, as each pass moves >= 1 of the n points to a
+    kinetic mode for good)."""
+    for i in range(st.size):
+        st0[i] = st[i]
+    if advance(par, geo, st, wk, lu, rhs, piv, dt):
+        for i in range(st.size):
+            st[i] = st0[i]
+        return 1
+    if par[P_LINE] != 0.0:
+        # the line model evaluates the wall at its nodes and centres of pressure, not at the
+        # points: their arclengths (vessel.beyond_end), one frame per link
+        seg, arc, rs, rR, _, _, _ = _geometry(geo)
+        for k in range(int(par[P_N])):
+            wk[W_S, k] = _frame_at(seg, arc, rs, rR, par[P_RC], par[P_RV], wk[W_PX, k], wk[W_PY, k],
+                                   wk[W_COS, k], wk[W_SIN, k])[9]
+    return 0
+
+
+@njit("i8(f8[::1], f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[::1], i8[::1], f8[::1], f8)")
+def step(par, geo, st, st0, wk, lu, rhs, piv, out, dt):
+    """One communication step of dt in place on st, then its outputs into out. Returns 0,
+    or 1 when a sub-step failed after SPLIT_MAX halvings: st is restored from st0 (its copy
+    from before the step), out is untouched, wk[W_TMP, :2] holds the failed sub-step's size
+    and start time (advance)."""
+    if _advance_kept(par, geo, st, st0, wk, lu, rhs, piv, dt):
+        return 1
+    _put_outputs(par, geo, st, wk, out)
+    return 0
+
+
+@intrinsic
+def _f8_ptr(typingctx, addr):
+    """An int64 address as a float64 pointer (for numba.carray)."""
+    def codegen(context, builder, sig, args):
+        return builder.inttoptr(args[0], context.get_value_type(sig.return_type))
+    return types.CPointer(types.float64)(types.int64), codegen
+
+
+@intrinsic
+def _i8_ptr(typingctx, addr):
+    """An int64 address as an int64 pointer (for numba.carray)."""
+    def codegen(context, builder, sig, args):
+        return builder.inttoptr(args[0], context.get_value_type(sig.return_type))
+    return types.CPointer(types.int64)(types.int64), codegen
+
+
+# ctx: (address, number of elements) of each, in this order (compiled.Compiled.native)
+(C_PAR, C_GEO, C_ST, C_ST0, C_WK, C_LU, C_RHS, C_PIV, C_OUT, C_U, C_SIZE) = range(0, 22, 2)
+LU_W = 2 * KL + KU + 1     # lu's columns (banded.py)
+
+
+@njit(types.int64(types.CPointer(types.int64), types.float64, types.int64))
+def native_step(ctx, dt, inputs_changed):
+    """`step` called from C (the FMU's binary layer, through numba's C-ABI wrapper of this
+    function: int64_t native_step(int64_t *ctx, double dt, int64_t inputs_changed)).
+
+    ctx: int64[C_SIZE], for par, geo, st, st0, wk, lu, rhs, piv, out, u in this order the
+    address of its first element and its number of elements (wk is (W_ROWS, n) and lu
+    (6n, LU_W), C order; piv is int64, the others float64). u: the inputs, float64[6] in
+    the order of params.Inputs' fields (v_proximal, K_v, mu_s0, mu_d0, mu_s_slope,
+    mu_d_slope).
+
+    inputs_changed != 0: u is checked (finite, K_v, mu_s0, mu_d0 >= 0, mu_d0 <= mu_s0: never
+    looser than params.check_inputs) and copied into par's input slots for this step and
+    the following ones.
+
+    Returns 0: stepped (st, out and par's inputs updated). 1: not taken, with st, par and
+    out exactly as at the call, for Python's path to take it (and raise or warn there):
+    dt not a finite number > 0, inputs refused, the step failed (SolverError there), or
+    out's vessel.beyond_end would go from 0 to > 0 (the face warns about it). Never raises.
+    """
+    par = carray(_f8_ptr(ctx[C_PAR]), (ctx[C_PAR + 1],))
+    geo = carray(_f8_ptr(ctx[C_GEO]), (ctx[C_GEO + 1],))
+    st = carray(_f8_ptr(ctx[C_ST]), (ctx[C_ST + 1],))
+    st0 = carray(_f8_ptr(ctx[C_ST0]), (ctx[C_ST0 + 1],))
+    wk = carray(_f8_ptr(ctx[C_WK]), (W_ROWS, ctx[C_WK + 1] // W_ROWS))
+    lu = carray(_f8_ptr(ctx[C_LU]), (ctx[C_LU + 1] // LU_W, LU_W))
+    rhs = carray(_f8_ptr(ctx[C_RHS]), (ctx[C_RHS + 1],))
+    piv = carray(_i8_ptr(ctx[C_PIV]), (ctx[C_PIV + 1],))
+    out = carray(_f8_ptr(ctx[C_OUT]), (ctx[C_OUT + 1],))
+    if not (dt > 0.0 and dt < np.inf):
+        return 1
+    u0 = u1 = u2 = u3 = u4 = u5 = 0.0     # par's inputs before this call, if u replaces them
+    if inputs_changed != 0:
+        u = carray(_f8_ptr(ctx[C_U]), (6,))
+        for i in range(6):
+            if not math.isfinite(u[i]):
+                return 1
+        if not (u[1] >= 0.0 and u[2] >= 0.0 and u[3] >= 0.0 and u[3] <= u[2]):
+            return 1
+        u0, u1, u2, u3, u4, u5 = par[P_V], par[P_KV], par[P_MUS0], par[P_MUD0], par[P_MUS_SLOPE], par[P_MUD_SLOPE]
+        par[P_V], par[P_KV], par[P_MUS0], par[P_MUD0], par[P_MUS_SLOPE], par[P_MUD_SLOPE] = (
+            u[0], u[1], u[2], u[3], u[4], u[5])
+    failed = _advance_kept(par, geo, st, st0, wk, lu, rhs, piv, dt)
+    if not failed and out[O_BEYOND] == 0 and _beyond(geo, wk, int(par[P_N])) > 0:
+        for i in range(st.size):
+            st[i] = st0[i]
+        failed = 1
+    if failed:
+        if inputs_changed != 0:
+            par[P_V], par[P_KV], par[P_MUS0], par[P_MUD0], par[P_MUS_SLOPE], par[P_MUD_SLOPE] = (
+                u0, u1, u2, u3, u4, u5)
+        return 1
+    _put_outputs(par, geo, st, wk, out)
+    return 0
