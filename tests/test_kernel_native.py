@@ -171,23 +171,51 @@ def test_the_native_check_never_accepts_what_check_inputs_refuses():
     assert accepted > 10
 
 
+def failing_half_way():
+    """Two steppers in one state where a 1 ms step succeeds and a 5 ms one (five 1 ms
+    sub-steps) fails after its first sub-step: the wall's radius is NaN from just past
+    where the tip gets in 1 ms (a radius table written into the kernel's geometry), so
+    a later sub-step fails at every halving with st partly advanced."""
+    params = cp.Params(alpha=0.21, R_v=6e-4, radius_table=((0.0, 6e-4), (1.0, 6e-4), (2.0, 6e-4)))
+    a, b = pair(params, cp.Inputs(K_v=32 * N, v_proximal=2e-3))
+    probe = compiled.Compiled(a_model := cp.build_model(params))
+    probe.set_inputs(a.inputs)
+    probe.load(a.state())
+    probe.update_outputs()
+    s_tip = probe.wk[k.W_S, -1]
+    probe.step(1e-3)
+    probe.update_outputs()
+    ds = probe.wk[k.W_S, -1] - s_tip
+    assert ds > 0
+    geo = a.geo
+    o = 6 + 5 * int(geo[0]) + 7 * int(geo[1])      # the radius table (compiled.pack_geometry)
+    m = int(geo[2])
+    for st in (a, b, probe):
+        g = st.geo
+        g[o + 1], g[o + 2], g[o + m + 2] = s_tip + 1.5 * ds, s_tip + 1.5 * ds + 1e-3, math.nan
+    probe.load(a.state())
+    probe.step(1e-3)                               # the first sub-step alone is solved
+    assert a_model.p.max_substep == 1e-3
+    return a, b
+
+
 def test_a_failed_step_returns_1_with_everything_as_it_was():
-    params, u = paper()
-    a, b = pair(params, u)
+    a, b = failing_half_way()
     step, ub = native(b)
-    # a NaN damping: every Newton evaluation is NaN, the step fails after SPLIT_MAX halvings
-    for st in (a, b):
-        st.par[k.P_DAMP] = math.nan
     before_a = snapshot(a)
     with pytest.raises(cp.SolverError, match="did not converge"):
-        a.step(1e-3)
+        a.step(5e-3)
+    assert a.wk[k.W_TMP, 1] > before_a[0][k.S_T]   # the failed sub-step's start: st had moved on
     assert_unchanged(a, before_a)
     snap = snapshot(b)
-    assert step(1e-3, 0) == 1
+    assert step(5e-3, 0) == 1
     assert_unchanged(b, snap)
-    ub[:] = as_u(u.replace(K_v=2 * u.K_v, v_proximal=-1e-3))    # accepted inputs, then the failure
-    assert step(1e-3, 1) == 1
+    ub[:] = as_u(a.inputs.replace(mu_s0=0.1, v_proximal=2.5e-3))    # accepted inputs, then the failure
+    assert step(5e-3, 1) == 1
     assert_unchanged(b, snap)
+    a.step(1e-3)                                   # both step on from where they were
+    assert step(1e-3, 0) == 0
+    assert np.array_equal(a.st, b.st) and np.array_equal(a.out, b.out)
 
 
 def test_the_first_point_past_the_vessel_end_is_left_to_python():

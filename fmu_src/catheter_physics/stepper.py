@@ -14,7 +14,8 @@ each). Integer outputs (INTEGER_OUTPUTS) are whole numbers there.
 
 `advance(s, u, dt) -> State` and `outputs(s, u) -> dict` give the same step State in,
 State out (model.step is built on them); a State this stepper returned is recognised, so
-stepping on from it loads nothing.
+stepping on from it loads nothing. The compiled stepper also gives its step as a C
+function (kernel/compiled.py: Compiled.native, native_done).
 """
 from __future__ import annotations
 

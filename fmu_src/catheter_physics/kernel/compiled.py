@@ -53,7 +53,13 @@ def pack_geometry(model):
 
 class Compiled(Stepper):
     """The kernel's buffers for one model, and its step in place on them (the
-    stepper.Stepper interface): the live state is `st`, the outputs `out`."""
+    stepper.Stepper interface): the live state is `st`, the outputs `out`.
+
+    For a caller that steps without Python (the FMU's binary layer): native() gives the C
+    address of implicit.native_step, its context array (the buffers' addresses and sizes)
+    and the arrays it reads and writes (the inputs u, the outputs out), the same objects
+    for the instance's life; after steps taken that way, native_done() before the next
+    call from Python (state(), set_inputs, step, ...)."""
 
     def __init__(self, model):
         cache.load()

@@ -14,9 +14,14 @@ Arrays (layouts: the constants below; kernel/__init__.py packs them):
                    stiffnesses K, the kinks (vertex, inner bisector) for the line model
     st    float64  the state: t, x_b, v_b, F_x, jammed, then q, qd, mode, u_t, lam, g
     wk    float64  (W_ROWS, n) work rows; lu (19, 6n), rhs (6n), piv (6n) int64
-    out   float64  the outputs: OUT_* scalars, then q, f_n, f_t (n each)
-The entry points return a status: 0 done; 1 the step could not be solved after
-SPLIT_MAX halvings (the state is left as it was).
+    out   float64  the outputs: O_* scalars, then q, f_n, f_t (n each)
+Entry points (explicit signatures: cache.py compiles and ships them):
+    step(par, geo, st, st0, wk, lu, rhs, piv, out, dt)  one communication step in place
+                   and its outputs, taken from the last Newton evaluation's rows (the wall
+                   is not evaluated again); 0 done, 1 not solved after SPLIT_MAX halvings
+                   (st restored from its copy st0, out untouched)
+    outputs(par, geo, st, wk, out)   the outputs of a loaded state (the wall evaluated)
+    native_step(ctx, dt, inputs_changed)   step for C callers (its docstring: ctx, codes)
 """
 import math
 
