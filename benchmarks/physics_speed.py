@@ -155,8 +155,9 @@ class Case:
         self.run("baseline, in place", WINDOW[self.n])
         b = self.base[0]
         a, o = self.k.out, b.out
-        rel = np.abs(a - o) / np.maximum(np.abs(a), np.abs(o))
-        return np.array_equal(self.k.st, b.st), float(np.nanmax(np.where(a == o, 0.0, rel)))
+        d = ~((a == o) | (np.isnan(a) & np.isnan(o)))
+        rel = np.abs(a[d] - o[d]) / np.maximum(np.abs(a[d]), np.abs(o[d]))
+        return np.array_equal(self.k.st, b.st), float(rel.max()) if rel.size else 0.0
 
 
 # the kernel's stages, each called `reps` times in compiled code on the work arrays as one
