@@ -71,30 +71,53 @@ def as_u(u: cp.Inputs):
     return np.array([getattr(u, f.name) for f in dataclasses.fields(cp.Inputs)])
 
 
-CASES = {   # (params, inputs, dt, steps): point and line contact, both laws, sub-steps
-    "paper": (*paper(), 1e-3, 150),
-    "coulomb": (cp.Params(alpha=0.21, friction_law="coulomb"), cp.Inputs(K_v=32 * N), 1e-3, 150),
+def fuzz_sequence(seed=0, steps=40):
+    """tests/test_kernel_step.py's seeded random inputs and step sizes: seed 0 takes the
+    mode-settling path (jammed > 0) at some steps."""
+    rng = np.random.default_rng(seed)
+    values = {"v_proximal": [-3e-3, -1e-3, 0.0, 1e-3, 3e-3], "K_v": [0.0, 1e4, 1e6, 3.16e7],
+              "mu_s0": [0.05, 0.1, 0.3], "mu_d0": [0.0, 0.02, 0.04]}
+    seq, u, dt = [], cp.Inputs(K_v=1e6), 1e-3
+    for _ in range(steps):
+        if rng.random() < 0.4:
+            name = rng.choice(sorted(values))
+            u = u.replace(**{name: float(rng.choice(values[name]))})
+            if u.mu_d0 > u.mu_s0:
+                u = u.replace(mu_d0=u.mu_s0)
+        if rng.random() < 0.3:
+            dt = float(rng.choice([1e-4, 1e-3, 5e-3, 2e-2]))
+        seq.append((u, dt))
+    return cp.Params(alpha=float(rng.uniform(-0.4, 0.4))), seq
+
+
+CASES = {   # (params, [(inputs, dt)] per step): point and line contact, both laws, sub-steps
+    "paper": (paper()[0], [(paper()[1], 1e-3)] * 150),
+    "coulomb": (cp.Params(alpha=0.21, friction_law="coulomb"), [(cp.Inputs(K_v=32 * N), 1e-3)] * 150),
     "line contact, polyline kinks": (
         cp.Params(n_links=20, geometry="polyline", R_v=6e-4, contact_model=2,
                   polyline=((0.0, 0.0), (1.6e-3, 0.0), (2.6e-3, 3e-4), (4e-3, 2e-4))),
-        cp.Inputs(K_v=32 * N, v_proximal=3e-3), 1e-3, 150),
+        [(cp.Inputs(K_v=32 * N, v_proximal=3e-3), 1e-3)] * 150),
     "tapered, line contact, coulomb": (
         cp.Params(alpha=0.21, R_v=6e-4, contact_model=2, friction_law="coulomb",
                   radius_table=((0.0, 6.0e-4), (1.5e-3, 5.3e-4), (3.5e-3, 6.4e-4))),
-        cp.Inputs(K_v=32 * N, v_proximal=3e-3, mu_s_slope=0.2), 1e-3, 150),
-    "sub-steps and halvings": (cp.Params(alpha=0.3, max_substep=2e-3), cp.Inputs(K_v=1e6, v_proximal=3e-3), 2e-2, 15),
+        [(cp.Inputs(K_v=32 * N, v_proximal=3e-3, mu_s_slope=0.2), 1e-3)] * 150),
+    "10 sub-steps per step": (cp.Params(alpha=0.3, max_substep=2e-3), [(cp.Inputs(K_v=1e6, v_proximal=3e-3), 2e-2)] * 15),
+    "random inputs and steps, mode settling": fuzz_sequence(0),
 }
 
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_native_steps_are_compiled_steps_and_outputs_are_the_final_states(name):
-    params, u, dt, steps = CASES[name]
-    a, b = pair(params, u, dt=dt)
-    step, _ = native(b)
-    contact = 0
-    for i in range(steps):
+    params, seq = CASES[name]
+    a, b = pair(params, seq[0][0], dt=seq[0][1])
+    step, ub = native(b)
+    contact = jammed = 0
+    for i, (u, dt) in enumerate(seq):
+        changed = u is not a.inputs
+        a.set_inputs(u)
+        ub[:] = as_u(u)
         a.step(dt)
-        assert step(dt) == 0, i
+        assert step(dt, int(changed)) == 0, i
         assert np.array_equal(a.st, b.st) and np.array_equal(a.out, b.out), i
         # the outputs from the last Newton evaluation = the wall evaluated at the final state
         fused = a.out.copy()
@@ -104,7 +127,9 @@ def test_native_steps_are_compiled_steps_and_outputs_are_the_final_states(name):
         for j in (k.O_COUNT, k.O_JAM, k.O_BEYOND):
             assert fused[j] == a.out[j]
         contact += a.out[k.O_COUNT] > 0
-    assert contact > steps // 2        # the wall is touched: the rows are exercised
+        jammed += a.out[k.O_JAM] > 0
+    assert contact > len(seq) // 2     # the wall is touched: the rows are exercised
+    assert jammed or "settling" not in name
 
 
 def test_changed_inputs_through_u_are_set_inputs_then_step():
