@@ -103,6 +103,10 @@ CASES = {   # (params, [(inputs, dt)] per step): point and line contact, both la
         [(cp.Inputs(K_v=32 * N, v_proximal=3e-3, mu_s_slope=0.2), 1e-3)] * 150),
     "10 sub-steps per step": (cp.Params(alpha=0.3, max_substep=2e-3), [(cp.Inputs(K_v=1e6, v_proximal=3e-3), 2e-2)] * 15),
     "random inputs and steps, mode settling": fuzz_sequence(0),
+    "line contact, past the vessel's end": (   # the points' arclengths (vessel.beyond_end)
+        cp.Params(n_links=20, geometry="polyline", R_v=6e-4, contact_model=2,
+                  polyline=((0.0, 0.0), (1.6e-3, 0.0), (2.3e-3, 3e-4))),
+        [(cp.Inputs(K_v=32 * N, v_proximal=3e-3), 1e-3)] * 150),
 }
 
 
@@ -116,8 +120,15 @@ def test_native_steps_are_compiled_steps_and_outputs_are_the_final_states(name):
         changed = u is not a.inputs
         a.set_inputs(u)
         ub[:] = as_u(u)
+        was = a.out[k.O_BEYOND]
         a.step(dt)
-        assert step(dt, int(changed)) == 0, i
+        if was == 0 and a.out[k.O_BEYOND] > 0:     # left to Python (the face warns)
+            assert step(dt, int(changed)) == 1, i
+            b.native_done()
+            b.set_inputs(u)
+            b.step(dt)
+        else:
+            assert step(dt, int(changed)) == 0, i
         assert np.array_equal(a.st, b.st) and np.array_equal(a.out, b.out), i
         # the outputs from the last Newton evaluation = the wall evaluated at the final state
         fused = a.out.copy()
@@ -130,6 +141,7 @@ def test_native_steps_are_compiled_steps_and_outputs_are_the_final_states(name):
         jammed += a.out[k.O_JAM] > 0
     assert contact > len(seq) // 2     # the wall is touched: the rows are exercised
     assert jammed or "settling" not in name
+    assert a.out[k.O_BEYOND] > 0 or "past" not in name
 
 
 def test_changed_inputs_through_u_are_set_inputs_then_step():
@@ -256,6 +268,7 @@ def test_the_first_point_past_the_vessel_end_is_left_to_python():
         if a.out[k.O_BEYOND] > 0 and was == 0:
             assert step(1e-3) == 1, i
             assert_unchanged(b, snap)
+            b.native_done()
             b.step(1e-3)                      # the Python path takes it (and the face warns)
             assert np.array_equal(a.st, b.st) and np.array_equal(a.out, b.out)
             break
