@@ -14,12 +14,18 @@ window. Rows per n:
   no-op, buffers   the same with _fmi_buffers() (as fmi_face.py): the binary layer serves
                get/set from the arrays, Python runs only doStep, as for the product
   no-op, pythonfmu binary   the plain no-op on pythonfmu's own binary, for reference
-  stubbed      CatheterVessel with its compiled stepper's step (kernel.compiled.Compiled.step
-               of the FMU's own copy, found in sys.modules: the FMU runs in the host's
-               Python) made a no-op: what the face, the stepper's Python and the binary
-               layer cost above the floor
+  stubbed      CatheterVessel on the Python path (CATHETER_FMU_NATIVE=0) with its compiled
+               stepper's step (kernel.compiled.Compiled.step of the FMU's own copy, found in
+               sys.modules: the FMU runs in the host's Python) made a no-op: what the face,
+               the stepper's Python and the binary layer cost above the floor
   numpy        CatheterVessel, CATHETER_VESSEL_KERNEL=numpy (the reference)
-  numba        CatheterVessel, the compiled kernel
+  numba, Python path   CatheterVessel, the compiled kernel, every step through the face's
+               do_step (CATHETER_FMU_NATIVE=0)
+  numba        CatheterVessel as shipped: the compiled kernel, plain steps taken by the
+               binary layer through the kernel's C entry without Python (the native step,
+               fmu_src/binary/README.md)
+  kernel alone the library's compiled stepper (Compiled.step, no FMI) on the same scenario:
+               numba minus this is what fmpy and the binary layer add on the native path
 The numpy and numba rows need separate processes (the switch is read once per process):
 child processes, alternated per round; each child measures no-op/stubbed/product per n
 in turn. The table gives the min and median over rounds of the CPU and wall time per
@@ -139,6 +145,19 @@ def measure(f, in_vr, out_vrs, n, per_step=None):
     return (time.process_time() - c0) / WINDOW[n], (time.perf_counter() - w0) / WINDOW[n]
 
 
+def kernel_alone(cp, start, n):
+    """CPU and wall s per step of the library's compiled stepper on the FMU's scenario."""
+    p, u = cp.apply(cp.Params(n_links=n), cp.Inputs(), start)
+    st = cp.stepper_for(cp.build_model(p))
+    st.set_inputs(u)
+    for _ in range(WARMUP):
+        st.step(1e-3)
+    c0, w0 = time.process_time(), time.perf_counter()
+    for _ in range(WINDOW[n]):
+        st.step(1e-3)
+    return (time.process_time() - c0) / WINDOW[n], (time.perf_counter() - w0) / WINDOW[n]
+
+
 def worker(fmus, noops, backend):
     """One round in this process (backend: its CATHETER_VESSEL_KERNEL): per n, the no-op
     FMU, the stubbed FMU (numba child only) and the product. Prints JSON."""
@@ -155,6 +174,7 @@ def worker(fmus, noops, backend):
                 nf.terminate(); nf.freeInstance()
             # the FMU's own copy of the kernel (build_fmu gives its modules names unique to
             # the build): its stepper's step made a no-op, the outputs those of the start
+            os.environ["CATHETER_FMU_NATIVE"] = "0"     # read at instantiation
             f, vr, _ = open_fmu(path, start)
             kernels = [m.Compiled for k, m in list(sys.modules.items())
                        if k.startswith("catheter_physics") and k.endswith(".kernel.compiled")]
@@ -167,6 +187,11 @@ def worker(fmus, noops, backend):
                 for K, fn in zip(kernels, real):
                     K.step = fn
             f.terminate(); f.freeInstance()
+            f, vr, _ = open_fmu(path, start)
+            r["numba, Python path"] = measure(f, vr["v_proximal"], [vr[x] for x in THREE], n)
+            f.terminate(); f.freeInstance()
+            os.environ["CATHETER_FMU_NATIVE"] = "1"
+            r["kernel alone"] = kernel_alone(cp, start, n)
         f, vr, _ = open_fmu(path, start)
         per = []
         r[backend] = measure(f, vr["v_proximal"], [vr[x] for x in THREE], n, per)
@@ -291,7 +316,7 @@ def main(argv=None):
     for n in ns:
         row = res[str(n)]
         floor = med(x[0] for x in row["no-op"])
-        for k in (*NOOPS, "stubbed", "numpy", "numba"):
+        for k in (*NOOPS, "stubbed", "numpy", "numba, Python path", "numba", "kernel alone"):
             cpu = [x[0] for x in row[k]]
             wall = [x[1] for x in row[k]]
             summary[n, k] = med(wall)
@@ -307,7 +332,7 @@ def main(argv=None):
     th = res["threads"]["threads"]
     lines += ["", f"## Two instances (numba, n = {th[0]['n']}, {th[0]['steps']} steps each): one thread vs two threads",
               "", "All instances in a process share one Python interpreter and its GIL: the kernel releases it "
-              "while it computes, the face, pythonfmu's layer and fmpy hold it.", "",
+              "while it computes, the face, pythonfmu's layer and fmpy hold it; on the native path doStep runs no Python at all (fmpy's ctypes call releases the GIL, the binary layer calls the kernel's C entry), so instances on two threads step in parallel.", "",
               "| round | one thread s | two threads s | speed-up |", "|---|---|---|---|"]
     for i, x in enumerate(th):
         lines.append(f"| {i + 1} | {x['one thread']:.3f} | {x['two threads']:.3f} | {x['one thread'] / x['two threads']:.2f} |")
@@ -316,17 +341,18 @@ def main(argv=None):
         if n in ns:
             c, w = cpu_med[n, "numba"], summary[n, "numba"]
             floor, buf, face = cpu_med[n, "no-op"], cpu_med[n, "no-op, buffers"], cpu_med[n, "stubbed"]
+            py, alone = cpu_med[n, "numba, Python path"], cpu_med[n, "kernel alone"]
             tgt.append(f"- n = {n}: {c * 1e6:.0f} µs CPU per step (median; wall {w * 1e6:.0f} µs), target "
                        f"<= {goal * 1e6:.0f} µs: "
                        + ("met" if c <= goal else f"NOT met, {c / goal:.2f}x the target (CPU)")
-                       + f". Where it goes (CPU, medians): fmpy + binary layer + one Python doStep call "
-                       f"{buf * 1e6:.1f} µs (no-op, buffers), the face and the stepper's Python around the "
-                       f"kernel {(face - buf) * 1e6:.1f} µs (stubbed − no-op, buffers), the kernel's step "
-                       f"{(c - face) * 1e6:.1f} µs (numba − stubbed: the compiled arithmetic, "
-                       "benchmarks/physics_speed.md)")
-            tgt.append(f"- n = {n}: FMU overhead (stubbed) vs the no-op floor: {face / floor:.2f}x CPU "
-                       f"(target <= 2x: " + ("met" if face <= 2 * floor else "NOT met") + f"); vs the "
-                       f"no-op with buffers (the same get/set path as the product): {face / buf:.2f}x")
+                       + f". Where it goes (CPU, medians): the kernel's step {alone * 1e6:.1f} µs (kernel "
+                       f"alone), fmpy's three calls and the binary layer's native step {(c - alone) * 1e6:.1f} µs "
+                       f"(numba − kernel alone). On the Python path {py * 1e6:.0f} µs: fmpy + binary layer + "
+                       f"one Python doStep call {buf * 1e6:.1f} µs (no-op, buffers), the face and the "
+                       f"stepper's Python around the kernel {(face - buf) * 1e6:.1f} µs (stubbed − no-op, buffers)")
+            tgt.append(f"- n = {n}: FMU overhead vs the no-op floor: native path {(c - alone) / floor:.2f}x "
+                       f"CPU ((numba − kernel alone) / no-op), Python path {face / floor:.2f}x (stubbed / no-op; "
+                       f"target <= 2x: " + ("met" if max(face, c - alone) <= 2 * floor else "NOT met") + ")")
     lines += ["", "## Targets (issue 12)", "", *tgt, ""]
     text = "\n".join(lines) + "\n"
     print(text)

@@ -51,21 +51,21 @@ def test_both_steppers_give_model_outputs_in_the_flat_layout():
         assert np.max(np.abs(a - b)) <= 1e-12 * max(np.max(np.abs(a)), 1e-300), name
 
 
-def test_failed_kernel_step_changes_nothing(monkeypatch):
+def test_failed_kernel_step_changes_nothing():
     model, u = paper()
     st = compiled_stepper(model)
     st.set_inputs(u)
     for _ in range(10):
         st.step(1e-3)
     before, out = st.state(), st.out.copy()
-
-    def scribble(par, geo, s, *rest):   # a kernel step that fails half-way
-        s[:] = np.nan
-        return 1
-    monkeypatch.setattr(compiled.k, "advance", scribble)
+    # a NaN damping in the kernel's parameters: every Newton evaluation is NaN, the step
+    # fails after SPLIT_MAX halvings (one failing after sub-steps that were solved, st
+    # partly advanced: tests/test_kernel_native.py)
+    damping = st.par[compiled.k.P_DAMP]
+    st.par[compiled.k.P_DAMP] = np.nan
     with pytest.raises(cp.SolverError):
         st.step(1e-3)
-    monkeypatch.undo()
+    st.par[compiled.k.P_DAMP] = damping
     assert np.array_equal(st.out, out)
     after = st.state()
     for f in ("t", "x_b", "q", "qd", "mode", "u_t", "lam", "g", "F_x", "jammed"):
