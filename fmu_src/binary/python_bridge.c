@@ -265,7 +265,8 @@ static int native(void *p, BridgeNative *nat) {
     }
     if (seen != len[1]) addr = NULL;   /* each input exactly once */
     for (size_t j = 0; j < len[2]; j++)
-        if (map[2 * j] >= (int32_t)n_vr || (map[2 * j + 1] != K_REAL && map[2 * j + 1] != K_INTEGER))
+        if (map[2 * j] >= (int32_t)n_vr ||
+            (map[2 * j] >= 0 && map[2 * j + 1] != K_REAL && map[2 * j + 1] != K_INTEGER))
             addr = NULL;
     if (!addr) {
         release_native(&s->v);
