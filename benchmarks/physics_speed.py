@@ -403,17 +403,17 @@ def main(argv=None):
               "Each stage called in a compiled loop on the work arrays as one step of the paper scenario left "
               "them; per step, the reference's counts over the window (the kernel follows the same iterations): "
               "one evaluation per Newton iteration plus one after the last update, one matrix + LU + solve per "
-              "iteration that does not stop at the residual test, and outputs = one more wall evaluation.", "",
+              "iteration that does not stop at the residual test; the step's outputs are taken from the last "
+              "evaluation's rows (no wall evaluation of their own).", "",
               "| n | evaluate (wall) | matrix | LU | solve | solves / evaluations / LUs per step | "
-              "estimate per step: evaluations + (matrix + LU + solve) + outputs' wall |", "|---|---|---|---|---|---|---|"]
+              "estimate per step: evaluations + (matrix + LU + solve) |", "|---|---|---|---|---|---|---|"]
     for n in ns:
         t, c = stages(cases[n], max(1, 20000 // n))
-        est = c["evaluations"] * t["evaluate"] + c["LUs"] * (t["matrix"] + t["LU"] + t["solve"]) + t["wall (in evaluate)"]
+        est = c["evaluations"] * t["evaluate"] + c["LUs"] * (t["matrix"] + t["LU"] + t["solve"])
         lines.append(f"| {n} | {t['evaluate'] * 1e6:.2f} ({t['wall (in evaluate)'] * 1e6:.2f}) | {t['matrix'] * 1e6:.2f} | "
                      f"{t['LU'] * 1e6:.2f} | {t['solve'] * 1e6:.2f} | {c['solves']:.2f} / {c['evaluations']:.2f} / "
                      f"{c['LUs']:.2f} | {c['evaluations'] * t['evaluate'] * 1e6:.1f} + "
-                     f"{c['LUs'] * (t['matrix'] + t['LU'] + t['solve']) * 1e6:.1f} + {t['wall (in evaluate)'] * 1e6:.1f}"
-                     f" = {est * 1e6:.1f} |")
+                     f"{c['LUs'] * (t['matrix'] + t['LU'] + t['solve']) * 1e6:.1f} = {est * 1e6:.1f} |")
     # tail latency of the kernel path over many steps
     lines += ["", "## Step time distribution (kernel, State in/out, wall)", "",
               "| n | steps | median µs | p99 µs | max µs |", "|---|---|---|---|---|"]

@@ -50,8 +50,9 @@ returns it from native_entry(); after each step the face took in Python with not
 pending, it arms the C layer ("Native" in _fmi_buffers: [armed, generation]) to take the
 next steps itself: inputs set in range go straight into the function's input array, its
 flat outputs into the buffers (_fmi_native: the maps). The function declines any step
-that needs a message, and every step with anything unusual (another step size is fine; a
-time off the FMU's, a parameter set, a restored state) goes through do_step as before.
+that needs a message, and any step with something unusual about it (a time off the
+FMU's, a value out of range, a restored state; any step size > 0 is plain) goes through
+do_step as before.
 Before any other call into Python the C layer calls _fmi_native_done, which brings the
 face's time and caches up to date (and the slave's, native_done).
 

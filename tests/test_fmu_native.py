@@ -127,39 +127,31 @@ def test_fmu_state_and_serialization_see_the_native_steps(fmu):
     instance; fmi2LastSuccessfulTime is the native steps' end."""
     res = run_py(prelude(fmu) + '''
 from fmpy.fmi2 import fmi2LastSuccessfulTime
+
+def run(s, t, steps):
+    """steps native-eligible steps from t: (the time after, the outputs after each)"""
+    rows = []
+    for _ in range(steps):
+        s.set({"v_proximal": 1e-3 + 1e-4 * math.sin(100 * t)})
+        assert s.step(t, 1e-3) == 0
+        t += 1e-3
+        rows.append(outputs(s))
+    return t, rows
+
 s = instance("native", True)
-t = 0.0
-for _ in range(60):
-    s.set({"v_proximal": 1e-3 + 1e-4 * math.sin(100 * t)})
-    assert s.step(t, 1e-3) == 0
-    t += 1e-3
+t0, _ = run(s, 0.0, 60)
 last = s.fmu.getRealStatus(fmi2LastSuccessfulTime)
 state = s.fmu.getFMUstate()
 blob = s.fmu.serializeFMUstate(state)
-t0, first = t, []
-for _ in range(40):
-    s.set({"v_proximal": 1e-3 + 1e-4 * math.sin(100 * t)})
-    assert s.step(t, 1e-3) == 0
-    t += 1e-3
-    first.append(outputs(s))
+_, first = run(s, t0, 40)
 s.fmu.setFMUstate(state)
-again, t = [], t0
-for _ in range(40):
-    s.set({"v_proximal": 1e-3 + 1e-4 * math.sin(100 * t)})
-    assert s.step(t, 1e-3) == 0
-    t += 1e-3
-    again.append(outputs(s))
+_, again = run(s, t0, 40)
 fresh = instance("fresh", True)
 fresh.fmu.setFMUstate(fresh.fmu.deSerializeFMUstate(blob))
-other, t = [], t0
-for _ in range(40):
-    fresh.set({"v_proximal": 1e-3 + 1e-4 * math.sin(100 * t)})
-    assert fresh.step(t, 1e-3) == 0
-    t += 1e-3
-    other.append(outputs(fresh))
+_, other = run(fresh, t0, 40)
 emit({"last": last, "t0": t0, "again": again == first, "other": other == first, "calls": CALLS})
 ''')
-    assert res["last"] == pytest.approx(res["t0"], abs=1e-15)
+    assert res["last"] == res["t0"]
     assert res["again"] and res["other"]
     # native: its first step and the first after setFMUstate; fresh: the first after its state was set
     assert res["calls"] == {"native": 2, "fresh": 1}

@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 import catheter_physics as cp
+from test_kernel_step import fuzz_sequence
 from catheter_physics.kernel import compiled, implicit as k
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,25 +70,6 @@ def assert_unchanged(st, snap):
 
 def as_u(u: cp.Inputs):
     return np.array([getattr(u, f.name) for f in dataclasses.fields(cp.Inputs)])
-
-
-def fuzz_sequence(seed=0, steps=40):
-    """tests/test_kernel_step.py's seeded random inputs and step sizes: seed 0 takes the
-    mode-settling path (jammed > 0) at some steps."""
-    rng = np.random.default_rng(seed)
-    values = {"v_proximal": [-3e-3, -1e-3, 0.0, 1e-3, 3e-3], "K_v": [0.0, 1e4, 1e6, 3.16e7],
-              "mu_s0": [0.05, 0.1, 0.3], "mu_d0": [0.0, 0.02, 0.04]}
-    seq, u, dt = [], cp.Inputs(K_v=1e6), 1e-3
-    for _ in range(steps):
-        if rng.random() < 0.4:
-            name = rng.choice(sorted(values))
-            u = u.replace(**{name: float(rng.choice(values[name]))})
-            if u.mu_d0 > u.mu_s0:
-                u = u.replace(mu_d0=u.mu_s0)
-        if rng.random() < 0.3:
-            dt = float(rng.choice([1e-4, 1e-3, 5e-3, 2e-2]))
-        seq.append((u, dt))
-    return cp.Params(alpha=float(rng.uniform(-0.4, 0.4))), seq
 
 
 CASES = {   # (params, [(inputs, dt)] per step): point and line contact, both laws, sub-steps

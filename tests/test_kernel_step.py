@@ -255,25 +255,30 @@ def test_polyline_escape_past_the_end():
     assert hist[-1][1]["vessel.beyond_end"] > 0
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_random_input_and_step_sequences(seed, reference_on_kernel_lu):
+def fuzz_sequence(seed=0, steps=40):
     """Seeded sequences in the spirit of the FMU fuzz test: the valid values of
-    tests/test_robustness.py's VALUES and STEPS, changed at random steps."""
+    tests/test_robustness.py's VALUES and STEPS, changed at random steps. Returns the
+    Params (a random bend angle) and [(Inputs, dt)] per step."""
     rng = np.random.default_rng(seed)
     values = {"v_proximal": [-3e-3, -1e-3, 0.0, 1e-3, 3e-3], "K_v": [0.0, 1e4, 1e6, 3.16e7],
               "mu_s0": [0.05, 0.1, 0.3], "mu_d0": [0.0, 0.02, 0.04]}
-    steps = [1e-4, 1e-3, 5e-3, 2e-2]
     seq, u, dt = [], cp.Inputs(K_v=1e6), 1e-3
-    for _ in range(40):
+    for _ in range(steps):
         if rng.random() < 0.4:
             name = rng.choice(sorted(values))
             u = u.replace(**{name: float(rng.choice(values[name]))})
             if u.mu_d0 > u.mu_s0:
                 u = u.replace(mu_d0=u.mu_s0)
         if rng.random() < 0.3:
-            dt = float(rng.choice(steps))
+            dt = float(rng.choice([1e-4, 1e-3, 5e-3, 2e-2]))
         seq.append((u, dt))
-    compare(cp.Params(alpha=float(rng.uniform(-0.4, 0.4))), lambda i, t: seq[i], len(seq))
+    return cp.Params(alpha=float(rng.uniform(-0.4, 0.4))), seq
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_random_input_and_step_sequences(seed, reference_on_kernel_lu):
+    params, seq = fuzz_sequence(seed)
+    compare(params, lambda i, t: seq[i], len(seq))
 
 
 def test_unimplemented_parameters_are_refused_with_a_reason(monkeypatch, caplog):

@@ -277,10 +277,16 @@ def _frame(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
         for m in range(ma):
             rvx_, rvy_ = Px - arc[m, 0], Py - arc[m, 1]
             rn_ = math.hypot(rvx_, rvy_)
-            ang = math.atan2(rvy_, rvx_)
-            sg_ = _sign(arc[m, 4])
-            rel_ = ((ang - arc[m, 3]) * sg_) % (2 * np.pi)
-            d = abs(rn_ - arc[m, 2]) if (rel_ <= abs(arc[m, 4]) and rn_ > 0) else np.inf
+            if abs(rn_ - arc[m, 2]) >= best:
+                # no nearer than the nearest segment, whatever its angle: it cannot be
+                # chosen (bd < best below), so its angle (atan2, the costliest part of a
+                # point's frame) is not needed; the choice is the same
+                d, sg_, rel_ = np.inf, 0.0, 0.0
+            else:
+                ang = math.atan2(rvy_, rvx_)
+                sg_ = _sign(arc[m, 4])
+                rel_ = ((ang - arc[m, 3]) * sg_) % (2 * np.pi)
+                d = abs(rn_ - arc[m, 2]) if (rel_ <= abs(arc[m, 4]) and rn_ > 0) else np.inf
             if d < bd or kbest < 0:
                 bd, kbest = d, m
                 rvx, rvy, rn, rel, sg = rvx_, rvy_, rn_, rel_, sg_
