@@ -303,7 +303,10 @@ class CatheterVessel(FmiFace):
     def native_done(self):
         st = self.stepper
         st.native_done()     # its State, outputs and Inputs caches follow st and par
-        self._u, self._iv = st.inputs, self._real[self._input_vrs].tolist()
+        # the inputs in force are the kernel's, not the buffer's: a value set since the last
+        # native step (refused there, or not stepped yet) still has to reach the stepper
+        self._u = st.inputs
+        self._iv = list(dataclasses.astuple(self._u))
 
     def get_model_state(self):
         return self.stepper.state()   # a cp.State owning copies
