@@ -118,7 +118,7 @@ emit(out)
     assert "v_proximal" in nat["log"][0][1][0] and "vessel.mu_d0" in nat["log"][1][1][0]
     assert nat["log"][2][0] == 0 and nat["log"][2][1] == py["log"][2][1] != []
     assert nat["rows"] == py["rows"]
-    assert nat["calls_after"] == 1 and py["calls_after"] == 20   # native again after one step
+    assert nat["calls_after"] == 0 and py["calls_after"] == 20   # native again at once
 
 
 def test_fmu_state_and_serialization_see_the_native_steps(fmu):

@@ -647,7 +647,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     int st = bridge->call(S->slave, M_DO_STEP, currentCommunicationPoint,
                           communicationStepSize, 0);
     if (st <= fmi2Warning) {
-        S->last_time = currentCommunicationPoint + communicationStepSize;
+        /* the face's time: off the FMU's, it stepped from its own (and warned); the
+         * native step's time check must see the same time as the face's */
+        S->last_time = bridge->time(S->slave, currentCommunicationPoint + communicationStepSize);
     } else if (st == fmi2Discard) {
         /* refused before anything changed (logged): the instance is still at its
          * communication point and may step again, fmi2Terminated stays false */
