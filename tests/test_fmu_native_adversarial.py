@@ -13,8 +13,9 @@ pytestmark = pytest.mark.fmu
 def test_values_set_after_native_steps_reach_the_python_path(fmu):
     """After native steps, inputs set and then handed to Python: (a) inputs the kernel
     declines (mu_d0 > mu_s0) must be refused by do_step with its message, not stepped
-    with the old ones; (b) an input set before getFMUstate must drive the next steps.
-    (Both were lost: native_done took the Python side's input cache from the Real buffer,
+    with the old ones; (b) an input set before getFMUstate must drive the next steps;
+    (c) after setFMUstate, the restored input must (the one set just before equals it).
+    (All were lost: native_done took the Python side's input cache from the Real buffer,
     which already held the new values, so do_step saw no change.)"""
     res = run_py(prelude(fmu) + '''
 out = {}
@@ -35,6 +36,19 @@ for name, native in (("native", True), ("python", False)):
     s.fmu.getFMUstate()
     rows = []
     for _ in range(5):
+        assert s.step(t, 1e-3) == 0
+        t += 1e-3
+        rows.append(outputs(s))
+    # (c) a state restored after native steps at another input, the input set back first
+    saved, t0 = s.fmu.getFMUstate(), t
+    s.set({"v_proximal": 1e-3})
+    for _ in range(3):
+        assert s.step(t, 1e-3) == 0
+        t += 1e-3
+    s.set({"v_proximal": 3e-3})
+    s.fmu.setFMUstate(saved)
+    t = t0
+    for _ in range(3):
         assert s.step(t, 1e-3) == 0
         t += 1e-3
         rows.append(outputs(s))
