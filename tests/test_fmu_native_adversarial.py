@@ -93,3 +93,39 @@ emit(out)
     assert all(len(r[1]) == 1 and "the FMU is at t" in r[1][0] for r in py)
     assert [r[2] for r in py] == pytest.approx([4e-3, 5e-3, 6e-3], abs=1e-15)
     assert nat == py
+
+
+def test_an_input_map_naming_one_input_twice_is_refused(fmu):
+    """input_index (_fmi_native) giving two value references one input slot, and none to
+    another, with the count right: the layer must refuse the native step (a warning, every
+    step through Python), not feed the unnamed slot from value reference 0."""
+    res = run_py(prelude(fmu) + '''
+import numpy as np
+out = {}
+for name, native in (("native", True), ("python", False)):
+    s = instance(name, native)
+    cls = next(m.CatheterVessel for k, m in list(sys.modules.items())
+               if k.startswith("catheter_vessel_fmu_"))
+    if not hasattr(cls, "_real_native"):
+        cls._real_native = cls._fmi_native
+        def twice(self):
+            d = self._real_native()
+            idx = d["input_index"]
+            idx[int(np.flatnonzero(idx == 1)[0])] = 0    # vessel.K_v's slot given to v_proximal's
+            return d
+        cls._fmi_native = twice
+    t, rows = 0.0, []
+    s.log.clear()
+    for k in range(4):
+        s.set({"vessel.K_v": 2e4 * (1 + k), "v_proximal": 2e-3})
+        assert s.step(t, 1e-3) == 0
+        t += 1e-3
+        rows.append(outputs(s))
+    out[name] = {"rows": rows, "warn": [m for lv, m in s.log if lv == 1]}
+    s.fmu.terminate()
+emit({**out, "calls": CALLS})
+''')
+    nat, py = res["native"], res["python"]
+    assert any("input_index must name each input once" in m for m in nat["warn"])
+    assert res["calls"] == {"native": 4, "python": 4}
+    assert nat["rows"] == py["rows"]

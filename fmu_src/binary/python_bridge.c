@@ -257,13 +257,16 @@ static int native(void *p, BridgeNative *nat) {
         goto done;
     }
     const int32_t *idx = s->v.nat_views[3].buf, *map = s->v.nat_views[4].buf;
-    size_t seen = 0;
+    _Static_assert(BRIDGE_MAX_INPUTS <= 64, "seen: one bit per input");
+    uint64_t seen = 0;   /* the inputs named so far, one bit each */
     if (len[1] > BRIDGE_MAX_INPUTS) addr = NULL;
     for (size_t vr = 0; addr && vr < n_vr; vr++) {
-        if (idx[vr] >= (int32_t)len[1]) addr = NULL;
-        else if (idx[vr] >= 0) { nat->input_vr[idx[vr]] = (uint32_t)vr; seen++; }
+        if (idx[vr] >= (int32_t)len[1] || (idx[vr] >= 0 && (seen >> idx[vr] & 1)))
+            addr = NULL;
+        else if (idx[vr] >= 0) { nat->input_vr[idx[vr]] = (uint32_t)vr; seen |= (uint64_t)1 << idx[vr]; }
     }
-    if (seen != len[1]) addr = NULL;   /* each input exactly once */
+    /* each input exactly once (len[1] <= 64 here, or addr is NULL already) */
+    if (addr && seen != (len[1] == 64 ? ~(uint64_t)0 : ((uint64_t)1 << len[1]) - 1)) addr = NULL;
     for (size_t j = 0; j < len[2]; j++)
         if (map[2 * j] >= (int32_t)n_vr ||
             (map[2 * j] >= 0 && map[2 * j + 1] != K_REAL && map[2 * j + 1] != K_INTEGER))
