@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 import catheter_physics as cp
-from catheter_physics.kernel import banded, compiled
+from catheter_physics.kernel import banded, compiled, implicit as kimp
 from catheter_physics.solvers import implicit
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -279,6 +279,31 @@ def fuzz_sequence(seed=0, steps=40):
 def test_random_input_and_step_sequences(seed, reference_on_kernel_lu):
     params, seq = fuzz_sequence(seed)
     compare(params, lambda i, t: seq[i], len(seq))
+
+
+@pytest.mark.parametrize("n", [7, 128, 129, 200, 1000, 4097, 10007])
+def test_pairwise_sums_are_numpys(n):
+    """The kernel's sums (F_x, the output totals) are numpy's add.reduce bit for bit, on
+    its preallocated stack rows for n > 128 (the FMU at 1000 links takes that path)."""
+    a = np.random.default_rng(n).normal(size=n) * np.logspace(-8, 8, n)
+    pw = np.zeros((4, n))
+    assert kimp._pairwise(a, n, pw) == np.add.reduce(a)
+
+
+def test_halved_sub_steps(monkeypatch):
+    """Sub-steps the solver halves (a 0.2 m/s insertion into a stiff bend with 20 ms
+    sub-steps: halved up to 3 times, several halves solved in turn): the kernel takes the
+    reference's halves in the reference's order."""
+    depths = []
+    halve = implicit._advance_interval
+
+    def counted(model, s, u, h, depth):
+        depths.append(depth)
+        return halve(model, s, u, h, depth)
+    monkeypatch.setattr(implicit, "_advance_interval", counted)
+    u = cp.Inputs(v_proximal=0.2, K_v=3.16e7)
+    compare(cp.Params(n_links=10, max_substep=0.02, alpha=0.4, x_bend=10 * 1e-4), lambda i, t: (u, 0.02), 40)
+    assert max(depths) >= 3   # halves solved at depths 1-3 in turn, not only failures
 
 
 def test_unimplemented_parameters_are_refused_with_a_reason(monkeypatch, caplog):

@@ -60,11 +60,12 @@ S_Q, S_QD, S_MODE, S_UT, S_LAM, S_G = range(6)          # blocks of n after the 
  W_NX_SUM, W_NY_SUM, W_LAM, W_LAM_CUR, W_Q, W_TMP, W_ACTIVE, W_MULT, W_STICK,
  W_MODE, W_MODE_NEW, W_MODE_TMP, W_COS, W_SIN, W_KBAR,
  W_A02, W_A12, W_DC2, W_HX, W_HY, W_DH00, W_DH01, W_DH02, W_DH10, W_DH11, W_DH12, W_ARM,
- W_TGX, W_TGY, W_HGX, W_HGY, W_TCX, W_TCY, W_DMAX, W_ST2) = range(69)
+ W_TGX, W_TGY, W_HGX, W_HGY, W_TCX, W_TCY, W_DMAX, W_PW) = range(69)
 # W_A02..W_HGY: the line contact model's (dF/dphi_k, dc/dphi_k, H_k, dH_k/dz_k, arm a_c,
 # dF_k/dg_k, dH_k/dg_k); W_TCX, W_TCY: the centerline's tangent at the points (W_TX, W_TY
 # is the wall's: they differ on a tapered wall, contact.py); W_DMAX: the line model's
 # largest penetration of link k's nodes (NaN if one is NaN), for the outputs
+W_ST2 = W_PW + 4     # W_PW..: _pairwise's stack (4 rows, used where n > 128)
 W_ROWS = W_ST2 + 6   # W_ST2.. : the trial state of a sub-step (q, qd, mode, u_t, lam, g)
 KL = KU = 6
 
@@ -95,36 +96,35 @@ def _block_sum(a, start, n, stride):
 
 
 @njit()
-def _pairwise(a, start, n, stride):
-    """numpy's pairwise sum of a[start::stride][:n] (add.reduce), bit for bit: blocks of
-    at most 128 summed as above, halves (the first a multiple of 8 long) added. Written
-    as a loop over an explicit stack (a recursive function does not load from numba's
-    cache)."""
+def _pairwise(a, n, pw):
+    """numpy's pairwise sum of a[:n] (add.reduce), bit for bit: blocks of at most 128
+    summed as above, halves (the first a multiple of 8 long) added. Written as a loop over
+    an explicit stack (a recursive function does not load from numba's cache) kept in pw,
+    the 4 rows wk[W_PW:W_PW + 4] (nothing allocated per call; they are n > 128 long where
+    used, the stack at most log2(n) deep): pending ranges' start, length and stage (0, 1,
+    2, as floats: exact), and the partial sums."""
     if n <= 128:
-        return _block_sum(a, start, n, stride)
-    s0 = np.empty(64, np.int64)       # pending ranges: start, length, stage (0, 1, 2)
-    sn = np.empty(64, np.int64)
-    sg = np.empty(64, np.int64)
-    vals = np.empty(64)
+        return _block_sum(a, 0, n, 1)
+    s0, sn, sg, vals = pw[0], pw[1], pw[2], pw[3]
     top, nv = 1, 0
-    s0[0], sn[0], sg[0] = start, n, 0
+    s0[0], sn[0], sg[0] = 0.0, n, 0.0
     while top:
         i = top - 1
-        m = sn[i]
+        m = int(sn[i])
         if m <= 128:
-            vals[nv] = _block_sum(a, s0[i], m, stride)
+            vals[nv] = _block_sum(a, int(s0[i]), m, 1)
             nv += 1
             top -= 1
             continue
         n2 = m // 2
         n2 -= n2 % 8
         if sg[i] == 0:
-            sg[i] = 1
-            s0[top], sn[top], sg[top] = s0[i], n2, 0
+            sg[i] = 1.0
+            s0[top], sn[top], sg[top] = s0[i], n2, 0.0
             top += 1
         elif sg[i] == 1:
-            sg[i] = 2
-            s0[top], sn[top], sg[top] = s0[i] + n2 * stride, m - n2, 0
+            sg[i] = 2.0
+            s0[top], sn[top], sg[top] = s0[i] + n2, m - n2, 0.0
             top += 1
         else:
             nv -= 1
@@ -957,30 +957,33 @@ def _substep(par, geo, st, wk, lu, rhs, piv, h):
             wk[o + 3, k] = ut_s[k]
         wk[o + 4, k] = g if _multiplier(new[k]) else 0.0
         wk[o + 5, k] = g
-    F_x = -_pairwise(wk[W_FX], 0, n, 1)
+    F_x = -_pairwise(wk[W_FX], n, wk[W_PW:W_PW + 4])
     return F_x, jammed, True
 
 
 @njit()
 def advance(par, geo, st, wk, lu, rhs, piv, dt):
     """solvers/implicit.advance in place on st: equal sub-steps no longer than
-    max_substep, each halved up to SPLIT_MAX times where it cannot be solved (an
-    explicit stack in place of the reference's recursion: the same order of halves).
-    Returns 0, or 1 when a sub-step failed after SPLIT_MAX halvings: st is then partly
-    advanced (the caller keeps the state it started from) and wk[W_TMP, :2] holds the
-    failed sub-step's size and start time."""
+    max_substep, each halved up to SPLIT_MAX times where it cannot be solved, the halves
+    in the reference's (recursive) order. Returns 0, or 1 when a sub-step failed after
+    SPLIT_MAX halvings: st is then partly advanced (the caller keeps the state it started
+    from) and wk[W_TMP, :2] holds the failed sub-step's size and start time.
+
+    The reference's recursion as a loop with nothing allocated (native_step runs it
+    without Python, where an allocation failure could not be reported): a failed half at
+    depth d leaves its second half pending at depth d + 1 and runs the first; pending
+    halves are taken deepest first, and there is at most one per depth, so a bit mask of
+    the depths is the whole stack."""
     n = int(par[P_N])
     k = max(1, int(math.ceil(dt / par[P_MAXSUB] - 1e-9)))
     h = dt / k
     t_end = st[S_T] + dt
-    stack_h = np.empty(SPLIT_MAX + 2)            # pending halves: at most one per depth, + 1
-    stack_d = np.empty(SPLIT_MAX + 2, np.int64)
     for _ in range(k):
-        stack_h[0], stack_d[0] = h, 0
-        top = 1
-        while top:
-            top -= 1
-            hh, d = stack_h[top], stack_d[top]
+        d, pending = 0, 0
+        while True:
+            hh = h
+            for _ in range(d):          # h / 2^d as the reference halves it
+                hh = hh / 2
             F_x, jammed, ok = _substep(par, geo, st, wk, lu, rhs, piv, hh)
             if ok:
                 st[S_T] += hh
@@ -991,13 +994,18 @@ def advance(par, geo, st, wk, lu, rhs, piv, dt):
                 for b in range(6):
                     for i in range(n):
                         st[S_HEAD + b * n + i] = wk[W_ST2 + b, i]
+                if pending == 0:
+                    break
+                d = SPLIT_MAX
+                while not (pending >> d) & 1:
+                    d -= 1
+                pending &= ~(1 << d)
             elif d >= SPLIT_MAX:
                 wk[W_TMP, 0], wk[W_TMP, 1] = hh, st[S_T]   # for the error message
                 return 1
             else:
-                stack_h[top], stack_d[top] = hh / 2, d + 1
-                stack_h[top + 1], stack_d[top + 1] = hh / 2, d + 1
-                top += 2
+                d += 1
+                pending |= 1 << d
     st[S_T] = t_end
     return 0
 
@@ -1045,8 +1053,8 @@ def _put_outputs(par, geo, st, wk, out):
     out[O_TIME] = st[S_T]
     out[O_TIPX], out[O_TIPY], out[O_TIPA] = wk[W_PX, n - 1], wk[W_PY, n - 1], wk[W_PHI, n - 1]
     out[O_PX], out[O_PFX] = st[S_XB], st[S_FX]
-    out[O_FN] = _pairwise(wk[W_F], 0, n, 1)
-    out[O_FT] = _pairwise(gt, 0, n, 1)
+    out[O_FN] = _pairwise(wk[W_F], n, wk[W_PW:W_PW + 4])
+    out[O_FT] = _pairwise(gt, n, wk[W_PW:W_PW + 4])
     out[O_COUNT] = count
     out[O_MAXPEN] = np.nan if nan else max(pen, 0.0)
     out[O_JAM] = st[S_JAM]
@@ -1148,7 +1156,8 @@ def native_step(ctx, dt, inputs_changed):
     Returns 0: stepped (st, out and par's inputs updated). 1: not taken, with st, par and
     out exactly as at the call, for Python's path to take it (and raise or warn there):
     dt not a finite number > 0, inputs refused, the step failed (SolverError there), or
-    out's vessel.beyond_end would go from 0 to > 0 (the face warns about it). Never raises.
+    out's vessel.beyond_end would go from 0 to > 0 (the face warns about it). Never raises
+    (numpy's error model; nothing on its path allocates).
     """
     par = carray(_f8_ptr(ctx[C_PAR]), (ctx[C_PAR + 1],))
     geo = carray(_f8_ptr(ctx[C_GEO]), (ctx[C_GEO + 1],))
