@@ -449,8 +449,9 @@ def main(argv=None):
     th = threads(cases[tn if tn in cases else ns[0]], 200 if tn <= 200 else 20)
     lines += ["", f"## Two instances, n = {tn}: one thread stepping both vs two threads (wall s)", "",
               "The kernel releases the GIL while it computes; the Python around it (State and dict "
-              "conversion, and in an FMU the face and pythonfmu's layer) holds it, so all instances in a "
-              "process still share one GIL.", "",
+              "conversion, and in an FMU on its Python path the face) holds it: that much of every step is "
+              "serialized over all instances in a process (an FMU's native steps run no Python: "
+              "benchmarks/fmu_overhead.md).", "",
               "| path | one thread | two threads | speed-up |", "|---|---|---|---|"]
     for name, (ser, par) in th.items():
         lines.append(f"| {name} | {ser:.3f} | {par:.3f} | {ser / par:.2f} |")
