@@ -605,9 +605,10 @@ def build_fmu(n: int, out_dir: Path) -> Path:
     return out
 
 
-def fmu_convergence(variant="line, EI", ns=NS, build_dir=Path("build")) -> dict:
+def fmu_convergence(variant="line, EI", ns=NS, build_dir=Path("build"), fmu_for=None) -> dict:
     """check_convergence_n through FMUs built per n (fmpy, 1 ms communication step),
-    and the FMU's end values against the library's (relative)."""
+    and the FMU's end values against the library's (relative). fmu_for(n): an FMU with n
+    links already built (the tests' session builds); default: build_fmu into build_dir."""
     import tempfile
 
     from . import simulate
@@ -621,7 +622,8 @@ def fmu_convergence(variant="line, EI", ns=NS, build_dir=Path("build")) -> dict:
                    "inputs": {"time": [0.0, 0.4], "v_proximal": [v, v]}, "stop_time": 0.4,
                    "output_interval": 1e-3, "outputs": ["tip.y", "proximal.F_x"],
                    "csv": str(Path(tmp) / f"n{n}.csv")}
-            rep = simulate.simulate(build_fmu(n, build_dir), [job], 1, progress=False)[job["name"]]
+            fmu = fmu_for(n) if fmu_for else build_fmu(n, build_dir)
+            rep = simulate.simulate(fmu, [job], 1, progress=False)[job["name"]]
             if not rep["ok"]:
                 raise simulate.SimulationError(f"n = {n}: {rep['error']}")
             res = simulate.read_result(rep["csv"])

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from fmu_util import built_fmu
 from harness import validation as V
 
 slow = pytest.mark.slow   # library runs of seconds each (no FMU)
@@ -158,14 +159,14 @@ def test_paper_chain_does_not_converge_in_n():
 
 
 @pytest.mark.fmu
-def test_line_contact_and_beam_stiffness_converge_through_the_fmu(tmp_path):
+def test_line_contact_and_beam_stiffness_converge_through_the_fmu():
     # ET 15 deg, 0.4 s, 2 mm at n = 20..160, at the paper's kink and with a 1 mm fillet:
     # tip.y and the time-mean of proximal.F_x meet issue 13's criterion; F_x at 0.4 s
     # agrees to 1e-4 over n: its differences are a ripple in time (docs/validation.md 8)
     # whose amplitude shrinks faster than the criterion asks, at the kink with the
     # period l/v of the coarser chain
     for v in ("line, EI", "line, EI, 1 mm fillet"):
-        c = V.fmu_convergence(v, build_dir=tmp_path)
+        c = V.fmu_convergence(v, fmu_for=built_fmu)
         for q, ratio, from_limit, ok in V.done_when(c, ("tip_y", "F_x_mean")):
             assert ok, (v, q, ratio, from_limit)
         F = c["F_x"]["values"]
@@ -185,6 +186,6 @@ def test_line_contact_and_beam_stiffness_converge_through_the_fmu(tmp_path):
 @pytest.mark.fmu
 @pytest.mark.xfail(strict=True, reason="issue 13's criterion on proximal.F_x at 0.4 s does not "
                    "hold as written at the paper's kink (docs/validation.md section 8)")
-def test_line_contact_and_beam_stiffness_meet_the_issue_criterion_at_the_kink(tmp_path):
-    c = V.fmu_convergence("line, EI", build_dir=tmp_path)
+def test_line_contact_and_beam_stiffness_meet_the_issue_criterion_at_the_kink():
+    c = V.fmu_convergence("line, EI", fmu_for=built_fmu)
     assert all(ok for *_, ok in V.done_when(c))
