@@ -33,6 +33,13 @@ def instance(name, native):
         cls.do_step, cls._counted = counted, True
     return s
 
+def stepped(s, t, steps):
+    """steps 1 ms steps from t, each OK: the time after"""
+    for _ in range(steps):
+        assert s.step(t, 1e-3) == 0, s.log
+        t += 1e-3
+    return t
+
 OUT = None
 def outputs(s):
     global OUT
@@ -85,10 +92,7 @@ def test_refusals_go_through_python_with_their_message(fmu):
 out = {}
 for name, native in (("native", True), ("python", False)):
     s = instance(name, native)
-    t = 0.0
-    for _ in range(20):
-        assert s.step(t, 1e-3) == 0
-        t += 1e-3
+    t = stepped(s, 0.0, 20)
     before = outputs(s)
     log = []
     for bad in ({"v_proximal": float("nan")}, {"vessel.mu_d0": 0.9, "vessel.mu_s0": 0.5}):

@@ -21,17 +21,12 @@ def test_values_set_after_native_steps_reach_the_python_path(fmu):
 out = {}
 for name, native in (("native", True), ("python", False)):
     s = instance(name, native)
-    t = 0.0
-    for _ in range(5):
-        assert s.step(t, 1e-3) == 0
-        t += 1e-3
+    t = stepped(s, 0.0, 5)
     s.log.clear()
     s.set({"vessel.mu_d0": 0.9, "vessel.mu_s0": 0.5})
     refusal = [s.step(t, 1e-3), [m for lv, m in s.log if lv >= 3]]
     s.set({"vessel.mu_d0": START["vessel.mu_d0"], "vessel.mu_s0": START["vessel.mu_s0"]})
-    for _ in range(5):
-        assert s.step(t, 1e-3) == 0
-        t += 1e-3
+    t = stepped(s, t, 5)
     s.set({"v_proximal": 3e-3})
     s.fmu.getFMUstate()
     rows = []
@@ -42,9 +37,7 @@ for name, native in (("native", True), ("python", False)):
     # (c) a state restored after native steps at another input, the input set back first
     saved, t0 = s.fmu.getFMUstate(), t
     s.set({"v_proximal": 1e-3})
-    for _ in range(3):
-        assert s.step(t, 1e-3) == 0
-        t += 1e-3
+    t = stepped(s, t, 3)
     s.set({"v_proximal": 3e-3})
     s.fmu.setFMUstate(saved)
     t = t0
@@ -73,10 +66,7 @@ from fmpy.fmi2 import fmi2LastSuccessfulTime
 out = {}
 for name, native in (("native", True), ("python", False)):
     s = instance(name, native)
-    t = 0.0
-    for _ in range(3):
-        assert s.step(t, 1e-3) == 0
-        t += 1e-3
+    t = stepped(s, 0.0, 3)
     t += 0.5e-3
     rows = []
     for _ in range(3):
