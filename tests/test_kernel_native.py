@@ -207,7 +207,7 @@ def failing_half_way():
     ds = probe.wk[k.W_S, -1] - s_tip
     assert ds > 0
     geo = a.geo
-    o = 6 + 5 * int(geo[0]) + 7 * int(geo[1])      # the radius table (compiled.pack_geometry)
+    o = 6 + k.SEG_W * int(geo[0]) + 7 * int(geo[1])    # the radius table (compiled.pack_geometry)
     m = int(geo[2])
     for st in (a, b, probe):
         g = st.geo

@@ -43,7 +43,13 @@ def unsupported(p: Params):
 
 def pack_geometry(model):
     cl = model.centerline
-    seg = np.column_stack((cl.seg_a, cl.seg_d, cl.seg_s0)) if cl.seg_s0.size else np.zeros((0, 5))
+    # each segment's |d|^2, |d| and unit tangent d / |d| (implicit._frame's constants),
+    # with the operations the kernel would do per point: the same bits
+    d = cl.seg_d
+    L2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
+    L1 = np.sqrt(L2)
+    seg = (np.column_stack((cl.seg_a, d, cl.seg_s0, L2, L1, d[:, 0] / L1, d[:, 1] / L1)) if cl.seg_s0.size
+           else np.zeros((0, k.SEG_W)))
     arc = (np.column_stack((cl.arc_c, cl.arc_r, cl.arc_a0, cl.arc_sweep, cl.arc_s0, cl.arc_sl))
            if cl.arc_r.size else np.zeros((0, 7)))
     return np.concatenate(([seg.shape[0], arc.shape[0], cl.radius_s.size, cl.s_lo, cl.s_hi, model.p.n_links],

@@ -68,6 +68,7 @@ S_Q, S_QD, S_MODE, S_UT, S_LAM, S_G = range(6)          # blocks of n after the 
 W_ST2 = W_PW + 4     # W_PW..: _pairwise's stack (4 rows, used where n > 128)
 W_ROWS = W_ST2 + 6   # W_ST2.. : the trial state of a sub-step (q, qd, mode, u_t, lam, g)
 KL = KU = 6
+SEG_W = 9               # a packed segment's entries (_geometry)
 
 
 @njit()
@@ -190,7 +191,7 @@ def _geometry(geo):
     the modelled arclength range (s_lo, s_hi)."""
     ms, ma, nr, n = int(geo[0]), int(geo[1]), int(geo[2]), int(geo[5])
     o = 6
-    seg = geo[o:o + 5 * ms].reshape((ms, 5)); o += 5 * ms      # ax, ay, dx, dy, s0
+    seg = geo[o:o + SEG_W * ms].reshape((ms, SEG_W)); o += SEG_W * ms  # ax, ay, dx, dy, s0, L2, L1, tx, ty
     arc = geo[o:o + 7 * ma].reshape((ma, 7)); o += 7 * ma      # cx, cy, r, a0, sweep, s0, s per rad
     rs = geo[o:o + nr]; o += nr
     rR = geo[o:o + nr]; o += nr
@@ -237,28 +238,29 @@ def _frame(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
     if ms:
         kbest = -1
         bd = np.inf
-        ax = ay = dx = dy = L2 = L1 = traw = tau = side = 0.0
+        ax = ay = dx = dy = traw = tau = side = 0.0
         for m in range(ms):
             ax_, ay_, dx_, dy_ = seg[m, 0], seg[m, 1], seg[m, 2], seg[m, 3]
-            L2_ = dx_ * dx_ + dy_ * dy_
             rx_, ry_ = Px - ax_, Py - ay_
-            traw_ = (rx_ * dx_ + ry_ * dy_) / L2_
+            traw_ = (rx_ * dx_ + ry_ * dy_) / seg[m, 5]
             tau_ = min(max(traw_, -np.inf if m == 0 else 0.0), np.inf if m == ms - 1 else 1.0)
-            L1_ = side_ = 0.0
+            side_ = 0.0
             if traw_ == tau_:
-                L1_ = math.sqrt(L2_)
-                side_ = (ry_ * dx_ - rx_ * dy_) / L1_
+                side_ = (ry_ * dx_ - rx_ * dy_) / seg[m, 6]
                 d = abs(side_)
             else:
-                d = math.hypot(Px - (ax_ + tau_ * dx_), Py - (ay_ + tau_ * dy_))
+                ex, ey = Px - (ax_ + tau_ * dx_), Py - (ay_ + tau_ * dy_)
+                if kbest >= 0 and max(abs(ex), abs(ey)) >= bd:
+                    # hypot(ex, ey) >= max(|ex|, |ey|) (rounded faithfully): not nearer than
+                    # the nearest so far, so not chosen; hypot is not needed for that
+                    continue
+                d = math.hypot(ex, ey)
             if d < bd or kbest < 0:
                 bd, kbest = d, m
-                ax, ay, dx, dy, L2, L1, traw, tau, side = ax_, ay_, dx_, dy_, L2_, L1_, traw_, tau_, side_
+                ax, ay, dx, dy, traw, tau, side = ax_, ay_, dx_, dy_, traw_, tau_, side_
         m = kbest
         best = bd
-        if traw != tau:
-            L1 = math.sqrt(L2)
-        tx, ty = dx / L1, dy / L1
+        L1, tx, ty = seg[m, 6], seg[m, 7], seg[m, 8]
         if traw == tau:
             cx, cy = Px - side * (-ty), Py - side * tx     # -ty = -dy / L1 exactly
         else:
