@@ -170,7 +170,7 @@ def main(argv=None):
     lines = ["# Cold start: extract, instantiate, initialize, first 1 ms step (fresh process)", "",
              f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python "
              f"{platform.python_version()}. Load average (1, 5, 15 min): {load0} at the start, {load()} at "
-             "the end — shared with other sessions (three agents today): wall times include waiting for a core.", "",
+             "the end — shared with other sessions: wall times include waiting for a core.", "",
              f"`python benchmarks/cold_start.py --repeat {a.repeat}` — n = 20. "
              + "The FMU as build_fmu.py builds it ships the kernel's cache (resources/numba_cache_<tag>); "
              "\"no scipy\": the same FMU in a child where scipy cannot be imported (a meta-path finder), as in a "

@@ -302,7 +302,7 @@ def main(argv=None):
     lines = ["# FMU step cost through fmpy: numpy reference, compiled kernel, no-op floor", "",
              f"Machine: {machine()}.",
              f"Load average (1, 5, 15 min): {load0} at the start, {load()} at the end — this 2-core machine is "
-             "shared with other sessions (three agents today): absolute times are inflated and noisy, the "
+             "shared with other sessions: absolute times are inflated and noisy, the "
              "ratios are measured side by side (alternated child processes).", "",
              f"`python benchmarks/fmu_overhead.py --rounds {rounds}"
              + (f" --ns {a.ns}" if a.ns else "") + (f" --window {a.window}" if a.window else "") + "` — setReal(v_proximal) + doStep(1 ms) + "
