@@ -127,8 +127,11 @@ def _solve(model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h):
     for _ in range(NEWTON_MAX):
         R, ev, _, matrix = residual(model, u, x_b1, P_old, q_old, phi, mode, lam, u_t, h)
         mult = ev.mult
-        # static constraints |f_n| v_t + lam v_n are forces x displacement: per |f_n| they are m
-        c_len = np.abs(ev.c[mult]) / np.where(ev.dcl[mult] != 0, ev.f[mult], 1.0)
+        # static constraints |f_n| v_t + lam v_n are forces x displacement: per |f_n| they are m;
+        # with |f_n| = 0 (K_v = 0) there is no length: inf or NaN, i.e. not converged (the kernel's
+        # rule too), which is expected, not worth a RuntimeWarning
+        with np.errstate(divide="ignore", invalid="ignore"):
+            c_len = np.abs(ev.c[mult]) / np.where(ev.dcl[mult] != 0, ev.f[mult], 1.0)
         if np.all(np.abs(R) <= TOL_R * kbar) and np.all(c_len <= friction.EPS_DP):
             return phi, lam, ev
         rhs = np.zeros(6 * phi.size)
