@@ -37,7 +37,8 @@ EXTRA_OF_MODULE = {"matplotlib": "plots", "PIL": "plots", "libcosimpy": "cosim",
 # exception classes meaning "bad input" (exit 2) and "a run failed" (exit 1), by module:
 # looked up only in modules that the command imported, so that this one imports nothing
 USER_ERRORS = {"harness.scenario": ["ScenarioError"], "harness.sweep.spec": ["SweepError"],
-               "harness.simulate": ["SimulationError"], "harness.trials": ["TrialDataError"]}
+               "harness.simulate": ["SimulationError"], "harness.trials": ["TrialDataError"],
+               "harness.vessels": ["VesselImportError"]}
 RUN_ERRORS = {"harness.cosim.engines": ["EngineFailed"], "harness.child": ["ChildFailed"]}
 
 
@@ -454,6 +455,59 @@ def cmd_sweep(a) -> int:
     return EXIT_FAILED if summary["failed"] else EXIT_OK
 
 
+# ---- vessel --------------------------------------------------------------------------------
+def _args_vessel(p) -> None:
+    from .vessels import DEFAULT_SPACING, R_C_DEFAULT, SYNTHETIC, UNITS
+
+    p.add_argument("action", choices=["import", "synthetic"],
+                   help="import FILE (.vtp, .dat, .pth, or an x, y, z[, r] table) as a vessel CSV; "
+                        f"synthetic: write the synthetic vessels ({', '.join(SYNTHETIC)}) into --out")
+    p.add_argument("file", nargs="?", type=Path, help="the centerline file (import)")
+    p.add_argument("--out", type=Path, required=True,
+                   help="the CSV to write (import; a JSON and a PNG/SVG picture beside it), or the "
+                        "folder (synthetic)")
+    p.add_argument("--unit", choices=sorted(UNITS), help="the file's length unit (default: the "
+                   "format's: .vtp/.dat mm, .pth cm, a table m or its header's _mm/_cm)")
+    p.add_argument("--spacing", type=float, default=DEFAULT_SPACING, metavar="M",
+                   help=f"resampling step along the centerline, m (default {DEFAULT_SPACING})")
+    p.add_argument("--reverse", action="store_true", help="enter from the file's last point")
+    p.add_argument("--lead-in", type=float, default=0.0, metavar="M",
+                   help="a straight entry of this length (m) before the first point")
+    p.add_argument("--centerline", type=int, default=0, metavar="I",
+                   help="which centerline of a VMTK file with several (default 0)")
+    p.add_argument("--radius", type=float, metavar="R",
+                   help="a constant radius in the file's unit (a .pth has none)")
+    p.add_argument("--ctgr", type=Path, metavar="FILE", help="SimVascular contours (.ctgr) "
+                   "giving a .pth path its radius")
+    p.add_argument("--catheter-radius", type=float, default=R_C_DEFAULT, metavar="M",
+                   help=f"refuse radii below this, m (default {R_C_DEFAULT}, catheter.R_c)")
+    p.add_argument("--force", action="store_true", help="write even if a check fails")
+    p.add_argument("--no-picture", action="store_true", help="no picture (no matplotlib needed)")
+
+
+def cmd_vessel(a) -> int:
+    from . import vessels
+
+    if not a.no_picture:
+        _need("matplotlib")
+    if a.action == "synthetic":
+        for name in vessels.SYNTHETIC:
+            files, warns = vessels.synthetic(name, a.out, a.spacing, not a.no_picture)
+            print(f"wrote {', '.join(map(str, files))}")
+            for w in warns:
+                print(f"warning: {name}: {w}", file=sys.stderr)
+        return EXIT_OK
+    if a.file is None:
+        raise UsageError("vessel import: give the FILE to import")
+    files, warns = vessels.import_file(a.file, a.out, a.unit, a.spacing, a.reverse, a.lead_in,
+                                       a.centerline, a.radius, a.ctgr, a.catheter_radius,
+                                       a.force, not a.no_picture)
+    for w in warns:
+        print(f"warning: {w}", file=sys.stderr)
+    print(f"wrote {', '.join(map(str, files))}")
+    return EXIT_OK
+
+
 # ---- the table -----------------------------------------------------------------------------
 # name: (help, extra needed beyond the base install or None, add arguments, run)
 COMMANDS = {
@@ -481,6 +535,9 @@ COMMANDS = {
                     _args_reliability, cmd_reliability),
     "sweep": ("parameter sweep / sensitivity study of the FMU on dask", "sweep", _args_sweep,
               cmd_sweep),
+    "vessel": ("import a vessel centerline (VMTK .vtp/.dat, SimVascular .pth, a table) as the "
+               "vessel CSV of the 3D FMU, or write the synthetic 3D vessels", None, _args_vessel,
+               cmd_vessel),
 }
 
 DESCRIPTION = ("CatheterVessel: a catheter-vessel contact and friction FMU (FMI 2.0 "
