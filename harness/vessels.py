@@ -134,8 +134,12 @@ def read_vmtk_dat(path, centerline=0) -> Path3D:
     ir = next((col[n.lower()] for n in RADIUS_NAMES if n.lower() in col), None)
     data = {n: a[:, i] for n, i in col.items()}
     ids = data.get("centerlineids")
+    if ids is None:
+        # the centerlines one after the other, without ids: a new one where the points jump
+        step = np.linalg.norm(np.diff(a[:, xyz], axis=0), axis=1)
+        ids = np.r_[0, np.cumsum(step > 10 * np.median(step))]
     return _from_arrays(a[:, xyz], None if ir is None else a[:, ir], data.get("blanking"),
-                        None if ids is None else _runs(ids), centerline, path)
+                        _runs(ids), centerline, path)
 
 
 def _runs(ids):

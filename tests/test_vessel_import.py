@@ -45,9 +45,27 @@ def test_vmtk_dat_with_several_centerlines(tmp_path):
     p = V.read(f, centerline=1)
     np.testing.assert_allclose(p.points, b)
     assert p.unit == "mm" and np.all(p.radius == 1.5) and len(p.others) == 1
+    # without CenterlineIds (VMTK's plain pointdata writer): split where the points jump
+    f.write_text("X Y Z MaximumInscribedSphereRadius\n" + "\n".join(f"{x} {y} {z} 2.0" for x, y, z in
+                                                                      np.vstack((a, b + 100))) + "\n")
+    np.testing.assert_allclose(V.read(f, centerline=1).points, b + 100)
+    np.testing.assert_allclose(V.read(f).points, a)
     f.write_text("X Y Z\n0 0 0\n1 2\n")
     with pytest.raises(V.VesselImportError, match="3 names"):
         V.read(f)
+
+
+def test_vtp_refusals_name_the_problem(tmp_path):
+    text = (DATA / "binary_zlib.vtp").read_text()
+    f = tmp_path / "x.vtp"
+    f.write_text(text.replace("vtkZLibDataCompressor", "vtkLZ4DataCompressor"))
+    with pytest.raises(V.VesselImportError, match="LZ4.*only zlib"):
+        V.read(f)
+    f.write_text(text.replace('type="PolyData"', 'type="UnstructuredGrid"', 1))
+    with pytest.raises(V.VesselImportError, match="not PolyData"):
+        V.read(f)
+    with pytest.raises(V.VesselImportError, match="centerline 2 of 2"):
+        V.read(DATA / "ascii.vtp", centerline=2)
 
 
 PTH = """<?xml version="1.0" encoding="UTF-8" ?>

@@ -137,26 +137,22 @@ def polyline(points, fillet_radius=0.0, radius_table=(), R_v=math.nan):
     if fillet_radius > 0 and np.any(np.pi - turn < 1e-9):
         raise ModelError("vessel.polyline", int(np.argmax(turn)) + 1, "a corner reverses the path: "
                          "it cannot be rounded")
-    tan_len = fillet_radius * np.tan(turn / 2)
-    room = L - np.concatenate(([0.0], tan_len)) - np.concatenate((tan_len, [0.0]))
-    if fillet_radius > 0 and np.any(room < 0):
-        i = int(np.argmin(room))
+    d_t = fillet_radius * np.tan(turn / 2) if fillet_radius > 0 else np.zeros(turn.size)
+    over = np.flatnonzero(np.r_[0.0, d_t] + np.r_[d_t, 0.0] > L)     # a segment's two corners
+    if over.size:
         raise ModelError("vessel.fillet_radius", fillet_radius, f"the rounded corners overlap on "
-                         f"segment {i + 1} of the polyline ({L[i]:.6g} m long): use a smaller radius")
-    start = P[0] - FAR * e[0]
-    pieces = []
-    for i in range(len(P) - 2):
-        if fillet_radius == 0 or turn[i] == 0:
-            pieces.append(("seg", start, P[i + 1]))
-            start = P[i + 1]
-            continue
-        w = e[i + 1] - cosT[i] * e[i]                      # in the corner's plane, towards the turn
-        w /= np.linalg.norm(w)
-        t_in = P[i + 1] - tan_len[i] * e[i]
-        pieces.append(("seg", start, t_in))
-        pieces.append(("arc", t_in + fillet_radius * w, fillet_radius, -w, e[i], float(turn[i]),
-                       2 * tan_len[i]))
-        start = P[i + 1] + tan_len[i] * e[i + 1]
+                         f"segment {over[0] + 1} of the polyline ({L[over[0]]:.6g} m long): use a "
+                         "smaller radius")
+    pieces, start = [], P[0] - FAR * e[0]
+    for i, V in enumerate(P[1:-1]):
+        t_in = V - d_t[i] * e[i]
+        if np.any(t_in != start):                          # (not used up by two fillets)
+            pieces.append(("seg", start, t_in))
+        if d_t[i] > 0:
+            w = e[i + 1] - cosT[i] * e[i]                  # in the corner's plane, towards the turn
+            w /= np.linalg.norm(w)
+            pieces.append(("arc", t_in + fillet_radius * w, fillet_radius, -w, e[i], float(turn[i]), 2 * d_t[i]))
+        start = V + d_t[i] * e[i + 1]
     pieces.append(("seg", start, P[-1] + FAR * e[-1]))
     return pack(pieces, radius_table, R_v, -FAR, (0.0, float(L.sum())))
 
