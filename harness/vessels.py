@@ -90,8 +90,10 @@ def read(path, unit=None, centerline=0, radius=None, ctgr=None) -> Path3D:
 
 def read_table(path) -> Path3D:
     """A plain table: x, y, z[, r] per row, separated by commas, semicolons, tabs or
-    spaces, an optional header line (names ending in _m, _mm, _cm set the unit); m."""
-    rows, unit = [], DEFAULT_UNIT.get(Path(path).suffix.lower(), "m")
+    spaces; m. An optional header line names the columns (x..., y..., z..., r... or
+    R_v...; without a z column z = 0, so the vessel CSVs read too), and names ending in
+    _m, _mm, _cm, _um set the unit."""
+    rows, names, unit = [], None, DEFAULT_UNIT.get(Path(path).suffix.lower(), "m")
     for i, line in enumerate(Path(path).read_text().splitlines()):
         tok = [t for t in re.split(r"[,;\s]+", line.strip()) if t]
         if not tok or tok[0].startswith("#"):
@@ -99,14 +101,26 @@ def read_table(path) -> Path3D:
         try:
             rows.append([float(t) for t in tok])
         except ValueError:
-            if rows:
+            if rows or names:
                 raise VesselImportError(f"{path}: line {i + 1} is not numbers: {line!r}") from None
-            m = re.search(r"_(m|mm|cm|um)$", tok[0])
+            names = [t.lower() for t in tok]
+            m = re.search(r"_(m|mm|cm|um)$", names[0])
             unit = m.group(1) if m else unit
-    if not rows or len({len(r) for r in rows}) != 1 or len(rows[0]) not in (3, 4):
-        raise VesselImportError(f"{path}: needs rows of 3 (x, y, z) or 4 (x, y, z, r) numbers")
+    if not rows or len({len(r) for r in rows}) != 1:
+        raise VesselImportError(f"{path}: no rows, or rows of different lengths")
     a = np.array(rows)
-    return Path3D(a[:, :3], a[:, 3] if a.shape[1] == 4 else None, unit)
+    if names is None:
+        if a.shape[1] not in (3, 4):
+            raise VesselImportError(f"{path}: needs rows of 3 (x, y, z) or 4 (x, y, z, r) numbers")
+        return Path3D(a[:, :3], a[:, 3] if a.shape[1] == 4 else None, unit)
+    if len(names) != a.shape[1]:
+        raise VesselImportError(f"{path}: {len(names)} names in the header, rows of {a.shape[1]} numbers")
+    col = lambda *first: next((i for i, n in enumerate(names) if n[0] in first), None)
+    ix, iy, iz, ir = col("x"), col("y"), col("z"), col("r")
+    if ix is None or iy is None:
+        raise VesselImportError(f"{path}: no x and y columns in the header {names}")
+    z = a[:, iz] if iz is not None else np.zeros(len(a))
+    return Path3D(np.column_stack((a[:, ix], a[:, iy], z)), None if ir is None else a[:, ir], unit)
 
 
 def read_vmtk_dat(path, centerline=0) -> Path3D:

@@ -150,10 +150,12 @@ def test_table_units_header_and_override(tmp_path):
     p = V.read(g)
     assert p.unit == "m" and p.radius is None
     g.write_text("0 0 0\n1 0\n")
-    with pytest.raises(V.VesselImportError, match="rows of 3"):
+    with pytest.raises(V.VesselImportError, match="different lengths"):
         V.read(g)
     with pytest.raises(V.VesselImportError, match="unit"):
         V.read(f, unit="inch")
+    planar = V.read(MODELS / "vessels" / "tortuous.csv")                  # x_m, y_m, R_v_m
+    assert planar.unit == "m" and not planar.points[:, 2].any() and np.all(planar.radius == 6e-4)
 
 
 def test_prepare_is_a_rigid_move_to_the_entry_frame_and_resamples():
