@@ -1,4 +1,4 @@
-"""Vessel centerlines into the CSV the FMUs take (docs/harness.md, "Vessels").
+"""Vessel centerlines into the CSV the FMUs take (docs/harness.md, "vessel").
 
 Readers (pure parsing, no VTK needed) for VMTK centerlines (`.vtp` VTK XML PolyData with
 a `MaximumInscribedSphereRadius` point array; ascii, inline binary and appended data,

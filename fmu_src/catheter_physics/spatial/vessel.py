@@ -1,5 +1,5 @@
 """The 3D vessel: a tube around a spatial centerline, and tracked nearest points
-(docs/model.md §"3D vessel"; the planar vessel is catheter_physics/vessel.py).
+(docs/model.md §3.6; the planar vessel is catheter_physics/vessel.py).
 
 The centerline is a chain of primitives in order of arclength s: straight segments and
 circular arcs, each in its own plane. The first and last segments continue as unbounded
