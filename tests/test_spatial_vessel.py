@@ -200,7 +200,8 @@ def test_taper_slope_and_turning_rate_by_finite_differences(fillet):
 
 
 def test_fillets_make_the_centerline_c1_in_the_plane_of_their_segments():
-    """A filleted 3D polyline: position and tangent continuous at every tangent point, each arc in the plane of its two segments and tangent to both."""
+    """A filleted 3D polyline: position and tangent continuous at every tangent point,
+    each arc in the plane of its two segments and tangent to both."""
     P = helix(n=12)
     geo = v3.polyline(P, 2e-3, R_v=1e-3)
     e = np.diff(P, axis=0)

@@ -219,7 +219,8 @@ def _point(geo, k, a):
     """The centerline point of primitive k at parameter a (length or angle)."""
     r = 1 + k
     if geo[r, C_KIND] == SEG:
-        return geo[r, C_P] + a * geo[r, C_T], geo[r, C_P + 1] + a * geo[r, C_T + 1], geo[r, C_P + 2] + a * geo[r, C_T + 2]
+        return (geo[r, C_P] + a * geo[r, C_T], geo[r, C_P + 1] + a * geo[r, C_T + 1],
+                geo[r, C_P + 2] + a * geo[r, C_T + 2])
     R, c, s = geo[r, C_LR], math.cos(a), math.sin(a)
     return (geo[r, C_P] + R * (c * geo[r, C_T] + s * geo[r, C_V]),
             geo[r, C_P + 1] + R * (c * geo[r, C_T + 1] + s * geo[r, C_V + 1]),
