@@ -151,6 +151,8 @@ def test_hairpin_point_stays_on_its_own_limb():
         o = loc(geo, (x, 0.004, 1e-3), s, 2e-3)
         assert o[v3.L_S] == pytest.approx(0.11 - x, abs=1e-12)
         s = o[v3.L_S]
+    # a window too small to walk there in WALK_MAX windows: the global search's answer
+    assert loc(geo, (0.03, 0.0095, 0.0), 0.0, 1e-6)[v3.L_S] == pytest.approx(0.08, abs=1e-12)
 
 
 def test_tracking_is_continuous_along_a_filleted_helix_tube():
