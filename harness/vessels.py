@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "um": 1e-6}
 DEFAULT_UNIT = {".vtp": "mm", ".dat": "mm", ".pth": "cm", ".csv": "m", ".txt": "m", ".tsv": "m"}
@@ -366,6 +367,8 @@ def prepare(p: Path3D, spacing=DEFAULT_SPACING, reverse=False, lead_in=0.0) -> P
     blank = None if p.blank is None else np.asarray(p.blank, float)
     if P.ndim != 2 or P.shape[1] != 3 or not np.all(np.isfinite(P)):
         raise VesselImportError("the points must be finite (k, 3)")
+    if R is not None and R.shape != (len(P),):
+        raise VesselImportError(f"{R.size} radii for {len(P)} points")
     if R is not None and not np.all(np.isfinite(R) & (R > 0)):
         raise VesselImportError("the radii must be finite and > 0")
     if not spacing > 0:
@@ -430,15 +433,20 @@ def check(p: Path3D, R_c=R_C_DEFAULT, R_v=None):
     R = p.radius if p.radius is not None else np.full(len(P), R_v if R_v else 0.0)
     errors, warns = [], list(p.warnings)
     mm = lambda x: f"{1e3 * x:.1f} mm"
-    # without a radius: two parts of the centerline closer than half its spacing
-    Rs = R if R.any() else np.full(len(P), 0.25 * np.median(np.diff(s)))
-    for i in range(len(P)):
-        d = np.linalg.norm(P[i + 1:] - P[i], axis=1)
-        j = np.flatnonzero((d < Rs[i] + Rs[i + 1:]) & (s[i + 1:] - s[i] > 2 * (Rs[i] + Rs[i + 1:])))
-        if j.size:
-            errors.append(f"self-intersection: the tube at s = {mm(s[i])} overlaps itself at "
-                          f"s = {mm(s[i + 1 + j[0]])} ({mm(d[j[0]])} apart)")
-            break
+    # at the typical step also along long segments; without a radius: two parts of the
+    # centerline closer than half its step
+    step = float(np.median(np.diff(s)))
+    D, Rs = resample(P, R, step)
+    sd = _arclength(D)
+    Rs = Rs if R.any() else np.full(len(D), 0.25 * step)
+    ij = cKDTree(D).query_pairs(2 * Rs.max(), output_type="ndarray").reshape(-1, 2)
+    i, j = ij.min(axis=1), ij.max(axis=1)
+    reach = Rs[i] + Rs[j]
+    hit = (np.linalg.norm(D[i] - D[j], axis=1) < reach) & (sd[j] - sd[i] > 2 * reach)
+    if hit.any():
+        k = np.flatnonzero(hit)[np.argmin(sd[i[hit]])]
+        errors.append(f"self-intersection: the tube at s = {mm(sd[i[k]])} overlaps itself at "
+                      f"s = {mm(sd[j[k]])} ({mm(np.linalg.norm(D[i[k]] - D[j[k]]))} apart)")
     if p.radius is not None and np.any(R < R_c):
         i = int(np.argmin(R))
         errors.append(f"radius {mm(R[i])} at s = {mm(s[i])} is below the catheter radius {mm(R_c)}")
@@ -452,7 +460,7 @@ def check(p: Path3D, R_c=R_C_DEFAULT, R_v=None):
     if p.blank is not None:
         junction |= p.blank
     for o in p.others:                                    # where another centerline leaves this one
-        d = np.min(np.linalg.norm(P[:, None, :] - o[None, :, :], axis=2), axis=1)
+        d = cKDTree(o).query(P)[0]
         near = d < 0.5 * np.maximum(R, 1e-12)
         split = np.flatnonzero(near[:-1] & ~near[1:])
         for k in split:

@@ -194,6 +194,16 @@ def test_checks_name_what_is_wrong():
                               np.full(300, 3.0), "mm"), 5e-4)
     errors, warns = V.check(loop)
     assert any("self-intersection" in e for e in errors) and warns == []
+    # a hairpin whose return limb passes 4 mm from the middle of a long straight entry
+    turn = [(60 + 2 * math.sin(a), 2 - 2 * math.cos(a), 0) for a in np.linspace(0, math.pi, 40)]
+    hairpin = np.vstack(([0, 0, 0], turn, [30, 4, 0.0]))
+    p = V.prepare(V.Path3D(hairpin, np.full(len(hairpin), 2.5), "mm"), 1e-3)
+    assert p.points[1, 0] == pytest.approx(0.06, abs=1e-3) and len(p.points) > 20
+    assert any("self-intersection" in e for e in V.check(p)[0])
+    p.radius = np.full(len(p.points), 1.5e-3)
+    assert V.check(p) == ([], [])
+    with pytest.raises(V.VesselImportError, match="3 radii for 42 points"):
+        V.prepare(V.Path3D(hairpin, np.ones(3), "mm"))
     tight = V.prepare(V.Path3D(np.column_stack((5 * np.sin(a[:60]), 5 * (1 - np.cos(a[:60])), 0 * a[:60])),
                                np.full(60, 6.0), "mm"), 5e-4)
     assert any("curvature radius" in w and "below the vessel radius 6.0 mm" in w for w in V.check(tight)[1])
