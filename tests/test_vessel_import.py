@@ -1,6 +1,7 @@
 """Vessel import (harness/vessels.py): the readers on files written here or by VTK 9.7
-(tests/data/vessel_import/*.vtp, made once by vtkXMLPolyDataWriter in its five modes),
-the rigid move, resampling and checks, the command, and the shipped synthetic vessels."""
+(tests/data/vessel_import/*.vtp, made once by vtkXMLPolyDataWriter in nine modes, see
+its README), the rigid move, resampling and checks, the command, and the shipped
+synthetic vessels."""
 import math
 
 import numpy as np
@@ -11,7 +12,8 @@ from harness import cli, vessels as V
 from harness.paths import MODELS
 
 DATA = __import__("pathlib").Path(__file__).parent / "data" / "vessel_import"
-VTP_MODES = ["ascii", "binary_zlib", "appended_b64_zlib", "appended_raw", "binary_uint64"]
+VTP_MODES = ["ascii", "binary_zlib", "appended_b64_zlib", "appended_raw", "binary_uint64",
+             "appended_b64_raw", "binary_raw32", "appended_raw_zlib64", "big_endian_zlib"]
 
 
 def fixture_lines():
