@@ -379,6 +379,7 @@ def prepare(p: Path3D, spacing=DEFAULT_SPACING, reverse=False, lead_in=0.0) -> P
     order = np.flatnonzero(keep)[::-1 if reverse else 1]
     P, R, blank = P[order], None if R is None else R[order], None if blank is None else blank[order]
     s_in = _arclength(P)
+    input_step = float(np.median(np.diff(s_in)))
     Q, Rq = resample(P, R, spacing)
     bq = None if blank is None else np.interp(_arclength(Q), s_in, blank) > 0.5
     if lead_in > 0:
@@ -402,24 +403,34 @@ def prepare(p: Path3D, spacing=DEFAULT_SPACING, reverse=False, lead_in=0.0) -> P
         X[:, 2] = 0.0                                     # a planar path: z = 0
     out = Path3D(X, Rq, "m", bq, [(o * UNITS[p.unit] - origin) @ Rm.T for o in p.others],
                  dict(p.meta), list(p.warnings))
-    out.meta.update(spacing_m=spacing, reversed=bool(reverse), lead_in_m=lead_in,
+    out.meta.update(spacing_m=spacing, input_step_m=input_step, reversed=bool(reverse), lead_in_m=lead_in,
                     rotation=Rm.tolist(), origin_m=origin.tolist(), points=len(X),
                     length_m=float(_arclength(X)[-1]))
     return out
 
 
 # ---- checks ----------------------------------------------------------------------------
-def curvature_radius(P):
-    """The radius of the circle through each point and its neighbours (inf on a straight
-    run; the ends inf), m."""
+def curvature_radius(P, m=1):
+    """The radius of the circle through each point and the points m before and after it
+    (inf on a straight run and within m of the ends), m."""
     rho = np.full(len(P), np.inf)
-    a, b, c = P[:-2], P[1:-1], P[2:]
+    if len(P) <= 2 * m:
+        return rho
+    a, b, c = P[:-2 * m], P[m:-m], P[2 * m:]
     ab, bc, ca = (np.linalg.norm(b - a, axis=1), np.linalg.norm(c - b, axis=1),
                   np.linalg.norm(a - c, axis=1))
     area2 = np.linalg.norm(np.cross(b - a, c - a), axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        rho[1:-1] = np.where(area2 > 0, ab * bc * ca / (2 * area2), np.inf)
+        rho[m:-m] = np.where(area2 > 0, ab * bc * ca / (2 * area2), np.inf)
     return rho
+
+
+def _arm(p: Path3D):
+    """The curvature stencil's half-width in points: at least the input's median step (a
+    coarse polyline resampled finely has its curvature at its vertices only)."""
+    s = _arclength(p.points)
+    step = float(np.median(np.diff(s)))
+    return max(1, round(p.meta.get("input_step_m", step) / step))
 
 
 def check(p: Path3D, R_c=R_C_DEFAULT, R_v=None):
@@ -450,7 +461,7 @@ def check(p: Path3D, R_c=R_C_DEFAULT, R_v=None):
     if p.radius is not None and np.any(R < R_c):
         i = int(np.argmin(R))
         errors.append(f"radius {mm(R[i])} at s = {mm(s[i])} is below the catheter radius {mm(R_c)}")
-    rho = curvature_radius(P)
+    rho = curvature_radius(P, _arm(p))
     bad = np.flatnonzero(rho < R)
     if bad.size and R.any():
         i = bad[np.argmin(rho[bad] / R[bad])]
@@ -536,7 +547,7 @@ def picture_of(p: Path3D, base, extra=None, svg=True) -> list[Path]:
     every = max(1, len(P) // 12)
     if R is not None:
         ax2.plot(s, R, **plotstyle.series(0, markevery=every), label="R_v")
-    rho = 1e3 * curvature_radius(p.points)
+    rho = 1e3 * curvature_radius(p.points, _arm(p))
     cap = 5 * (R.max() if R is not None else 1.0)
     ax2.plot(s, np.minimum(rho, cap), **plotstyle.series(1, markevery=every),
              label=f"curvature radius (cut at {cap:.3g} mm)")

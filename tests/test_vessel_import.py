@@ -217,6 +217,19 @@ def test_checks_name_what_is_wrong():
     assert ok == []
 
 
+def test_a_coarse_centerline_resampled_finely_keeps_its_curvature():
+    """A circle of radius 20 mm given every 2 mm, resampled at 0.25 mm: the curvature
+    check looks across the input's step (the resampled points bend only at the input's
+    vertices: 3 neighbours there would give ~ 5 mm), so R_v = 8 mm raises no warning."""
+    a = np.arange(0, 1.2, 0.1)
+    P = np.column_stack((20 * np.sin(a), 20 * (1 - np.cos(a)), np.zeros(a.size)))
+    p = V.prepare(V.Path3D(P, np.full(a.size, 8.0), "mm"), 2.5e-4)
+    assert V.check(p) == ([], [])
+    rho = V.curvature_radius(p.points, V._arm(p))
+    np.testing.assert_allclose(rho[np.isfinite(rho)], 0.02, rtol=0.03)
+    assert np.nanmin(V.curvature_radius(p.points)) < 8e-3
+
+
 def test_junctions_are_warned_about():
     for mode in ("binary_zlib", "appended_raw"):
         p = V.prepare(V.read(DATA / f"{mode}.vtp"), 5e-4)
