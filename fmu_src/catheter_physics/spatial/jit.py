@@ -1,0 +1,26 @@
+"""`jit`: the one way the 3D stages are compiled (numba), or run uncompiled.
+
+The 3D step is written once, as plain functions on float64 arrays. Where the planar
+kernel's process-wide choice (kernel.BACKEND: numba importable and not switched off with
+CATHETER_VESSEL_KERNEL=numpy) says numba, each function is numba.njit'ed (nopython,
+numpy's error model, cached on disk); otherwise the same source runs as Python, and the
+fallback is logged once (logger catheter_physics.spatial).
+"""
+import logging
+
+from .. import kernel
+
+log = logging.getLogger("catheter_physics.spatial")
+COMPILED = kernel.BACKEND == "numba"
+if COMPILED:
+    import numba
+else:
+    log.warning("3D physics runs uncompiled (Python): %s", kernel.REASON)
+
+
+def jit(fn):
+    """numba.njit(fn) (nopython, error_model numpy: x/0 is inf as in Python's numpy, not an
+    exception; cache=True), or fn itself where numba does not run."""
+    if not COMPILED:
+        return fn
+    return numba.njit(cache=True, error_model="numpy", nogil=True)(fn)
