@@ -10,9 +10,11 @@ R <- exp(dphi^) R. The right Jacobian's inverse is
 
 so that exp(theta^) exp(eps^) = exp((theta + J_r^-1 eps)^) to first order; on the left
 exp(eps^) exp(theta^) = exp((theta + J_l^-1 eps)^) with J_l^-1(theta) = J_r^-1(theta)^T.
-beta has cancellation near 0 (two terms of 1/t^2 whose difference is 1/12): its series
-is used below SERIES_T, and that of beta'(t)/t (cancellation of order 1/t^4) below
-SERIES_DT.
+beta has cancellation near 0 (two terms of 1/t^2 whose difference is 1/12: the direct
+form's relative error is ~12 eps/t^2), and beta'(t)/t worse (~720 eps/t^4): both are
+taken from their series below SERIES_T = 0.1 rad (design-3d says 1e-4, where the direct
+beta is off by 3e-8 relative and beta'/t by O(1)); the series' first omitted terms are
+below 3e-15 relative there, the direct forms' errors below 3e-13 and 2e-9 above it.
 
 Every function writes into `out` arrays the caller owns (nothing allocated), and is
 compiled by spatial.jit.
@@ -21,8 +23,7 @@ import math
 
 from .jit import jit
 
-SERIES_T = 1e-4    # rad: beta(t) by its series 1/12 + t^2/720 + t^4/30240 below this
-SERIES_DT = 1e-2   # rad: beta'(t)/t by its series below this (direct: error ~ 2e-16/t relative)
+SERIES_T = 0.1    # rad: beta(t) and beta'(t)/t by their series below this (module docstring)
 
 
 @jit
@@ -92,9 +93,9 @@ def quat_matrix(q, R):
 @jit
 def beta(t):
     """beta(t) of J_r^-1 (module docstring), t >= 0 rad."""
-    if t < SERIES_T:
+    if t < SERIES_T:     # from cot x = 1/x - x/3 - x^3/45 - 2x^5/945 - x^7/4725 - 2x^9/93555
         t2 = t * t
-        return 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 / 30240.0)
+        return 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 * (1.0 / 30240.0 + t2 * (1.0 / 1209600.0 + t2 / 47900160.0)))
     h = 0.5 * t
     return 1.0 / (t * t) - math.cos(h) / (2.0 * t * math.sin(h))
 
@@ -103,7 +104,7 @@ def beta(t):
 def dbeta_over_t(t):
     """beta'(t)/t, 1/rad^4 (t >= 0 rad): what d beta/d theta = (beta'/t) theta^T needs."""
     t2 = t * t
-    if t < SERIES_DT:
+    if t < SERIES_T:
         return 1.0 / 360.0 + t2 * (1.0 / 7560.0 + t2 * (1.0 / 201600.0 + t2 / 5987520.0))
     h = 0.5 * t
     sh = math.sin(h)
