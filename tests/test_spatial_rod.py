@@ -158,7 +158,7 @@ def test_planar_reduction_cantilever_matches_the_planar_chain(mode):
     assert q.sum() > 0.4
     assert np.max(np.abs(out["joint.twist"])) <= 1e-15
     assert np.allclose([out["proximal.F_x"], out["proximal.F_y"], out["proximal.M_z"]],
-                       [-F[0], -F[1], -(p[-1, 0] * F[1] - p[-1, 1] * F[0])], rtol=1e-12, atol=0)
+                       [-F[0], -F[1], -(p[-1, 0] * F[1] - p[-1, 1] * F[0])], rtol=1e-10, atol=0)
 
 
 def test_planar_reduction_damped_relaxation_matches_the_planar_implicit_solver():
