@@ -4,7 +4,8 @@ The 3D step is written once, as plain functions on float64 arrays. Where the pla
 kernel's process-wide choice (kernel.BACKEND: numba importable and not switched off with
 CATHETER_VESSEL_KERNEL=numpy) says numba, each function is numba.njit'ed (nopython,
 numpy's error model, cached on disk); otherwise the same source runs as Python, and the
-fallback is logged once (logger catheter_physics.spatial).
+fallback is logged once (logger catheter_physics.spatial: INFO where numpy was asked for,
+WARNING where numba cannot be imported).
 """
 import logging
 
@@ -15,7 +16,8 @@ COMPILED = kernel.BACKEND == "numba"
 if COMPILED:
     import numba
 else:
-    log.warning("3D physics runs uncompiled (Python): %s", kernel.REASON)
+    (log.info if kernel.REASON.startswith(kernel.ENV) else log.warning)(
+        "3D physics runs uncompiled (Python): %s", kernel.REASON)
 
 
 def jit(fn):
