@@ -3,7 +3,7 @@ assembled densely, rotations, and a static solve by load steps."""
 import numpy as np
 
 from catheter_physics import spatial
-from catheter_physics.spatial import chain, rotation, solver
+from catheter_physics.spatial import chain, rotation, solver, vessel
 
 
 def qexp(phi):
@@ -24,21 +24,41 @@ def mat(q):
     return R
 
 
-def assemble(qb, q, Kbar, b, l, F=None, F_tip=(0, 0, 0), M_tip=(0, 0, 0)):
-    """(r (n, 3), the dense Newton matrix (3n, 3n), M (n, 3)) of solver.residual."""
+def dense(A, B, C):
+    """The block-tridiagonal matrix of blocks A, B, C (n, b, b) as a dense (n b, n b)."""
+    n, b = B.shape[0], B.shape[1]
+    T = np.zeros((b * n, b * n))
+    for k in range(n):
+        T[b * k:b * k + b, b * k:b * k + b] = B[k]
+        if k > 0:
+            T[b * k:b * k + b, b * k - b:b * k] = A[k]
+        if k + 1 < n:
+            T[b * k:b * k + b, b * k + b:b * k + 2 * b] = C[k]
+    return T
+
+
+def assemble(qb, q, Kbar, b, l, F=None, F_tip=(0, 0, 0), M_tip=(0, 0, 0), wall=None):
+    """(r (n, 3), the dense Newton matrix (3n, 3n), M (n, 3)) of solver.residual. With a
+    wall = (geo, x_b, R_c, K_v, s_prev, window): the wall's forces at the points, and the
+    Newton matrix of the augmented system (solver.contact_blocks) reduced to the rotation
+    increments (its Schur complement: the total derivative of r)."""
     n = q.shape[0]
     F = np.zeros((n, 3)) if F is None else F
     theta, M, N, d3, r = (np.zeros((n, 3)) for _ in range(5))
     G, A, B, C = (np.zeros((n, 3, 3)) for _ in range(4))
+    if wall is not None:
+        Jf = np.zeros((n, 3, 3))
+        wall = tuple(wall) + (np.zeros(n), Jf, np.zeros(n), np.zeros((n + 1, 3)), np.zeros(vessel.L_SIZE))
     solver.residual(qb, q, Kbar, b, l, F, np.asarray(F_tip, float), np.asarray(M_tip, float), True,
-                    theta, M, G, N, d3, r, A, B, C, np.zeros(4), np.zeros((5, 3, 3)))
-    T = np.zeros((3 * n, 3 * n))
-    for k in range(n):
-        T[3 * k:3 * k + 3, 3 * k:3 * k + 3] = B[k]
-        if k > 0:
-            T[3 * k:3 * k + 3, 3 * k - 3:3 * k] = A[k]
-        if k + 1 < n:
-            T[3 * k:3 * k + 3, 3 * k + 3:3 * k + 6] = C[k]
+                    theta, M, G, N, d3, r, A, B, C, np.zeros(4), np.zeros((5, 3, 3)), wall)
+    if wall is None:
+        return r, dense(A, B, C), M
+    A9, B9, C9, rhs = np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 9))
+    solver.contact_blocks(l, A, B, C, r, d3, Jf, A9, B9, C9, rhs)
+    T9 = dense(A9, B9, C9)
+    ph = np.concatenate([np.arange(9 * k, 9 * k + 3) for k in range(n)])
+    y = np.setdiff1d(np.arange(9 * n), ph)
+    T = T9[np.ix_(ph, ph)] - T9[np.ix_(ph, y)] @ np.linalg.solve(T9[np.ix_(y, y)], T9[np.ix_(y, ph)])
     return r, T, M
 
 

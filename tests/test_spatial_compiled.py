@@ -26,9 +26,19 @@ for k in range(8):
                                   F_ext=(-1e-4, 2e-4 * k, -1e-4), M_ext=(2e-8, 0.0, 1e-8 * k)))
     rod.step(1e-3)
     out = spatial.outputs(rod)
-    rows.append([float(x) for x in rod.state()] + [out["tip.roll"], out["proximal.M_x"], out["energy.joints"]]
+    rows.append([float(x) for x in rod.state()[:3 + 4 * 6]] + [out["tip.roll"], out["proximal.M_x"], out["energy.joints"]]
                 + [float(x) for x in out["joint.twist"]])
-print(json.dumps({"compiled": spatial.jit.COMPILED, "rows": rows}))
+import math
+from catheter_physics.spatial import vessel
+rod = spatial.Rod(spatial.Params(n_links=6, link_length=2e-4, K_c=2e-3, damping=1e-8),
+                  vessel.bend(1.0e-3, math.radians(25), 0.0, 0.5, R_v=5.05e-4))
+wall = []
+for k in range(40):
+    rod.set_inputs(spatial.Inputs(v_proximal=2e-3, omega_proximal=1.0, K_v=3e5))
+    rod.step(1e-3)
+    out = spatial.outputs(rod)
+    wall.append([float(x) for x in rod.q.ravel()] + [out["proximal.F_x"]] + [float(x) for x in out["contact.f_n"]])
+print(json.dumps({"compiled": spatial.jit.COMPILED, "rows": rows, "wall": wall}))
 """
 
 
@@ -56,3 +66,10 @@ def test_compiled_and_uncompiled_runs_agree():
     for col in (28, 29):                                          # proximal.M_x, energy.joints
         assert d[:, col].max() <= 1e-14 * np.abs(a[:, col]).max()
     assert np.ptp(a[:, 27]) > 5e-3 and np.ptp(a[:, 28]) > 0       # the roll and the torque moved
+    # in a vessel (frictionless contact, bend turned by 0.5 rad, spinning)
+    a, b = np.array(py["wall"]), np.array(nb["wall"])
+    d = np.abs(a - b)
+    assert d[:, :24].max() <= 1e-14                                # unit quaternions
+    for col in range(24, a.shape[1]):                             # proximal.F_x, contact.f_n, N
+        assert d[:, col].max() <= 1e-14 * np.abs(a[:, 24:]).max()   # measured 3.5e-15
+    assert np.abs(a[:, 25:]).max() > 0 and np.abs(a[:, 24]).max() > 0

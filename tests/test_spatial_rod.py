@@ -228,7 +228,7 @@ def test_unsolvable_step_raises_and_keeps_the_state():
     before = rod.state()
     with pytest.raises(SolverError, match="did not converge"):
         rod.step(1e-3)
-    assert np.array_equal(rod.state(), before)
+    assert np.array_equal(rod.state(), before, equal_nan=True)
     with pytest.raises(ModelError, match="finite"):
         rod.set_inputs(spatial.Inputs(F_ext=(0.0, math.nan, 0.0)))
     with pytest.raises(ModelError, match="poisson"):

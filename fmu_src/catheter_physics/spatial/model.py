@@ -5,10 +5,14 @@
     rod.step(1e-3)                 # SolverError, state unchanged, if it cannot be solved
     out = outputs.outputs(rod)
 
-The state is plain float64 arrays: hdr = [t, x_b, psi_b] and the link quaternions q
-(n, 4); `state()` / `load()` copy them to and from one flat array. Every work array of
-the step is allocated once, here. Wall contact is not in this stage yet: the point
-forces F (n, 3) are zero, and the rod is free but for its base and its dead tip load.
+    rod = Rod(Params(...), geo=vessel.bend(x_bend, alpha, bend_plane=beta, R_v=R_v))
+
+The state is plain float64 arrays: hdr = [t, x_b, psi_b], the link quaternions q
+(n, 4) and, in a vessel, the points' tracked arclengths s (n,) (NaN at t = 0: a global
+search); `state()` / `load()` copy them to and from one flat array. Every work array of
+the step is allocated once, here. Without a vessel (geo None) the rod is free but for its
+base and its dead tip load; in one, the wall acts on the points by Eq. 10, frictionless
+(wall.py: the friction cone is not in this stage yet).
 """
 from __future__ import annotations
 
@@ -19,11 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ModelError, SolverError
-from ..params import Params as PlanarParams, LENGTH_MAX
+from ..params import Inputs as PlanarInputs, Params as PlanarParams, LENGTH_MAX, RADIUS_MAX as _RADIUS_MAX
 from ..solvers.implicit import SPLIT_MAX
-from . import joints, solver
+from . import joints, solver, vessel
 
-_PLANAR = PlanarParams()
+_PLANAR, _PLANAR_INPUTS = PlanarParams(), PlanarInputs()
 
 
 @dataclass(frozen=True)
@@ -43,6 +47,8 @@ class Params:
     tip_length: float = 0.0                      # L_c, m
     tip_plane: float = 0.0                       # rad, the pre-curve's direction from d1 to d2
     max_substep: float = _PLANAR.max_substep     # s
+    R_c: float = _PLANAR.R_c                     # catheter radius, m (contact)
+    track_window: float = 0.0                    # contact.track_window, m (0: 4 l + |v| h)
 
     def replace(self, **kw) -> "Params":
         return dataclasses.replace(self, **kw)
@@ -55,12 +61,15 @@ class Inputs:
     omega_proximal: float = 0.0                  # rad/s, base spin about +x
     F_ext: tuple = (0.0, 0.0, 0.0)               # N, dead force at the tip p_n
     M_ext: tuple = (0.0, 0.0, 0.0)               # N m, dead moment on link n
+    K_v: float = _PLANAR_INPUTS.K_v              # vessel.K_v, N/m^1.5 (in a vessel)
 
     def vector(self) -> np.ndarray:
         """[v_proximal, omega_proximal, F_ext(3), M_ext(3)] as solver.substep reads it."""
         u = np.array([self.v_proximal, self.omega_proximal, *self.F_ext, *self.M_ext], float)
         if u.size != 8 or not np.all(np.isfinite(u)):
             raise ModelError("inputs", u, "need v_proximal, omega_proximal, F_ext[3], M_ext[3], all finite")
+        if not (math.isfinite(self.K_v) and self.K_v >= 0):
+            raise ModelError("vessel.K_v", self.K_v, "must be a finite number >= 0")
         return u
 
 
@@ -83,15 +92,19 @@ def check_params(p: Params) -> None:
         raise ModelError("catheter.poisson", p.poisson, "must be in [0, 0.5)")
     if p.max_substep <= 0:
         raise ModelError("max_substep", p.max_substep, "must be > 0")
+    if not 0 < p.R_c <= _RADIUS_MAX:
+        raise ModelError("catheter.R_c", p.R_c, f"must be in (0, {_RADIUS_MAX!r}] m")
+    if p.track_window < 0:
+        raise ModelError("contact.track_window", p.track_window, "must be >= 0 m (0: 4 l + |v| h)")
 
 
 class Rod:
     """A 3D rod's parameters, live state, inputs and work arrays."""
 
-    def __init__(self, p: Params):
+    def __init__(self, p: Params, geo=None):
         check_params(p)
         n, l = p.n_links, p.link_length
-        self.p, self.n = p, n
+        self.p, self.n, self.geo = p, n, geo
         self.K = joints.stiffness(n, l, p.EI, p.EI2, p.GJ, p.K_c, p.K_t, p.poisson)
         self.theta0 = joints.rest_strain(n, l, p.tip_curvature, p.tip_length, p.tip_plane)
         self.hdr = np.zeros(3)                    # t, x_b, psi_b
@@ -99,9 +112,12 @@ class Rod:
         self.q[:, 0] = 1.0                        # straight along +x
         self.F = np.zeros((n, 3))                 # point forces (wall contact: not yet)
         self.u = Inputs().vector()
+        self.K_v = Inputs().K_v
+        self.s = np.full(n, np.nan)               # tracked arclengths (in a vessel)
+        self.delta = np.zeros(n)                  # penetrations of the last step, m
         self.base_force = np.zeros(3)             # the base's force and moment on the rod
         self.base_moment = np.zeros(3)            # over the last step, N and N m
-        self._q_save = np.empty((n, 4))
+        self._q_save = np.empty((n, 5))
         self._w3 = np.zeros((7, n, 3))
         self._w33 = np.zeros((4, n, 3, 3))
         self._dx = np.zeros((n, 3))
@@ -110,19 +126,27 @@ class Rod:
         self._q4 = np.zeros((3, 4))
         self._tmp = np.zeros((5, 3, 3))
         self._stack = np.zeros(SPLIT_MAX + 3, np.int64)
+        if geo is not None:
+            self._wall = (np.zeros(n), np.zeros((n, 3, 3)), self.delta, np.zeros((n + 1, 3)),
+                          np.zeros(vessel.L_SIZE))
+            self._aug = (np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 9)),
+                         np.zeros((n, 9)), np.zeros((n, 9), np.int64), np.zeros(9))
 
     def set_inputs(self, u: Inputs) -> None:
         self.u = u.vector()
+        self.K_v = float(u.K_v)
 
     def state(self) -> np.ndarray:
-        return np.concatenate((self.hdr, self.q.ravel()))
+        return np.concatenate((self.hdr, self.q.ravel(), self.s))
 
     def load(self, s) -> None:
         s = np.asarray(s, float)
-        if s.shape != (3 + 4 * self.n,) or not np.all(np.isfinite(s)):
-            raise ModelError("state", s.shape, f"must be {3 + 4 * self.n} finite numbers")
+        n = self.n
+        if s.shape != (3 + 5 * n,) or not np.all(np.isfinite(s[:3 + 4 * n])):
+            raise ModelError("state", s.shape, f"must be {3 + 5 * n} numbers, the first {3 + 4 * n} finite")
         self.hdr[:] = s[:3]
-        self.q[:] = s[3:].reshape(self.n, 4)
+        self.q[:] = s[3:3 + 4 * n].reshape(n, 4)
+        self.s[:] = s[3 + 4 * n:]
 
     def step(self, dt: float) -> None:
         """Advance by dt (s) with the inputs held; on failure raise SolverError and keep the state."""
@@ -130,10 +154,12 @@ class Rod:
             raise ModelError("dt", dt, "must be a finite step > 0 s")
         saved = self.state()
         t_end = self.hdr[0] + dt
-        status = solver.advance(self.hdr, self.q, self.K, self.theta0, self.p.damping,
-                                self.p.link_length, self.u, self.F, dt, self.p.max_substep,
-                                self._q_save, self._w3, self._w33, self._dx, self._piv, self._col,
-                                self._q4, self._tmp, self._stack)
+        p = self.p
+        contact = None if self.geo is None else (self.geo, p.R_c, self.K_v, p.track_window, self.s) + self._wall
+        status = solver.advance(self.hdr, self.q, self.K, self.theta0, p.damping, p.link_length, self.u,
+                                self.F, dt, p.max_substep, self._q_save, self._w3, self._w33, self._dx,
+                                self._piv, self._col, self._q4, self._tmp, self._stack, contact,
+                                None if self.geo is None else self._aug)
         if status != solver.OK:
             self.load(saved)
             raise SolverError(f"3D step of {dt:.3g} s at t = {saved[0]:.6g} s did not converge "

@@ -61,7 +61,7 @@ def outputs(rod) -> dict:
     twists(qb, rod.q, tau, np.empty((4, 3)))
     d3 = np.empty(3)
     axis(rod.q[-1], d3)
-    return {
+    out = {
         "time": float(t),
         "tip.x": float(p[-1, 0]), "tip.y": float(p[-1, 1]), "tip.z": float(p[-1, 2]),
         "tip.dir": d3, "tip.quat": rod.q[-1].copy(),
@@ -76,3 +76,8 @@ def outputs(rod) -> dict:
         "energy.joints": float(energy(theta, rod.K, rod.theta0)),
         "points": p,
     }
+    if rod.geo is not None:          # the wall's forces at the points, of the last step
+        f = np.linalg.norm(rod.F, axis=1)
+        out.update({"contact.f_n": f, "contact.F_n": float(f.sum()), "contact.count": int(np.sum(f > 0)),
+                    "contact.max_penetration": float(max(rod.delta.max(), 0.0)), "contact.s": rod.s.copy()})
+    return out

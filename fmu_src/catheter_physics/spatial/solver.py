@@ -16,16 +16,23 @@ renormalised); its matrix is block tridiagonal (3 x 3 blocks):
 and is solved by eliminating from the tip to the base (block_solve: per link one LU of
 the condensed block, O(n b^3)). The Newton tolerances, the update limit and the halving
 are the planar solver's (solvers/implicit.py).
+
+With wall contact the forces F_i depend on the points p_i, hence on every proximal
+rotation; as in the planar solver the system is kept banded by carrying per link the
+point displacement dp_k and the force sum dN_k as unknowns (contact_blocks: 9 x 9 blocks
+[dphi_k, dp_k, dN_k], rows: the moment balance, dp_k - dp_{k-1} - l dphi_k x d3_k = 0,
+dN_k - dN_{k+1} - (dF_k/dp_k) dp_k = 0), still block tridiagonal.
 """
 import math
 
 import numpy as np
 
 from ..solvers.implicit import MAX_DPHI, NEWTON_MAX, SPLIT_MAX, TOL_PHI, TOL_R
-from .chain import axis, base_quat
+from .chain import axis, base_quat, points
 from .jit import jit
 from .joints import moments, strains
 from .rotation import quat_exp, quat_mul, quat_normalize
+from .wall import point_forces
 
 OK, NOT_CONVERGED, SINGULAR = 0, 1, 2
 
@@ -115,11 +122,17 @@ def block_solve(A, B, C, rhs, x, piv, col):
 
 
 @jit
-def residual(qb, q, Kbar, b, l, F, F_tip, M_tip, tangent, theta, M, G, N, d3, r, A, B, C, qrel, tmp):
+def residual(qb, q, Kbar, b, l, F, F_tip, M_tip, tangent, theta, M, G, N, d3, r, A, B, C, qrel, tmp, wall):
     """r (n, 3) at orientations q and, if tangent, the Newton blocks A, B, C (module
     docstring) under point forces F (n, 3) and the tip load F_tip, M_tip; also theta, M, G
-    (joints.moments), N (n, 3) the force sums and d3 the axes."""
+    (joints.moments), N (n, 3) the force sums and d3 the axes. wall: None, or the contact's
+    (geo, x_b, R_c, K_v, s_prev, window, s_now, Jf, delta, p, loc): then F and Jf are the
+    wall's forces at the points of q (wall.point_forces)."""
     n = q.shape[0]
+    if wall is not None:
+        geo, x_b, R_c, K_v, s_prev, window, s_now, Jf, delta, p, loc = wall
+        points(x_b, q, l, p)
+        point_forces(geo, p, R_c, K_v, s_prev, window, s_now, F, Jf, delta, loc)
     moments(qb, q, Kbar, b, theta, M, G, tangent, qrel, tmp)
     for a in range(3):
         N[n - 1, a] = F[n - 1, a] + F_tip[a]
@@ -169,12 +182,47 @@ def residual(qb, q, Kbar, b, l, F, F_tip, M_tip, tangent, theta, M, G, N, d3, r,
 
 
 @jit
-def newton(qb, q, Kbar, b, l, F, F_tip, M_tip, theta, M, G, N, d3, r, A, B, C, dx, piv, col, qrel, qinc, tmp):
+def contact_blocks(l, A, B, C, r, d3, Jf, A9, B9, C9, rhs):
+    """The augmented Newton system (module docstring) in A9, B9, C9 (n, 9, 9), rhs (n, 9)
+    from the rotation blocks A, B, C, the residual r, the axes d3 and the force Jacobians Jf."""
+    n = A.shape[0]
+    for k in range(n):
+        for i in range(9):
+            rhs[k, i] = 0.0
+            for j in range(9):
+                A9[k, i, j] = 0.0
+                B9[k, i, j] = 0.0
+                C9[k, i, j] = 0.0
+        d = d3[k]
+        for i in range(3):
+            rhs[k, i] = -r[k, i]
+            for j in range(3):
+                A9[k, i, j] = A[k, i, j]
+                B9[k, i, j] = B[k, i, j]
+                C9[k, i, j] = C[k, i, j]
+                B9[k, 6 + i, 3 + j] = -Jf[k, i, j]            # dN_k - ... - Jf_k dp_k
+            B9[k, 3 + i, 3 + i] = 1.0                        # dp_k - dp_{k-1} ...
+            B9[k, 6 + i, 6 + i] = 1.0
+            if k > 0:
+                A9[k, 3 + i, 3 + i] = -1.0
+            if k + 1 < n:
+                C9[k, 6 + i, 6 + i] = -1.0                   # ... - dN_{k+1}
+        # -l d3 x dN_k in the moment rows; -l dphi_k x d3_k = +l d3_k x dphi_k in the dp rows
+        for (i, j, a, sg) in ((0, 1, 2, -1.0), (0, 2, 1, 1.0), (1, 0, 2, 1.0), (1, 2, 0, -1.0),
+                              (2, 0, 1, -1.0), (2, 1, 0, 1.0)):
+            B9[k, i, 6 + j] = -l * sg * d[a]
+            B9[k, 3 + i, j] = l * sg * d[a]
+
+
+@jit
+def newton(qb, q, Kbar, b, l, F, F_tip, M_tip, theta, M, G, N, d3, r, A, B, C, dx, piv, col, qrel, qinc, tmp,
+           wall, aug):
     """Solve r(q) = 0 in place from q. Returns OK, NOT_CONVERGED or SINGULAR; on OK,
-    theta, M, N, d3 and r are those of the returned q."""
+    theta, M, N, d3, r (and the wall's arrays) are those of the returned q. wall: as
+    residual's; aug: (A9, B9, C9, rhs, x9, piv9, col9), the augmented system's work arrays."""
     n = q.shape[0]
     for _ in range(NEWTON_MAX):
-        residual(qb, q, Kbar, b, l, F, F_tip, M_tip, True, theta, M, G, N, d3, r, A, B, C, qrel, tmp)
+        residual(qb, q, Kbar, b, l, F, F_tip, M_tip, True, theta, M, G, N, d3, r, A, B, C, qrel, tmp, wall)
         done = True
         for k in range(n):
             for a in range(3):
@@ -182,11 +230,20 @@ def newton(qb, q, Kbar, b, l, F, F_tip, M_tip, theta, M, G, N, d3, r, A, B, C, d
                     done = False
         if done:
             return OK
-        for k in range(n):
-            for a in range(3):
-                r[k, a] = -r[k, a]
-        if not block_solve(A, B, C, r, dx, piv, col):
-            return SINGULAR
+        if wall is not None:
+            A9, B9, C9, rhs, x9, piv9, col9 = aug
+            contact_blocks(l, A, B, C, r, d3, wall[7], A9, B9, C9, rhs)
+            if not block_solve(A9, B9, C9, rhs, x9, piv9, col9):
+                return SINGULAR
+            for k in range(n):
+                for a in range(3):
+                    dx[k, a] = x9[k, a]
+        else:
+            for k in range(n):
+                for a in range(3):
+                    r[k, a] = -r[k, a]
+            if not block_solve(A, B, C, r, dx, piv, col):
+                return SINGULAR
         big = 0.0
         for k in range(n):
             for a in range(3):
@@ -203,18 +260,21 @@ def newton(qb, q, Kbar, b, l, F, F_tip, M_tip, theta, M, G, N, d3, r, A, B, C, d
             for a in range(4):
                 q[k, a] = qrel[a]
         if big < TOL_PHI:
-            residual(qb, q, Kbar, b, l, F, F_tip, M_tip, False, theta, M, G, N, d3, r, A, B, C, qrel, tmp)
+            residual(qb, q, Kbar, b, l, F, F_tip, M_tip, False, theta, M, G, N, d3, r, A, B, C, qrel, tmp, wall)
             return OK
     return NOT_CONVERGED
 
 
 @jit
-def substep(hdr, q, K, theta0, c_j, l, u, F, h, w3, w33, dx, piv, col, q4, tmp):
+def substep(hdr, q, K, theta0, c_j, l, u, F, h, w3, w33, dx, piv, col, q4, tmp, contact, aug):
     """One implicit step of size h from the state (hdr = [t, x_b, psi_b], q (n, 4)) in place,
     inputs u = [v_proximal, omega_proximal, F_ext(3), M_ext(3)] (world axes), point forces
-    F (n, 3). w3: (7, n, 3) work rows (Kbar, b,
-    theta, M, N, d3, r); w33: (4, n, 3, 3) (G, A, B, C); q4: (3, 4) scratch. Returns the
-    Newton status; on failure q is left partly updated (the caller restores it)."""
+    F (n, 3). w3: (7, n, 3) work rows (Kbar, b, theta, M, N, d3, r); w33: (4, n, 3, 3)
+    (G, A, B, C); q4: (3, 4) scratch. contact: None (a free rod, F as given), or
+    (geo, R_c, K_v, window, s, s_now, Jf, delta, p, loc): the wall (vessel.pack's geo),
+    R_c (m), K_v (N/m^1.5), the tracking window (m; 0: 4 l + |v| h), the points' tracked
+    arclengths s (n,) (updated on success) and the wall's work arrays; aug: newton's.
+    Returns the Newton status; on failure q is left partly updated (the caller restores it)."""
     Kbar, b, theta, M, N, d3, r = w3[0], w3[1], w3[2], w3[3], w3[4], w3[5], w3[6]
     G, A, B, C = w33[0], w33[1], w33[2], w33[3]
     qb, qrel, qinc = q4[0], q4[1], q4[2]
@@ -234,21 +294,33 @@ def substep(hdr, q, K, theta0, c_j, l, u, F, h, w3, w33, dx, piv, col, q4, tmp):
             for a in range(4):
                 q[k, a] = qrel[a]
     psi1 = hdr[2] + dpsi
+    x1 = hdr[1] + u[0] * h
     base_quat(psi1, qb)
-    status = newton(qb, q, Kbar, b, l, F, u[2:5], u[5:8], theta, M, G, N, d3, r, A, B, C, dx, piv, col,
-                    qrel, qinc, tmp)
+    if contact is None:
+        status = newton(qb, q, Kbar, b, l, F, u[2:5], u[5:8], theta, M, G, N, d3, r, A, B, C, dx, piv, col,
+                        qrel, qinc, tmp, None, None)
+    else:
+        geo, R_c, K_v, window, s, s_now, Jf, delta, p, loc = contact
+        w = window if window > 0.0 else 4.0 * l + abs(u[0]) * h
+        status = newton(qb, q, Kbar, b, l, F, u[2:5], u[5:8], theta, M, G, N, d3, r, A, B, C, dx, piv, col,
+                        qrel, qinc, tmp, (geo, x1, R_c, K_v, s, w, s_now, Jf, delta, p, loc), aug)
+        if status == OK:
+            for k in range(n):
+                s[k] = s_now[k]
     if status == OK:
         hdr[0] += h
-        hdr[1] += u[0] * h
+        hdr[1] = x1
         hdr[2] = psi1
     return status
 
 
 @jit
-def advance(hdr, q, K, theta0, c_j, l, u, F, dt, max_substep, q_save, w3, w33, dx, piv, col, q4, tmp, stack):
+def advance(hdr, q, K, theta0, c_j, l, u, F, dt, max_substep, q_save, w3, w33, dx, piv, col, q4, tmp, stack,
+            contact, aug):
     """Advance by dt in equal sub-steps of at most max_substep, each halved up to SPLIT_MAX
-    times when Newton fails (stack: int (SPLIT_MAX + 2,) scratch). Returns OK, or the
-    failing status with hdr and q as they were at the start of the failing sub-step."""
+    times when Newton fails (stack: int (SPLIT_MAX + 3,) scratch; q_save (n, 5): q and the
+    tracked arclengths). Returns OK, or the failing status with hdr, q (and the contact's
+    s) as they were at the start of the failing sub-step."""
     n = q.shape[0]
     k = max(1, int(math.ceil(dt / max_substep - 1e-9)))
     h = dt / k
@@ -262,11 +334,16 @@ def advance(hdr, q, K, theta0, c_j, l, u, F, dt, max_substep, q_save, w3, w33, d
             for i in range(n):
                 for a in range(4):
                     q_save[i, a] = q[i, a]
-            status = substep(hdr, q, K, theta0, c_j, l, u, F, h / 2.0 ** depth, w3, w33, dx, piv, col, q4, tmp)
+                if contact is not None:
+                    q_save[i, 4] = contact[4][i]
+            status = substep(hdr, q, K, theta0, c_j, l, u, F, h / 2.0 ** depth, w3, w33, dx, piv, col, q4, tmp,
+                             contact, aug)
             if status != OK:
                 for i in range(n):
                     for a in range(4):
                         q[i, a] = q_save[i, a]
+                    if contact is not None:
+                        contact[4][i] = q_save[i, 4]
                 if depth >= SPLIT_MAX:
                     break
                 stack[top + 1] = depth + 1
