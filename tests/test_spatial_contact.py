@@ -70,7 +70,7 @@ def planar_pair(n, steps, beta=0.0):
 
 def test_planar_reduction_in_contact_matches_the_planar_solver():
     """Frictionless, both contact by Eq. 10 at the link ends: 120 steps of 1 ms through the
-    kink. Measured: points 4e-15 m apart, F_x within 2e-11 of its largest value (1e-8 of
+    kink. Measured: points 4e-15 m apart, F_x within 1.9e-10 of its largest value (1e-8 of
     the step's where F_x is small at the start), z exactly 0."""
     m, u2, rod = planar_pair(20, 120)
     s = cp.initial_state(m)
