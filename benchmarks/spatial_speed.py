@@ -2,12 +2,16 @@
 
     python benchmarks/spatial_speed.py [--rounds 5] [--ns 20 200 1000]
 
-The 3D rod has no wall contact yet, so the rows compare free rods (Table 1's chain:
-K_c = 8.9e-3 N m/rad, l = 0.1 mm, c_j = 1e-8 N m s/rad, with a tip pre-curved at
-500 1/m over its distal 1 mm, inserted at 1 mm/s):
+Table 1's chain (K_c = 8.9e-3 N m/rad, l = 0.1 mm, c_j = 1e-8 N m s/rad) inserted at
+1 mm/s. The 3D rod's contact is frictionless (no friction cone yet), so the contact rows
+are the paper scenario (ET's K_v, alpha = 12 deg, x_bend = n l) with friction off in both:
   planar kernel, paper    the planar compiled stepper (kernel.compiled) on the paper
-                          scenario (ET set, alpha = 12 deg, contact): the product today
-  planar kernel, free     the same stepper, the pre-curved rod in a straight vessel of
+                          scenario with its friction (ET's mu): the product today
+  planar kernel, mu = 0   the same, friction off
+  3D, paper, mu = 0       spatial.Rod.step in the same bend (spatial.vessel.bend),
+                          frictionless point contact (9 x 9 blocks per link)
+and free rods (a tip pre-curved at 500 1/m over its distal 1 mm):
+  planar kernel, free     the planar stepper, the pre-curved rod in a straight vessel of
                           R_v = 0.1 m (no contact)
   3D, free in plane       spatial.Rod.step, the same rod (3 unknowns per link, not 1)
   3D, spin + tip load     the same rod spun at 1 rad/s under a dead tip force
@@ -34,6 +38,7 @@ sys.path.insert(0, str(ROOT))
 
 import catheter_physics as cp  # noqa: E402
 from catheter_physics import spatial  # noqa: E402
+import catheter_physics.spatial.vessel  # noqa: E402,F401
 from catheter_physics.spatial import joints  # noqa: E402
 
 DT = 1e-3
@@ -53,11 +58,17 @@ def load():
     return ", ".join(f"{x:.1f}" for x in os.getloadavg())
 
 
-def planar(n, paper):
-    if paper:
-        vals = {**cp.read_ssv(ROOT / "models/parameters/catheter_table1.ssv"),
-                **cp.read_ssv(ROOT / "models/parameters/ET.ssv"), "vessel.alpha": math.radians(12.0)}
-        p, u = cp.apply(cp.Params(n_links=n), cp.Inputs(), vals)
+def paper(n, mu=True):
+    vals = {**cp.read_ssv(ROOT / "models/parameters/catheter_table1.ssv"),
+            **cp.read_ssv(ROOT / "models/parameters/ET.ssv"), "vessel.alpha": math.radians(12.0)}
+    if not mu:
+        vals.update({"vessel.mu_s0": 0.0, "vessel.mu_d0": 0.0})
+    return cp.apply(cp.Params(n_links=n), cp.Inputs(), vals)
+
+
+def planar(n, case):
+    if case != "free":
+        p, u = paper(n, case == "paper")
     else:
         q0 = joints.rest_strain(n, 1e-4, KAPPA0, L_C, 0.0)[:, 2]
         p, u = cp.Params(n_links=n, q0=tuple(q0), R_v=0.1, alpha=0.0), cp.Inputs()
@@ -74,7 +85,21 @@ def planar(n, paper):
     return run
 
 
-def rod3d(n, spin):
+def rod3d(n, spin, vessel=False):
+    if vessel:
+        p2, u2 = paper(n, False)
+        m = cp.build_model(p2)
+        rod = spatial.Rod(spatial.Params(n_links=n, link_length=p2.link_length, K_c=p2.K_c, R_c=p2.R_c),
+                          spatial.vessel.bend(m.x_bend, p2.alpha, 0.0, 0.0, R_v=p2.R_v))
+        rod.set_inputs(spatial.Inputs(K_v=u2.K_v))
+        for _ in range(WARMUP):
+            rod.step(DT)
+        s0 = rod.state()
+        def run(steps):
+            rod.load(s0)
+            for _ in range(steps):
+                rod.step(DT)
+        return run
     p = spatial.Params(n_links=n, tip_curvature=KAPPA0, tip_length=L_C)
     rod = spatial.Rod(p)
     L, EI = n * p.link_length, p.K_c * p.link_length
@@ -92,7 +117,9 @@ def rod3d(n, spin):
     return run
 
 
-PATHS = {"planar kernel, paper": lambda n: planar(n, True), "planar kernel, free": lambda n: planar(n, False),
+PATHS = {"planar kernel, paper": lambda n: planar(n, "paper"), "planar kernel, mu = 0": lambda n: planar(n, "mu0"),
+         "3D, paper, mu = 0": lambda n: rod3d(n, False, vessel=True),
+         "planar kernel, free": lambda n: planar(n, "free"),
          "3D, free in plane": lambda n: rod3d(n, False), "3D, spin + tip load": lambda n: rod3d(n, True)}
 
 
@@ -122,7 +149,8 @@ def main():
             print(f"n = {n:5d}  {name:22s} {lo * 1e6:10.1f} {med * 1e6:10.1f} us  {DT / med:8.2f}x real time", flush=True)
     lines = ["# 3D rod speed beside the planar kernel", "",
              f"`python benchmarks/spatial_speed.py --rounds {a.rounds} --ns {' '.join(map(str, a.ns))}` "
-             "(the paths: the script's docstring). No wall contact in the 3D rod yet: its rows are free rods.", "",
+             "(the paths: the script's docstring). The 3D rod's contact is frictionless: compare it with "
+             "the planar mu = 0 row.", "",
              f"Machine: {machine()}. Load average (1, 5, 15 min): {load0} at the start, {load()} at the end "
              "(a machine shared with other jobs: read ratios, not absolute times).", "",
              "| n | path | steps per round | min µs / step | median µs / step | real-time factor (median) |",

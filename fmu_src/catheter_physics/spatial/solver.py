@@ -90,27 +90,27 @@ def block_solve(A, B, C, rhs, x, piv, col):
     scratch. Returns False if a condensed block is singular."""
     n, b = B.shape[0], B.shape[1]
     for k in range(n - 1, -1, -1):
-        if k < n - 1:              # condense link k+1 into k
+        if k < n - 1:              # condense link k+1 into k (C's zeros skipped: the same sums)
             for i in range(b):
-                for j in range(b):
-                    s = 0.0
-                    for c in range(b):
-                        s += C[k, i, c] * A[k + 1, c, j]
-                    B[k, i, j] -= s
-                s = 0.0
                 for c in range(b):
-                    s += C[k, i, c] * rhs[k + 1, c]
-                rhs[k, i] -= s
+                    f = C[k, i, c]
+                    if f != 0.0:
+                        for j in range(b):
+                            B[k, i, j] -= f * A[k + 1, c, j]
+                        rhs[k, i] -= f * rhs[k + 1, c]
         if not lu_factor(B[k], piv[k]):
             return False
         lu_solve(B[k], piv[k], rhs[k])
         if k > 0:
             for j in range(b):
+                nz = False
                 for i in range(b):
                     col[i] = A[k, i, j]
-                lu_solve(B[k], piv[k], col)
-                for i in range(b):
-                    A[k, i, j] = col[i]
+                    nz = nz or col[i] != 0.0
+                if nz:             # S^-1 0 = 0
+                    lu_solve(B[k], piv[k], col)
+                    for i in range(b):
+                        A[k, i, j] = col[i]
     for k in range(n):
         for i in range(b):
             s = rhs[k, i]
