@@ -77,6 +77,12 @@ def planar(n, case):
     st.set_inputs(u)
     for _ in range(WARMUP):
         st.step(DT)
+    return window(st)
+
+
+def window(st):
+    """run(steps): the stepper st (a planar Stepper or a spatial.Rod) stepped from its
+    present state, restored before every window."""
     s0 = st.state()
     def run(steps):
         st.load(s0)
@@ -94,12 +100,7 @@ def rod3d(n, spin, vessel=False):
         rod.set_inputs(spatial.Inputs(K_v=u2.K_v))
         for _ in range(WARMUP):
             rod.step(DT)
-        s0 = rod.state()
-        def run(steps):
-            rod.load(s0)
-            for _ in range(steps):
-                rod.step(DT)
-        return run
+        return window(rod)
     p = spatial.Params(n_links=n, tip_curvature=KAPPA0, tip_length=L_C)
     rod = spatial.Rod(p)
     L, EI = n * p.link_length, p.K_c * p.link_length
@@ -109,12 +110,7 @@ def rod3d(n, spin, vessel=False):
         rod.set_inputs(spatial.Inputs(omega_proximal=1.0 if spin else 0.0,
                                       F_ext=tuple(s * f for f in F), M_ext=tuple(s * m for m in M)))
         rod.step(DT)
-    s0 = rod.state()
-    def run(steps):
-        rod.load(s0)
-        for _ in range(steps):
-            rod.step(DT)
-    return run
+    return window(rod)
 
 
 PATHS = {"planar kernel, paper": lambda n: planar(n, "paper"), "planar kernel, mu = 0": lambda n: planar(n, "mu0"),

@@ -24,6 +24,17 @@ def mat(q):
     return R
 
 
+def hat(v):
+    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+def rodrigues(phi):
+    """Rodrigues' rotation matrix of rotation vector phi (independent of spatial.rotation)."""
+    t = np.linalg.norm(phi)
+    K = hat(np.asarray(phi, float) / t)
+    return np.eye(3) + np.sin(t) * K + (1 - np.cos(t)) * K @ K
+
+
 def dense(A, B, C):
     """The block-tridiagonal matrix of blocks A, B, C (n, b, b) as a dense (n b, n b)."""
     n, b = B.shape[0], B.shape[1]

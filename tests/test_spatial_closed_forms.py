@@ -9,18 +9,11 @@ from scipy.linalg import eigh, null_space
 
 from catheter_physics import spatial
 from catheter_physics.spatial import joints
-from spatial_util import assemble, base, solve_static
+from spatial_util import assemble, base, rodrigues, solve_static
 
 L, GAMMA = 0.1, math.radians(60.0)
 E_M = np.array([math.cos(GAMMA), 0.0, math.sin(GAMMA)])
 B = 1e-6
-
-
-def rodrigues(phi):
-    t = np.linalg.norm(phi)
-    k = phi / t
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(t) * K + (1 - math.cos(t)) * K @ K
 
 
 def helix_tip():

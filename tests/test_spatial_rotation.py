@@ -5,42 +5,15 @@ import numpy as np
 import pytest
 
 from catheter_physics.spatial import rotation as rot
+from spatial_util import mat, qexp, qmul, rodrigues
 
 RNG = np.random.default_rng(21)
-
-
-def qexp(phi):
-    out = np.empty(4)
-    rot.quat_exp(np.asarray(phi, float), out)
-    return out
 
 
 def qlog(q):
     out = np.empty(3)
     rot.quat_log(q, out)
     return out
-
-
-def qmul(a, b):
-    out = np.empty(4)
-    rot.quat_mul(a, b, out)
-    return out
-
-
-def mat(q):
-    R = np.empty((3, 3))
-    rot.quat_matrix(q, R)
-    return R
-
-
-def hat(v):
-    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-
-
-def rodrigues(phi):
-    t = np.linalg.norm(phi)
-    K = hat(phi / t)
-    return np.eye(3) + np.sin(t) * K + (1 - np.cos(t)) * K @ K
 
 
 def jrinv(theta):
