@@ -11,7 +11,7 @@ import catheter_physics as cp
 from catheter_physics import kinematics
 from catheter_physics.solvers import implicit
 from catheter_physics import spatial
-from catheter_physics.spatial import vessel, wall
+from catheter_physics.spatial import joints, vessel, wall
 from spatial_util import assemble, base, mat, qexp, qmul
 
 RNG = np.random.default_rng(321)
@@ -133,3 +133,36 @@ def test_newton_matrix_in_contact_is_the_residuals_total_derivative():
             fd[:, 3 * j + a] = ((assemble(base(0.0), qp, Kbar, b, 1e-4, wall=wall_args)[0]
                                  - assemble(base(0.0), qm, Kbar, b, 1e-4, wall=wall_args)[0]) / (2 * eps)).ravel()
     assert np.max(np.abs(fd - T)) <= 1e-6 * np.max(np.abs(T))
+
+
+@pytest.mark.parametrize("c_j, tol", [(0.0, 1e-6), (1e-8, 1e-5)])
+def test_energy_balance_of_a_spun_insertion_into_a_filleted_bend(c_j, tol):
+    """design-3d V7, frictionless: the drive's work (trapezoid over the steps of F_x dx_b +
+    M_x dpsi_b) = the change of the joints' and the wall's energy (K_v delta^2.5/2.5) + the
+    damping's dissipation c_j |dtheta|^2/h. A smooth (filleted) bend turned out of the
+    plane by 0.6 rad, 1 mm/s and 0.5 rad/s, 600 steps of 1 ms. Measured: 3.1e-7 (c_j = 0;
+    2.2e-8 at 0.5 ms steps), 1.7e-6 with c_j = 1e-8 (backward Euler's own dissipation)."""
+    n, h = 20, 1e-3
+    rod = spatial.Rod(spatial.Params(n_links=n, damping=c_j, max_substep=h),
+                      vessel.bend(1.5e-3, math.radians(30), 1e-3, 0.6, R_v=5.02e-4))
+    rod.set_inputs(spatial.Inputs(K_v=K_V, v_proximal=1e-3, omega_proximal=0.5))
+
+    def now():
+        out = spatial.outputs(rod)
+        th = np.empty((n, 3))
+        joints.strains(base(rod.hdr[2]), rod.q, th, np.empty(4))
+        wall_energy = np.sum(K_V * np.maximum(rod.delta, 0.0) ** 2.5 / 2.5)
+        return out["energy.joints"] + wall_energy, th, out["proximal.F_x"], out["proximal.M_x"]
+
+    rod.step(h)                       # from the first equilibrium on
+    E0, th, F, M = now()
+    W = D = 0.0
+    for _ in range(600):
+        x0, psi0 = rod.hdr[1], rod.hdr[2]
+        rod.step(h)
+        E1, th1, F1, M1 = now()
+        W += 0.5 * (F + F1) * (rod.hdr[1] - x0) + 0.5 * (M + M1) * (rod.hdr[2] - psi0)
+        D += c_j * np.sum((th1 - th) ** 2) / h
+        th, F, M = th1, F1, M1
+    assert spatial.outputs(rod)["contact.count"] >= 10 and abs(spatial.outputs(rod)["tip.z"]) > 1e-5
+    assert abs(W - (E1 - E0) - D) <= tol * W, (W, E1 - E0, D)
