@@ -166,3 +166,10 @@ def test_energy_balance_of_a_spun_insertion_into_a_filleted_bend(c_j, tol):
         th, F, M = th1, F1, M1
     assert spatial.outputs(rod)["contact.count"] >= 10 and abs(spatial.outputs(rod)["tip.z"]) > 1e-5
     assert abs(W - (E1 - E0) - D) <= tol * W, (W, E1 - E0, D)
+
+
+def test_a_vessel_the_straight_start_leaves_is_refused():
+    with pytest.raises(cp.ModelError, match="leaves the vessel: point p_20 "):
+        spatial.Rod(spatial.Params(n_links=20), vessel.bend(5e-4, math.radians(40), 0.0, 0.3, R_v=5.02e-4))
+    rod = spatial.Rod(spatial.Params(n_links=20), vessel.bend(2e-3, ALPHA, 0.0, 0.3, R_v=5e-4))
+    assert np.all(np.isfinite(rod.s)) and np.all(rod.delta == 0) and np.all(rod.F == 0)

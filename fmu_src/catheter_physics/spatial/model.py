@@ -25,7 +25,7 @@ import numpy as np
 from ..errors import ModelError, SolverError
 from ..params import Inputs as PlanarInputs, Params as PlanarParams, LENGTH_MAX, RADIUS_MAX as _RADIUS_MAX
 from ..solvers.implicit import SPLIT_MAX
-from . import joints, solver, vessel
+from . import chain, joints, solver, vessel, wall
 
 _PLANAR, _PLANAR_INPUTS = PlanarParams(), PlanarInputs()
 
@@ -131,6 +131,22 @@ class Rod:
                           np.zeros(vessel.L_SIZE))
             self._aug = (np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 9)),
                          np.zeros((n, 9)), np.zeros((n, 9), np.int64), np.zeros(9))
+            self._check_start()
+
+    def _check_start(self):
+        """The straight catheter of t = 0 must lie in the vessel (its axis inside the lumen,
+        delta <= R_c at every point), as the planar model requires (model.build_model)."""
+        s_now, Jf, delta, pts, loc = self._wall
+        chain.points(0.0, self.q, self.p.link_length, pts)
+        wall.point_forces(self.geo, pts, self.p.R_c, 0.0, self.s, 0.0, s_now, self.F, Jf, delta, loc)
+        if np.max(delta) > self.p.R_c:
+            i = int(np.argmax(delta)) + 1
+            raise ModelError("vessel", "(geometry)", f"the straight catheter at t = 0 leaves the vessel: point "
+                             f"p_{i} (x = {i * self.p.link_length:.6g} m) penetrates the wall by "
+                             f"{delta[i - 1]:.6g} m, more than catheter.R_c (its axis is outside the lumen); "
+                             f"move the bend distally")
+        self.s[:] = s_now                         # the first step's windows start here
+        delta[:] = 0.0
 
     def set_inputs(self, u: Inputs) -> None:
         self.u = u.vector()
