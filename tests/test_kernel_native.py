@@ -224,7 +224,7 @@ def test_a_failed_step_returns_1_with_everything_as_it_was():
     before_a = snapshot(a)
     with pytest.raises(cp.SolverError, match="did not converge"):
         a.step(5e-3)
-    assert a.wk[k.W_TMP, 1] > before_a[0][k.S_T]   # the failed sub-step's start: st had moved on
+    assert a.wk[k.W_ERR + 1, 0] > before_a[0][k.S_T]   # the failed sub-step's start: st had moved on
     assert_unchanged(a, before_a)
     snap = snapshot(b)
     assert step(5e-3, 0) == 1

@@ -24,6 +24,12 @@ import numpy as np
 
 from . import vessel
 
+HERTZ_EXPONENT = 1.5   # Eq. 10: |f_n| = K_v delta^HERTZ_EXPONENT (normal_magnitude)
+# the deepest penetration the contact law describes, as a fraction of catheter.R_c: a
+# step ending deeper is refused (docs/model.md §4, "Validity")
+PENETRATION_MAX = 0.5
+POINT_LAWS = ("normal_magnitude", "wall_energy", "too_deep")   # compiled into the kernel (kernel/implicit.py: _laws)
+
 
 @dataclass(frozen=True)
 class Frame:
@@ -69,7 +75,21 @@ def normal_force(fr: Frame, K_v):
 
 
 def normal_magnitude(delta, K_v):
-    """(|f_n|, d|f_n|/d delta): K_v delta^1.5 and 1.5 K_v delta^0.5 where delta > 0, N and N/m."""
+    """(|f_n|, d|f_n|/d delta) of Eq. 10: K_v delta^1.5 and 1.5 K_v delta^0.5 where
+    delta > 0, N and N/m (delta^1.5 as delta sqrt(delta): sqrt is correctly rounded, a
+    power is not). Scalars or arrays; the kernel compiles it (kernel/implicit.py)."""
     d = np.maximum(delta, 0.0)
     r = np.sqrt(d)
-    return K_v * d * r, 1.5 * K_v * r
+    return K_v * d * r, HERTZ_EXPONENT * K_v * r
+
+
+def wall_energy(delta, K_v):
+    """The wall's elastic energy of Eq. 10, J: K_v delta^2.5 / 2.5 (its derivative along
+    delta is normal_magnitude's |f_n|). Scalars or arrays."""
+    return (1.0 / (HERTZ_EXPONENT + 1)) * K_v * np.maximum(delta, 0.0) ** (HERTZ_EXPONENT + 1)
+
+
+def too_deep(delta, R_c):
+    """A penetration delta (m) beyond what Eq. 10 describes: more than PENETRATION_MAX
+    of the catheter's radius R_c (m), or NaN. Scalars or arrays."""
+    return (delta > PENETRATION_MAX * R_c) | (delta != delta)

@@ -172,10 +172,10 @@ def line_energy(model, u, x_b, phi):
         d = np.maximum(fr.delta, 0.0)
         if fr.grad is not None:
             d = d / fr.grad
-        # fw = W K_v delta^1.5 |grad delta| (l / l_ref): the energy density is 0.4 K_v delta^2.5
-        return float(np.sum(0.4 * fw * d.reshape(phi.size, -1)))
+        # fw = W K_v delta^1.5 |grad delta| (l / l_ref): the energy density is contact.wall_energy
+        return float(np.sum((1.0 / (contact.HERTZ_EXPONENT + 1)) * fw * d.reshape(phi.size, -1)))
     _, fr, _, _ = wall(model, u, x_b, phi)
-    return float(np.sum(0.4 * u.K_v * np.maximum(fr.delta, 0.0) ** 2.5))
+    return float(np.sum(contact.wall_energy(fr.delta, u.K_v)))
 
 
 def _evaluate_line(model, u, x_b, phi, P_old, phi_old, mode, lam, u_t) -> Forces:

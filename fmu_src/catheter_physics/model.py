@@ -23,7 +23,7 @@ from .errors import ModelError
 from .params import Inputs, Params, check_params, default_x_bend
 from .solvers import explicit, implicit
 from .state import State, initial_state
-from .stepper import Stepper, check_step, output_layout
+from .stepper import Stepper, check_step, check_valid, output_layout
 
 SOLVERS = {"implicit": implicit.advance, "paper": explicit.advance}
 
@@ -120,12 +120,20 @@ class Reference(Stepper):
         return self._s     # immutable: a State is never changed, so it is its own copy
 
     def step(self, dt: float) -> None:
+        """One step of dt (s); SolverError (ValidityError: stepper.check_valid) with the
+        state unchanged."""
         m = self.model
-        self._s = SOLVERS[m.p.solver](m, self._s, self.inputs, check_step(dt))
-        self.update_outputs()
+        s = SOLVERS[m.p.solver](m, self._s, self.inputs, check_step(dt))
+        d, depth = _outputs(m, s, self.inputs)
+        check_valid(m.p, self._s.t, s, d["contact.f_n"], depth)
+        self._s = s
+        self._put(d)
 
     def update_outputs(self) -> None:
-        d, o = outputs(self.model, self._s, self.inputs), self.out
+        self._put(outputs(self.model, self._s, self.inputs))
+
+    def _put(self, d: dict) -> None:
+        o = self.out
         for name, i, size in self._layout:
             if size is None:
                 o[i] = d[name]
@@ -160,15 +168,22 @@ def step(model: Model, state: State, u: Inputs, dt: float):
 
 def outputs(model: Model, s: State, u: Inputs) -> dict:
     """The FMU's outputs (docs/model.md §7) for state s; friction and F_x are those of its last step."""
+    return _outputs(model, s, u)[0]
+
+
+def _outputs(model: Model, s: State, u: Inputs):
+    """(outputs, the penetration per contact: at each link end, or each link's deepest
+    node for the line model, m)."""
     phi = kinematics.link_angles(s.q)
     pts, fr, f, _ = forces.wall(model, u, s.x_b, phi)
-    max_delta = fr.delta.max()
+    depth = fr.delta
     if model.p.contact_model == 2:   # per link: the resultant of its nodes
         _, fr_nodes, fw, _, _, _ = forces.line_nodes(model, u, s.x_b, phi)
-        f, max_delta = fw.sum(axis=1), fr_nodes.delta.max()
+        f, depth = fw.sum(axis=1), fr_nodes.delta.reshape(phi.size, -1).max(axis=1)
         active = f > 0
     else:
         active = fr.delta > 0
+    max_delta = depth.max()
     g = np.where(active, s.g, 0.0)
     return {
         "time": s.t,
@@ -180,4 +195,4 @@ def outputs(model: Model, s: State, u: Inputs) -> dict:
         "contact.jammed": int(s.jammed),
         "joint.q": s.q.copy(), "contact.f_n": f, "contact.f_t": g,
         "vessel.beyond_end": int(np.sum((fr.s < model.centerline.s_lo) | (fr.s > model.centerline.s_hi))),
-    }
+    }, depth

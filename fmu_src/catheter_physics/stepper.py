@@ -23,8 +23,9 @@ import math
 
 import numpy as np
 
-from .errors import ModelError
-from .params import Inputs, check_inputs
+from . import contact
+from .errors import ModelError, ValidityError
+from .params import Inputs, Params, check_inputs
 from .state import State
 
 OUTPUT_SCALARS = ("time", "tip.x", "tip.y", "tip.angle", "proximal.x", "proximal.F_x",
@@ -32,6 +33,12 @@ OUTPUT_SCALARS = ("time", "tip.x", "tip.y", "tip.angle", "proximal.x", "proximal
                   "contact.jammed", "vessel.beyond_end")
 OUTPUT_ARRAYS = ("joint.q", "contact.f_n", "contact.f_t")
 INTEGER_OUTPUTS = frozenset({"contact.count", "contact.jammed", "vessel.beyond_end"})
+# a State's values in the order the validity check reads them (the kernel's st layout)
+STATE_SCALARS = ("t", "x_b", "v_b", "F_x", "jammed")
+STATE_ARRAYS = ("q", "qd", "mode", "u_t", "lam", "g")
+# why a step's result is refused (invalid_step): a non-finite state value, a non-finite
+# normal force, a penetration beyond contact.PENETRATION_MAX
+INVALID_STATE, INVALID_FORCE, INVALID_DEPTH = 1, 2, 3
 
 
 def output_layout(n: int) -> list:
@@ -45,6 +52,40 @@ def check_step(dt) -> float:
     if not (isinstance(dt, (float, int, np.floating)) and 0.0 < dt < math.inf):
         raise ModelError("step size", dt, "must be a finite number > 0")
     return float(dt)
+
+
+def check_valid(p: Params, t0: float, s: State, f, depth) -> None:
+    """ValidityError (invalid_step) if the step from t0 (s) ended in s, with normal forces
+    f (N) and penetrations depth (m) per contact (link end, or link for the line model),
+    outside what the model represents; the first cause in the kernel's order."""
+    flat = np.concatenate([np.atleast_1d(np.asarray(getattr(s, k), float)) for k in STATE_SCALARS + STATE_ARRAYS])
+    bad = np.flatnonzero(~np.isfinite(flat))
+    if bad.size:
+        raise invalid_step(INVALID_STATE, int(bad[0]), float(flat[bad[0]]), p, t0)
+    for i in range(len(f)):
+        if not (math.isfinite(f[i]) and math.isfinite(depth[i])):
+            raise invalid_step(INVALID_FORCE, i, float(f[i]) if not math.isfinite(f[i]) else float(depth[i]), p, t0)
+        if contact.too_deep(depth[i], p.R_c):
+            raise invalid_step(INVALID_DEPTH, i, float(depth[i]), p, t0)
+
+
+def invalid_step(cause: int, index: int, value: float, p: Params, t0: float) -> ValidityError:
+    """The error of a step from t0 (s) whose result the model cannot represent: cause
+    (INVALID_*), index (of the State's value in STATE_SCALARS + STATE_ARRAYS order, or of
+    the contact, from 0) and the offending value; it names the variable to change."""
+    where = f"the step from t = {t0:.6g} s"
+    if cause == INVALID_STATE:
+        k = len(STATE_SCALARS)
+        name = STATE_SCALARS[index] if index < k else f"{STATE_ARRAYS[(index - k) // p.n_links]}[{(index - k) % p.n_links + 1}]"
+        return ValidityError(f"{where} gave a non-finite state value {name} = {value!r}: lower v_proximal "
+                             f"or vessel.K_v, or take shorter steps")
+    if cause == INVALID_FORCE:
+        return ValidityError(f"{where} gave a non-finite normal force or penetration ({value!r}) at contact "
+                             f"{index + 1} (contact.f_n[{index + 1}]): lower vessel.K_v or v_proximal")
+    return ValidityError(
+        f"{where} refused: penetration {value * 1e3:.3g} mm at contact {index + 1} (contact.f_n[{index + 1}]) "
+        f"exceeds {contact.PENETRATION_MAX:.0%} of catheter.R_c = {p.R_c * 1e3:.3g} mm, beyond what the "
+        f"contact law describes: lower v_proximal or raise vessel.K_v")
 
 
 class Stepper:

@@ -19,6 +19,7 @@ import numpy as np
 
 from .errors import ModelError
 
+SIGN_TIE = 1e-300   # added to a sign test: a tie (0) counts as positive
 FAR = 1.0  # m: length of the end segments' direction vectors (the rays are unbounded)
 
 
@@ -203,7 +204,7 @@ def nearest(cl: Centerline, P, rate=False):
         if np.any(vertex):
             nv = (P[vertex] - c[vertex]) / best[vertex, None]
             tv = np.stack((nv[:, 1], -nv[:, 0]), axis=1)                   # perpendicular to l
-            tv *= np.sign(np.einsum("ij,ij->i", tv, t[vertex]) + 1e-300)[:, None]
+            tv *= np.sign(np.einsum("ij,ij->i", tv, t[vertex]) + SIGN_TIE)[:, None]
             t[vertex] = tv
             inv_rho[vertex] = 1.0 / best[vertex]
             s_rate[vertex] = 0.0

@@ -52,11 +52,11 @@ def _versions():
             "python": "%d.%d" % sys.version_info[:2], "cpu": "generic" if target.GENERIC else "host"}
 
 
-# the kernel's modules, and those it takes constants from (compiled in as literals)
-_PKG = Path(__file__).parent.parent
+# the kernel's modules, and those it takes laws and constants from (implicit.LAW_MODULES:
+# their functions compiled in, their constants as literals)
 _KERNEL_STAMP = hashlib.sha256(b"".join(f.read_bytes() for f in (
-    *sorted(Path(__file__).parent.glob("*.py")), _PKG / "forces.py", _PKG / "friction.py",
-    _PKG / "solvers" / "implicit.py"))).hexdigest()
+    *sorted(Path(__file__).parent.glob("*.py")),
+    *sorted({Path(m.__file__) for m in implicit.LAW_MODULES})))).hexdigest()
 
 
 class _Locator(caching._CacheLocator):
@@ -189,14 +189,24 @@ def choose_folder(shipped=SHIPPED):
         return shipped, f"{shipped} is read-only and the user cache folder is not usable ({e})"
 
 
-def _miss_reason(folder):
+def _miss_reason(folder, misses=()):
+    """Why the functions `misses` (dispatchers) were not loaded from folder: no cache
+    there yet, one built with other versions or from another source of the kernel, or
+    (the manifest matching) entries not written yet."""
     try:
         built = json.loads((Path(folder) / MANIFEST).read_text())
     except (OSError, ValueError):
-        return f"no cache built for this kernel in {folder}"
-    now = _versions()
-    diff = [f"{k} {built.get(k)} -> {v}" for k, v in now.items() if built.get(k) != v]
-    return ("cache built with " + ", ".join(diff)) if diff else "the kernel's source changed since the cache was built"
+        return f"no cache in {folder} yet: the first run there"
+    now = {**_versions(), "source": _KERNEL_STAMP}
+    diff = [f"{k} {built.get(k)} -> {v}" for k, v in now.items() if k != "source" and built.get(k) != v]
+    if diff:
+        return "cache built with " + ", ".join(diff)
+    if built.get("source") != _KERNEL_STAMP:
+        return "the kernel's source changed since the cache was built"
+    absent = [d.py_func.__name__ for d in misses if not os.path.exists(d._cache._cache_file._index_path)]
+    if absent:
+        return f"no entries yet for {', '.join(absent)} (another process may be writing them)"
+    return "entries present but not loadable (a partly written or foreign cache)"
 
 
 def load(folder=None):
@@ -213,11 +223,12 @@ def load(folder=None):
     _attach(folder)
     hits, misses, present = _compile_all()
     dt = time.perf_counter() - t0
+    missed = [d for d in target.FUNCTIONS if d.kernel_signatures and d.py_func.__name__ in misses]
     _loaded = dict(folder=str(folder), why=why, hits=hits, misses=misses, present=present, seconds=dt)
     if misses:
         log.warning("numba kernel: %d of %d functions were not in the cache %s (%s; %s): "
                     "compiled in %.1f s", len(misses), len(hits) + len(misses) + len(present),
-                    folder, why, _miss_reason(folder), dt)
+                    folder, why, _miss_reason(folder, missed), dt)
         if _writable(folder):
             _write_manifest(folder)
     elif hits:
@@ -230,7 +241,8 @@ def load(folder=None):
 
 def _write_manifest(folder):
     fns = sorted({f"{d.py_func.__module__}.{d.py_func.__qualname__}" for d in target.FUNCTIONS})
-    (Path(folder) / MANIFEST).write_text(json.dumps({**_versions(), "functions": fns}, indent=1) + "\n")
+    (Path(folder) / MANIFEST).write_text(json.dumps({**_versions(), "source": _KERNEL_STAMP, "functions": fns},
+                                                    indent=1) + "\n")
 
 
 def build_cache(dest_dir):

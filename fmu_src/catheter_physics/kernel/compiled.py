@@ -12,7 +12,7 @@ import numpy as np
 from ..errors import SolverError
 from ..params import Inputs, Params
 from ..state import State, initial_state
-from ..stepper import OUTPUT_SCALARS, Stepper, check_step
+from ..stepper import OUTPUT_SCALARS, Stepper, check_step, invalid_step
 from . import cache, implicit as k
 
 # Params fields the kernel implements, any value (the solver: "implicit" only)
@@ -72,6 +72,7 @@ class Compiled(Stepper):
         p = model.p
         n = p.n_links
         super().__init__(n)
+        self.model_params = p
         self.par = np.zeros(k.P_SIZE)
         self.par[[k.P_N, k.P_L, k.P_DAMP, k.P_RC, k.P_RV, k.P_KT, k.P_MAXSUB, k.P_LAW, k.P_LINE, k.P_LREF]] = (
             n, p.link_length, p.damping, p.R_c, p.R_v, p.k_t, p.max_substep,
@@ -126,16 +127,20 @@ class Compiled(Stepper):
 
     def step(self, dt: float) -> None:
         """One communication step of dt (s) in place, its outputs into out (one kernel
-        call: implicit.step). SolverError (or the kernel's exception) with st and out as
-        they were."""
+        call: implicit.step). SolverError (ValidityError for a result the model cannot
+        represent: stepper.check_valid), or the kernel's exception, with st and out as they
+        were."""
         dt = check_step(dt)
         try:
             failed = k.step(*self._args, dt)
         except BaseException:   # only from inside the kernel, after its st0 := st
             np.copyto(self.st, self._st0)
             raise
+        if failed == 2:
+            cause, t, i, value = self.wk[k.W_ERR:k.W_ERR + 4, 0].tolist()
+            raise invalid_step(int(cause), int(i), value, self.model_params, t)
         if failed:
-            h, t = self.wk[k.W_TMP, 0], self.wk[k.W_TMP, 1]
+            h, t = self.wk[k.W_ERR, 0], self.wk[k.W_ERR + 1, 0]
             raise SolverError(f"implicit step of {h:.3g} s at t = {t:.6g} s did not converge "
                               f"after {k.SPLIT_MAX} halvings")
         self._s = None

@@ -24,15 +24,40 @@ Entry points (explicit signatures: cache.py compiles and ships them):
     native_step(ctx, dt, inputs_changed)   step for C callers (its docstring: ctx, codes)
 """
 import math
+from types import FunctionType
 
 import numpy as np
 from numba import carray, types
 from numba.extending import intrinsic
 
-from .. import forces, friction
+from .. import contact, forces, friction, solvers, stepper, vessel
 from ..solvers import implicit as ref
 from . import banded
 from .target import njit
+
+# the modules whose laws or constants are compiled in (cache.py: the cache's freshness)
+LAW_MODULES = (contact, forces, friction, solvers, ref, vessel)
+
+
+def _laws(module):
+    """The one-point laws of a stage module (its POINT_LAWS), compiled for the kernel from
+    their one definition: numba compiles a copy of each function whose globals are the
+    module's with the laws in their compiled form (numba resolves a global when it
+    compiles, so a law that calls another, as next_mode calls in_cone, calls the compiled
+    one). A dict by name."""
+    scope = dict(vars(module))
+    for name in module.POINT_LAWS:
+        fn = getattr(module, name)
+        scope[name] = njit()(FunctionType(fn.__code__, scope, name, fn.__defaults__))
+    return {name: scope[name] for name in module.POINT_LAWS}
+
+
+_friction, _contact, _solvers = _laws(friction), _laws(contact), _laws(solvers)
+_coefficients, _ikuta_point, _coulomb_point = (_friction["coefficients"], _friction["ikuta_point"],
+                                               _friction["coulomb_point"])
+_next_mode, _within_bound = _friction["next_mode"], _friction["within_bound"]
+_normal_magnitude, _too_deep, _substeps = _contact["normal_magnitude"], _contact["too_deep"], _solvers["substeps"]
+INVALID_STATE, INVALID_FORCE, INVALID_DEPTH = stepper.INVALID_STATE, stepper.INVALID_FORCE, stepper.INVALID_DEPTH
 
 NEWTON_MAX, MODE_ROUNDS_MAX, SPLIT_MAX = ref.NEWTON_MAX, ref.MODE_ROUNDS_MAX, ref.SPLIT_MAX
 TOL_PHI, TOL_R, MAX_DPHI = ref.TOL_PHI, ref.TOL_R, ref.MAX_DPHI
@@ -66,7 +91,8 @@ S_Q, S_QD, S_MODE, S_UT, S_LAM, S_G = range(6)          # blocks of n after the 
 # is the wall's: they differ on a tapered wall, contact.py); W_DMAX: the line model's
 # largest penetration of link k's nodes (NaN if one is NaN), for the outputs
 W_ST2 = W_PW + 4     # W_PW..: _pairwise's stack (4 rows, used where n > 128)
-W_ROWS = W_ST2 + 6   # W_ST2.. : the trial state of a sub-step (q, qd, mode, u_t, lam, g)
+W_ERR = W_ST2 + 6    # W_ST2.. : the trial state of a sub-step (q, qd, mode, u_t, lam, g)
+W_ROWS = W_ERR + 4   # W_ERR..: a failed step's details, in column 0 (advance, _advance_kept)
 KL = KU = 6
 SEG_W = 9               # a packed segment's entries (_geometry)
 
@@ -268,7 +294,7 @@ def _frame(seg, arc, rs, rR, R_c, R_v, Px, Py, c_phi, s_phi):
         s = seg[m, 4] + tau * L1
         if traw != tau and best > 0:
             nvx, nvy = (Px - cx) / best, (Py - cy) / best
-            sg = _sign((nvy * tx + (-nvx) * ty) + 1e-300)
+            sg = _sign((nvy * tx + (-nvx) * ty) + vessel.SIGN_TIE)
             tx, ty = nvy * sg, -nvx * sg
             krho = 1.0 / best
             s_rate = 0.0
@@ -343,11 +369,10 @@ def _wall(par, geo, wk, x_b, phi):
         if tapered:
             wk[W_TCX, i], wk[W_TCY, i] = tcx, tcy
         wk[W_DELTA, i], wk[W_THETA, i], wk[W_S, i] = delta, theta, s
-        d = max(delta, 0.0)
-        r = math.sqrt(d)
+        f, fp = _normal_magnitude(delta, K_v)
         # contact.normal_force: times |grad delta| and its square (x 1.0 is exact)
-        wk[W_F, i] = K_v * d * r * grad
-        wk[W_FP, i] = 1.5 * K_v * r * (grad * grad)
+        wk[W_F, i] = f * grad
+        wk[W_FP, i] = fp * (grad * grad)
 
 
 @njit()
@@ -366,9 +391,7 @@ def _evaluate(par, geo, wk, x_b, phi, mode, lam, u_t):
         tcx, tcy = (wk[W_TCX, i], wk[W_TCY, i]) if tapered else (tx, ty)
         f, fp = wk[W_F, i], wk[W_FP, i]
         active = wk[W_DELTA, i] > 0
-        th = wk[W_THETA, i]
-        mu_s = max(par[P_MUS0] + par[P_MUS_SLOPE] * th, 0.0)
-        mu_d = min(max(par[P_MUD0] + par[P_MUD_SLOPE] * th, 0.0), mu_s)
+        mu_s, mu_d = _coefficients(wk[W_THETA, i], par[P_MUS0], par[P_MUD0], par[P_MUS_SLOPE], par[P_MUD_SLOPE])
         dpx, dpy = wk[W_PX, i] - wk[W_POLD_X, i], wk[W_PY, i] - wk[W_POLD_Y, i]
         vn = nx * dpx + ny * dpy
         vt = tx * dpx + ty * dpy
@@ -376,45 +399,20 @@ def _evaluate(par, geo, wk, x_b, phi, mode, lam, u_t):
         dvnx, dvny = nx + (k * vt) * tcx, ny + (k * vt) * tcy
         dvtx = (1.0 - k * vn) * tx + (k * vn) * (tx - tcx)
         dvty = (1.0 - k * vn) * ty + (k * vn) * (ty - tcy)
-        c = dcx = dcy = dcl = 0.0
-        mult = False
         stick = False
-        if ikuta:
-            md = mode[i]
-            if md == KP or md == KN:
-                sg = 1.0 if md == KP else -1.0
-                g = -sg * mu_d * f
-                dgx, dgy = (-sg * mu_d * fp) * nx, (-sg * mu_d * fp) * ny
-            else:
-                dgx = dgy = 0.0
-                if md == STATIC:
-                    g = lam[i]
-                    c = f * vt + lam[i] * vn
-                    dcx = (fp * vt) * nx + f * dvtx + lam[i] * dvnx
-                    dcy = (fp * vt) * ny + f * dvty + lam[i] * dvny
-                    dcl = vn
-                    mult = active
-                elif md == HOLD:
-                    g = lam[i]
-                    c = vt
-                    dcx, dcy = dvtx, dvty
-                    mult = active
-                else:
-                    g = 0.0
+        if ikuta:   # friction.ikuta
+            g, mult, c, g_f, c_f, c_vt, c_vn, dcl = _ikuta_point(mode[i], f, vn, vt, lam[i], mu_d)
+            mult = mult and active
             if not active:
                 g = 0.0
-        else:
-            mu_lim = mu_s if mode[i] != SLIDE else mu_d
-            trial = -k_t * (u_t[i] + vt)
-            lim = mu_lim * f
-            stick = abs(trial) <= lim
-            if stick:
-                g = trial
-                dgx, dgy = -k_t * dvtx, -k_t * dvty
-            else:
-                sg = _sign(trial)
-                g = sg * lim
-                dgx, dgy = (sg * mu_lim * fp) * nx, (sg * mu_lim * fp) * ny
+            dgx, dgy = (g_f * fp) * nx, (g_f * fp) * ny
+            dcx = ((c_f * fp) * nx + c_vt * dvtx) + c_vn * dvnx
+            dcy = ((c_f * fp) * ny + c_vt * dvty) + c_vn * dvny
+        else:       # friction.coulomb
+            g, stick, g_f, g_vt = _coulomb_point(mode[i] != SLIDE, f, vt, u_t[i], k_t, mu_s, mu_d)
+            mult = False
+            c = dcx = dcy = dcl = 0.0
+            dgx, dgy = (g_f * fp) * nx + g_vt * dvtx, (g_f * fp) * ny + g_vt * dvty
         wk[W_MUS, i], wk[W_MUD, i] = mu_s, mu_d
         wk[W_DPX, i], wk[W_DPY, i] = dpx, dpy
         wk[W_G, i] = g
@@ -479,11 +477,10 @@ def _line_link(seg, arc, rs, rR, kinks, par, Px, Py, Ux, Uy):
         if delta > maxd:
             maxd = delta
         nan |= math.isnan(delta)
-        d = max(delta, 0.0)
-        r = math.sqrt(d)
-        f = K_v * d * r * grad                  # contact.normal_force
+        fn, fpn = _normal_magnitude(delta, K_v)
+        f = fn * grad                           # contact.normal_force
         Wn = W * lw
-        fw, fpw, f_unit = f * Wn, ((1.5 * K_v * r) * (grad * grad)) * Wn, f * lw
+        fw, fpw, f_unit = f * Wn, (fpn * (grad * grad)) * Wn, f * lw
         da0, da1, da2 = darm * ds0, darm * ds1, darm * ds2
         lUx, lUy = l * Ux, l * Uy
         D00, D01, D02 = 1.0 - lUx * da0, 0.0 - lUx * da1, (-al) * dUx - lUx * da2
@@ -579,8 +576,7 @@ def _evaluate_line(par, geo, wk, x_b, phi, mode, lam, u_t):
         E10, E11, E12 = D10 + lUoy * da0, D11 + lUoy * da1, D12 + lUoy * da2
         nx, ny, tx, ty, tcx, tcy, kc, _, theta, _, _ = _frame_at(seg, arc, rs, rR, par[P_RC], par[P_RV], xcx, xcy,
                                                                  Ux, Uy)
-        mu_s = max(par[P_MUS0] + par[P_MUS_SLOPE] * theta, 0.0)
-        mu_d = min(max(par[P_MUD0] + par[P_MUD_SLOPE] * theta, 0.0), mu_s)
+        mu_s, mu_d = _coefficients(theta, par[P_MUS0], par[P_MUD0], par[P_MUS_SLOPE], par[P_MUD_SLOPE])
         vn = nx * dpx + ny * dpy
         vt = tx * dpx + ty * dpy
         # x_c's motion along the centerline (tc) per dz
@@ -595,26 +591,9 @@ def _evaluate_line(par, geo, wk, x_b, phi, mode, lam, u_t):
         c = dcl = 0.0
         dc0 = dc1 = dc2 = 0.0
         mult = stick = False
-        if ikuta:
-            md = mode[k]
-            g_f = c_f = c_vt = c_vn = 0.0
-            if md == KP or md == KN:
-                sg = 1.0 if md == KP else -1.0
-                g = -sg * mu_d * f
-                g_f = -sg * mu_d
-            elif md == STATIC:
-                g = lam[k]
-                c = f * vt + lam[k] * vn
-                c_f, c_vt, c_vn = vt, f, lam[k]
-                dcl = vn
-                mult = on
-            elif md == HOLD:
-                g = lam[k]
-                c = vt
-                c_vt = 1.0
-                mult = on
-            else:
-                g = 0.0
+        if ikuta:   # friction.ikuta_law
+            g, mult, c, g_f, c_f, c_vt, c_vn, dcl = _ikuta_point(mode[k], f, vn, vt, lam[k], mu_d)
+            mult = mult and on
             if not on:
                 g = 0.0
                 dg0 = dg1 = dg2 = 0.0
@@ -623,16 +602,8 @@ def _evaluate_line(par, geo, wk, x_b, phi, mode, lam, u_t):
             dc0 = (c_f * df0 + c_vt * dvt0) + c_vn * dvn0
             dc1 = (c_f * df1 + c_vt * dvt1) + c_vn * dvn1
             dc2 = (c_f * df2 + c_vt * dvt2) + c_vn * dvn2
-        else:
-            mu_lim = mu_s if mode[k] != SLIDE else mu_d
-            trial = -k_t * (u_t[k] + vt)
-            lim = mu_lim * f
-            stick = abs(trial) <= lim
-            sg = _sign(trial)
-            if stick:
-                g, g_f, g_vt = trial, 0.0, -k_t
-            else:
-                g, g_f, g_vt = sg * lim, sg * mu_lim, 0.0
+        else:       # friction.coulomb_law
+            g, stick, g_f, g_vt = _coulomb_point(mode[k] != SLIDE, f, vt, u_t[k], k_t, mu_s, mu_d)
             dg0, dg1, dg2 = g_f * df0 + g_vt * dvt0, g_f * df1 + g_vt * dvt1, g_f * df2 + g_vt * dvt2
         # g spread over the nodes: F_t = gam T, H_t = gam Q, gam = g / |f_n,k|
         if on:
@@ -811,29 +782,7 @@ def _next_modes(wk, mode, lam, new):
         dpx, dpy = wk[W_DPX, i], wk[W_DPY, i]
         vn = nx * dpx + ny * dpy
         vt = tx * dpx + ty * dpy
-        f, mu_s, mu_d, md, lm = wk[W_F, i], wk[W_MUS, i], wk[W_MUD, i], mode[i], lam[i]
-        moving = abs(vt) > EPS_DP
-        in_cone = vn > 0 and abs(vt) <= mu_s * vn * (1 + 1e-9) + EPS_DP
-        if in_cone:
-            r = STATIC
-        elif moving:
-            r = KP if vt > 0 else KN
-        else:
-            r = HOLD
-        kin = md == KP or md == KN
-        s = 1.0 if md == KP else -1.0
-        ok_kin = kin and s * vt > EPS_DP and not in_cone
-        ok_static = md == STATIC and vn >= -EPS_DP and abs(lm) <= mu_s * f * (1 + 1e-9) + 1e-300
-        ok_hold = md == HOLD and vn <= EPS_DP and abs(lm) <= mu_d * f * (1 + 1e-9) + 1e-300
-        if kin and not ok_kin and not in_cone:
-            r = HOLD
-        if md == STATIC and not ok_static:
-            r = HOLD if vn < -EPS_DP else (KP if lm < 0 else KN)
-        if md == HOLD and not ok_hold:
-            r = STATIC if vn > EPS_DP else (KP if lm < 0 else KN)
-        if ok_kin or ok_static or ok_hold:
-            r = md
-        new[i] = r
+        new[i] = _next_mode(mode[i], vn, vt, lam[i], wk[W_F, i], wk[W_MUS, i], wk[W_MUD, i])
 
 
 @njit()
@@ -929,8 +878,9 @@ def _substep(par, geo, st, wk, lu, rhs, piv, h):
             _copy(lam_cur, wk[W_LAM])
             out = False
             for i in range(n):
-                limit = (wk[W_MUS, i] if mode[i] == STATIC else wk[W_MUD, i]) * wk[W_F, i]
-                if _multiplier(mode[i]) and wk[W_ACTIVE, i] != 0.0 and abs(lam_cur[i]) > limit * (1 + 1e-9):
+                mu = wk[W_MUS, i] if mode[i] == STATIC else wk[W_MUD, i]
+                if (_multiplier(mode[i]) and wk[W_ACTIVE, i] != 0.0
+                        and not _within_bound(lam_cur[i], mu, wk[W_F, i])):
                     mode[i] = KP if lam_cur[i] < 0 else KN
                     out = True
             if not out:
@@ -969,7 +919,7 @@ def advance(par, geo, st, wk, lu, rhs, piv, dt):
     max_substep, each halved up to SPLIT_MAX times where it cannot be solved, the halves
     in the reference's (recursive) order. Returns 0, or 1 when a sub-step failed after
     SPLIT_MAX halvings: st is then partly advanced (the caller keeps the state it started
-    from) and wk[W_TMP, :2] holds the failed sub-step's size and start time.
+    from) and wk[W_ERR:W_ERR + 2, 0] holds the failed sub-step's size and start time.
 
     The reference's recursion as a loop with nothing allocated (native_step runs it
     without Python, where an allocation failure could not be reported): a failed half at
@@ -977,7 +927,7 @@ def advance(par, geo, st, wk, lu, rhs, piv, dt):
     halves are taken deepest first, and there is at most one per depth, so a bit mask of
     the depths is the whole stack."""
     n = int(par[P_N])
-    k = max(1, int(math.ceil(dt / par[P_MAXSUB] - 1e-9)))
+    k = _substeps(dt, par[P_MAXSUB])
     h = dt / k
     t_end = st[S_T] + dt
     for _ in range(k):
@@ -1003,7 +953,7 @@ def advance(par, geo, st, wk, lu, rhs, piv, dt):
                     d -= 1
                 pending &= ~(1 << d)
             elif d >= SPLIT_MAX:
-                wk[W_TMP, 0], wk[W_TMP, 1] = hh, st[S_T]   # for the error message
+                wk[W_ERR, 0], wk[W_ERR + 1, 0] = hh, st[S_T]   # for the error message
                 return 1
             else:
                 d += 1
@@ -1084,8 +1034,31 @@ def outputs(par, geo, st, wk, out):
 
 
 @njit()
+def _invalid(par, st, wk):
+    """stepper.check_valid on the state st just stepped to and its last evaluation's rows
+    (|f_n| W_F, the penetration W_DELTA or the line model's W_DMAX): 0, or the cause
+    (INVALID_*), with the index and the value into wk[W_ERR + 2:W_ERR + 4, 0]."""
+    n = int(par[P_N])
+    for i in range(st.size):
+        if not math.isfinite(st[i]):
+            wk[W_ERR + 2, 0], wk[W_ERR + 3, 0] = i, st[i]
+            return INVALID_STATE
+    depth = wk[W_DMAX] if par[P_LINE] != 0.0 else wk[W_DELTA]
+    for i in range(n):
+        if not (math.isfinite(wk[W_F, i]) and math.isfinite(depth[i])):
+            wk[W_ERR + 2, 0], wk[W_ERR + 3, 0] = i, wk[W_F, i] if not math.isfinite(wk[W_F, i]) else depth[i]
+            return INVALID_FORCE
+        if _too_deep(depth[i], par[P_RC]):
+            wk[W_ERR + 2, 0], wk[W_ERR + 3, 0] = i, depth[i]
+            return INVALID_DEPTH
+    return 0
+
+
+@njit()
 def _advance_kept(par, geo, st, st0, wk, lu, rhs, piv, dt):
-    """advance with st0 := st before it; on failure st := st0 and 1. On success (0) the
+    """advance with st0 := st before it; on failure st := st0 and 1, on a result the model
+    cannot represent (_invalid) st := st0 and 2 (wk[W_ERR:W_ERR + 4, 0]: the cause, the
+    step's start time, _invalid's index and value). On success (0) the
     rows _put_outputs reads hold the final state's wall: the last Newton evaluation was at
     its link angles (phi_cur = W_PHI), base x_b and inputs (every successful _solve ends on
     an evaluation at the phi it returns; the last sub-step run is a successful one; the
@@ -1097,6 +1070,12 @@ def _advance_kept(par, geo, st, st0, wk, lu, rhs, piv, dt):
         for i in range(st.size):
             st[i] = st0[i]
         return 1
+    cause = _invalid(par, st, wk)
+    if cause:
+        for i in range(st.size):
+            st[i] = st0[i]
+        wk[W_ERR, 0], wk[W_ERR + 1, 0] = cause, st[S_T]
+        return 2
     if par[P_LINE] != 0.0:
         # the line model evaluates the wall at its nodes and centres of pressure, not at the
         # points: their arclengths (vessel.beyond_end), one frame per link
@@ -1110,9 +1089,10 @@ def _advance_kept(par, geo, st, st0, wk, lu, rhs, piv, dt):
 @njit("i8(f8[::1], f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[::1], i8[::1], f8[::1], f8)")
 def step(par, geo, st, st0, wk, lu, rhs, piv, out, dt):
     """One communication step of dt in place on st, then its outputs into out. Returns 0,
-    or 1 when a sub-step failed after SPLIT_MAX halvings: st is restored from st0 (its copy
-    from before the step), out is untouched, wk[W_TMP, :2] holds the failed sub-step's size
-    and start time (advance)."""
+    1 when a sub-step failed after SPLIT_MAX halvings (wk[W_ERR:W_ERR + 2, 0] holds the failed
+    sub-step's size and start time: advance), or 2 when the result is one the model
+    cannot represent (_advance_kept): st is then restored from st0 (its copy from before
+    the step), out is untouched."""
     if _advance_kept(par, geo, st, st0, wk, lu, rhs, piv, dt):
         return 1
     _put_outputs(par, geo, st, wk, out)
@@ -1157,7 +1137,8 @@ def native_step(ctx, dt, inputs_changed):
 
     Returns 0: stepped (st, out and par's inputs updated). 1: not taken, with st, par and
     out exactly as at the call, for Python's path to take it (and raise or warn there):
-    dt not a finite number > 0, inputs refused, the step failed (SolverError there), or
+    dt not a finite number > 0, inputs refused, the step failed or its result is invalid
+    (SolverError, ValidityError there), or
     out's vessel.beyond_end would go from 0 to > 0 (the face warns about it). Never raises
     (numpy's error model; nothing on its path allocates).
     """

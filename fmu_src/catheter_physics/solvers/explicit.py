@@ -11,6 +11,7 @@ reference the default solver is checked against, not for production use.
 import numpy as np
 
 from .. import friction, kinematics
+from . import substeps
 from ..errors import SolverError
 from ..forces import wall
 from ..state import State
@@ -19,7 +20,7 @@ from ..state import State
 def advance(model, s: State, u, dt: float) -> State:
     p = model.p
     l, m, I = p.link_length, model.m, model.I
-    k = max(1, int(np.ceil(dt / p.paper_substep - 1e-9)))
+    k = substeps(dt, p.paper_substep)
     h = dt / k
     q, qd, x_b = s.q.copy(), s.qd.copy(), s.x_b
     v_b = u.v_proximal

@@ -27,6 +27,7 @@ from .. import friction, kinematics
 from ..errors import SolverError
 from ..forces import evaluate
 from ..state import State
+from . import substeps
 
 NEWTON_MAX = 40
 MODE_ROUNDS_MAX = 12
@@ -208,8 +209,8 @@ def _substep(model, s: State, u, h):
             if sol is None:
                 return None
             phi, lam, ev = sol
-            limit = np.where(mode == friction.STATIC, ev.mu_s, ev.mu_d) * ev.f
-            out = _multiplier(mode) & ev.active & (np.abs(lam) > limit * (1 + 1e-9))
+            mu = np.where(mode == friction.STATIC, ev.mu_s, ev.mu_d)
+            out = _multiplier(mode) & ev.active & ~friction.within_bound(lam, mu, ev.f)
             if not np.any(out):
                 break
             mode = np.where(out, np.where(lam < 0, friction.KINETIC_POS, friction.KINETIC_NEG), mode).astype(np.int8)
@@ -239,7 +240,7 @@ def _advance_interval(model, s, u, h, depth):
 
 def advance(model, s: State, u, dt: float) -> State:
     """Advance by dt in equal sub-steps no longer than Params.max_substep."""
-    k = max(1, int(np.ceil(dt / model.p.max_substep - 1e-9)))
+    k = substeps(dt, model.p.max_substep)
     h = dt / k
     t_end = s.t + dt
     for _ in range(k):
