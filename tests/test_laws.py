@@ -153,13 +153,15 @@ def test_normal_law_closed_form_delta_zero_and_energy():
         assert fd == pytest.approx(contact.normal_magnitude(d, K_v)[1], rel=1e-8)
     for i, d in enumerate(delta):
         assert k._normal_magnitude(d, K_v) == (f[i], fp[i])
-    # too deep: past PENETRATION_MAX of R_c, or NaN
+    # too deep: past PENETRATION_MAX of R_c into a wall (K_v > 0), or NaN
     R_c = 5e-4
     edge = contact.PENETRATION_MAX * R_c
-    deep = contact.too_deep(np.array([0.0, edge, np.nextafter(edge, 1), np.nan]), R_c)
-    assert list(deep) == [False, False, True, True]
-    for d, r in zip((0.0, edge, np.nextafter(edge, 1), np.nan), deep):
-        assert k._contact["too_deep"](d, R_c) == r
+    cases = np.array([0.0, edge, np.nextafter(edge, 1), np.nan, 1.0])
+    for K_v, expect in ((1.0, [False, False, True, True, True]), (0.0, [False, False, False, True, False])):
+        deep = contact.too_deep(cases, R_c, K_v)
+        assert list(deep) == expect
+        for d, r in zip(cases, deep):
+            assert k._contact["too_deep"](d, R_c, K_v) == r
 
 
 def test_substeps_kernel_equals_reference():

@@ -14,7 +14,7 @@ Imports run one way, down this list; errors, params and state sit below everythi
     state, out = step(model, state, Inputs(...), dt)
     st = stepper_for(model)    # the same step in place (stepper.py), for many steps
 """
-from .errors import ModelError, SolverError
+from .errors import ModelError, SolverError, ValidityError
 from .params import (Params, Inputs, NAMES, FRICTION_LAWS, N_PER_MM15, apply,
                      check_inputs, check_params, read_ssv, write_ssv)
 from .state import State, initial_state, state_to_bytes, state_from_bytes

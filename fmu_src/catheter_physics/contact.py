@@ -89,7 +89,8 @@ def wall_energy(delta, K_v):
     return (1.0 / (HERTZ_EXPONENT + 1)) * K_v * np.maximum(delta, 0.0) ** (HERTZ_EXPONENT + 1)
 
 
-def too_deep(delta, R_c):
+def too_deep(delta, R_c, K_v):
     """A penetration delta (m) beyond what Eq. 10 describes: more than PENETRATION_MAX
-    of the catheter's radius R_c (m), or NaN. Scalars or arrays."""
-    return (delta > PENETRATION_MAX * R_c) | (delta != delta)
+    of the catheter's radius R_c (m) into a wall of stiffness K_v > 0 (K_v = 0: no wall,
+    any delta is free space), or NaN. Scalars or arrays."""
+    return ((delta > PENETRATION_MAX * R_c) & (K_v > 0)) | (delta != delta)

@@ -125,7 +125,7 @@ class Reference(Stepper):
         m = self.model
         s = SOLVERS[m.p.solver](m, self._s, self.inputs, check_step(dt))
         d, depth = _outputs(m, s, self.inputs)
-        check_valid(m.p, self._s.t, s, d["contact.f_n"], depth)
+        check_valid(m.p, self.inputs, self._s.t, s, d["contact.f_n"], depth)
         self._s = s
         self._put(d)
 

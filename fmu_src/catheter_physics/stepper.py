@@ -54,10 +54,11 @@ def check_step(dt) -> float:
     return float(dt)
 
 
-def check_valid(p: Params, t0: float, s: State, f, depth) -> None:
-    """ValidityError (invalid_step) if the step from t0 (s) ended in s, with normal forces
-    f (N) and penetrations depth (m) per contact (link end, or link for the line model),
-    outside what the model represents; the first cause in the kernel's order."""
+def check_valid(p: Params, u: Inputs, t0: float, s: State, f, depth) -> None:
+    """ValidityError (invalid_step) if the step from t0 (s) under u ended in s, with
+    normal forces f (N) and penetrations depth (m) per contact (link end, or link for the
+    line model), outside what the model represents; the first cause in the kernel's
+    order."""
     flat = np.concatenate([np.atleast_1d(np.asarray(getattr(s, k), float)) for k in STATE_SCALARS + STATE_ARRAYS])
     bad = np.flatnonzero(~np.isfinite(flat))
     if bad.size:
@@ -65,7 +66,7 @@ def check_valid(p: Params, t0: float, s: State, f, depth) -> None:
     for i in range(len(f)):
         if not (math.isfinite(f[i]) and math.isfinite(depth[i])):
             raise invalid_step(INVALID_FORCE, i, float(f[i]) if not math.isfinite(f[i]) else float(depth[i]), p, t0)
-        if contact.too_deep(depth[i], p.R_c):
+        if contact.too_deep(depth[i], p.R_c, u.K_v):
             raise invalid_step(INVALID_DEPTH, i, float(depth[i]), p, t0)
 
 
@@ -77,15 +78,18 @@ def invalid_step(cause: int, index: int, value: float, p: Params, t0: float) -> 
     if cause == INVALID_STATE:
         k = len(STATE_SCALARS)
         name = STATE_SCALARS[index] if index < k else f"{STATE_ARRAYS[(index - k) // p.n_links]}[{(index - k) % p.n_links + 1}]"
-        return ValidityError(f"{where} gave a non-finite state value {name} = {value!r}: lower v_proximal "
+        return ValidityError(f"{where} gave a non-finite state value {name} = {float(value)!r}: lower v_proximal "
                              f"or vessel.K_v, or take shorter steps")
     if cause == INVALID_FORCE:
-        return ValidityError(f"{where} gave a non-finite normal force or penetration ({value!r}) at contact "
+        return ValidityError(f"{where} gave a non-finite normal force or penetration ({float(value)!r}) at contact "
                              f"{index + 1} (contact.f_n[{index + 1}]): lower vessel.K_v or v_proximal")
+    # next to the base: the base moves along x only, so past the bend it leaves the axis
+    base = (" (contact 1 is next to the base, which moves along x only: end the insertion before "
+            "proximal.x passes the bend at vessel.x_bend)") if index == 0 else ""
     return ValidityError(
         f"{where} refused: penetration {value * 1e3:.3g} mm at contact {index + 1} (contact.f_n[{index + 1}]) "
         f"exceeds {contact.PENETRATION_MAX:.0%} of catheter.R_c = {p.R_c * 1e3:.3g} mm, beyond what the "
-        f"contact law describes: lower v_proximal or raise vessel.K_v")
+        f"contact law describes: lower v_proximal or raise vessel.K_v{base}")
 
 
 class Stepper:

@@ -1048,7 +1048,7 @@ def _invalid(par, st, wk):
         if not (math.isfinite(wk[W_F, i]) and math.isfinite(depth[i])):
             wk[W_ERR + 2, 0], wk[W_ERR + 3, 0] = i, wk[W_F, i] if not math.isfinite(wk[W_F, i]) else depth[i]
             return INVALID_FORCE
-        if _too_deep(depth[i], par[P_RC]):
+        if _too_deep(depth[i], par[P_RC], par[P_KV]):
             wk[W_ERR + 2, 0], wk[W_ERR + 3, 0] = i, depth[i]
             return INVALID_DEPTH
     return 0
@@ -1093,8 +1093,9 @@ def step(par, geo, st, st0, wk, lu, rhs, piv, out, dt):
     sub-step's size and start time: advance), or 2 when the result is one the model
     cannot represent (_advance_kept): st is then restored from st0 (its copy from before
     the step), out is untouched."""
-    if _advance_kept(par, geo, st, st0, wk, lu, rhs, piv, dt):
-        return 1
+    failed = _advance_kept(par, geo, st, st0, wk, lu, rhs, piv, dt)
+    if failed:
+        return failed
     _put_outputs(par, geo, st, wk, out)
     return 0
 
