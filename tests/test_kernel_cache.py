@@ -163,3 +163,21 @@ def test_load_after_build_in_one_process_and_its_forks(fmu_resources, tmp_path):
     assert "numba failed" not in r.stderr and "compilation disabled" not in r.stderr, r.stderr
     assert rep["here"] == [True, pytest.approx(5e-6)] and rep["forked"] == rep["here"]
     assert len(rep["present"]) >= 3      # load() found them compiled, compiled nothing
+
+
+def test_a_miss_says_what_happened(tmp_path):
+    """The miss's reason (issue 25 item 7): no cache yet (a fresh clone's first run), a
+    cache of other versions, one from another source of the kernel or its law modules, or
+    entries not written yet beside a current manifest: not 'the source changed' for all."""
+    from types import SimpleNamespace as NS
+    fn = NS(py_func=NS(__name__="step"), _cache=NS(_cache_file=NS(_index_path=str(tmp_path / "step.nbi"))))
+    assert "no cache in" in cache._miss_reason(tmp_path, [fn]) and "first run" in cache._miss_reason(tmp_path, [fn])
+    cache._write_manifest(tmp_path)
+    assert cache._miss_reason(tmp_path, [fn]) == "no entries yet for step (another process may be writing them)"
+    (tmp_path / "step.nbi").write_bytes(b"")
+    assert "not loadable" in cache._miss_reason(tmp_path, [fn])
+    m = json.loads((tmp_path / cache.MANIFEST).read_text())
+    (tmp_path / cache.MANIFEST).write_text(json.dumps({**m, "source": "0" * 64}))
+    assert cache._miss_reason(tmp_path, [fn]) == "the kernel's source changed since the cache was built"
+    (tmp_path / cache.MANIFEST).write_text(json.dumps({**m, "numba": "0.0.0"}))
+    assert cache._miss_reason(tmp_path, [fn]).startswith("cache built with numba 0.0.0 -> ")
