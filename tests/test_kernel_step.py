@@ -199,44 +199,54 @@ def test_tapered_walls(name):
         assert on_arc
 
 
+def swept_chains(kern, model, q1s, x_bs):
+    """Chains straight beyond a first joint at angle q1 (each of q1s), the base at x_b
+    (each of x_bs), loaded into the compiled stepper kern with their outputs: yields
+    (state, link angles, points p_1..p_n, contact.frame of the points)."""
+    from dataclasses import replace
+    from catheter_physics import contact, kinematics
+    p = model.p
+    s0 = cp.initial_state(model)
+    for q1 in q1s:
+        for x_b in x_bs:
+            q = np.zeros(p.n_links)
+            q[0] = q1
+            s = replace(s0, x_b=float(x_b), q=q)
+            kern.load(s)
+            kern.update_outputs()
+            phi = kinematics.link_angles(q)
+            P = kinematics.points(s.x_b, phi, p.link_length)[1:]
+            yield s, phi, P, contact.frame(model.centerline, P, phi, p.R_c, p.R_v)
+
+
 @pytest.mark.parametrize("fillet", [0.0, 4e-4], ids=["vertices", "fillets"])
 def test_tapered_wall_frame_at_swept_points(fillet):
     """The kernel's wall frame (n, t), the centerline's tangent and |f_n| at the link ends
     of straight chains swept across a tapered polyline's corners equal contact.frame and
     normal_force's, on segments, in the vertices' regions (m = 0 there) and on the arcs
     of rounded corners, where m carries ds/dx; the sweep does press there."""
-    from dataclasses import replace
-    from catheter_physics import contact, kinematics, vessel
+    from catheter_physics import contact, vessel
     from catheter_physics.kernel import implicit as k
     params = cp.Params(n_links=20, fillet_radius=fillet, **TAPER_POLY)
     model = cp.build_model(params)
     cl, u = model.centerline, cp.Inputs(K_v=32 * N)
     kern = compiled.Compiled(model)
     kern.set_inputs(u)
-    s0 = cp.initial_state(model)
     seen = set()
-    for q1 in (-0.12, 0.0, 0.12, 0.3):                 # chains along angle q1 through the corners
-        for x_b in np.linspace(-1e-3, 1e-3, 101):
-            q = np.zeros(params.n_links)
-            q[0] = q1
-            s = replace(s0, x_b=float(x_b), q=q)
-            kern.load(s)
-            kern.update_outputs()
-            phi = kinematics.link_angles(q)
-            P = kinematics.points(s.x_b, phi, params.link_length)[1:]
-            fr = contact.frame(cl, P, phi, params.R_c, params.R_v)
-            f, _ = contact.normal_force(fr, u.K_v)
-            wk = kern.wk
-            for row, ref in ((k.W_NX, fr.n[:, 0]), (k.W_NY, fr.n[:, 1]), (k.W_TX, fr.t[:, 0]), (k.W_TY, fr.t[:, 1]),
-                             (k.W_TCX, fr.tc[:, 0]), (k.W_TCY, fr.tc[:, 1])):
-                assert np.allclose(wk[row], ref, rtol=0, atol=1e-13)
-            assert np.allclose(wk[k.W_F], f, rtol=1e-12, atol=0)
-            assert np.array_equal(kern.out[k.O_HEAD + params.n_links:k.O_HEAD + 2 * params.n_links], wk[k.W_F])
-            _, s_, _, _, rate = vessel.nearest(cl, P, rate=True)
-            pressed = (fr.delta > 0) & (vessel.radius_slope(cl, s_) != 0)
-            seen |= {"vertex" if r == 0 else ("segment" if r == 1 else "arc") for r in rate[pressed]}
-            if fr.grad is not None:
-                seen |= {"inclined"} if np.any(pressed & (fr.grad > 1)) else set()
+    # chains along angle q1 through the corners
+    for _, phi, P, fr in swept_chains(kern, model, (-0.12, 0.0, 0.12, 0.3), np.linspace(-1e-3, 1e-3, 101)):
+        f, _ = contact.normal_force(fr, u.K_v)
+        wk = kern.wk
+        for row, ref in ((k.W_NX, fr.n[:, 0]), (k.W_NY, fr.n[:, 1]), (k.W_TX, fr.t[:, 0]), (k.W_TY, fr.t[:, 1]),
+                         (k.W_TCX, fr.tc[:, 0]), (k.W_TCY, fr.tc[:, 1])):
+            assert np.allclose(wk[row], ref, rtol=0, atol=1e-13)
+        assert np.allclose(wk[k.W_F], f, rtol=1e-12, atol=0)
+        assert np.array_equal(kern.out[k.O_HEAD + params.n_links:k.O_HEAD + 2 * params.n_links], wk[k.W_F])
+        _, s_, _, _, rate = vessel.nearest(cl, P, rate=True)
+        pressed = (fr.delta > 0) & (vessel.radius_slope(cl, s_) != 0)
+        seen |= {"vertex" if r == 0 else ("segment" if r == 1 else "arc") for r in rate[pressed]}
+        if fr.grad is not None:
+            seen |= {"inclined"} if np.any(pressed & (fr.grad > 1)) else set()
     assert seen >= ({"vertex", "segment", "inclined"} if fillet == 0 else {"arc", "segment", "inclined"})
 
 
@@ -293,7 +303,9 @@ def test_pairwise_sums_are_numpys(n):
 def test_halved_sub_steps(monkeypatch):
     """Sub-steps the solver halves (a 0.2 m/s insertion into a stiff bend with 20 ms
     sub-steps: halved up to 3 times, several halves solved in turn): the kernel takes the
-    reference's halves in the reference's order."""
+    reference's halves in the reference's order. The motion (the base driven 4 mm past
+    the bend per step) is one the validity guard refuses (stepper.check_valid), so the
+    two solvers are compared below it: implicit.advance and the kernel's advance."""
     depths = []
     halve = implicit._advance_interval
 
@@ -302,7 +314,25 @@ def test_halved_sub_steps(monkeypatch):
         return halve(model, s, u, h, depth)
     monkeypatch.setattr(implicit, "_advance_interval", counted)
     u = cp.Inputs(v_proximal=0.2, K_v=3.16e7)
-    compare(cp.Params(n_links=10, max_substep=0.02, alpha=0.4, x_bend=10 * 1e-4), lambda i, t: (u, 0.02), 40)
+    model = cp.build_model(cp.Params(n_links=10, max_substep=0.02, alpha=0.4, x_bend=10 * 1e-4))
+    kern = compiled.Compiled(model)
+    kern.set_inputs(u)
+    s = cp.initial_state(model)
+    kern.load(s)
+    ref, ker = [], []
+    for _ in range(40):
+        s = implicit.advance(model, s, u, 0.02)
+        assert kimp.advance(kern.par, kern.geo, kern.st, kern.wk, kern.lu, kern.rhs, kern.piv, 0.02) == 0
+        kern._s = None
+        ref.append(s)
+        ker.append(kern.state())
+    assert [x.mode.tolist() for x in ref] == [x.mode.tolist() for x in ker]
+    assert [x.jammed for x in ref] == [x.jammed for x in ker]
+    q_scale = max(np.max(np.abs(x.q)) for x in ref)
+    for name in STATE + ("t", "x_b", "F_x"):
+        a, b = (np.array([np.atleast_1d(getattr(x, name)) for x in h]) for h in (ref, ker))
+        scale = q_scale / 0.02 if name == "qd" else np.max(np.abs(a))
+        assert np.max(np.abs(a - b)) <= RTOL * scale, name
     assert max(depths) >= 3   # halves solved at depths 1-3 in turn, not only failures
 
 

@@ -5,15 +5,15 @@ solver calls) are run on the same constructed edge cases: the static cone's boun
 zero slip, the mu_d > mu_s clamp, delta = 0, the kink's bisector; and the laws against
 closed forms (Eq. 10 and its energy, Eq. 15-16's clamped lines)."""
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
 
 import catheter_physics as cp
-from catheter_physics import contact, forces, friction, kinematics, solvers
+from catheter_physics import contact, forces, friction, solvers
 from catheter_physics.contact import Frame
 from catheter_physics.kernel import compiled, implicit as k
+from test_kernel_step import swept_chains
 
 N = cp.N_PER_MM15
 MODES = (friction.FREE, friction.STATIC, friction.KINETIC_POS, friction.KINETIC_NEG, friction.HOLD)
@@ -183,29 +183,18 @@ def test_the_kinks_bisector(contact_model):
     u = cp.Inputs(K_v=32 * N)
     kern = compiled.Compiled(model)
     kern.set_inputs(u)
-    s0 = cp.initial_state(model)
-    l = params.link_length
     crossed = 0
-    for q1 in (0.0, 0.3, math.pi / 4, 0.9):
-        for x_b in np.linspace(1e-4, 9e-4, 33):
-            q = np.zeros(params.n_links)
-            q[0] = q1
-            s = replace(s0, x_b=float(x_b), q=q)
-            kern.load(s)
-            kern.update_outputs()
-            phi = kinematics.link_angles(q)
-            P = kinematics.points(s.x_b, phi, l)[1:]
-            fr = contact.frame(model.centerline, P, phi, params.R_c, params.R_v)
-            if contact_model == 1:
-                f, _ = contact.normal_force(fr, u.K_v)
-                assert np.allclose(kern.wk[k.W_NX], fr.n[:, 0], rtol=0, atol=1e-13)
-                assert np.allclose(kern.wk[k.W_NY], fr.n[:, 1], rtol=0, atol=1e-13)
-            else:
-                U = np.stack((np.cos(phi), np.sin(phi)), 1)
-                a_s, _ = forces.line_split(model, P, U)
-                crossed += int(np.sum(a_s != 0.5))
-                f = forces.line_nodes(model, u, s.x_b, phi)[2].sum(axis=1)
-            assert np.allclose(kern.wk[k.W_F], f, rtol=1e-12, atol=1e-300)
+    for s, phi, P, fr in swept_chains(kern, model, (0.0, 0.3, math.pi / 4, 0.9), np.linspace(1e-4, 9e-4, 33)):
+        if contact_model == 1:
+            f, _ = contact.normal_force(fr, u.K_v)
+            assert np.allclose(kern.wk[k.W_NX], fr.n[:, 0], rtol=0, atol=1e-13)
+            assert np.allclose(kern.wk[k.W_NY], fr.n[:, 1], rtol=0, atol=1e-13)
+        else:
+            U = np.stack((np.cos(phi), np.sin(phi)), 1)
+            a_s, _ = forces.line_split(model, P, U)
+            crossed += int(np.sum(a_s != 0.5))
+            f = forces.line_nodes(model, u, s.x_b, phi)[2].sum(axis=1)
+        assert np.allclose(kern.wk[k.W_F], f, rtol=1e-12, atol=1e-300)
     # points on the bisector itself: x = 1.5e-3 - a, y = a (equidistant from both legs)
     a = np.linspace(1e-5, 5e-4, 9)
     P = np.stack((1.5e-3 - a, a), 1)

@@ -86,6 +86,9 @@ def invalid_step(cause: int, index: int, value: float, p: Params, t0: float) -> 
     # next to the base: the base moves along x only, so past the bend it leaves the axis
     base = (" (contact 1 is next to the base, which moves along x only: end the insertion before "
             "proximal.x passes the bend at vessel.x_bend)") if index == 0 else ""
+    if p.solver == "paper":   # the explicit scheme going unstable grows the penetration first
+        base += (f"; with the explicit scheme, Params.paper_substep = {p.paper_substep:g} s above its "
+                 f"stability limit (about 1e-6 s) does this too")
     return ValidityError(
         f"{where} refused: penetration {value * 1e3:.3g} mm at contact {index + 1} (contact.f_n[{index + 1}]) "
         f"exceeds {contact.PENETRATION_MAX:.0%} of catheter.R_c = {p.R_c * 1e3:.3g} mm, beyond what the "
