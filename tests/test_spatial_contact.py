@@ -152,6 +152,7 @@ def test_energy_balance_of_a_spun_insertion_into_a_filleted_bend(c_j, tol):
         th = np.empty((n, 3))
         joints.strains(base(rod.hdr[2]), rod.q, th, np.empty(4))
         wall_energy = np.sum(K_V * np.maximum(rod.delta, 0.0) ** 2.5 / 2.5)
+        assert abs(out["energy.wall"] - wall_energy) <= 1e-12 * wall_energy
         return out["energy.joints"] + wall_energy, th, out["proximal.F_x"], out["proximal.M_x"]
 
     rod.step(h)                       # from the first equilibrium on
@@ -173,3 +174,16 @@ def test_a_vessel_the_straight_start_leaves_is_refused():
         spatial.Rod(spatial.Params(n_links=20), vessel.bend(5e-4, math.radians(40), 0.0, 0.3, R_v=5.02e-4))
     rod = spatial.Rod(spatial.Params(n_links=20), vessel.bend(2e-3, ALPHA, 0.0, 0.3, R_v=5e-4))
     assert np.all(np.isfinite(rod.s)) and np.all(rod.delta == 0) and np.all(rod.F == 0)
+
+
+def test_a_step_beyond_the_contact_law_is_refused_and_keeps_the_state():
+    """The planar validity guard (contact.too_deep): a soft wall (K_v = 100 N/m^1.5) the
+    catheter is pushed through at a 40 deg bend: refused once a penetration passes R_c/2."""
+    rod = spatial.Rod(spatial.Params(n_links=20), vessel.bend(2e-3, math.radians(40), 0.0, 0.3, R_v=5e-4))
+    rod.set_inputs(spatial.Inputs(K_v=100.0, v_proximal=1e-2))
+    with pytest.raises(cp.ValidityError, match="exceeds 50% of catheter.R_c") as err:
+        for _ in range(1000):
+            before = rod.state()
+            rod.step(1e-3)
+    assert np.array_equal(rod.state(), before)
+    assert "contact.f_n[" in str(err.value) and rod.delta.max() <= 0.5 * 5e-4

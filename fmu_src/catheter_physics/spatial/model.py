@@ -22,7 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ModelError, SolverError
+from .. import contact as planar_contact
+from ..errors import ModelError, SolverError, ValidityError
 from ..params import Inputs as PlanarInputs, Params as PlanarParams, LENGTH_MAX, RADIUS_MAX as _RADIUS_MAX
 from ..solvers.implicit import SPLIT_MAX
 from . import chain, joints, solver, vessel, wall
@@ -169,6 +170,7 @@ class Rod:
         if not (math.isfinite(dt) and dt > 0):
             raise ModelError("dt", dt, "must be a finite step > 0 s")
         saved = self.state()
+        self._last = (self.F.copy(), self.delta.copy())   # the outputs' forces, restored with the state
         t_end = self.hdr[0] + dt
         p = self.p
         contact = None if self.geo is None else (self.geo, p.R_c, self.K_v, p.track_window, self.s) + self._wall
@@ -177,9 +179,35 @@ class Rod:
                                 self._piv, self._col, self._q4, self._tmp, self._stack, contact,
                                 None if self.geo is None else self._aug)
         if status != solver.OK:
-            self.load(saved)
+            self._restore(saved)
             raise SolverError(f"3D step of {dt:.3g} s at t = {saved[0]:.6g} s did not converge "
                               f"after {SPLIT_MAX} halvings ({'singular' if status == solver.SINGULAR else 'no convergence'})")
+        if self.geo is not None:
+            self._check_valid(saved)
         self.hdr[0] = t_end
         self.base_moment[:] = -self._w3[3, 0]     # -M_1: joint 1's moment on link 1
         self.base_force[:] = -self._w3[4, 0]      # -N_1: minus every force on the rod
+
+    def _restore(self, saved):
+        self.load(saved)
+        self.F[:], self.delta[:] = self._last
+
+    def _check_valid(self, saved):
+        """Refuse a step whose result the contact law cannot represent (docs/model.md §4.6,
+        the planar guard): a non-finite state or force, or a penetration beyond
+        contact.PENETRATION_MAX of R_c (contact.too_deep); ValidityError, state restored."""
+        n, p = self.n, self.p
+        where = f"the step from t = {saved[0]:.6g} s"
+        if not (np.all(np.isfinite(self.state())) and np.all(np.isfinite(self.F))
+                and np.all(np.isfinite(self.delta))):
+            self._restore(saved)
+            raise ValidityError(f"{where} gave a non-finite state or wall force: lower v_proximal or vessel.K_v, "
+                                f"or take shorter steps")
+        deep = np.flatnonzero(planar_contact.too_deep(self.delta, p.R_c, self.K_v))
+        if deep.size:
+            i, d = int(deep[0]), float(self.delta[deep[0]])
+            self._restore(saved)
+            raise ValidityError(f"{where} refused: penetration {d * 1e3:.3g} mm at contact {i + 1} "
+                                f"(contact.f_n[{i + 1}]) exceeds {planar_contact.PENETRATION_MAX:.0%} of "
+                                f"catheter.R_c = {p.R_c * 1e3:.3g} mm, beyond what the contact law describes: "
+                                f"lower v_proximal or raise vessel.K_v")

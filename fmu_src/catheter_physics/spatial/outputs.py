@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 
+from .. import contact
 from .chain import axis, base_quat, normal, points
 from .jit import jit
 from .joints import energy, strains
@@ -79,5 +80,6 @@ def outputs(rod) -> dict:
     if rod.geo is not None:          # the wall's forces at the points, of the last step
         f = np.linalg.norm(rod.F, axis=1)
         out.update({"contact.f_n": f, "contact.F_n": float(f.sum()), "contact.count": int(np.sum(f > 0)),
-                    "contact.max_penetration": float(max(rod.delta.max(), 0.0)), "contact.s": rod.s.copy()})
+                    "contact.max_penetration": float(max(rod.delta.max(), 0.0)), "contact.s": rod.s.copy(),
+                    "energy.wall": float(np.sum(contact.wall_energy(rod.delta, rod.K_v)))})
     return out

@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 
+from .. import solvers
 from ..solvers.implicit import MAX_DPHI, NEWTON_MAX, SPLIT_MAX, TOL_PHI, TOL_R
 from .chain import axis, base_quat, points
 from .jit import jit
@@ -35,6 +36,7 @@ from .rotation import quat_exp, quat_mul, quat_normalize
 from .wall import point_forces
 
 OK, NOT_CONVERGED, SINGULAR = 0, 1, 2
+substeps = jit(solvers.substeps)       # the planar solvers' rule, compiled once here
 
 
 @jit
@@ -322,7 +324,7 @@ def advance(hdr, q, K, theta0, c_j, l, u, F, dt, max_substep, q_save, w3, w33, d
     tracked arclengths). Returns OK, or the failing status with hdr, q (and the contact's
     s) as they were at the start of the failing sub-step."""
     n = q.shape[0]
-    k = max(1, int(math.ceil(dt / max_substep - 1e-9)))
+    k = substeps(dt, max_substep)
     h = dt / k
     status = OK
     for _ in range(k):
