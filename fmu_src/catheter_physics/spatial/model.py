@@ -8,8 +8,8 @@
     rod = Rod(Params(...), geo=vessel.bend(x_bend, alpha, bend_plane=beta, R_v=R_v))
 
 The state is plain float64 arrays: hdr = [t, x_b, psi_b], the link quaternions q
-(n, 4) and, in a vessel, the points' tracked arclengths s (n,) (NaN at t = 0: a global
-search); `state()` / `load()` copy them to and from one flat array. Every work array of
+(n, 4), in a vessel the points' tracked arclengths s (n,) (NaN at t = 0: a global
+search), and the links' rotation rates of the last step (n, 3) (the predictor); `state()` / `load()` copy them to and from one flat array. Every work array of
 the step is allocated once, here. Without a vessel (geo None) the rod is free but for its
 base and its dead tip load; in one, the wall acts on the points by Eq. 10, frictionless
 (wall.py: the friction cone is not in this stage yet).
@@ -115,6 +115,7 @@ class Rod:
         self.u = Inputs().vector()
         self.K_v = Inputs().K_v
         self.s = np.full(n, np.nan)               # tracked arclengths (in a vessel)
+        self.rate = np.zeros((n, 3))              # links' rotation rates of the last step, rad/s
         self.delta = np.zeros(n)                  # penetrations of the last step, m
         self.base_force = np.zeros(3)             # the base's force and moment on the rod
         self.base_moment = np.zeros(3)            # over the last step, N and N m
@@ -154,16 +155,17 @@ class Rod:
         self.K_v = float(u.K_v)
 
     def state(self) -> np.ndarray:
-        return np.concatenate((self.hdr, self.q.ravel(), self.s))
+        return np.concatenate((self.hdr, self.q.ravel(), self.s, self.rate.ravel()))
 
     def load(self, s) -> None:
         s = np.asarray(s, float)
         n = self.n
-        if s.shape != (3 + 5 * n,) or not np.all(np.isfinite(s[:3 + 4 * n])):
-            raise ModelError("state", s.shape, f"must be {3 + 5 * n} numbers, the first {3 + 4 * n} finite")
+        if s.shape != (3 + 8 * n,) or not (np.all(np.isfinite(s[:3 + 4 * n])) and np.all(np.isfinite(s[3 + 5 * n:]))):
+            raise ModelError("state", s.shape, f"must be {3 + 8 * n} numbers, all finite but the tracked arclengths")
         self.hdr[:] = s[:3]
         self.q[:] = s[3:3 + 4 * n].reshape(n, 4)
-        self.s[:] = s[3 + 4 * n:]
+        self.s[:] = s[3 + 4 * n:3 + 5 * n]
+        self.rate[:] = s[3 + 5 * n:].reshape(n, 3)
 
     def step(self, dt: float) -> None:
         """Advance by dt (s) with the inputs held; on failure raise SolverError and keep the state."""
@@ -174,7 +176,7 @@ class Rod:
         t_end = self.hdr[0] + dt
         p = self.p
         contact = None if self.geo is None else (self.geo, p.R_c, self.K_v, p.track_window, self.s) + self._wall
-        status = solver.advance(self.hdr, self.q, self.K, self.theta0, p.damping, p.link_length, self.u,
+        status = solver.advance(self.hdr, self.q, self.rate, self.K, self.theta0, p.damping, p.link_length, self.u,
                                 self.F, dt, p.max_substep, self._q_save, self._w3, self._w33, self._dx,
                                 self._piv, self._col, self._q4, self._tmp, self._stack, contact,
                                 None if self.geo is None else self._aug)

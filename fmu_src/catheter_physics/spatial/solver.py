@@ -32,7 +32,7 @@ from ..solvers.implicit import MAX_DPHI, NEWTON_MAX, SPLIT_MAX, TOL_PHI, TOL_R
 from .chain import axis, base_quat, points
 from .jit import jit
 from .joints import moments, strains
-from .rotation import quat_exp, quat_mul, quat_normalize
+from .rotation import quat_exp, quat_log, quat_mul, quat_normalize
 from .wall import point_forces
 
 OK, NOT_CONVERGED, SINGULAR = 0, 1, 2
@@ -268,8 +268,9 @@ def newton(qb, q, Kbar, b, l, F, F_tip, M_tip, theta, M, G, N, d3, r, A, B, C, d
 
 
 @jit
-def substep(hdr, q, K, theta0, c_j, l, u, F, h, w3, w33, dx, piv, col, q4, tmp, contact, aug):
-    """One implicit step of size h from the state (hdr = [t, x_b, psi_b], q (n, 4)) in place,
+def substep(hdr, q, rate, K, theta0, c_j, l, u, F, h, w3, w33, dx, piv, col, q4, tmp, contact, aug):
+    """One implicit step of size h from the state (hdr = [t, x_b, psi_b], q (n, 4), rate (n, 3)
+    each link's rotation rate over the last step, rad/s, world axes) in place,
     inputs u = [v_proximal, omega_proximal, F_ext(3), M_ext(3)] (world axes), point forces
     F (n, 3). w3: (7, n, 3) work rows (Kbar, b, theta, M, N, d3, r); w33: (4, n, 3, 3)
     (G, A, B, C); q4: (3, 4) scratch. contact: None (a free rod, F as given), or
@@ -287,15 +288,15 @@ def substep(hdr, q, K, theta0, c_j, l, u, F, h, w3, w33, dx, piv, col, q4, tmp, 
         for a in range(3):
             Kbar[k, a] = K[k, a] + c_j / h
             b[k, a] = K[k, a] * theta0[k, a] + (c_j / h) * theta[k, a]
-    dpsi = u[1] * h
-    if dpsi != 0.0:                              # predictor: the chain spun with the base
-        col[0], col[1], col[2] = dpsi, 0.0, 0.0
-        quat_exp(col, qinc)
-        for k in range(n):
+    for k in range(n):                           # predictor: each link turning on at its last rate
+        for a in range(3):
+            col[a] = rate[k, a] * h
+        if col[0] != 0.0 or col[1] != 0.0 or col[2] != 0.0:
+            quat_exp(col, qinc)
             quat_mul(qinc, q[k], qrel)
             for a in range(4):
                 q[k, a] = qrel[a]
-    psi1 = hdr[2] + dpsi
+    psi1 = hdr[2] + u[1] * h
     x1 = hdr[1] + u[0] * h
     base_quat(psi1, qb)
     if contact is None:
@@ -317,12 +318,27 @@ def substep(hdr, q, K, theta0, c_j, l, u, F, h, w3, w33, dx, piv, col, q4, tmp, 
 
 
 @jit
-def advance(hdr, q, K, theta0, c_j, l, u, F, dt, max_substep, q_save, w3, w33, dx, piv, col, q4, tmp, stack,
+def rates(q, q_old, h, rate, qa, qb):
+    """rate (n, 3) = log(R_k R_k,old^T)/h, rad/s, world axes: the next step's predictor.
+    qa, qb: 4-array scratch."""
+    for k in range(q.shape[0]):
+        qa[0] = q_old[k, 0]
+        for i in range(1, 4):
+            qa[i] = -q_old[k, i]
+        quat_mul(q[k], qa, qb)
+        quat_log(qb, rate[k])
+        for i in range(3):
+            rate[k, i] /= h
+
+
+@jit
+def advance(hdr, q, rate, K, theta0, c_j, l, u, F, dt, max_substep, q_save, w3, w33, dx, piv, col, q4, tmp, stack,
             contact, aug):
     """Advance by dt in equal sub-steps of at most max_substep, each halved up to SPLIT_MAX
     times when Newton fails (stack: int (SPLIT_MAX + 3,) scratch; q_save (n, 5): q and the
-    tracked arclengths). Returns OK, or the failing status with hdr, q (and the contact's
-    s) as they were at the start of the failing sub-step."""
+    tracked arclengths). Each solved sub-step sets rate (the links' rotation rates, the
+    next one's predictor). Returns OK, or the failing status with hdr, q (and the
+    contact's s) as they were at the start of the failing sub-step."""
     n = q.shape[0]
     k = substeps(dt, max_substep)
     h = dt / k
@@ -338,8 +354,10 @@ def advance(hdr, q, K, theta0, c_j, l, u, F, dt, max_substep, q_save, w3, w33, d
                     q_save[i, a] = q[i, a]
                 if contact is not None:
                     q_save[i, 4] = contact[4][i]
-            status = substep(hdr, q, K, theta0, c_j, l, u, F, h / 2.0 ** depth, w3, w33, dx, piv, col, q4, tmp,
-                             contact, aug)
+            status = substep(hdr, q, rate, K, theta0, c_j, l, u, F, h / 2.0 ** depth, w3, w33, dx, piv, col, q4,
+                             tmp, contact, aug)
+            if status == OK:
+                rates(q, q_save, h / 2.0 ** depth, rate, q4[1], q4[2])
             if status != OK:
                 for i in range(n):
                     for a in range(4):
