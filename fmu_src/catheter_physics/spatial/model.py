@@ -26,7 +26,7 @@ from .. import contact as planar_contact
 from ..errors import ModelError, SolverError, ValidityError
 from ..params import Inputs as PlanarInputs, Params as PlanarParams, LENGTH_MAX, RADIUS_MAX as _RADIUS_MAX
 from ..solvers.implicit import SPLIT_MAX
-from . import chain, joints, solver, vessel, wall
+from . import chain, joints, rotation, solver, vessel, wall
 
 _PLANAR, _PLANAR_INPUTS = PlanarParams(), PlanarInputs()
 
@@ -50,6 +50,7 @@ class Params:
     max_substep: float = _PLANAR.max_substep     # s
     R_c: float = _PLANAR.R_c                     # catheter radius, m (contact)
     track_window: float = 0.0                    # contact.track_window, m (0: 4 l + |v| h)
+    start: int = 1                               # catheter.start: 1 straight along +x, 2 threaded (Rod.thread)
 
     def replace(self, **kw) -> "Params":
         return dataclasses.replace(self, **kw)
@@ -95,15 +96,30 @@ def check_params(p: Params) -> None:
         raise ModelError("max_substep", p.max_substep, "must be > 0")
     if not 0 < p.R_c <= _RADIUS_MAX:
         raise ModelError("catheter.R_c", p.R_c, f"must be in (0, {_RADIUS_MAX!r}] m")
+    if p.start not in (1, 2):
+        raise ModelError("catheter.start", p.start, "must be 1 (straight along +x) or 2 (threaded along the vessel)")
     if p.track_window < 0:
         raise ModelError("contact.track_window", p.track_window, "must be >= 0 m (0: 4 l + |v| h)")
+
+
+RELAX_STEPS = 40    # pseudo-time steps of the threaded start's relaxation (Rod.thread)
+
+
+def _chord(geo, s, p_prev, c):
+    """|c(s) - p_prev|, m, with c(s) (and its tangent) written into c (vessel.point_at)."""
+    vessel.point_at(geo, s, c)
+    return float(np.linalg.norm(c[:3] - p_prev))
 
 
 class Rod:
     """A 3D rod's parameters, live state, inputs and work arrays."""
 
-    def __init__(self, p: Params, geo=None):
+    def __init__(self, p: Params, geo=None, u: Inputs | None = None):
+        """u: the inputs to start from (default Inputs()); with catheter.start = 2 the rod
+        is threaded and relaxed under them (thread)."""
         check_params(p)
+        if p.start == 2 and geo is None:
+            raise ModelError("catheter.start", 2, "threading along the vessel needs a vessel (geo)")
         n, l = p.n_links, p.link_length
         self.p, self.n, self.geo = p, n, geo
         self.K = joints.stiffness(n, l, p.EI, p.EI2, p.GJ, p.K_c, p.K_t, p.poisson)
@@ -133,15 +149,21 @@ class Rod:
                           np.zeros(vessel.L_SIZE))
             self._aug = (np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 9)),
                          np.zeros((n, 9)), np.zeros((n, 9), np.int64), np.zeros(9))
-            self._check_start()
+        self.set_inputs(u or Inputs())
+        if p.start == 2:
+            self.thread()
+        elif geo is not None:
+            self._locate_start(straight=True)
 
-    def _check_start(self):
-        """The straight catheter of t = 0 must lie in the vessel (its axis inside the lumen,
+    def _locate_start(self, straight):
+        """The points' tracked arclengths at t = 0, by a global search; straight: the
+        straight catheter of t = 0 must lie in the vessel (its axis inside the lumen,
         delta <= R_c at every point), as the planar model requires (model.build_model)."""
         s_now, Jf, delta, pts, loc = self._wall
         chain.points(0.0, self.q, self.p.link_length, pts)
+        self.s[:] = math.nan
         wall.point_forces(self.geo, pts, self.p.R_c, 0.0, self.s, 0.0, s_now, self.F, Jf, delta, loc)
-        if np.max(delta) > self.p.R_c:
+        if straight and np.max(delta) > self.p.R_c:
             i = int(np.argmax(delta)) + 1
             raise ModelError("vessel", "(geometry)", f"the straight catheter at t = 0 leaves the vessel: point "
                              f"p_{i} (x = {i * self.p.link_length:.6g} m) penetrates the wall by "
@@ -174,12 +196,7 @@ class Rod:
         saved = self.state()
         self._last = (self.F.copy(), self.delta.copy())   # the outputs' forces, restored with the state
         t_end = self.hdr[0] + dt
-        p = self.p
-        contact = None if self.geo is None else (self.geo, p.R_c, self.K_v, p.track_window, self.s) + self._wall
-        status = solver.advance(self.hdr, self.q, self.rate, self.K, self.theta0, p.damping, p.link_length, self.u,
-                                self.F, dt, p.max_substep, self._q_save, self._w3, self._w33, self._dx,
-                                self._piv, self._col, self._q4, self._tmp, self._stack, contact,
-                                None if self.geo is None else self._aug)
+        status = self._advance(self.p.damping, dt)
         if status != solver.OK:
             self._restore(saved)
             raise SolverError(f"3D step of {dt:.3g} s at t = {saved[0]:.6g} s did not converge "
@@ -189,6 +206,71 @@ class Rod:
         self.hdr[0] = t_end
         self.base_moment[:] = -self._w3[3, 0]     # -M_1: joint 1's moment on link 1
         self.base_force[:] = -self._w3[4, 0]      # -N_1: minus every force on the rod
+
+    def thread(self, relax_steps=RELAX_STEPS) -> None:
+        """catheter.start = 2: the chain laid along the centerline from the base at the
+        origin (every point p_k on it: the chords of length l, s_k found by bisection),
+        each link's frame carried from the last by parallel transport (no twist), then
+        relaxed to static equilibrium under the present inputs with the base held: first
+        as pseudo-time steps with a joint damping of K h (each step moves a fraction of the
+        way), then a static solve (c_j = 0) from there. t stays 0."""
+        n, l, geo = self.n, self.p.link_length, self.geo
+        loc = np.zeros(vessel.L_SIZE)
+        s0 = vessel.locate(geo, 0.0, 0.0, 0.0, math.nan, 0.0, loc)
+        if loc[vessel.L_DIST] > 1e-9 * l:
+            raise ModelError("catheter.start", 2, f"the vessel's centerline misses the base at the origin by "
+                             f"{loc[vessel.L_DIST]:.3g} m: threading starts on it")
+        c, pt, prev = np.zeros(6), np.zeros(3), np.array([1.0, 0.0, 0.0])
+        qk = np.array([1.0, 0.0, 0.0, 0.0])
+        s_k = s0
+        for k in range(n):
+            lo, hi = s_k, s_k + 1.5 * l
+            while _chord(geo, hi, pt, c) < l:
+                hi += l
+            for _ in range(200):
+                mid = 0.5 * (lo + hi)
+                if mid in (lo, hi):
+                    break
+                lo, hi = (mid, hi) if _chord(geo, mid, pt, c) < l else (lo, mid)
+            _chord(geo, hi, pt, c)
+            d = c[:3] - pt
+            d /= np.linalg.norm(d)
+            turn = np.concatenate(([1.0 + prev @ d], np.cross(prev, d)))
+            turn /= np.linalg.norm(turn)                      # the smallest rotation prev -> d
+            out = np.empty(4)
+            rotation.quat_mul(turn, qk, out)
+            rotation.quat_normalize(out)
+            self.q[k] = qk = out
+            chain.axis(qk, prev)
+            pt = pt + l * prev
+            s_k = hi
+        self.hdr[:] = 0.0
+        self._locate_start(straight=False)
+        u, saved_u = self.u.copy(), self.u
+        u[:2] = 0.0                                           # the base held
+        self.u = u
+        c_relax = float(self.K.max()) * 1e-3                  # K h at h = 1 ms: 1/2 of the way per step
+        try:
+            for c_j in [c_relax] * relax_steps + [0.0]:
+                status = self._advance(c_j, 1e-3)
+                if status != solver.OK:
+                    raise SolverError(f"the threaded catheter could not be relaxed to equilibrium ("
+                                      f"{'singular' if status == solver.SINGULAR else 'no convergence'})")
+        finally:
+            self.u = saved_u
+        self.hdr[0] = 0.0
+        self.rate[:] = 0.0
+        self.base_moment[:] = -self._w3[3, 0]     # what holds the relaxed catheter at the base
+        self.base_force[:] = -self._w3[4, 0]
+
+    def _advance(self, c_j, dt):
+        """solver.advance of the live state by dt with joint damping c_j; its status."""
+        p = self.p
+        contact = None if self.geo is None else (self.geo, p.R_c, self.K_v, p.track_window, self.s) + self._wall
+        return solver.advance(self.hdr, self.q, self.rate, self.K, self.theta0, c_j, p.link_length, self.u,
+                              self.F, dt, p.max_substep, self._q_save, self._w3, self._w33, self._dx,
+                              self._piv, self._col, self._q4, self._tmp, self._stack, contact,
+                              None if self.geo is None else self._aug)
 
     def _restore(self, saved):
         self.load(saved)
