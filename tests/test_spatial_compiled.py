@@ -12,6 +12,7 @@ import pytest
 
 from catheter_physics.spatial import jit
 
+pytestmark = pytest.mark.slow    # two child processes, each compiling or running the 3D step (~20-60 s)
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = r"""
 import json, logging, sys
