@@ -27,7 +27,7 @@ for k in range(8):
                                   F_ext=(-1e-4, 2e-4 * k, -1e-4), M_ext=(2e-8, 0.0, 1e-8 * k)))
     rod.step(1e-3)
     out = spatial.outputs(rod)
-    rows.append([float(x) for x in rod.state()[:3 + 4 * 6]] + [out["tip.roll"], out["proximal.M_x"], out["energy.joints"]]
+    rows.append([float(x) for x in rod.hdr[:3]] + [float(x) for x in rod.q.ravel()] + [out["tip.roll"], out["proximal.M_x"], out["energy.joints"]]
                 + [float(x) for x in out["joint.twist"]])
 import math
 from catheter_physics.spatial import vessel

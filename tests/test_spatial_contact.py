@@ -137,11 +137,12 @@ def test_newton_matrix_in_contact_is_the_residuals_total_derivative():
 
 @pytest.mark.parametrize("c_j, tol", [(0.0, 1e-6), (1e-8, 1e-5)])
 def test_energy_balance_of_a_spun_insertion_into_a_filleted_bend(c_j, tol):
-    """design-3d V7, frictionless: the drive's work (trapezoid over the steps of F_x dx_b +
-    M_x dpsi_b) = the change of the joints' and the wall's energy (K_v delta^2.5/2.5) + the
-    damping's dissipation c_j |dtheta|^2/h. A smooth (filleted) bend turned out of the
-    plane by 0.6 rad, 1 mm/s and 0.5 rad/s, 600 steps of 1 ms. Measured: 3.1e-7 (c_j = 0;
-    2.2e-8 at 0.5 ms steps), 1.7e-6 with c_j = 1e-8 (backward Euler's own dissipation)."""
+    """design-3d V7, frictionless: work.proximal (the drive's work) = the change of
+    energy.joints + energy.wall + work.damping. A smooth (filleted) bend turned out of the
+    plane by 0.6 rad, 1 mm/s and 0.5 rad/s, 600 steps of 1 ms, the outputs against an
+    independent bookkeeping here (trapezoid of F_x dx_b + M_x dpsi_b, K_v delta^2.5/2.5,
+    c_j |dtheta|^2/h). Measured: 3.1e-7 (c_j = 0; 2.2e-8 at 0.5 ms steps), 1.7e-6 with
+    c_j = 1e-8 (backward Euler's own dissipation)."""
     n, h = 20, 1e-3
     rod = spatial.Rod(spatial.Params(n_links=n, damping=c_j, max_substep=h),
                       vessel.bend(1.5e-3, math.radians(30), 1e-3, 0.6, R_v=5.02e-4))
@@ -153,20 +154,23 @@ def test_energy_balance_of_a_spun_insertion_into_a_filleted_bend(c_j, tol):
         joints.strains(base(rod.hdr[2]), rod.q, th, np.empty(4))
         wall_energy = np.sum(K_V * np.maximum(rod.delta, 0.0) ** 2.5 / 2.5)
         assert abs(out["energy.wall"] - wall_energy) <= 1e-12 * wall_energy
-        return out["energy.joints"] + wall_energy, th, out["proximal.F_x"], out["proximal.M_x"]
+        return out, out["energy.joints"] + wall_energy, th
 
     rod.step(h)                       # from the first equilibrium on
-    E0, th, F, M = now()
+    out0, E0, th = now()
     W = D = 0.0
+    F, M = out0["proximal.F_x"], out0["proximal.M_x"]
     for _ in range(600):
         x0, psi0 = rod.hdr[1], rod.hdr[2]
         rod.step(h)
-        E1, th1, F1, M1 = now()
-        W += 0.5 * (F + F1) * (rod.hdr[1] - x0) + 0.5 * (M + M1) * (rod.hdr[2] - psi0)
+        out, E1, th1 = now()
+        W += 0.5 * (F + out["proximal.F_x"]) * (rod.hdr[1] - x0) + 0.5 * (M + out["proximal.M_x"]) * (rod.hdr[2] - psi0)
         D += c_j * np.sum((th1 - th) ** 2) / h
-        th, F, M = th1, F1, M1
-    assert spatial.outputs(rod)["contact.count"] >= 10 and abs(spatial.outputs(rod)["tip.z"]) > 1e-5
+        th, F, M = th1, out["proximal.F_x"], out["proximal.M_x"]
+    assert out["contact.count"] >= 10 and abs(out["tip.z"]) > 1e-5
     assert abs(W - (E1 - E0) - D) <= tol * W, (W, E1 - E0, D)
+    work, diss = out["work.proximal"] - out0["work.proximal"], out["work.damping"] - out0["work.damping"]
+    assert abs(work - W) <= 1e-12 * W and abs(diss - D) <= 1e-12 * max(D, 1e-300)
 
 
 def test_a_vessel_the_straight_start_leaves_is_refused():

@@ -7,7 +7,8 @@
 
     rod = Rod(Params(...), geo=vessel.bend(x_bend, alpha, bend_plane=beta, R_v=R_v))
 
-The state is plain float64 arrays: hdr = [t, x_b, psi_b], the link quaternions q
+The state is plain float64 arrays: hdr (solver.H_*: t, x_b, psi_b, the base's axial force
+and torque of the last sub-step, the drive's work and the damping's dissipation), the link quaternions q
 (n, 4), in a vessel the points' tracked arclengths s (n,) (NaN at t = 0: a global
 search), and the links' rotation rates of the last step (n, 3) (the predictor); `state()` / `load()` copy them to and from one flat array. Every work array of
 the step is allocated once, here. Without a vessel (geo None) the rod is free but for its
@@ -124,7 +125,7 @@ class Rod:
         self.p, self.n, self.geo = p, n, geo
         self.K = joints.stiffness(n, l, p.EI, p.EI2, p.GJ, p.K_c, p.K_t, p.poisson)
         self.theta0 = joints.rest_strain(n, l, p.tip_curvature, p.tip_length, p.tip_plane)
-        self.hdr = np.zeros(3)                    # t, x_b, psi_b
+        self.hdr = np.zeros(solver.H_SIZE)        # solver.H_*
         self.q = np.zeros((n, 4))
         self.q[:, 0] = 1.0                        # straight along +x
         self.F = np.zeros((n, 3))                 # point forces (wall contact: not yet)
@@ -136,7 +137,7 @@ class Rod:
         self.base_force = np.zeros(3)             # the base's force and moment on the rod
         self.base_moment = np.zeros(3)            # over the last step, N and N m
         self._q_save = np.empty((n, 5))
-        self._w3 = np.zeros((7, n, 3))
+        self._w3 = np.zeros((8, n, 3))
         self._w33 = np.zeros((4, n, 3, 3))
         self._dx = np.zeros((n, 3))
         self._piv = np.zeros((n, 3), np.int64)
@@ -182,12 +183,13 @@ class Rod:
     def load(self, s) -> None:
         s = np.asarray(s, float)
         n = self.n
-        if s.shape != (3 + 8 * n,) or not (np.all(np.isfinite(s[:3 + 4 * n])) and np.all(np.isfinite(s[3 + 5 * n:]))):
-            raise ModelError("state", s.shape, f"must be {3 + 8 * n} numbers, all finite but the tracked arclengths")
-        self.hdr[:] = s[:3]
-        self.q[:] = s[3:3 + 4 * n].reshape(n, 4)
-        self.s[:] = s[3 + 4 * n:3 + 5 * n]
-        self.rate[:] = s[3 + 5 * n:].reshape(n, 3)
+        h = solver.H_SIZE
+        if s.shape != (h + 8 * n,) or not (np.all(np.isfinite(s[:h + 4 * n])) and np.all(np.isfinite(s[h + 5 * n:]))):
+            raise ModelError("state", s.shape, f"must be {h + 8 * n} numbers, all finite but the tracked arclengths")
+        self.hdr[:] = s[:h]
+        self.q[:] = s[h:h + 4 * n].reshape(n, 4)
+        self.s[:] = s[h + 4 * n:h + 5 * n]
+        self.rate[:] = s[h + 5 * n:].reshape(n, 3)
 
     def step(self, dt: float) -> None:
         """Advance by dt (s) with the inputs held; on failure raise SolverError and keep the state."""
@@ -258,10 +260,11 @@ class Rod:
                                       f"{'singular' if status == solver.SINGULAR else 'no convergence'})")
         finally:
             self.u = saved_u
-        self.hdr[0] = 0.0
         self.rate[:] = 0.0
         self.base_moment[:] = -self._w3[3, 0]     # what holds the relaxed catheter at the base
         self.base_force[:] = -self._w3[4, 0]
+        self.hdr[:] = 0.0
+        self.hdr[solver.H_F], self.hdr[solver.H_M] = self.base_force[0], self.base_moment[0]
 
     def _advance(self, c_j, dt):
         """solver.advance of the live state by dt with joint damping c_j; its status."""

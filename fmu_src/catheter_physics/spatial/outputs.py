@@ -4,6 +4,12 @@ tip.roll = psi_b + sum_k tau_k: tau_k is the angle about d3_k from P_k d1_{k-1} 
 with P_k the discrete parallel transport (the smallest rotation taking d3_{k-1} to
 d3_k; d1_0, d3_0 the base frame's), so the roll counts the twist carried along the
 bent rod, unwrapped as the base's psi_b is (each tau_k in (-pi, pi]).
+
+work.proximal is the drive's work on the catheter since t = 0 (the trapezoid over each
+sub-step of F_b dx_b + M_b dpsi_b, F_b = proximal.F_x, M_b = proximal.M_x), work.damping
+the joints' damping's dissipation c_j |theta - theta_old|^2/h summed over sub-steps (J):
+without friction, work.proximal = the change of energy.joints + energy.wall + work.damping
++ what the dead tip loads took (design-3d V7; tests/test_spatial_contact.py).
 """
 import math
 
@@ -13,6 +19,7 @@ from .. import contact
 from .chain import axis, base_quat, normal, points
 from .jit import jit
 from .joints import energy, strains
+from .solver import H_DISS, H_WORK
 
 
 @jit
@@ -51,7 +58,7 @@ def twists(qb, q, tau, v):
 def outputs(rod) -> dict:
     """The outputs at the rod's state; forces and moments of its last step."""
     n, l = rod.n, rod.p.link_length
-    t, x_b, psi_b = rod.hdr
+    t, x_b, psi_b = rod.hdr[:3]
     qb = np.empty(4)
     base_quat(psi_b, qb)
     p = np.empty((n + 1, 3))
@@ -75,6 +82,7 @@ def outputs(rod) -> dict:
         "proximal.M_z": float(rod.base_moment[2]),
         "joint.q": theta[:, 2].copy(), "joint.q_out": theta[:, 1].copy(), "joint.twist": tau,
         "energy.joints": float(energy(theta, rod.K, rod.theta0)),
+        "work.proximal": float(rod.hdr[H_WORK]), "work.damping": float(rod.hdr[H_DISS]),
         "points": p,
     }
     if rod.geo is not None:          # the wall's forces at the points, of the last step

@@ -36,6 +36,10 @@ from .rotation import quat_exp, quat_log, quat_mul, quat_normalize
 from .wall import point_forces
 
 OK, NOT_CONVERGED, SINGULAR = 0, 1, 2
+# hdr, the state's scalars: time s, base x m, base roll rad, the base's axial force N and
+# torque N m on the catheter at the end of the last sub-step, the drive's work J (trapezoid
+# over sub-steps of F_b dx_b + M_b dpsi_b) and the damping's dissipation J
+H_T, H_X, H_PSI, H_F, H_M, H_WORK, H_DISS, H_SIZE = range(8)
 substeps = jit(solvers.substeps)       # the planar solvers' rule, compiled once here
 
 
@@ -269,25 +273,25 @@ def newton(qb, q, Kbar, b, l, F, F_tip, M_tip, theta, M, G, N, d3, r, A, B, C, d
 
 @jit
 def substep(hdr, q, rate, K, theta0, c_j, l, u, F, h, w3, w33, dx, piv, col, q4, tmp, contact, aug):
-    """One implicit step of size h from the state (hdr = [t, x_b, psi_b], q (n, 4), rate (n, 3)
-    each link's rotation rate over the last step, rad/s, world axes) in place,
+    """One implicit step of size h from the state (hdr (H_SIZE,), q (n, 4), rate (n, 3) each
+    link's rotation rate over the last step, rad/s, world axes) in place,
     inputs u = [v_proximal, omega_proximal, F_ext(3), M_ext(3)] (world axes), point forces
-    F (n, 3). w3: (7, n, 3) work rows (Kbar, b, theta, M, N, d3, r); w33: (4, n, 3, 3)
+    F (n, 3). w3: (8, n, 3) work rows (Kbar, b, theta, M, N, d3, r, theta_old); w33: (4, n, 3, 3)
     (G, A, B, C); q4: (3, 4) scratch. contact: None (a free rod, F as given), or
     (geo, R_c, K_v, window, s, s_now, Jf, delta, p, loc): the wall (vessel.pack's geo),
     R_c (m), K_v (N/m^1.5), the tracking window (m; 0: 4 l + |v| h), the points' tracked
     arclengths s (n,) (updated on success) and the wall's work arrays; aug: newton's.
     Returns the Newton status; on failure q is left partly updated (the caller restores it)."""
-    Kbar, b, theta, M, N, d3, r = w3[0], w3[1], w3[2], w3[3], w3[4], w3[5], w3[6]
+    Kbar, b, theta, M, N, d3, r, theta_old = w3[0], w3[1], w3[2], w3[3], w3[4], w3[5], w3[6], w3[7]
     G, A, B, C = w33[0], w33[1], w33[2], w33[3]
     qb, qrel, qinc = q4[0], q4[1], q4[2]
     n = q.shape[0]
-    base_quat(hdr[2], qb)
-    strains(qb, q, theta, qrel)                 # theta_old
+    base_quat(hdr[H_PSI], qb)
+    strains(qb, q, theta_old, qrel)
     for k in range(n):
         for a in range(3):
             Kbar[k, a] = K[k, a] + c_j / h
-            b[k, a] = K[k, a] * theta0[k, a] + (c_j / h) * theta[k, a]
+            b[k, a] = K[k, a] * theta0[k, a] + (c_j / h) * theta_old[k, a]
     for k in range(n):                           # predictor: each link turning on at its last rate
         for a in range(3):
             col[a] = rate[k, a] * h
@@ -296,8 +300,8 @@ def substep(hdr, q, rate, K, theta0, c_j, l, u, F, h, w3, w33, dx, piv, col, q4,
             quat_mul(qinc, q[k], qrel)
             for a in range(4):
                 q[k, a] = qrel[a]
-    psi1 = hdr[2] + u[1] * h
-    x1 = hdr[1] + u[0] * h
+    psi1 = hdr[H_PSI] + u[1] * h
+    x1 = hdr[H_X] + u[0] * h
     base_quat(psi1, qb)
     if contact is None:
         status = newton(qb, q, Kbar, b, l, F, u[2:5], u[5:8], theta, M, G, N, d3, r, A, B, C, dx, piv, col,
@@ -311,9 +315,19 @@ def substep(hdr, q, rate, K, theta0, c_j, l, u, F, h, w3, w33, dx, piv, col, q4,
             for k in range(n):
                 s[k] = s_now[k]
     if status == OK:
-        hdr[0] += h
-        hdr[1] = x1
-        hdr[2] = psi1
+        F1, M1 = -N[0, 0], -M[0, 0]
+        hdr[H_WORK] += 0.5 * (hdr[H_F] + F1) * (x1 - hdr[H_X]) + 0.5 * (hdr[H_M] + M1) * (psi1 - hdr[H_PSI])
+        diss = 0.0
+        for k in range(n):
+            for a in range(3):
+                d = theta[k, a] - theta_old[k, a]
+                diss += d * d
+        hdr[H_DISS] += c_j / h * diss
+        hdr[H_T] += h
+        hdr[H_X] = x1
+        hdr[H_PSI] = psi1
+        hdr[H_F] = F1
+        hdr[H_M] = M1
     return status
 
 
