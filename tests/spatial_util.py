@@ -1,0 +1,89 @@
+"""Helpers of the tests/test_spatial_*.py modules: the 3D rod's residual and Newton matrix
+assembled densely, rotations, and a static solve by load steps."""
+import numpy as np
+
+from catheter_physics import spatial
+from catheter_physics.spatial import chain, rotation, solver, vessel
+
+
+def qexp(phi):
+    out = np.empty(4)
+    rotation.quat_exp(np.asarray(phi, float), out)
+    return out
+
+
+def qmul(a, b):
+    out = np.empty(4)
+    rotation.quat_mul(a, b, out)
+    return out
+
+
+def mat(q):
+    R = np.empty((3, 3))
+    rotation.quat_matrix(q, R)
+    return R
+
+
+def hat(v):
+    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+def rodrigues(phi):
+    """Rodrigues' rotation matrix of rotation vector phi (independent of spatial.rotation)."""
+    t = np.linalg.norm(phi)
+    K = hat(np.asarray(phi, float) / t)
+    return np.eye(3) + np.sin(t) * K + (1 - np.cos(t)) * K @ K
+
+
+def dense(A, B, C):
+    """The block-tridiagonal matrix of blocks A, B, C (n, b, b) as a dense (n b, n b)."""
+    n, b = B.shape[0], B.shape[1]
+    T = np.zeros((b * n, b * n))
+    for k in range(n):
+        T[b * k:b * k + b, b * k:b * k + b] = B[k]
+        if k > 0:
+            T[b * k:b * k + b, b * k - b:b * k] = A[k]
+        if k + 1 < n:
+            T[b * k:b * k + b, b * k + b:b * k + 2 * b] = C[k]
+    return T
+
+
+def assemble(qb, q, Kbar, b, l, F=None, F_tip=(0, 0, 0), M_tip=(0, 0, 0), wall=None):
+    """(r (n, 3), the dense Newton matrix (3n, 3n), M (n, 3)) of solver.residual. With a
+    wall = (geo, x_b, R_c, K_v, s_prev, window): the wall's forces at the points, and the
+    Newton matrix of the augmented system (solver.contact_blocks) reduced to the rotation
+    increments (its Schur complement: the total derivative of r)."""
+    n = q.shape[0]
+    F = np.zeros((n, 3)) if F is None else F
+    theta, M, N, d3, r = (np.zeros((n, 3)) for _ in range(5))
+    G, A, B, C = (np.zeros((n, 3, 3)) for _ in range(4))
+    if wall is not None:
+        Jf = np.zeros((n, 3, 3))
+        wall = tuple(wall) + (np.zeros(n), Jf, np.zeros(n), np.zeros((n + 1, 3)), np.zeros(vessel.L_SIZE))
+    solver.residual(qb, q, Kbar, b, l, F, np.asarray(F_tip, float), np.asarray(M_tip, float), True,
+                    theta, M, G, N, d3, r, A, B, C, np.zeros(4), np.zeros((5, 3, 3)), wall)
+    if wall is None:
+        return r, dense(A, B, C), M
+    A9, B9, C9, rhs = np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 9))
+    solver.contact_blocks(l, A, B, C, r, d3, Jf, A9, B9, C9, rhs)
+    T9 = dense(A9, B9, C9)
+    ph = np.concatenate([np.arange(9 * k, 9 * k + 3) for k in range(n)])
+    y = np.setdiff1d(np.arange(9 * n), ph)
+    T = T9[np.ix_(ph, ph)] - T9[np.ix_(ph, y)] @ np.linalg.solve(T9[np.ix_(y, y)], T9[np.ix_(y, ph)])
+    return r, T, M
+
+
+def base(psi):
+    qb = np.empty(4)
+    chain.base_quat(psi, qb)
+    return qb
+
+
+def solve_static(rod, F=(0, 0, 0), M=(0, 0, 0), ramps=10, dt=1e-3):
+    """Equilibrium under the dead tip load (F, M), applied in `ramps` equal steps (the
+    rod's damping should be 0: then each step is a static solve); returns the outputs."""
+    F, M = np.asarray(F, float), np.asarray(M, float)
+    for s in np.linspace(0, 1, ramps + 1)[1:]:
+        rod.set_inputs(spatial.Inputs(v_proximal=0.0, F_ext=tuple(s * F), M_ext=tuple(s * M)))
+        rod.step(dt)
+    return spatial.outputs(rod)
