@@ -1,6 +1,8 @@
 """Stage 3, constraint forces: friction coefficients (Eq. 15-16) and the two friction laws
-(docs/model.md §4). Everything per contact point, vectorised; the tangential force is a signed scalar
-g along the wall's forward tangent t, so the contact force is F = -|f_n| n + g t (N).
+(docs/model.md §4). Each law is written once, for one contact point (POINT_LAWS: the
+kernel compiles these functions, docs/model.md §6.5); the array functions the reference
+uses apply them point by point. The tangential force is a signed scalar g along the
+wall's forward tangent t, so the contact force is F = -|f_n| n + g t (N).
 
 dp is the point's displacement over the step (m); v = dp/dt, and both laws only use the
 direction of v or the displacement itself, so dt cancels. Each function returns

@@ -12,6 +12,9 @@ The flat outputs are model.outputs' values in one float array, laid out by
 output_layout(n): the scalars of OUTPUT_SCALARS, then the arrays of OUTPUT_ARRAYS (n
 each). Integer outputs (INTEGER_OUTPUTS) are whole numbers there.
 
+Both steppers refuse a step whose result the model cannot represent (check_valid,
+docs/model.md §4.6): a ValidityError naming the cause (invalid_step), the state as it was.
+
 `advance(s, u, dt) -> State` and `outputs(s, u) -> dict` give the same step State in,
 State out (model.step is built on them); a State this stepper returned is recognised, so
 stepping on from it loads nothing. The compiled stepper also gives its step as a C

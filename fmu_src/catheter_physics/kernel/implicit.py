@@ -1,6 +1,10 @@
 """The implicit step (solvers/implicit.py) compiled: the same arithmetic, in the same order,
 point by point instead of array by array, into buffers allocated once per model.
 
+The laws are not rewritten here: friction.py's, contact.py's and solvers' one-point
+laws (their POINT_LAWS) are compiled from their own code (_laws) and called point by
+point; the tolerances are the stage modules' named constants.
+
 Stages as in the numpy reference: geometry (nearest centerline point, radius table),
 contact (penetration, Eq. 10), friction (both laws at fixed modes, the ikuta mode
 rules), the Newton matrix of the banded augmented system and its LU (banded.py), the
