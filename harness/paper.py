@@ -66,6 +66,7 @@ THETA_ZERO_90 = 90 - MU_FIT["s"][0] / -MU_FIT["s"][1]      # 59.4 deg: mu_s(90 -
 INERTIA = {"sets": ("TT", "ET"), "alphas": (15, 25), "density": 6.5e6, "substep": 2e-6,
            "window": 0.1, "check": ("ET", 25, 1e-6, 0.05), "baseline": ("ET", 15, 1e-7, 5e-3)}
 SET_ORDER = ("TT", "TE", "ET", "EE", "TE_bend", "TE_90")
+RING_MIN_SAMPLES = 9      # samples a spectrum of the inertia runs' ringing needs
 
 
 # ---- the runs ----------------------------------------------------------------------------
@@ -278,7 +279,7 @@ def inertia_rows(res: dict) -> list[dict]:
         j = int(np.argmax(dist))
         dy = E["tip"][:, 1] - I["tip"][:k, 1]
         spec = np.abs(np.fft.rfft(dy - dy.mean()))
-        ring = float(np.fft.rfftfreq(k, 1e-3)[1 + int(np.argmax(spec[1:]))]) if k > 8 else math.nan
+        ring = float(np.fft.rfftfreq(k, 1e-3)[1 + int(np.argmax(spec[1:]))]) if k >= RING_MIN_SAMPLES else math.nan
         rows.append({"case": label, "density": rho, "substep": h, "window": float(E["t"][-1]),
                      "diverged": E["diverged"], "ring_hz": ring,
                      "d_end_m": float(dist[-1]), "d_max_m": float(dist[j]), "t_max": float(E["t"][j]),
@@ -329,9 +330,15 @@ def vessel_outline(x_bend, alpha, R_v, x0, length):
 
 
 # ---- figures -------------------------------------------------------------------------
-# one plotstyle series per set, the same in every figure
+# one plotstyle series per set, the same in every figure; every length in mm, as in the
+# tables and the paper
 SERIES = {k: i for i, k in enumerate(SET_ORDER + ("EE-ET",))}
 PAPER_LINE = dict(color="0.35", ls=":", lw=1, marker="")
+BOUND_LINE = dict(color="0.5", lw=1.5, marker="", ls=(0, (8, 2)))
+# the vessel: a wide pale band (centerline) and dark walls, unlike any set's series
+CENTERLINE = dict(color="0.75", lw=3.0, ls="-", marker="", solid_capstyle="butt", zorder=1)
+WALL = dict(color="0.25", lw=1.2, ls="-", marker="")
+FLOOR_MM = 1e-9   # log axes: a distance of exactly 0 is drawn here
 
 
 def _series(key, markevery=None) -> dict:
@@ -342,164 +349,209 @@ def _plt():
     return plotstyle.pyplot()
 
 
+def _grid(plt, rows: int, cols: int, height: float):
+    """A page-wide figure of rows x cols panels (constrained layout)."""
+    fig, axes = plt.subplots(rows, cols, figsize=(plotstyle.PAGE_WIDTH, height),
+                             squeeze=False, layout="constrained")
+    return fig, axes
+
+
 def _save(fig, path) -> None:
-    fig.tight_layout()
-    plotstyle.save(fig, path)
+    plotstyle.save(fig, path, strict=True)
 
 
-UM = 1e3   # mm -> µm
+def _fig14_panel(ax, rows, bounds=None, title="") -> None:
+    """Fig. 14's panel: each set's tip distance from TT's per alpha (mm, log), the
+    paper's two limits and (baseline) the geometric bound."""
+    a = [r["alpha_deg"] for r in rows]
+    for s in ("TE", "ET", "EE"):
+        ax.semilogy(a, [max(r[f"d_{s}_mm"], FLOOR_MM) for r in rows], label=f"{s} − TT",
+                    **_series(s))
+    if bounds is not None:
+        ax.semilogy(a, [b["bound_mm"] for b in bounds], label="bound 2 d sin(α/2)", **BOUND_LINE)
+    ax.axhline(PAPER_KV_MIN, label=f"paper: ET, EE > {PAPER_KV_MIN:g} mm", **PAPER_LINE)
+    ax.axhline(PAPER_TE_MAX, label=f"paper: TE < {PAPER_TE_MAX:g} mm", **{**PAPER_LINE, "ls": "--"})
+    ax.set(title=title, xlabel="α (°)", ylabel="distance from TT's tip (mm)", xticks=a)
+
+
+def _pairs_panel(ax, rows) -> None:
+    """The pairs that overlap in Fig. 14 (TE on TT, EE on ET) as their own distances."""
+    a = [r["alpha_deg"] for r in rows]
+    ax.semilogy(a, [r["d_TE_mm"] for r in rows], label="TE − TT", **_series("TE"))
+    ax.semilogy(a, [r["d_EE_ET_mm"] for r in rows], label="EE − ET", **_series("EE-ET"))
+    ax.set(title="μ's effect: the overlapping pairs", xlabel="α (°)", ylabel="tip distance (mm)",
+           xticks=a)
+
+
+def _readings_panel(ax, rows, readings) -> None:
+    """TE's distance from TT under each reading of Eq. 15-16's angle."""
+    a = [r["alpha_deg"] for r in rows]
+    for rd in TE_READINGS:
+        ax.semilogy(a, [max(r[f"d_{rd}_mm"], FLOOR_MM) for r in readings],
+                    label=f"{rd} − TT", **_series(rd))
+    ax.axhline(PAPER_TE_MAX, label=f"paper: TE < {PAPER_TE_MAX:g} mm", **{**PAPER_LINE, "ls": "--"})
+    ax.set(title="TE − TT under the readings of Eq. 15-16", xlabel="α (°)",
+           ylabel="tip distance (mm)", xticks=a)
+
+
+def _finish(fig, panels, key=None) -> None:
+    """Log ticks, grids and letters of the data panels; the key below them, or in the
+    empty panel `key`."""
+    for ax in panels:
+        plotstyle.log_ticks(ax) if ax.get_yscale() == "log" else None
+        ax.grid(True, which="both", lw=0.3)
+    plotstyle.letter_panels(panels)
+    if key is not None:
+        plotstyle.key_in(key, panels)
+    else:
+        plotstyle.key_below(fig, panels)
+
+
+def fig14_figure(rows, bounds, readings):
+    """Fig. 14 (baseline): (a) the sets' distances from TT's tip, (b) the overlapping
+    pairs, (c) the TE readings; the key in the fourth cell."""
+    fig, ax = _grid(_plt(), 2, 2, 6.0)
+    _fig14_panel(ax[0, 0], rows, bounds, "distance from TT's tip at 0.4 s")
+    _pairs_panel(ax[0, 1], rows)
+    _readings_panel(ax[1, 0], rows, readings)
+    _finish(fig, [ax[0, 0], ax[0, 1], ax[1, 0]], key=ax[1, 1])
+    return fig
+
+
+def fig14_variants_figure(tables: dict):
+    """Fig. 14 per variant, 2 panels a row, one key below."""
+    cols = 2
+    rows_ = math.ceil(len(tables) / cols)
+    fig, ax = _grid(_plt(), rows_, cols, 2.6 * rows_ + 0.6)
+    for a, (v, rows) in zip(ax.flat, tables.items()):
+        _fig14_panel(a, rows, title=f"{v}, at 0.4 s")
+    for a in ax.flat[len(tables):]:
+        a.axis("off")
+    _finish(fig, list(ax.flat[:len(tables)]))
+    return fig
 
 
 def plot_fig14(tables: dict, path: Path, bounds=None, readings=None) -> None:
-    """Distances from TT's tip (µm, log) per alpha for each variant; with `bounds` and
-    `readings` (the baseline) two more panels: the overlapping pairs' differences
-    (TE - TT, EE - ET) and the TE readings."""
-    plt = _plt()
-    variants = list(tables)
-    extra = 2 if readings is not None else 0
-    fig, axes = plt.subplots(1, len(variants) + extra, figsize=(3.3 * (len(variants) + extra) + 0.6, 3.4),
-                             squeeze=False)
-    axes = axes[0]
-    for ax, v in zip(axes, variants):
-        rows = tables[v]
-        a = [r["alpha_deg"] for r in rows]
-        for s in ("TE", "ET", "EE"):
-            ax.semilogy(a, [UM * max(r[f"d_{s}_mm"], 1e-12) for r in rows], label=s, **_series(s))
-        if bounds is not None and v == "baseline":
-            ax.semilogy(a, [UM * b["bound_mm"] for b in bounds], color="0.5", lw=1.5, marker="",
-                        ls=(0, (8, 2)), label="bound 2 d sin(α/2)")
-        ax.axhline(UM * PAPER_KV_MIN, label="paper: ET, EE > 76 µm", **PAPER_LINE)
-        ax.axhline(UM * PAPER_TE_MAX, label="paper: TE < 0.43 µm", **{**PAPER_LINE, "ls": "--"})
-        ax.set_title(f"{v}: distance from TT's tip at 0.4 s")
-        ax.set_xlabel("α (°)")
-        ax.set_ylabel("distance (µm)")
-        ax.grid(True, which="both", lw=0.3)
-        ax.legend(loc="best")
-    if readings is not None:
-        rows = tables["baseline"]
-        a = [r["alpha_deg"] for r in rows]
-        ax = axes[len(variants)]
-        ax.semilogy(a, [UM * r["d_TE_mm"] for r in rows], label="TE − TT", **_series("TE"))
-        ax.semilogy(a, [UM * r["d_EE_ET_mm"] for r in rows], label="EE − ET", **_series("EE-ET"))
-        ax.set_title("the overlapping pairs: μ's effect (µm)")
-        ax.set_xlabel("α (°)")
-        ax.set_ylabel("tip distance (µm)")
-        ax.grid(True, which="both", lw=0.3)
-        ax.legend(loc="best")
-        ax = axes[len(variants) + 1]
-        for rd in TE_READINGS:
-            ax.semilogy(a, [UM * max(r[f"d_{rd}_mm"], 1e-12) for r in readings], label=rd, **_series(rd))
-        ax.axhline(UM * PAPER_TE_MAX, label="paper: TE < 0.43 µm", **{**PAPER_LINE, "ls": "--"})
-        ax.set_title("TE − TT under the readings of Eq. 15-16")
-        ax.set_xlabel("α (°)")
-        ax.set_ylabel("tip distance (µm)")
-        ax.grid(True, which="both", lw=0.3)
-        ax.legend(loc="best")
+    """fig14 (with the baseline's `bounds` and `readings`) or fig14_variants."""
+    fig = (fig14_figure(tables["baseline"], bounds, readings) if readings is not None
+           else fig14_variants_figure(tables))
     _save(fig, path)
+
+
+def shapes_figure(results, geometry, alphas, variant, n, zoom=False):
+    """The chain at the stop time in the vessel per alpha (mm), true scale, or (zoom) near
+    the tip with y stretched, the centerline up to the plotted x."""
+    cols = 2
+    rows_ = math.ceil(len(alphas) / cols)
+    fig, axes = _grid(_plt(), rows_, cols, (2.1 if zoom else 1.7) * rows_ + 0.7)
+    for ax, a in zip(axes.flat, alphas):
+        x_bend, alpha, R_v, l = geometry[variant, a]
+        pts = {s: 1e3 * catheter_points(results[variant, s, a], n, l) for s in SETS}
+        x_max = max(p[-1, 0] for p in pts.values()) + 0.05 if zoom else 3.0
+        past = (x_max * 1e-3 - x_bend) / math.cos(alpha) if zoom else 1.5e-3   # m past the kink
+        center, inner, outer = vessel_outline(x_bend, alpha, R_v, -0.2e-3, past)
+        ax.plot(*1e3 * center.T, label="vessel centerline", **CENTERLINE)
+        if not zoom:
+            ax.plot(*1e3 * inner.T, label="vessel walls", **WALL)
+            ax.plot(*1e3 * outer.T, **WALL)
+        for s, p in pts.items():
+            ax.plot(*p.T, label=s, lw=1.1, ms=3, **_series(s, markevery=[len(p) - 1]))
+        ax.set_title(f"α = {a}°")
+        if zoom:
+            top = max(1e3 * center[-1, 1], max(p[-1, 1] for p in pts.values()))
+            ax.set(xlim=(1.1, x_max), ylim=(-0.1 * top, 1.1 * top))
+        else:
+            ax.set_aspect("equal")
+            ax.set(xlim=(0.2, 3.0), ylim=(-0.7, 0.9))
+        ax.set(xlabel="x (mm)", ylabel="y (mm)")
+    for ax in axes.flat[len(alphas):]:
+        ax.axis("off")
+    panels = list(axes.flat[:len(alphas)])
+    plotstyle.letter_panels(panels)
+    for ax in panels:
+        ax.grid(True, lw=0.3)
+    plotstyle.key_below(fig, panels, ncol=6)
+    return fig
 
 
 def plot_shapes(results, geometry, alphas, variant, n, path: Path, zoom=False) -> None:
-    """The chain at the stop time in the vessel per alpha; true scale (mm), or (zoom) the
-    last 1.4 mm with y in µm to show the sets apart."""
-    plt = _plt()
-    cols = min(3, len(alphas))
-    rows_ = math.ceil(len(alphas) / cols)
-    fig, axes = plt.subplots(rows_, cols, figsize=(3.6 * cols, 2.6 * rows_), squeeze=False)
-    ky = 1e6 if zoom else 1e3
-    for ax, a in zip(axes.flat, alphas):
-        x_bend, alpha, R_v, l = geometry[variant, a]
-        center, inner, outer = vessel_outline(x_bend, alpha, R_v, -0.2e-3, 1.5e-3)
-        ax.plot(1e3 * center[:, 0], ky * center[:, 1], color="0.6", ls="-.", lw=0.8, marker="")
-        if not zoom:
-            for w in (inner, outer):
-                ax.plot(*1e3 * w.T, color="0.3", lw=1.2, ls="-", marker="")
-        for s in SETS:
-            pts = catheter_points(results[variant, s, a], n, l)
-            ax.plot(1e3 * pts[:, 0], ky * pts[:, 1], label=s, lw=1.1, ms=3,
-                    **_series(s, markevery=[len(pts) - 1]))
-        ax.set_title(f"α = {a}°")
-        if zoom:
-            tips = [catheter_points(results[variant, s, a], n, l)[-1] for s in SETS]
-            ax.set_xlim(1.1, 2.5)
-            ax.set_ylim(-10, 1e6 * max(t[1] for t in tips) * 1.3 + 10)
-            ax.grid(True, lw=0.3)
-        else:
-            ax.set_aspect("equal")
-            ax.set_xlim(0.2, 3.0)
-            ax.set_ylim(-0.7, 0.9)
-        ax.tick_params(labelsize=7)
-    for ax in axes.flat[len(alphas):]:
-        ax.axis("off")
-    axes[0][0].legend(loc="upper left")
-    fig.supxlabel("x (mm)", fontsize=9)
-    fig.supylabel("y (µm)" if zoom else "y (mm)", fontsize=9)
-    fig.suptitle(f"catheter at 0.4 s ({variant}); dash-dot: vessel centerline"
-                 + ("" if zoom else ", solid grey: walls"), fontsize=9)
-    _save(fig, path)
+    _save(shapes_figure(results, geometry, alphas, variant, n, zoom), path)
 
 
-def plot_tips(results, alphas, variant, path: Path) -> None:
-    """Tip paths (y in µm over x in mm) per alpha, and below each the distance of each
-    set's tip from TT's over time (µm, log): the pairs that overlap above part there."""
-    plt = _plt()
-    cols = min(3, len(alphas))
-    rows_ = math.ceil(len(alphas) / cols)
-    fig, axes = plt.subplots(2 * rows_, cols, figsize=(3.6 * cols, 2.4 * 2 * rows_), squeeze=False)
+def _distance_mm(a, b) -> np.ndarray:
+    return 1e3 * np.hypot(a["tip.x"] - b["tip.x"], a["tip.y"] - b["tip.y"])
+
+
+def tips_figure(results, alphas, variant):
+    """Per alpha a row: the tip paths (mm), and the distance of each set's tip from TT's,
+    and EE's from ET's, over time (mm, log): the pairs that overlap in the paths part
+    there."""
+    fig, axes = _grid(_plt(), len(alphas), 2, 1.75 * len(alphas) + 0.8)
     for k, a in enumerate(alphas):
-        ax = axes[2 * (k // cols)][k % cols]
-        dx = axes[2 * (k // cols) + 1][k % cols]
+        ax, dx = axes[k]
         tt = results[variant, "TT", a]
         every = max(1, len(tt["time"]) // 10)
         for s in SETS:
             r = results[variant, s, a]
-            ax.plot(1e3 * r["tip.x"], 1e6 * r["tip.y"], label=s, lw=1.1, ms=3,
+            ax.plot(1e3 * r["tip.x"], 1e3 * r["tip.y"], label=s, lw=1.1, ms=3,
                     **_series(s, markevery=every))
-            if s != "TT":
-                d = 1e6 * np.hypot(r["tip.x"] - tt["tip.x"], r["tip.y"] - tt["tip.y"])
-                dx.semilogy(r["time"][1:], np.maximum(d[1:], 1e-6), label=f"{s} − TT", lw=1.1, ms=3,
-                            **_series(s, markevery=every))
+            if s != "TT":   # the set's own style: its distance from TT's tip
+                dx.semilogy(r["time"][1:], np.maximum(_distance_mm(r, tt)[1:], FLOOR_MM),
+                            label=s, lw=1.1, ms=3, **_series(s, markevery=every))
         ee, et = results[variant, "EE", a], results[variant, "ET", a]
-        d = 1e6 * np.hypot(ee["tip.x"] - et["tip.x"], ee["tip.y"] - et["tip.y"])
-        dx.semilogy(ee["time"][1:], np.maximum(d[1:], 1e-6), label="EE − ET", lw=1.1, ms=3,
-                    **_series("EE-ET", markevery=every))
-        ax.set_title(f"α = {a}°: tip path")
-        ax.set_xlabel("tip x (mm)")
-        ax.set_ylabel("tip y (µm)")
-        dx.set_title(f"α = {a}°: tip distances")
-        dx.set_xlabel("t (s)")
-        dx.set_ylabel("distance (µm)")
-        for x in (ax, dx):
-            x.tick_params(labelsize=7)
-            x.grid(True, which="both", lw=0.3)
-    for k in range(len(alphas), rows_ * cols):
-        axes[2 * (k // cols)][k % cols].axis("off")
-        axes[2 * (k // cols) + 1][k % cols].axis("off")
-    axes[0][0].legend()
-    axes[1][0].legend()
-    fig.suptitle(f"tip trajectories 0..0.4 s ({variant})", fontsize=9)
-    _save(fig, path)
+        dx.semilogy(ee["time"][1:], np.maximum(_distance_mm(ee, et)[1:], FLOOR_MM),
+                    label="EE − ET", lw=1.1, ms=3, **_series("EE-ET", markevery=every))
+        ax.set(title=f"α = {a}°: tip path", ylabel="tip y (mm)")
+        dx.set(title=f"α = {a}°: distance from TT's tip", ylabel="distance (mm)")
+        plotstyle.log_ticks(dx)
+    axes[-1][0].set_xlabel("tip x (mm)")
+    axes[-1][1].set_xlabel("t (s)")
+    panels = list(axes.flat)
+    plotstyle.letter_panels(panels)
+    for ax in panels:
+        ax.grid(True, which="both", lw=0.3)
+    plotstyle.key_below(fig, panels, ncol=5)
+    return fig
+
+
+def plot_tips(results, alphas, variant, path: Path) -> None:
+    _save(tips_figure(results, alphas, variant), path)
+
+
+def _inertia_title(r: dict) -> str:
+    case = r["case"].split(",")[0]
+    against = ("explicit at 2 µs" if r["ref"].startswith("explicit")
+               else "implicit")
+    return f"{case}, {r['density']:.2g} kg/m³: {r['substep'] * 1e6:g} µs vs {against}"
+
+
+def inertia_figure(res: dict, rows: list[dict]):
+    """One panel per case: the distance between the explicit (inertia) run's tip and its
+    reference's over time (mm, linear: the ringing is the point)."""
+    cols = 2
+    rows_ = math.ceil(len(rows) / cols)
+    fig, axes = _grid(_plt(), rows_, cols, 1.9 * rows_ + 0.3)
+    for k, (ax, r) in enumerate(zip(axes.flat, rows)):
+        E, I = res[r["run"]], res[r["ref"]]
+        n = len(E["t"])
+        ax.plot(E["t"], 1e3 * np.hypot(*(E["tip"] - I["tip"][:n]).T), lw=1.1, ms=3,
+                **plotstyle.series(k, markevery=max(1, n // 10)))
+        ax.set(title=_inertia_title(r), ylabel="tip distance (mm)")
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3), useMathText=True)
+        ax.set_ylim(bottom=0)
+    for ax in axes.flat[len(rows):]:
+        ax.axis("off")
+    for ax in axes[-1]:
+        ax.set_xlabel("t (s)")
+    panels = list(axes.flat[:len(rows)])
+    plotstyle.letter_panels(panels)
+    for ax in panels:
+        ax.grid(True, lw=0.3)
+    return fig
 
 
 def plot_inertia(res: dict, rows: list[dict], path: Path) -> None:
-    """Tip distance between the explicit (inertia) and the implicit run over time (µm)."""
-    plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(8.4, 3.2), squeeze=False)
-    for k, r in enumerate(rows):
-        E, I = res[r["run"]], res[r["ref"]]
-        n = len(E["t"])
-        d = 1e6 * np.hypot(*(E["tip"] - I["tip"][:n]).T)
-        ax = axes[0][0] if r["window"] > 0.05 and "step" not in r["case"] else axes[0][1]
-        ax.semilogy(E["t"][1:], np.maximum(d[1:], 1e-6), label=r["case"], lw=1.1, ms=3,
-                    **plotstyle.series(k, markevery=max(1, n // 10)))
-    axes[0][0].set_title(f"literal density {INERTIA['density']:g} kg/m³, explicit at "
-                         f"{INERTIA['substep'] * 1e6:g} µs vs implicit")
-    axes[0][1].set_title("step check and baseline density (short windows)")
-    for ax in axes[0]:
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel("tip distance (µm)")
-        ax.grid(True, which="both", lw=0.3)
-        ax.legend()
-    _save(fig, path)
+    _save(inertia_figure(res, rows), path)
 
 
 # ---- report --------------------------------------------------------------------------
@@ -522,15 +574,16 @@ def write_csv(path, rows: list[dict]) -> None:
     Path(path).write_text("\n".join(lines) + "\n")
 
 
-def _inertia_section(inertia) -> list[str]:
-    res, rows, f14 = inertia
+def _window(rows) -> float:
+    """The inertia study's main window (s): where its main runs end."""
+    return max(r["window"] for r in rows if "," not in r["case"])
+
+
+def _inertia_intro(window: float) -> list[str]:
     c = INERTIA
     s_chk, a_chk, h_chk, w_chk = c["check"]
     s_b, a_b, h_b, w_b = c["baseline"]
-    main_rows = [r for r in rows if "," not in r["case"]]
-    worst = max(main_rows, key=lambda r: r["d_max_m"])
-    window = max(r["window"] for r in main_rows)
-    lines = [
+    return [
         "## Inertia: the density variant with the explicit solver", "",
         "The FMU's solver is quasi-static, so the density variant above cannot show inertia. "
         "Here the paper's explicit scheme (Eq. 12-14, `solver='paper'`, the mass matrix and "
@@ -544,31 +597,61 @@ def _inertia_section(inertia) -> list[str]:
         f"over {w_chk:g} s (the step's own effect); and at the baseline density "
         f"6.5e3 kg/m³ {s_b} {a_b}° over the first {w_b * 1e3:g} ms at {h_b * 1e6:g} µs "
         "(a 0.4 s run there costs ~3 h).", "",
-        "![inertia](inertia.png)", "",
-        _md_table(["case", "density (kg/m³)", "explicit sub-step (µs)", "window (s)",
-                   "tip distance at the end (µm)", "largest tip distance (µm), at t (s)",
-                   "F_x implicit / explicit at the end (mN)",
-                   "main frequency of the tip y difference (Hz)", "explicit wall time (s)",
-                   "diverged"],
-                  [(r["case"], f"{r['density']:g}", f"{r['substep'] * 1e6:g}", f"{r['window']:g}",
-                    f"{1e6 * r['d_end_m']:.3g}", f"{1e6 * r['d_max_m']:.3g} at {r['t_max']:.3g}",
-                    f"{1e3 * r['F_x_impl']:.4g} / {1e3 * r['F_x_expl']:.4g}", f"{r['ring_hz']:.3g}",
-                    f"{r['seconds']:.0f}",
-                    "no" if r["diverged"] is None else f"at t = {r['diverged']:.3g} s")
-                   for r in rows]), "",
-        f"Fig. 14's quantity, the ET − TT tip distance, at t = {window:g} s with and without "
-        "inertia (literal density):", "",
-        _md_table(["α (°)", "implicit (mm)", "explicit (mm)", "difference (µm)"],
-                  [(r["alpha_deg"], f"{r['implicit_mm']:.5f}", f"{r['explicit_mm']:.5f}",
-                    f"{UM * (r['explicit_mm'] - r['implicit_mm']):.3g}") for r in f14]), "",
+        "![inertia](inertia.png)", ""]
+
+
+def _ring_text(r) -> str:
+    return f"{r['ring_hz']:.3g}" if math.isfinite(r["ring_hz"]) else "n/a (see below)"
+
+
+def _inertia_table(rows) -> list[str]:
+    """The inertia runs' table, and why a frequency is missing where it is."""
+    lines = [_md_table(
+        ["case", "density (kg/m³)", "explicit sub-step (µs)", "window (s)",
+         "tip distance at the end (mm)", "largest tip distance (mm), at t (s)",
+         "F_x implicit / explicit at the end (mN)",
+         "main frequency of the tip y difference (Hz)", "explicit wall time (s)", "diverged"],
+        [(r["case"], f"{r['density']:g}", f"{r['substep'] * 1e6:g}", f"{r['window']:g}",
+          f"{1e3 * r['d_end_m']:.3g}", f"{1e3 * r['d_max_m']:.3g} at {r['t_max']:.3g}",
+          f"{1e3 * r['F_x_impl']:.4g} / {1e3 * r['F_x_expl']:.4g}", _ring_text(r),
+          f"{r['seconds']:.0f}", "no" if r["diverged"] is None else f"at t = {r['diverged']:.3g} s")
+         for r in rows]), ""]
+    missing = [r for r in rows if not math.isfinite(r["ring_hz"])]
+    main = [r["ring_hz"] for r in rows if "," not in r["case"]]
+    if missing and main:
+        scale = math.sqrt(INERTIA["density"] / min(r["density"] for r in missing))
+        lines += ["n/a: " + ", ".join(r["case"] for r in missing) + " has "
+                  + "/".join(str(int(round(r["window"] / 1e-3)) + 1) for r in missing)
+                  + f" samples 1 ms apart, too few for a spectrum ({RING_MIN_SAMPLES} at least); "
+                  f"and at that density the chain rings √({INERTIA['density']:g}/"
+                  f"{min(r['density'] for r in missing):g}) = {scale:.3g} × faster than at the "
+                  f"literal one ({min(main):.3g}–{max(main):.3g} Hz there: "
+                  f"{1e-3 * scale * min(main):.2g}–{1e-3 * scale * max(main):.2g} kHz), above "
+                  "the 1 ms samples' 500 Hz Nyquist frequency.", ""]
+    return lines
+
+
+def _inertia_fig14_table(f14, window: float) -> list[str]:
+    return [f"Fig. 14's quantity, the ET − TT tip distance, at t = {window:g} s with and "
+            "without inertia (literal density):", "",
+            _md_table(["α (°)", "implicit (mm)", "explicit (mm)", "difference (mm)"],
+                      [(r["alpha_deg"], f"{r['implicit_mm']:.5f}", f"{r['explicit_mm']:.5f}",
+                        f"{r['explicit_mm'] - r['implicit_mm']:.3g}") for r in f14]), ""]
+
+
+def _inertia_findings(rows, f14) -> list[str]:
+    main_rows = [r for r in rows if "," not in r["case"]]
+    worst = max(main_rows, key=lambda r: r["d_max_m"])
+    window = _window(rows)
+    lines = [
         f"What inertia changes: at 1 mm/s the tips with inertia stay within "
-        f"{1e6 * worst['d_max_m']:.3g} µm of the quasi-static ones over 0..{window:g} s "
+        f"{1e3 * worst['d_max_m']:.3g} mm of the quasi-static ones over 0..{window:g} s "
         f"(largest in {worst['case']} at t = {worst['t_max']:.3g} s); the difference "
         "oscillates (the chain rings after the start, at "
         + "/".join(f"{r['ring_hz']:.3g}" for r in main_rows) + " Hz in the four runs: "
         "the inertia the quasi-static solver leaves out), and Fig. 14's "
         f"distances move by at most "
-        f"{np.nanmax([abs(UM * (r['explicit_mm'] - r['implicit_mm'])) for r in f14]):.3g} µm, against "
+        f"{np.nanmax([abs(r['explicit_mm'] - r['implicit_mm']) for r in f14]):.3g} mm, against "
         "the 0.076 mm the paper reports. The explicit runs also differ from the implicit "
         "ones in their friction law's discretization (velocity- rather than "
         "displacement-based), so these distances hold that difference too, not "
@@ -582,19 +665,27 @@ def _inertia_section(inertia) -> list[str]:
     return lines
 
 
-def report(out: Path, tables, results, variants, alphas, fmu, sets_values, timing,
-           bounds, readings, inertia=None) -> str:
-    base = tables["baseline"]
-    holds = lambda ok: "**holds**" if ok else "**does not hold**"  # noqa: E731
-    lines = [
+def _inertia_section(inertia) -> list[str]:
+    res, rows, f14 = inertia
+    return (_inertia_intro(_window(rows)) + _inertia_table(rows)
+            + _inertia_fig14_table(f14, _window(rows)) + _inertia_findings(rows, f14))
+
+
+def _header(fmu, timing) -> list[str]:
+    return [
         "# Paper reproduction: catheter-vessel contact and friction through the FMU",
         "",
         "Generated by `python -m harness paper --out DIR` (harness/paper.py); every number "
         "below is measured from FMU runs (fmpy, co-simulation, communication step "
         f"{timing['interval'] * 1e3:g} ms) of `{fmu.name}` with {timing['n']} links, "
         "except the inertia runs (the library's explicit solver, which the FMU does not "
-        "expose). The paper's numbers are from its §3.2 and Fig. 14.",
-        "",
+        "expose). The paper's numbers are from its §3.2 and Fig. 14. Lengths are in mm "
+        "throughout, in the tables and the figures.",
+        ""]
+
+
+def _setup_section(timing, alphas, sets_values) -> list[str]:
+    return [
         "## Setup",
         "",
         "- Scenario family: `models/scenarios/paper_{SET}_a{ALPHA}.json`, docs/model.md §6.1: "
@@ -608,13 +699,17 @@ def report(out: Path, tables, results, variants, alphas, fmu, sets_values, timin
         _md_table(["set", "K_v (N/mm^1.5)", "mu_s", "mu_d"], [
             (s, f"{v['vessel.K_v'] / 1e3 ** 1.5:.4g}", _mu(v, "s"), _mu(v, "d"))
             for s, v in sets_values.items()]),
-        "",
+        ""]
+
+
+def _fig14_section(base, bounds) -> list[str]:
+    return [
         "## Fig. 14: distance of each set's tip from TT's at 0.4 s",
         "",
         "![Fig. 14](fig14.png)",
         "",
-        "Middle panel: the pairs that lie on top of each other in the left one (TE on TT, "
-        "EE on ET) as their own differences. Right: the TE readings (below).",
+        "(a) the sets' distances from TT's tip; (b) the pairs that lie on top of each other "
+        "in (a) (TE on TT, EE on ET) as their own differences; (c) the TE readings (below).",
         "",
         _md_table(["alpha (deg)", "TE (mm)", "ET (mm)", "EE (mm)", "min(ET, EE)/TE",
                    "EE vs ET (mm)", "travel d past first contact (mm)",
@@ -628,39 +723,43 @@ def report(out: Path, tables, results, variants, alphas, fmu, sets_values, timin
         "paper does not report. The bound: two tips that start together at the first "
         "contact and each move by d, in directions at most α apart (straight on, or turned "
         "along the inclined wall), end at most 2·d·sin(α/2) apart.",
-        "",
-        "## The paper's claims next to the model's numbers",
-        "",
-        _md_table(["claim", "paper", "model", "verdict"],
-                  [(c, p, m, holds(ok)) for c, p, m, ok in claims(base)]),
-        "",
-    ]
-    n_hold = sum(ok for *_, ok in claims(base))
+        ""]
+
+
+def _claims_section(base, bounds) -> list[str]:
+    holds = lambda ok: "**holds**" if ok else "**does not hold**"  # noqa: E731
+    cl = claims(base)
+    lines = ["## The paper's claims next to the model's numbers", "",
+             _md_table(["claim", "paper", "model", "verdict"],
+                       [(c, p, m, holds(ok)) for c, p, m, ok in cl]), ""]
     kv = [min(r["d_ET_mm"], r["d_EE_mm"]) for r in base]
     lo, hi = int(np.argmin(kv)), int(np.argmax(kv))
     below = [b["alpha_deg"] for b in bounds if b["bound_mm"] <= PAPER_KV_MIN]
-    lines += [f"In the baseline, {n_hold} of {len(claims(base))} hold. The K_v effect (min of "
-              f"ET, EE) ranges from {kv[lo]:.3g} mm (alpha = {base[lo]['alpha_deg']} deg) to "
-              f"{kv[hi]:.3g} mm (alpha = {base[hi]['alpha_deg']} deg), against the paper's > "
-              f"{PAPER_KV_MIN} mm. Our vessel centerlines are a reconstruction (the paper's "
-              "Fig. 6 equations are not available, docs/model.md §3.1), so the absolute "
-              "distances are not expected to match; the qualitative result, K_v matters far "
-              "more than mu, is the ratio row."]
+    lines += [f"In the baseline, {sum(ok for *_, ok in cl)} of {len(cl)} hold. The K_v effect "
+              f"(min of ET, EE) ranges from {kv[lo]:.3g} mm (alpha = {base[lo]['alpha_deg']} "
+              f"deg) to {kv[hi]:.3g} mm (alpha = {base[hi]['alpha_deg']} deg), against the "
+              f"paper's > {PAPER_KV_MIN} mm. Our vessel centerlines are a reconstruction (the "
+              "paper's Fig. 6 equations are not available, docs/model.md §3.1), so the "
+              "absolute distances are not expected to match; the qualitative result, K_v "
+              "matters far more than mu, is the ratio row."]
     if below:
         lines += [f"With {bounds[0]['travel_mm']:.3g} mm of travel after the first contact, "
                   f"the geometric bound rules out > {PAPER_KV_MIN} mm at alpha = "
                   f"{', '.join(map(str, below))} deg for any model of this geometry: there, "
                   "the paper's 'at every alpha' cannot hold with a contact at t = 0."]
-    lines += [""]
-    lines += ["## The friction fit's angle: two readings (TE)", "",
-              "Eq. 15-16 fit μ over the apparatus's α, the slope of the specimen under a "
-              "vertical shaft: the shaft meets the wall at 90° − α. The simulation's Fig. 14 "
-              "uses α as the vessel's bend angle, and the model evaluates the fit at the "
-              "contact angle θ between link and wall (≈ the bend angle where the straight "
-              "catheter meets the inclined wall). Read literally as the angle at which the "
-              "body meets the wall, the fit is to be taken at 90° − θ, where it is negative "
-              f"for θ < {THETA_ZERO_90:.1f}° and clamps to no friction. TE's distance from "
-              "TT under each (FMU runs, K_v = 0.5 N/mm^1.5):", ""]
+    return lines + [""]
+
+
+def _readings_section(readings) -> list[str]:
+    lines = ["## The friction fit's angle: two readings (TE)", "",
+             "Eq. 15-16 fit μ over the apparatus's α, the slope of the specimen under a "
+             "vertical shaft: the shaft meets the wall at 90° − α. The simulation's Fig. 14 "
+             "uses α as the vessel's bend angle, and the model evaluates the fit at the "
+             "contact angle θ between link and wall (≈ the bend angle where the straight "
+             "catheter meets the inclined wall). Read literally as the angle at which the "
+             "body meets the wall, the fit is to be taken at 90° − θ, where it is negative "
+             f"for θ < {THETA_ZERO_90:.1f}° and clamps to no friction. TE's distance from "
+             "TT under each (FMU runs, K_v = 0.5 N/mm^1.5):", ""]
     lines += [_md_table(["alpha (deg)", *(f"{k}: {v}" for k, v in TE_READINGS.items()),
                          "TE_90: largest contact angle bound max|φ| + α (°)"],
                         [(r["alpha_deg"], *(f"{r[f'd_{k}_mm']:.3g} mm" for k in TE_READINGS),
@@ -671,50 +770,70 @@ def report(out: Path, tables, results, variants, alphas, fmu, sets_values, timin
               f"{'holds' if te90 < PAPER_TE_MAX else 'does not hold'}); the contact angles "
               f"stay below {THETA_ZERO_90:.1f}°, so the clamp holds at every point. Data: "
               "`te_readings.csv`.", ""]
-    lines += ["## Catheter in the vessel at 0.4 s", "",
-              "From the joint.q[i] outputs: base at (proximal.x, 0) pointing +x, link k "
-              "along q_1 + ... + q_k, links of catheter.link_length; the vessel is the "
-              "bend at vessel.x_bend with angle alpha and radius vessel.R_v. With "
-              "R_v = R_c every point off the vessel's centerline is in contact: the wall "
-              "is a delta^1.5 foundation without play (docs/model.md §4.1).", "",
-              "![shapes](shapes.png)", "", "Near the bend, y in µm:", "",
-              "![shapes, zoomed](shapes_zoom.png)", "",
-              "Tip positions at 0.4 s (mm): `tips.csv`.", "",
-              "## Tip trajectories", "",
-              "Top: the tip paths; bottom: each set's tip distance from TT's over time, and "
-              "EE's from ET's (the pairs that overlap in the paths).", "",
-              "![tips](tip_trajectories.png)", ""]
+    return lines
+
+
+def _shapes_section() -> list[str]:
+    return ["## Catheter in the vessel at 0.4 s", "",
+            "From the joint.q[i] outputs: base at (proximal.x, 0) pointing +x, link k "
+            "along q_1 + ... + q_k, links of catheter.link_length; the vessel is the "
+            "bend at vessel.x_bend with angle alpha and radius vessel.R_v. With "
+            "R_v = R_c every point off the vessel's centerline is in contact: the wall "
+            "is a delta^1.5 foundation without play (docs/model.md §4.1).", "",
+            "![shapes](shapes.png)", "", "Near the tip, y stretched:", "",
+            "![shapes, zoomed](shapes_zoom.png)", "",
+            "Tip positions at 0.4 s (mm): `tips.csv`.", ""]
+
+
+def _tips_section() -> list[str]:
+    return ["## Tip trajectories", "",
+            "One row per α. Left: the tip paths; right: each set's tip distance from TT's "
+            "over time (in the set's style), and EE's from ET's (the pairs that overlap in "
+            "the paths part there).", "",
+            "![tips](tip_trajectories.png)", ""]
+
+
+def _variants_section(tables, results, variants, alphas) -> list[str]:
+    lines = ["## Variants (docs/model.md §6.2)", ""]
+    lines += [f"- **{v}**: {VARIANTS[v]}" for v in variants]
+    lines += ["", "![Fig. 14 of the variants](fig14_variants.png)", ""]
+    rows = [(v, *(f"{m} ({'holds' if ok else 'does not hold'})" for _, _, m, ok in claims(tables[v])))
+            for v in ["baseline", *variants]]
+    lines += [_md_table(["variant", "ET, EE vs TT, every α (mm; paper > 0.076)",
+                         "ET, EE vs TT, largest α (mm; paper > 0.076)",
+                         "TE vs TT (mm; paper < 0.00043)",
+                         "min(ET, EE)/TE (docs/model.md §6.1: > 100)"], rows), ""]
+    moved = {v: {s: max(float(np.linalg.norm(tip(results[v, s, a])
+                                             - tip(results["baseline", s, a])))
+                        for a in alphas) for s in SETS} for v in variants}
+    lines += ["Largest tip displacement of a variant from the baseline, over alpha "
+              "(mm, at 0.4 s):", ""]
+    lines += [_md_table(["variant", *SETS],
+                        [(v, *(f"{moved[v][s]:.3g}" for s in SETS)) for v in variants]), ""]
+    lines += [f"- {v}: {VARIANT_NOTES[v]}" for v in variants
+              if max(moved[v].values()) < 1e-9 and v in VARIANT_NOTES]
+    return lines + ["", "Data: `fig14_variants.csv`.", ""]
+
+
+def _run_section(timing) -> list[str]:
+    return ["## Run", "",
+            f"{timing['runs']} FMU runs and {timing['library_runs']} library runs in "
+            f"{timing['wall']:.1f} s wall time on {timing['workers']} worker processes "
+            f"(sum of the FMU runs' own times {timing['cpu']:.1f} s).", ""]
+
+
+def report(out: Path, tables, results, variants, alphas, fmu, sets_values, timing,
+           bounds, readings, inertia=None) -> str:
+    """OUT/report.md from the runs' tables: one function per section."""
+    base = tables["baseline"]
+    lines = (_header(fmu, timing) + _setup_section(timing, alphas, sets_values)
+             + _fig14_section(base, bounds) + _claims_section(base, bounds)
+             + _readings_section(readings) + _shapes_section() + _tips_section())
     if variants:
-        lines += ["## Variants (docs/model.md §6.2)", ""]
-        lines += [f"- **{v}**: {VARIANTS[v]}" for v in variants]
-        lines += ["", "![Fig. 14 of the variants](fig14_variants.png)", ""]
-        rows = []
-        for v in ["baseline", *variants]:
-            cl = claims(tables[v])
-            rows.append((v, *(f"{m} ({'holds' if ok else 'does not hold'})"
-                              for _, _, m, ok in cl)))
-        lines += [_md_table(["variant", "ET, EE vs TT, every α (mm; paper > 0.076)",
-                             "ET, EE vs TT, largest α (mm; paper > 0.076)",
-                             "TE vs TT (mm; paper < 0.00043)",
-                             "min(ET, EE)/TE (docs/model.md §6.1: > 100)"], rows), ""]
-        moved = {v: {s: max(float(np.linalg.norm(tip(results[v, s, a])
-                                                 - tip(results["baseline", s, a])))
-                            for a in alphas) for s in SETS} for v in variants}
-        lines += ["Largest tip displacement of a variant from the baseline, over alpha "
-                  "(mm, at 0.4 s):", ""]
-        lines += [_md_table(["variant", *SETS],
-                            [(v, *(f"{moved[v][s]:.3g}" for s in SETS)) for v in variants]),
-                  ""]
-        lines += [f"- {v}: {VARIANT_NOTES[v]}" for v in variants
-                  if max(moved[v].values()) < 1e-9 and v in VARIANT_NOTES]
-        lines += [""]
-        lines += ["Data: `fig14_variants.csv`.", ""]
+        lines += _variants_section(tables, results, variants, alphas)
     if inertia is not None:
         lines += _inertia_section(inertia)
-    lines += ["## Run", "",
-              f"{timing['runs']} FMU runs and {timing['library_runs']} library runs in "
-              f"{timing['wall']:.1f} s wall time on {timing['workers']} worker processes "
-              f"(sum of the FMU runs' own times {timing['cpu']:.1f} s).", ""]
+    lines += _run_section(timing)
     text = "\n".join(lines)
     (out / "report.md").write_text(text)
     return text

@@ -29,7 +29,7 @@ def plot_runs(runs: dict, path, title: str = "") -> list[Path]:
     """Stage speed, proximal force (the actuator's load), motor force and tip path of
     {label: result}; writes path.png and path.svg."""
     plt = plotstyle.pyplot()
-    fig, ax = plt.subplots(2, 2, figsize=(10, 7))
+    fig, ax = plt.subplots(2, 2, figsize=(plotstyle.PAGE_WIDTH, 6.2), layout="constrained")
     R0 = arrays(next(iter(runs.values())))
     every = max(1, len(R0["time"]) // 15)
     kv, uv = plotstyle.si_prefix([np.abs(arrays(r)["drive.v_stage"]).max() for r in runs.values()], "m/s")
@@ -42,7 +42,7 @@ def plot_runs(runs: dict, path, title: str = "") -> list[Path]:
         R = arrays(res)
         t = R["time"]
         st = plotstyle.series(i, markevery=every)
-        ax[0, 0].plot(t, kv * R["drive.v_stage"], label=f"{label}: v_stage", **st)
+        ax[0, 0].plot(t, kv * R["drive.v_stage"], label=label, **st)
         ax[0, 1].plot(t, kF * R["catheter.proximal.F_x"], label=label, **st)
         Fm = R["drive.mean.F_motor"]
         ax[1, 0].plot(t, kM * Fm, label=label, **st)
@@ -52,29 +52,28 @@ def plot_runs(runs: dict, path, title: str = "") -> list[Path]:
         ax[1, 1].plot(kx * R["catheter.tip.x"], ky * R["catheter.tip.y"], label=label, **st)
     ax[0, 0].plot(R0["time"], kv * R0["profile.v_command"], color="0.4", ls=":", lw=1,
                   marker="none", label="v_command")
-    ax[0, 0].set(xlabel="t (s)", ylabel=plotstyle.axis_label("speed", uv), title="stage speed")
+    ax[0, 0].set(xlabel="t (s)", ylabel=plotstyle.axis_label("v_stage", uv), title="stage speed")
     ax[0, 1].set(xlabel="t (s)", ylabel=plotstyle.axis_label("proximal.F_x", uF),
                  title="proximal force = load on the drive")
     ax[1, 0].set(xlabel="t (s)", ylabel=plotstyle.axis_label("mean.F_motor", uM),
-                 title="motor force at the stage (k_t i / ratio), step mean")
+                 title="motor force at the stage, step mean")
     if lim > 0 and low < -lim:
         ax[1, 0].set_ylim(-lim, lim)
         ax[1, 0].text(0.02, 0.04, f"clipped: decelerating the stage at the stop takes "
-                      f"down to {low:.0f} {uM}", transform=ax[1, 0].transAxes, fontsize=7)
+                      f"down to {low:.0f} {uM}", transform=ax[1, 0].transAxes, fontsize=7.5)
     ax[1, 1].set(xlabel=plotstyle.axis_label("tip x", ux), ylabel=plotstyle.axis_label("tip y", uy),
                  title="tip path")
-    for a in ax.flat:
-        a.legend()
+    plotstyle.letter_panels(ax.flat)
+    plotstyle.key_below(fig, ax.flat)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
-    return plotstyle.save(fig, path)
+    return plotstyle.save(fig, path, strict=True)
 
 
 def plot_study(studies: dict, path) -> list[Path]:
     """Errors of the communication-step study against the smallest step."""
     plt = plotstyle.pyplot()
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    fig, ax = plt.subplots(1, 2, figsize=(plotstyle.PAGE_WIDTH, 3.9), layout="constrained")
     i = 0
     for s, rows in studies.items():
         dts = [r["dt"] * 1e3 for r in rows[1:]]
@@ -83,33 +82,35 @@ def plot_study(studies: dict, path) -> list[Path]:
         ax[0].loglog(dts, [r["base_drift_m"] * 1e6 for r in rows[1:]],
                      label=f"{s}: base drift |x_b - x_stage|", **plotstyle.series(i + 1))
         ax[1].loglog(dts, [r["F_phase_err_rel"] for r in rows[1:]],
-                     label=f"{s}: within the phases", **plotstyle.series(i))
+                     label=f"{s}: F_x within the phases", **plotstyle.series(i))
         ax[1].loglog(dts, [r["F_err_rel"] for r in rows[1:]],
-                     label=f"{s}: all points (reversal delay)", **plotstyle.series(i + 1))
+                     label=f"{s}: F_x at all points (reversal delay)", **plotstyle.series(i + 1))
         i += 2
     ax[0].set(xlabel="communication step (ms)", ylabel="error (µm)",
-              title="tip error vs the smallest step; base drift")
+              title="tip error; base drift")
     ax[1].set(xlabel="communication step (ms)", ylabel="max |ΔF_x| / peak |F_x|",
-              title="proximal force error vs the smallest step")
+              title="proximal force error")
     for a in ax:
         a.grid(True, which="both")
-        a.legend()
-    fig.tight_layout()
-    return plotstyle.save(fig, path)
+        plotstyle.log_ticks(a, "x")
+        plotstyle.log_ticks(a, "y")
+    plotstyle.letter_panels(ax)
+    plotstyle.key_below(fig, ax, ncol=2)
+    fig.suptitle("against the smallest step (0.1 ms)")
+    return plotstyle.save(fig, path, strict=True)
 
 
 def plot_drive_step(res: dict, analytic, path, title: str) -> list[Path]:
     plt = plotstyle.pyplot()
     R = arrays(res)
-    fig, ax = plt.subplots(figsize=(6.5, 4))
+    fig, ax = plt.subplots(figsize=(6.5, 4), layout="constrained")
     ax.plot(1e3 * R["time"], 1e3 * R["v_stage"], label="CatheterDrive FMU (fmpy)",
             **{**plotstyle.series(0), "linestyle": "none"})
     ax.plot(1e3 * R["time"], 1e3 * analytic, label="designed closed loop (analytic)",
             **{**plotstyle.series(1), "marker": "none"})
     ax.set(xlabel="t (ms)", ylabel="v_stage (mm/s)", title=title)
-    ax.legend()
-    fig.tight_layout()
-    return plotstyle.save(fig, path)
+    ax.legend(loc="lower right")
+    return plotstyle.save(fig, path, strict=True)
 
 
 # ---- the drive alone -------------------------------------------------------------------
@@ -262,7 +263,9 @@ def make_report(ssp_file: Path, out_dir: Path, sets=("TT", "ET"), steps=STUDY_ST
                           "cone_ikuta": cone(R, mu_s), "cone_coulomb": cone(R0, mu_s),
                           "wall_s": r["wall_s"]}
     summary["system"] = system_facts(catheter_md, sets)
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    for line in wall_times(summary):
+        log(f"wall time {line}")
+    (out_dir / "summary.json").write_text(json.dumps(stable_summary(summary), indent=1) + "\n")
     (out_dir / "report.md").write_text(report_text(summary, sets))
     return out_dir / "report.md"
 
@@ -311,149 +314,255 @@ def _delay(x):
     return "–" if not math.isfinite(x) else f"{x * 1e3:.1f}"
 
 
-def report_text(S: dict, sets) -> str:
-    d = S["drive"]
-    sy = S["system"]
-    a, b = sets[0], sets[-1]
-    A, B = S["scenario"][a], S["scenario"][b]
-    L = []
-    w = L.append
-    w("# Co-simulation beside the insertion drive\n")
-    w("Generated by `python -m harness cosim --report` (numbers below are measured by that "
-      "run; `summary.json` holds them all).\n")
-    w("## The system\n")
-    w("SSP 1.0 package `build/CatheterCosim.ssp` (`python -m harness cosim --build-ssp`; "
-      "sources in `models/cosim/`): three FMUs, Jacobi coupling at a fixed communication "
-      "step.\n")
-    w("| connection | meaning |\n|---|---|")
-    w("| `profile.v_command -> drive.v_command` | commanded insertion speed (InsertionProfile FMU, breakpoints in `profile.ssv`) |")
-    w("| `drive.v_stage -> catheter.v_proximal` | the stage moves the catheter's base |")
-    w("| `catheter.proximal.F_x -> drive.F_load` | force feedback: the catheter's axial load on the stage |\n")
-    w("Variants: `SystemStructure.ssd` (= TT), `TT.ssd`, `TE.ssd`, `ET.ssd`, `EE.ssd`, each "
-      "binding the catheter to `catheter_XX.ssv` = Table 2 set XX (`models/parameters/XX.ssv`) "
-      f"plus {sy['overrides']} (the coulomb friction law: see the friction-law section); "
-      f"the FMU's defaults otherwise (Table 1, {sy['n_links']} links, alpha = "
-      f"{sy['alpha_deg']:.3g} deg). Scenario: the speed command interpolates the "
-      f"breakpoints of `profile.ssv`: {_profile_text(sy['profile'])} (insertion, hold, "
-      "stop, standstill, retraction).\n")
-    w("## The drive (CatheterDrive)\n")
-    w("DC motor `L di/dt = u - R i - k_t w`, lead screw `v = ratio w`, stage "
-      "`M dv/dt = K i - b v - F_c sign(v) - F_load` with `K = k_t/ratio`, "
-      "`M = mass + J/ratio^2`, static friction `F_s` (stuck while |K i - F_load| <= F_s), "
-      "velocity PI `u = Kp (r - v) + Ki int(r - v)`, `r = clamp(v_command, +-v_max)`, "
-      "`|u| <= U_max` with the integrator frozen while limited. Parameters as bound "
-      f"(`drive.ssv`): {_parameters_text(d['parameters'], d['units'])}.\n")
+# round-off level: differences below these are the engines' and the solvers' floating-point
+# noise, reported as bounds so that a regenerated report reads the same
+ROUNDOFF = {"m": 1e-16, "N": 1e-11, "m/s": 1e-15}
+_SUFFIX_UNIT = (("_m_s", "m/s"), ("_m", "m"), ("_N", "N"))
+DIGITS = 10   # significant digits of the numbers summary.json keeps
+
+
+def _unit_of(key: str):
+    return next((u for suffix, u in _SUFFIX_UNIT if key.endswith(suffix)), None)
+
+
+def _small(x: float, unit: str, fmt: str = ".2e") -> str:
+    """x, or the round-off bound it is below ('< 1e-16')."""
+    return f"< {ROUNDOFF[unit]:g}" if abs(x) < ROUNDOFF[unit] else f"{x:{fmt}}"
+
+
+def stable_summary(S, unit=None):
+    """summary.json's content: S without wall times (they change from run to run: the run
+    prints them), floats to DIGITS significant digits, and round-off-level lengths, forces
+    and speeds (keys *_m, *_N, *_m_s and the phases under them) as their bounds."""
+    if isinstance(S, dict):
+        return {k: stable_summary(v, _unit_of(k) or (unit if k in PHASES else None))
+                for k, v in S.items() if k != "wall_s"}
+    if isinstance(S, (list, tuple)):
+        return [stable_summary(v, unit) for v in S]
+    if isinstance(S, float) and math.isfinite(S):
+        if unit is not None and abs(S) < ROUNDOFF[unit]:
+            return f"< {ROUNDOFF[unit]:g}"
+        return float(f"{S:.{DIGITS}g}")
+    return S
+
+
+def numbers(S):
+    """summary.json's content back as numbers for `report_text`: a bound ('< 1e-16') as
+    0, which the report prints as the same bound."""
+    if isinstance(S, dict):
+        return {k: numbers(v) for k, v in S.items()}
+    if isinstance(S, list):
+        return [numbers(v) for v in S]
+    return 0.0 if isinstance(S, str) and S.startswith("< ") else S
+
+
+def wall_times(S: dict) -> list[str]:
+    """The runs' wall times (s), for the console: 'where: seconds'."""
+    out = []
+
+    def walk(node, where):
+        for k, v in node.items():
+            if k == "wall_s":
+                vals = v.items() if isinstance(v, dict) else [("", v)]
+                out.extend(f"{where} {e}".strip() + f": {t:.1f} s" for e, t in vals)
+            elif isinstance(v, dict):
+                walk(v, f"{where} {k}".strip())
+            elif isinstance(v, list):
+                for r in v:
+                    if isinstance(r, dict) and "wall_s" in r:
+                        out.append(f"{where} {k} dt = {r['dt'] * 1e3:g} ms: {r['wall_s']:.1f} s")
+
+    walk(S, "")
+    return out
+
+
+def _intro() -> list[str]:
+    bounds = ", ".join(f"{b:g} {u}" for u, b in ROUNDOFF.items())
+    return ["# Co-simulation beside the insertion drive\n",
+            "Generated by `python -m harness cosim --report` (numbers below are measured by "
+            "that run; `summary.json` holds them all). Differences at round-off level are "
+            f"given as bounds (below {bounds}), and wall times are printed by the run, not "
+            "kept here, so that a rerun rewrites the same files.\n"]
+
+
+def _system_section(sy) -> list[str]:
+    return [
+        "## The system\n",
+        "SSP 1.0 package `build/CatheterCosim.ssp` (`python -m harness cosim --build-ssp`; "
+        "sources in `models/cosim/`): three FMUs, Jacobi coupling at a fixed communication "
+        "step.\n",
+        "| connection | meaning |\n|---|---|",
+        "| `profile.v_command -> drive.v_command` | commanded insertion speed (InsertionProfile FMU, breakpoints in `profile.ssv`) |",
+        "| `drive.v_stage -> catheter.v_proximal` | the stage moves the catheter's base |",
+        "| `catheter.proximal.F_x -> drive.F_load` | force feedback: the catheter's axial load on the stage |\n",
+        "Variants: `SystemStructure.ssd` (= TT), `TT.ssd`, `TE.ssd`, `ET.ssd`, `EE.ssd`, each "
+        "binding the catheter to `catheter_XX.ssv` = Table 2 set XX (`models/parameters/XX.ssv`) "
+        f"plus {sy['overrides']} (the coulomb friction law: see the friction-law section); "
+        f"the FMU's defaults otherwise (Table 1, {sy['n_links']} links, alpha = "
+        f"{sy['alpha_deg']:.3g} deg). Scenario: the speed command interpolates the "
+        f"breakpoints of `profile.ssv`: {_profile_text(sy['profile'])} (insertion, hold, "
+        "stop, standstill, retraction).\n"]
+
+
+def _drive_section(d) -> list[str]:
     m_stage = d["parameters"]["stage.mass"]
-    w(f"- At the stage: K = {d['K_N_per_A']:.3f} N/A, M = {d['M_kg']:.4f} kg (stage "
-      f"{m_stage:g} kg + rotor and screw J/ratio^2 = {d['M_kg'] - m_stage:.4f} kg).")
-    w(f"- Plant poles (voltage -> speed): s1 = {d['plant_poles'][0]:.2f} 1/s (mechanical, "
-      f"back-emf damped), s2 = {d['plant_poles'][1]:.1f} 1/s (electrical).")
-    w(f"- Design (`drive_physics.design`): PI zero cancels s1 (Ti = -1/s1), slow closed-loop "
-      f"pole at -1/tau_cl with tau_cl = {format_si(d['tau_cl_s'], 's')}: Kp = {d['Kp']:.3f} V.s/m, Ki = {d['Ki']:.1f} V/m, "
-      f"closed-loop poles {d['closed_loop_poles'][0]:.1f} and {d['closed_loop_poles'][1]:.1f} 1/s. "
-      "Reference step response `v = v0 + dr [1 - (p_f e^(p_s t) - p_s e^(p_f t))/(p_f - p_s)]` "
-      "(no overshoot); friction and load are rejected with the open-loop time constant "
-      f"{-1e3 / d['plant_poles'][0]:.2f} ms.")
-    w(f"- The FMU alone (fmpy) vs that formula: step from rest without stage friction, max "
-      f"error {d['step_rest_max_err_m_s']:.2e} m/s; step 1 -> 5 mm/s while sliding with "
-      f"friction and a 5 mN load, max error {d['step_sliding_max_err_m_s']:.2e} m/s "
-      "(the integrator has absorbed the constant disturbances, so the reference response "
-      "is the linear one). The step is exact between friction/saturation mode switches "
-      "(matrix exponential), switching times located by bisection.\n")
-    w("![drive step](drive_step.png) ([SVG](drive_step.svg))\n")
-    w("## Engines\n")
-    w(f"libcosim (libcosimpy {sy['libcosimpy']}, `CosimExecution.from_ssp_file` on the variant "
-      f".ssd, fixed step in ns) and fmpy {sy['fmpy']} (`fmpy.ssp.simulation.simulate_ssp`, with the "
-      "variant's bindings passed as its parameter_set: it ignores ParameterBindings) run the "
-      "same .ssp. Both are Jacobi masters; at dt = 1 ms over the scenario:\n")
-    w("| set | max tip difference (m) | max proximal force difference (N), at t (s) | max stage speed difference (m/s) | wall libcosim / fmpy (s) |\n|---|---|---|---|---|")
+    return [
+        "## The drive (CatheterDrive)\n",
+        "DC motor `L di/dt = u - R i - k_t w`, lead screw `v = ratio w`, stage "
+        "`M dv/dt = K i - b v - F_c sign(v) - F_load` with `K = k_t/ratio`, "
+        "`M = mass + J/ratio^2`, static friction `F_s` (stuck while |K i - F_load| <= F_s), "
+        "velocity PI `u = Kp (r - v) + Ki int(r - v)`, `r = clamp(v_command, +-v_max)`, "
+        "`|u| <= U_max` with the integrator frozen while limited. Parameters as bound "
+        f"(`drive.ssv`): {_parameters_text(d['parameters'], d['units'])}.\n",
+        f"- At the stage: K = {d['K_N_per_A']:.3f} N/A, M = {d['M_kg']:.4f} kg (stage "
+        f"{m_stage:g} kg + rotor and screw J/ratio^2 = {d['M_kg'] - m_stage:.4f} kg).",
+        f"- Plant poles (voltage -> speed): s1 = {d['plant_poles'][0]:.2f} 1/s (mechanical, "
+        f"back-emf damped), s2 = {d['plant_poles'][1]:.1f} 1/s (electrical).",
+        f"- Design (`drive_physics.design`): PI zero cancels s1 (Ti = -1/s1), slow closed-loop "
+        f"pole at -1/tau_cl with tau_cl = {format_si(d['tau_cl_s'], 's')}: Kp = {d['Kp']:.3f} V.s/m, Ki = {d['Ki']:.1f} V/m, "
+        f"closed-loop poles {d['closed_loop_poles'][0]:.1f} and {d['closed_loop_poles'][1]:.1f} 1/s. "
+        "Reference step response `v = v0 + dr [1 - (p_f e^(p_s t) - p_s e^(p_f t))/(p_f - p_s)]` "
+        "(no overshoot); friction and load are rejected with the open-loop time constant "
+        f"{-1e3 / d['plant_poles'][0]:.2f} ms.",
+        f"- The FMU alone (fmpy) vs that formula: step from rest without stage friction, max "
+        f"error {_small(d['step_rest_max_err_m_s'], 'm/s')} m/s; step 1 -> 5 mm/s while sliding "
+        f"with friction and a 5 mN load, max error {_small(d['step_sliding_max_err_m_s'], 'm/s')} "
+        "m/s (the integrator has absorbed the constant disturbances, so the reference response "
+        "is the linear one). The step is exact between friction/saturation mode switches "
+        "(matrix exponential), switching times located by bisection.\n",
+        "![drive step](drive_step.png) ([SVG](drive_step.svg))\n"]
+
+
+def _engines_section(S, sets) -> list[str]:
+    sy = S["system"]
+    L = ["## Engines\n",
+         f"libcosim (libcosimpy {sy['libcosimpy']}, `CosimExecution.from_ssp_file` on the variant "
+         f".ssd, fixed step in ns) and fmpy {sy['fmpy']} (`fmpy.ssp.simulation.simulate_ssp`, with "
+         "the variant's bindings passed as its parameter_set: it ignores ParameterBindings) run "
+         "the same .ssp. Both are Jacobi masters; at dt = 1 ms over the scenario:\n",
+         "| set | max tip difference (m) | max proximal force difference (N) | max stage speed "
+         "difference (m/s) |\n|---|---|---|---|"]
     for s in sets:
         e = S["engines"][s]
-        w(f"| {s} | {e['tip_m']:.2e} | {e['F_x_N']:.2e}, {e['F_x_at_s']:.3f} | {e['v_stage_m_s']:.2e} | "
-          f"{e['wall_s']['libcosim']:.1f} / {e['wall_s']['fmpy']:.1f} |")
-    w("\nTolerance asserted by tests/test_cosim.py (set ET): tip within 1e-9 m, proximal "
-      "force within 1e-6 of its peak, stage speed within 1e-9 m/s. The engines pass the "
-      "same values; they differ only in how they form the communication times (integer ns "
-      "in libcosim, float sums in fmpy, ~1e-16 s). With the ikuta law they do not agree at "
-      "the stop (friction-law section).\n")
-    w("## Force balance (libcosim, dt = 1 ms)\n")
-    w("Per communication step: `M dv/dt = mean F_motor - mean F_friction - F_load`, F_load "
-      "= the catheter's proximal.F_x of the previous communication point, M from the "
-      "parameter values; on sliding steps the mean friction against `b dx/dt + F_c sign(v)`.\n")
-    w("| set | max residual (N) | force scale (N) | load passed on vs catheter output (N) | friction law deviation (N), sliding steps | stuck steps, max static friction (N) | hold: F_motor - (b v + F_c) - F_load, mean / max (N) | hold: mean F_motor / mean load (mN) |\n|---|---|---|---|---|---|---|---|")
+        force = _small(e["F_x_N"], "N")
+        if abs(e["F_x_N"]) >= ROUNDOFF["N"]:     # where it is, only when it is not noise
+            force += f", at t = {e['F_x_at_s']:.3f} s"
+        L.append(f"| {s} | {_small(e['tip_m'], 'm')} | {force} | "
+                 f"{_small(e['v_stage_m_s'], 'm/s')} |")
+    L.append("\nTolerance asserted by tests/test_cosim.py (set ET): tip within 1e-9 m, proximal "
+             "force within 1e-6 of its peak, stage speed within 1e-9 m/s. The engines pass the "
+             "same values; they differ only in how they form the communication times (integer ns "
+             "in libcosim, float sums in fmpy, ~1e-16 s). With the ikuta law they do not agree at "
+             "the stop (friction-law section).\n")
+    return L
+
+
+def _balance_section(S, sets) -> list[str]:
+    L = ["## Force balance (libcosim, dt = 1 ms)\n",
+         "Per communication step: `M dv/dt = mean F_motor - mean F_friction - F_load`, F_load "
+         "= the catheter's proximal.F_x of the previous communication point, M from the "
+         "parameter values; on sliding steps the mean friction against `b dx/dt + F_c sign(v)`.\n",
+         "| set | max residual (N) | force scale (N) | load passed on vs catheter output (N) | friction law deviation (N), sliding steps | stuck steps, max static friction (N) | hold: F_motor - (b v + F_c) - F_load, mean / max (N) | hold: mean F_motor / mean load (mN) |\n|---|---|---|---|---|---|---|---|"]
     for s in sets:
         f = S["balance"][s]
-        w(f"| {s} | {f['max_residual_N']:.1e} | {f['force_scale_N']:.3f} | "
-          f"{f['max_load_transfer_N']:.1e} | {f['max_friction_law_dev_N']:.1e}, "
-          f"{f['sliding_steps']} | {f['stuck_steps']}, {f['max_stuck_friction_N']:.4f} | "
-          f"{f['hold_mean_dev_N']:.1e} / {f['hold_max_dev_N']:.1e} | {_mN(f['hold_mean_motor_N'])} / "
-          f"{_mN(f['hold_mean_load_N'])} |")
-    w("")
+        L.append(f"| {s} | {_small(f['max_residual_N'], 'N', '.1e')} | {f['force_scale_N']:.3f} | "
+                 f"{_small(f['max_load_transfer_N'], 'N', '.1e')} | "
+                 f"{_small(f['max_friction_law_dev_N'], 'N', '.1e')}, "
+                 f"{f['sliding_steps']} | {f['stuck_steps']}, {f['max_stuck_friction_N']:.4f} | "
+                 f"{f['hold_mean_dev_N']:.1e} / {f['hold_max_dev_N']:.1e} | "
+                 f"{_mN(f['hold_mean_motor_N'])} / {_mN(f['hold_mean_load_N'])} |")
+    L.append("")
     for s in sets:
         f = S["balance"][s]
-        w(f"{s}: the balance closes to {f['max_residual_N']:.1e} N on a force scale of "
-          f"{f['force_scale_N']:.3f} N; in the hold the motor force equals friction + load on "
-          f"average to {f['hold_mean_dev_N']:.1e} N ({100 * abs(f['hold_mean_dev_N']) / f['hold_mean_load_N']:.2f} % "
-          f"of the mean load); instantaneously it deviates by up to "
-          f"{f['hold_max_dev_N'] * 1e3:.3f} mN, the inertia force M dv/dt of the speed ripple "
-          "that the steps of the load cause.\n")
-    w(f"## Scenario: {a} vs {b}\n")
-    w("![scenario](scenario_TT_ET.png) ([SVG](scenario_TT_ET.svg))\n")
-    w(f"| quantity | {a} | {b} |\n|---|---|---|")
-    rows = [("proximal force, max during insertion (mN)", "F_x_max_insertion_N", _mN),
-            ("proximal force at the stop, t = 0.4 s (mN)", "F_x_at_0.4_N", _mN),
-            ("proximal force during standstill, mean (mN)", "F_x_standstill_N", _mN),
-            ("proximal force during retraction, min (mN)", "F_x_retraction_min_N", _mN),
-            ("proximal force during retraction, mean (mN)", "F_x_retraction_mean_N", _mN),
-            ("motor force in the hold phase, mean (mN)", "F_motor_hold_N", _mN),
-            ("motor current in the hold phase, mean (mA)", "i_hold_A", _mN),
-            ("stage travel, max (mm)", "stage_x_max_m", _mm),
-            ("tip lateral deflection y, max (mm)", "tip_y_max_m", _mm)]
-    for label, key, fmt in rows:
-        w(f"| {label} | {fmt(A[key])} | {fmt(B[key])} |")
-    w(f"| tip at t = 0.4 s (mm) | ({_mm(A['tip_at_0.4_m'][0])}, {_mm(A['tip_at_0.4_m'][1])}) "
-      f"| ({_mm(B['tip_at_0.4_m'][0])}, {_mm(B['tip_at_0.4_m'][1])}) |")
-    w(f"| tip at t = 1.0 s (mm) | ({_mm(A['tip_end_m'][0])}, {_mm(A['tip_end_m'][1])}) "
-      f"| ({_mm(B['tip_end_m'][0])}, {_mm(B['tip_end_m'][1])}) |")
-    w(f"\nLargest distance between the {a} and {b} tip positions at equal times: "
-      f"{S['tt_et_path_distance_m'] * 1e3:.4f} mm.\n")
-    w(findings_scenario(S, a, b))
-    w("## Communication-step study\n")
-    w("libcosim, whole scenario, each run against the dt = 0.1 ms run, on the 10 ms grid.\n")
-    w("![step study](step_study.png) ([SVG](step_study.svg))\n")
+        L.append(f"{s}: the balance closes to {_small(f['max_residual_N'], 'N', '.1e')} N on a "
+                 f"force scale of {f['force_scale_N']:.3f} N; in the hold the motor force equals "
+                 f"friction + load on average to {f['hold_mean_dev_N']:.1e} N "
+                 f"({100 * abs(f['hold_mean_dev_N']) / f['hold_mean_load_N']:.2f} % of the mean "
+                 f"load); instantaneously it deviates by up to {f['hold_max_dev_N'] * 1e3:.3f} mN, "
+                 "the inertia force M dv/dt of the speed ripple that the steps of the load cause.\n")
+    return L
+
+
+SCENARIO_ROWS = [("proximal force, max during insertion (mN)", "F_x_max_insertion_N", _mN),
+                 ("proximal force at the stop, t = 0.4 s (mN)", "F_x_at_0.4_N", _mN),
+                 ("proximal force during standstill, mean (mN)", "F_x_standstill_N", _mN),
+                 ("proximal force during retraction, min (mN)", "F_x_retraction_min_N", _mN),
+                 ("proximal force during retraction, mean (mN)", "F_x_retraction_mean_N", _mN),
+                 ("motor force in the hold phase, mean (mN)", "F_motor_hold_N", _mN),
+                 ("motor current in the hold phase, mean (mA)", "i_hold_A", _mN),
+                 ("stage travel, max (mm)", "stage_x_max_m", _mm),
+                 ("tip lateral deflection y, max (mm)", "tip_y_max_m", _mm)]
+
+
+def _scenario_section(S, a, b) -> list[str]:
+    A, B = S["scenario"][a], S["scenario"][b]
+    L = [f"## Scenario: {a} vs {b}\n",
+         "![scenario](scenario_TT_ET.png) ([SVG](scenario_TT_ET.svg))\n",
+         f"| quantity | {a} | {b} |\n|---|---|---|"]
+    L += [f"| {label} | {fmt(A[key])} | {fmt(B[key])} |" for label, key, fmt in SCENARIO_ROWS]
+    for label, key in (("tip at t = 0.4 s (mm)", "tip_at_0.4_m"), ("tip at t = 1.0 s (mm)", "tip_end_m")):
+        L.append(f"| {label} | ({_mm(A[key][0])}, {_mm(A[key][1])}) "
+                 f"| ({_mm(B[key][0])}, {_mm(B[key][1])}) |")
+    L.append(f"\nLargest distance between the {a} and {b} tip positions at equal times: "
+             f"{S['tt_et_path_distance_m'] * 1e3:.4f} mm.\n")
+    L.append(findings_scenario(S, a, b))
+    return L
+
+
+def _study_section(S, sets) -> list[str]:
+    L = ["## Communication-step study\n",
+         "libcosim, whole scenario, each run against the dt = 0.1 ms run, on the 10 ms grid.\n",
+         "![step study](step_study.png) ([SVG](step_study.svg))\n"]
     for s in sets:
-        w(f"**{s}**\n")
-        w("| dt (ms) | tip error max / at 1 s (µm) | stage x after the stop (µm) | base drift (µm) | F_x error max (mN) | F_x error in the phases, max (mN): insertion / standstill / retraction | relative to peak | reversal delay (ms) | TV ratio | wall (s) |\n|---|---|---|---|---|---|---|---|---|---|")
+        L.append(f"**{s}**\n")
+        L.append("| dt (ms) | tip error max / at 1 s (µm) | stage x after the stop (µm) | base drift (µm) | F_x error max (mN) | F_x error in the phases, max (mN): insertion / standstill / retraction | relative to peak | reversal delay (ms) | TV ratio |\n|---|---|---|---|---|---|---|---|---|")
         for r in S["study"][s]:
             ph = r["F_phase_err_N"]
-            w(f"| {r['dt'] * 1e3:g} | {r['tip_err_m'] * 1e6:.3f} / {r['tip_end_err_m'] * 1e6:.3f} | "
-              f"{r['x_stop_err_m'] * 1e6:+.3f} | {r['base_drift_m'] * 1e6:.3f} | "
-              f"{_mN(r['F_err_N'])} | {_mN(ph['insertion'])} / {_mN(ph['standstill'])} / "
-              f"{_mN(ph['retraction'])} | {r['F_phase_err_rel']:.1e} | "
-              f"{_delay(r['reversal_delay_s'])} | {r['tv_ratio']:.3f} | {r['wall_s']:.1f} |")
-        w("")
-    w(findings_study(S, sets))
-    if S.get("ikuta"):
-        w("## Friction law: coulomb (used) vs ikuta (the paper's)\n")
-        w("Same .ssp with `friction.law = 1` (ikuta), dt = 1 ms, against the coulomb runs of "
-          "the same engine. Friction cone: max over the run of sum|f_t| / (mu_s sum|f_n|) "
-          "(contact.F_t, contact.F_n; <= 1 for a law that respects static friction).\n")
-        w("| set | engine | max tip difference (µm) | max proximal force difference (mN), at t (s) | within the phases: insertion / standstill / retraction (N) | max |F_x| with ikuta (mN) | friction cone: coulomb / ikuta | wall ikuta (s) |\n|---|---|---|---|---|---|---|---|")
-        for s in sets:
-            for eng, k in S["ikuta"][s].items():
-                ph = k["F_phase_diff_N"]
-                w(f"| {s} | {eng} | {k['tip_m'] * 1e6:.3f} | {_mN(k['F_x_N'])}, "
-                  f"{k['t_max_diff_s']:.3f} | {ph['insertion']:.1e} / {ph['standstill']:.1e} / "
-                  f"{ph['retraction']:.1e} | {_mN(k['F_x_max_N'])} | {k['cone_coulomb']:.3f} / "
-                  f"{k['cone_ikuta']:.3f} | {k['wall_s']:.1f} |")
-        w("")
-        w(findings_law(S, sets))
-    w("## Notes\n")
-    w(NOTES + f"- CatheterVessel: {sy['n_links']} links, alpha = {sy['alpha_deg']:.3g} deg (FMU "
-      f"defaults), settings {sy['overrides']} on top of each Table 2 set.\n")
+            L.append(f"| {r['dt'] * 1e3:g} | {r['tip_err_m'] * 1e6:.3f} / {r['tip_end_err_m'] * 1e6:.3f} | "
+                     f"{r['x_stop_err_m'] * 1e6:+.3f} | {r['base_drift_m'] * 1e6:.3f} | "
+                     f"{_mN(r['F_err_N'])} | {_mN(ph['insertion'])} / {_mN(ph['standstill'])} / "
+                     f"{_mN(ph['retraction'])} | {r['F_phase_err_rel']:.1e} | "
+                     f"{_delay(r['reversal_delay_s'])} | {r['tv_ratio']:.3f} |")
+        L.append("")
+    L.append(findings_study(S, sets))
+    return L
+
+
+def _law_section(S, sets) -> list[str]:
+    if not S.get("ikuta"):
+        return []
+    L = ["## Friction law: coulomb (used) vs ikuta (the paper's)\n",
+         "Same .ssp with `friction.law = 1` (ikuta), dt = 1 ms, against the coulomb runs of "
+         "the same engine. Friction cone: max over the run of sum|f_t| / (mu_s sum|f_n|) "
+         "(contact.F_t, contact.F_n; <= 1 for a law that respects static friction).\n",
+         "| set | engine | max tip difference (µm) | max proximal force difference (mN), at t (s) | within the phases: insertion / standstill / retraction (N) | max \\|F_x\\| with ikuta (mN) | friction cone: coulomb / ikuta |\n|---|---|---|---|---|---|---|"]
+    for s in sets:
+        for eng, k in S["ikuta"][s].items():
+            ph = k["F_phase_diff_N"]
+            L.append(f"| {s} | {eng} | {k['tip_m'] * 1e6:.3f} | {_mN(k['F_x_N'])}, "
+                     f"{k['t_max_diff_s']:.3f} | "
+                     + " / ".join(_small(ph[p], "N", ".1e") for p in ("insertion", "standstill", "retraction"))
+                     + f" | {_mN(k['F_x_max_N'])} | {k['cone_coulomb']:.3f} / {k['cone_ikuta']:.3f} |")
+    L += ["", findings_law(S, sets)]
+    return L
+
+
+def _notes_section(S) -> list[str]:
+    sy = S["system"]
+    L = ["## Notes\n",
+         NOTES + f"- CatheterVessel: {sy['n_links']} links, alpha = {sy['alpha_deg']:.3g} deg (FMU "
+         f"defaults), settings {sy['overrides']} on top of each Table 2 set.\n"]
     if S.get("drive_variables_md"):
-        w("## CatheterDrive variables (from its modelDescription.xml)\n")
-        w(S["drive_variables_md"])
+        L += ["## CatheterDrive variables (from its modelDescription.xml)\n", S["drive_variables_md"]]
+    return L
+
+
+def report_text(S: dict, sets) -> str:
+    """report.md from the summary: one function per section."""
+    a, b = sets[0], sets[-1]
+    L = (_intro() + _system_section(S["system"]) + _drive_section(S["drive"])
+         + _engines_section(S, sets) + _balance_section(S, sets) + _scenario_section(S, a, b)
+         + _study_section(S, sets) + _law_section(S, sets) + _notes_section(S))
     return "\n".join(L) + "\n"
 
 
@@ -548,7 +657,7 @@ def findings_law(S, sets) -> str:
     k = [S["ikuta"][s][e] for s in sets for e in S["ikuta"][s]]
     ph = max(max(x["F_phase_diff_N"]["insertion"], x["F_phase_diff_N"]["retraction"]) for x in k)
     out = [f"- In the sliding phases (insertion, retraction) the two laws give the same "
-           f"proximal force to {ph:.1e} N (docs/model.md §4.4 says the same of the end state); they "
+           f"proximal force to {_small(ph, 'N', '.1e')} N (docs/model.md §4.4 says the same of the end state); they "
            "differ where the base comes to rest (the stop, the reversal):"]
     for s in sets:
         for eng, x in S["ikuta"][s].items():
