@@ -90,3 +90,80 @@ def test_paper_report_figures_and_new_sections(tmp_path, fmu):
     te = scenario.read_table(out / "te_readings.csv")
     assert np.all(te["theta_max_deg"] < paper.THETA_ZERO_90)
     assert np.all(te["d_TE_90_mm"] > 0) and np.all(te["d_TE_bend_mm"] > 0)
+
+
+# ---- figures and tables a page can show ------------------------------------------------
+def _rows(alphas=paper.ALPHAS):
+    rows = [{"alpha_deg": a, "d_TE_mm": 1e-5 * (1 + a / 5), "d_ET_mm": 2.5e-3 * a,
+             "d_EE_mm": 2.5e-3 * a - 1e-5, "ratio_Kv_mu": 500.0, "d_EE_ET_mm": 3e-5}
+            for a in alphas]
+    bounds = [{"alpha_deg": a, "travel_mm": 0.4, "bound_mm": 0.8 * math.sin(math.radians(a) / 2)}
+              for a in alphas]
+    readings = [{"alpha_deg": a, "d_TE_mm": r["d_TE_mm"], "d_TE_bend_mm": 0.8 * r["d_TE_mm"],
+                 "d_TE_90_mm": 2 * r["d_TE_mm"], "theta_max_deg": a + 2.0}
+                for a, r in zip(alphas, rows)]
+    return rows, bounds, readings
+
+
+def test_plotstyle_problems_finds_a_key_over_the_data_and_missing_letters():
+    from harness import plotstyle
+    plt = plotstyle.pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(7, 3), layout="constrained")
+    for ax in axes:
+        ax.plot([0, 1], [0, 1], label="diagonal")     # passes under a centred key
+    axes[0].legend(loc="center")
+    bad = plotstyle.problems(fig)
+    assert any("covers data" in p for p in bad)
+    assert sum("without a letter" in p for p in bad) == 2
+    axes[0].get_legend().remove()
+    plotstyle.letter_panels(axes)
+    plotstyle.key_below(fig, axes)
+    assert plotstyle.problems(fig) == []
+    assert [ax.get_title() for ax in axes] == ["(a)", "(b)"]
+    fig.set_size_inches(10, 3)
+    assert any("wide" in p for p in plotstyle.problems(fig))
+    plt.close("all")
+
+
+def test_log_ticks_label_decades_in_one_style():
+    from harness import plotstyle
+    plt = plotstyle.pyplot()
+    fig, (a, b) = plt.subplots(1, 2)
+    a.semilogy([1, 2], [1e-5, 1e-1])
+    b.semilogy([1, 2], [0.2, 10])
+    for ax in (a, b):
+        plotstyle.log_ticks(ax)
+    fig.canvas.draw()
+    wide = [t.get_text() for t in a.get_yticklabels() if t.get_text()]
+    narrow = [t.get_text() for t in b.get_yticklabels() if t.get_text()]
+    assert wide and all(t.startswith("$10^{") for t in wide)      # powers of ten, decades
+    assert {"0.2", "0.5", "1", "2", "5", "10"} <= set(narrow)     # < 2 decades: 1-2-5, plain
+    plt.close("all")
+
+
+def test_fig14_figures_are_in_mm_with_their_keys_off_the_data():
+    from harness import plotstyle
+    rows, bounds, readings = _rows()
+    for fig in (paper.fig14_figure(rows, bounds, readings),
+                paper.fig14_variants_figure({"baseline": rows, "clearance": rows, "coulomb": rows})):
+        assert plotstyle.problems(fig) == []
+        labels = [ax.get_ylabel() for ax in fig.axes if ax.axison]
+        assert labels and all(lab.endswith("(mm)") for lab in labels)
+        # the paper's limits are drawn at their values in mm
+        lines = {ln.get_label(): ln for ax in fig.axes for ln in ax.get_lines()}
+        assert lines[f"paper: TE < {paper.PAPER_TE_MAX:g} mm"].get_ydata()[0] == paper.PAPER_TE_MAX
+    plotstyle.pyplot().close("all")
+
+
+def test_inertia_table_says_why_a_frequency_is_missing():
+    row = {"case": "ET 15°", "density": 6.5e6, "substep": 2e-6, "window": 0.1, "diverged": None,
+           "ring_hz": 287.0, "d_end_m": 3e-8, "d_max_m": 7e-8, "t_max": 0.002,
+           "F_x_impl": 0.017, "F_x_expl": 0.0169, "seconds": 20.0}
+    short = {**row, "case": "ET 15°, baseline density", "density": 6.5e3, "substep": 1e-7,
+             "window": 0.005, "ring_hz": math.nan}
+    text = "\n".join(paper._inertia_table([row, short]))
+    assert "nan" not in text
+    assert "n/a (see below)" in text and "Nyquist" in text and "6 samples" in text
+    # √(6.5e6 / 6.5e3) = 31.6 x the literal density's 287 Hz
+    assert f"{31.62 * 287e-3:.2g} kHz" in text
+    assert "0.0001 at" not in text and "7e-05 at 0.002" in text      # mm, as in every table

@@ -189,3 +189,16 @@ def test_line_contact_and_beam_stiffness_converge_through_the_fmu():
 def test_line_contact_and_beam_stiffness_meet_the_issue_criterion_at_the_kink():
     c = V.fmu_convergence("line, EI", fmu_for=built_fmu)
     assert all(ok for *_, ok in V.done_when(c))
+
+
+def test_convergence_figure_keeps_its_keys_off_the_data(tmp_path):
+    # the figure of the report's section 7 from made-up studies: save(strict=True) refuses
+    # a key over the data, a panel without its letter, text too small for the page
+    ns = list(V.NS)
+    ela = {"K_c = EI/l": [{"n": n, "error": 1.7 / n} for n in ns],
+           "catheter.EI": [{"n": n, "error": 0.5 / n ** 2} for n in ns]}
+    study = {"ns": ns, **{q: {"diffs": np.array([1e-3, 4e-4, 1.6e-4]), "values": np.ones(4)}
+                          for q in ("tip_y", "F_x")}}
+    V.plot_convergence(ela, dict.fromkeys(V.CONV_VARIANTS, study), tmp_path / "convergence")
+    assert (tmp_path / "convergence.png").stat().st_size > 0
+    assert (tmp_path / "convergence.svg").is_file()
