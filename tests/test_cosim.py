@@ -202,3 +202,61 @@ def test_report_describes_the_bound_drive_parameters(tmp_path):
     assert f"motor.R = {values['motor.R']:g} Ohm" in text
     assert "stage.F_c = 50 mN" in text
     assert report._parameters_text({**values, "stage.F_c": 0.07}, units).count("70 mN") == 1
+
+
+# ---- the report: numbers that reproduce ----------------------------------------------------
+COMMITTED = Path(__file__).resolve().parents[1] / "docs" / "cosim"
+
+
+def test_round_off_is_reported_as_bounds_and_wall_times_are_left_out():
+    from harness.cosim import report
+    S = {"engines": {"TT": {"tip_m": 2.70e-17, "F_x_N": 7.07e-13, "F_x_at_s": 0.6,
+                            "v_stage_m_s": 2.0e-16, "wall_s": {"libcosim": 9.7, "fmpy": 10.7}}},
+         "study": {"TT": [{"dt": 1e-3, "tip_err_m": 9.31e-7, "wall_s": 9.7,
+                           "F_phase_err_N": {"insertion": 2e-6, "standstill": 3e-14}}]},
+         "scenario": {"TT": {"F_x_max_insertion_N": 4.0412345678912e-4}}}
+    T = report.stable_summary(S)
+    e = T["engines"]["TT"]
+    assert (e["tip_m"], e["F_x_N"], e["v_stage_m_s"]) == ("< 1e-16", "< 1e-11", "< 1e-15")
+    assert "wall_s" not in e and "wall_s" not in T["study"]["TT"][0]
+    assert T["study"]["TT"][0]["F_phase_err_N"] == {"insertion": 2e-6, "standstill": "< 1e-11"}
+    assert T["scenario"]["TT"]["F_x_max_insertion_N"] == 4.041234568e-4
+    # a rerun whose noise and wall times differ writes the same summary
+    S["engines"]["TT"].update(tip_m=3.98e-17, F_x_N=1.14e-12, wall_s={"libcosim": 5.0, "fmpy": 6.0})
+    assert report.stable_summary(S) == T
+    assert any("libcosim: 5.0 s" in w for w in report.wall_times(S))
+
+
+def test_committed_report_is_the_text_of_the_committed_summary():
+    """docs/cosim/report.md follows from docs/cosim/summary.json alone (no wall times, no
+    round-off digits), so rerunning `cosim --report` rewrites both unchanged; noise below
+    the bounds does not change the text."""
+    import json
+
+    from harness.cosim import report
+    S = report.numbers(json.loads((COMMITTED / "summary.json").read_text()))
+    text = report.report_text(S, ("TT", "ET"))
+    assert text == (COMMITTED / "report.md").read_text()
+    S["engines"]["TT"].update(tip_m=3.98e-17, F_x_N=1.14e-12, v_stage_m_s=4e-16)
+    assert report.report_text(S, ("TT", "ET")) == text
+    assert "| TT | < 1e-16 | < 1e-11 | < 1e-15 |" in text
+    assert "wall (s)" not in text and "wall libcosim" not in text
+
+
+def test_report_figures_keep_their_keys_off_the_data(tmp_path):
+    from harness.cosim import report
+    t = np.linspace(0, 1, 1001)
+    v = np.interp(t, [0, .1, .4, .4001, .6, .7, 1], [0, 1e-3, 1e-3, 0, 0, -1e-3, -1e-3])
+
+    def run(k):
+        return {"time": t.tolist(), "drive.v_stage": v.tolist(), "profile.v_command": v.tolist(),
+                "catheter.proximal.F_x": (k * 1e-3 * np.sin(3 * t)).tolist(),
+                "drive.mean.F_motor": (0.05 + 0.01 * k * np.cos(9 * t)).tolist(),
+                "catheter.tip.x": (2e-3 + 3.5e-4 * np.minimum(t, .4)).tolist(),
+                "catheter.tip.y": (k * 1e-5 * np.minimum(t, .4) ** 2).tolist()}
+    # save(strict=True) inside refuses a key over the data or a panel without its letter
+    report.plot_runs({"TT": run(1), "ET": run(5)}, tmp_path / "runs")
+    rows = [{"dt": d, "tip_err_m": d * 1e-3, "base_drift_m": d * 8e-4, "F_phase_err_rel": d * 5,
+             "F_err_rel": min(1.0, d * 50)} for d in (1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2)]
+    report.plot_study({"TT": rows, "ET": rows}, tmp_path / "study")
+    assert all((tmp_path / f"{n}.svg").is_file() for n in ("runs", "study"))
