@@ -839,6 +839,41 @@ def report(out: Path, tables, results, variants, alphas, fmu, sets_values, timin
     return text
 
 
+def write_data(out: Path, tables, bounds, readings, results, alphas) -> None:
+    """The report's data files: fig14.csv, te_readings.csv, fig14_variants.csv, tips.csv."""
+    write_csv(out / "fig14.csv", [{**r, "travel_mm": b["travel_mm"], "bound_mm": b["bound_mm"]}
+                                  for r, b in zip(tables["baseline"], bounds)])
+    write_csv(out / "te_readings.csv", readings)
+    if len(tables) > 1:
+        write_csv(out / "fig14_variants.csv",
+                  [{"variant": v, **r} for v in tables for r in tables[v]])
+    write_csv(out / "tips.csv", [
+        {"variant": v, "set": s, "alpha_deg": a, "tip_x_mm": float(tip(results[v, s, a])[0]),
+         "tip_y_mm": float(tip(results[v, s, a])[1])}
+        for v in tables for a in alphas for s in SETS])
+
+
+def write_figures(out: Path, tables, bounds, readings, results, geometry, alphas, n) -> None:
+    """The FMU runs' figures: fig14, fig14_variants, shapes, shapes_zoom, tip_trajectories."""
+    plot_fig14({"baseline": tables["baseline"]}, out / "fig14", bounds, readings)
+    if len(tables) > 1:
+        plot_fig14(tables, out / "fig14_variants")
+    plot_shapes(results, geometry, alphas, "baseline", n, out / "shapes")
+    plot_shapes(results, geometry, alphas, "baseline", n, out / "shapes_zoom", zoom=True)
+    plot_tips(results, alphas, "baseline", out / "tip_trajectories")
+
+
+def print_summary(base, bounds) -> None:
+    """Fig. 14's table and the claims, on the console."""
+    print(_md_table(["alpha (deg)", "TE (mm)", "ET (mm)", "EE (mm)", "min(ET,EE)/TE",
+                     "bound (mm)"],
+                    [(r["alpha_deg"], f"{r['d_TE_mm']:.3g}", f"{r['d_ET_mm']:.4g}",
+                      f"{r['d_EE_mm']:.4g}", f"{r['ratio_Kv_mu']:.4g}", f"{b['bound_mm']:.4g}")
+                     for r, b in zip(base, bounds)]))
+    for c, p, m, ok in claims(base):
+        print(f"{c}: paper {p}, model {m}: {'holds' if ok else 'does not hold'}")
+
+
 def main(args) -> int:
     from fmpy import read_model_description
 
@@ -900,22 +935,8 @@ def main(args) -> int:
     tables = {v: fig14(results, v, alphas) for v in ["baseline", *variants]}
     bounds = travel_bound(results, alphas)
     readings = te_readings(results, alphas)
-    write_csv(out / "fig14.csv", [{**r, "travel_mm": b["travel_mm"], "bound_mm": b["bound_mm"]}
-                                  for r, b in zip(tables["baseline"], bounds)])
-    write_csv(out / "te_readings.csv", readings)
-    if variants:
-        write_csv(out / "fig14_variants.csv",
-                  [{"variant": v, **r} for v in tables for r in tables[v]])
-    write_csv(out / "tips.csv", [
-        {"variant": v, "set": s, "alpha_deg": a, "tip_x_mm": float(tip(results[v, s, a])[0]),
-         "tip_y_mm": float(tip(results[v, s, a])[1])}
-        for v in tables for a in alphas for s in SETS])
-    plot_fig14({"baseline": tables["baseline"]}, out / "fig14", bounds, readings)
-    if variants:
-        plot_fig14(tables, out / "fig14_variants")
-    plot_shapes(results, geometry, alphas, "baseline", n, out / "shapes")
-    plot_shapes(results, geometry, alphas, "baseline", n, out / "shapes_zoom", zoom=True)
-    plot_tips(results, alphas, "baseline", out / "tip_trajectories")
+    write_data(out, tables, bounds, readings, results, alphas)
+    write_figures(out, tables, bounds, readings, results, geometry, alphas, n)
     if "density" in variants:
         rows = inertia_rows(inertia_res)
         inertia = (inertia_res, rows, inertia_fig14(inertia_res))
@@ -933,12 +954,6 @@ def main(args) -> int:
                                            for a in alphas}))}
     report(out, tables, results, variants, alphas, fmu, sets_values, timing, bounds, readings,
            inertia)
-    print(_md_table(["alpha (deg)", "TE (mm)", "ET (mm)", "EE (mm)", "min(ET,EE)/TE",
-                     "bound (mm)"],
-                    [(r["alpha_deg"], f"{r['d_TE_mm']:.3g}", f"{r['d_ET_mm']:.4g}",
-                      f"{r['d_EE_mm']:.4g}", f"{r['ratio_Kv_mu']:.4g}", f"{b['bound_mm']:.4g}")
-                     for r, b in zip(tables["baseline"], bounds)]))
-    for c, p, m, ok in claims(tables["baseline"]):
-        print(f"{c}: paper {p}, model {m}: {'holds' if ok else 'does not hold'}")
+    print_summary(tables["baseline"], bounds)
     print(f"wrote {out / 'report.md'}")
     return 0
