@@ -105,6 +105,7 @@ def _rows(alphas=paper.ALPHAS):
     return rows, bounds, readings
 
 
+@pytest.mark.slow   # renders figures with matplotlib (1-3 s)
 def test_plotstyle_problems_finds_a_key_over_the_data_and_missing_letters():
     from harness import plotstyle
     plt = plotstyle.pyplot()
@@ -125,6 +126,7 @@ def test_plotstyle_problems_finds_a_key_over_the_data_and_missing_letters():
     plt.close("all")
 
 
+@pytest.mark.slow   # renders figures with matplotlib (1-3 s)
 def test_log_ticks_label_decades_in_one_style():
     from harness import plotstyle
     plt = plotstyle.pyplot()
@@ -141,6 +143,7 @@ def test_log_ticks_label_decades_in_one_style():
     plt.close("all")
 
 
+@pytest.mark.slow   # renders figures with matplotlib (1-3 s)
 def test_fig14_figures_are_in_mm_with_their_keys_off_the_data():
     from harness import plotstyle
     rows, bounds, readings = _rows()

@@ -191,6 +191,7 @@ def test_line_contact_and_beam_stiffness_meet_the_issue_criterion_at_the_kink():
     assert all(ok for *_, ok in V.done_when(c))
 
 
+@pytest.mark.slow   # renders figures with matplotlib (1-3 s)
 def test_convergence_figure_keeps_its_keys_off_the_data(tmp_path):
     # the figure of the report's section 7 from made-up studies: save(strict=True) refuses
     # a key over the data, a panel without its letter, text too small for the page
