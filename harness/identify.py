@@ -75,6 +75,7 @@ CLI: python -m harness identify TRIALS_DIR --out DIR [--method eiv|ls]
 """
 from __future__ import annotations
 
+import csv
 import json
 import math
 from pathlib import Path
@@ -98,11 +99,13 @@ D_WINDOW_MM = 0.2       # Figs. 10-11: max displacement until the shaft descends
 
 REDUCED_DTYPE = np.dtype([(c, float) for c in ("F_s", "F_n", "mu", "d_n", "d_t")])
 TRIAL_DTYPE = np.dtype([("file", "U64"), ("alpha_deg", float), ("specimen", "U32"),
-                        ("slides", bool), ("mu_max", float), ("mu_s", float), ("mu_d", float),
+                        ("slides", bool), ("state", "U12"), ("evidence", "U160"),
+                        ("mu_max", float), ("mu_s", float), ("mu_d", float),
                         ("mu_s_se", float), ("mu_d_se", float),
                         ("y_break_mm", float), ("n_slide", int),
                         ("max_d_n_mm", float), ("max_d_t_mm", float),
-                        ("max_d_n_win_mm", float), ("max_d_t_win_mm", float)])
+                        ("max_d_n_win_mm", float), ("max_d_t_win_mm", float),
+                        ("tare_F_a_N", float), ("tare_F_v_N", float), ("tare_drift", bool), ("n_spikes", int)])
 
 
 def spring_force(theta_rad):
@@ -167,6 +170,9 @@ def reduce_trial(meta: dict, samples: np.ndarray, d_window_mm: float = D_WINDOW_
     rec = np.zeros((), TRIAL_DTYPE)
     rec["file"], rec["alpha_deg"], rec["specimen"] = meta["file"], meta["alpha_deg"], meta["specimen"]
     rec["slides"], rec["mu_max"] = slides, mu[b]
+    rec["state"] = "breakaway" if slides else "sticking"
+    rec["evidence"] = (f"mu drops {drop / mu[b]:.1%} after its maximum" if slides else
+                       "no drop of mu after its maximum")
     rec["mu_s"] = mu[b] if slides else np.nan
     rec["mu_d"] = post.mean() if slides else np.nan
     rec["mu_s_se"] = rec["mu_d_se"] = np.nan
@@ -236,6 +242,7 @@ SMOOTH_WINDOW = 41      # samples in each local-quadratic smoothing window
 MU_S_WINDOW = 15        # stick samples before breakaway that the mu_s fit uses
 POINT_STRIDE = 4        # smoothed points used for K_v: every 4th (windows of 41 overlap)
 SLIDE_SIGMAS = 5.0      # breakaway drop needed, in standard errors of the drop
+STICK_GAP = 0.05        # a flat mu within this fraction of tan(alpha) is a sticking ball at the ceiling
 N_BOOT = 999            # bootstrap resamples of whole trials
 NOISE_FLOOR = 1e-7      # a channel's noise below this fraction of its RMS counts as none
 NOISE_DTYPE = np.dtype([("channel", "U16"), ("sigma_abs", float), ("rel", float), ("n", int)])
@@ -382,27 +389,45 @@ def find_breakaway(t, F_v, F_n, vFv, vFn, min_slide: int = MIN_SLIDE_SAMPLES, k:
     return int(b[np.argmax(z)]) if np.isfinite(z).any() else None
 
 
-def _end_value(t, x, var, deg: int = 2):
-    """A channel's value at the last sample from an (unweighted) local polynomial of
-    degree `deg` over the samples given, and its variance sum_j c_j^2 var_j."""
+def _end_value(t, x, var, t0, deg: int = 2):
+    """A channel's value and slope at time t0 from an (unweighted) local polynomial of degree
+    `deg` over the samples given, and the value's variance sum_j c_j^2 var_j."""
     deg = min(deg, len(t) - 1)
-    X = np.vander(t - t[-1], deg + 1, increasing=True)
-    c = np.linalg.pinv(X)[0]
-    return float(c @ x), float(c ** 2 @ var)
+    X = np.vander(t - t0, deg + 1, increasing=True)
+    P = np.linalg.pinv(X)
+    return float(P[0] @ x), float(P[1] @ x) if deg else 0.0, float(P[0] ** 2 @ var)
 
 
-def _still_rising(F_v, F_n, vFv, vFn, noisy: bool) -> bool:
-    """A sticking ball's mu rises with the load; a sliding one's stays at mu_d: True if mu
-    over the second half of the samples in contact exceeds mu over the first half by more
-    than DROP_REL of it and (noisy data) by more than SLIDE_SIGMAS standard errors."""
+def classify_unbroken(alpha_rad, F_v, F_n, vFv, vFn, noisy: bool) -> tuple[str, str]:
+    """A trial in which no breakaway shows, by the apparatus's mechanics: ('sticking' or
+    'kinetic', the evidence). The ball's balance gives mu = tan(a) - F_s / (F_n cos a)
+    (docs/model.md §5.2): a sticking ball with the spring pushing back (F_s >= 0) stays at or
+    below the geometric ceiling tan(a) and approaches it as the contact takes the load from
+    the spring; a sliding one stays at mu_d < mu_s < tan(a), the spring carrying a constant
+    share of the load. So, mu (ratio of sums) over the second half of the samples in contact
+    against the first half: rising by > DROP_REL and (noisy data) > SLIDE_SIGMAS standard errors
+    is sticking; flat and within STICK_GAP of tan(a) is sticking at the ceiling; kinetic only
+    when flat and below (1 - STICK_GAP) tan(a) by SLIDE_SIGMAS standard errors."""
+    tan_a = math.tan(alpha_rad)
     n = len(F_v)
     if n < 6:
-        return False
+        return "sticking", f"{n} samples in contact: too few to show sliding"
     h = n // 2
     m1, v1 = _ratio(F_v[:h].sum(), F_n[:h].sum(), vFv[:h].sum(), vFn[:h].sum())
     m2, v2 = _ratio(F_v[h:].sum(), F_n[h:].sum(), vFv[h:].sum(), vFn[h:].sum())
-    rise = float(m2 - m1)
-    return bool(rise > DROP_REL * abs(float(m2)) and (not noisy or rise > SLIDE_SIGMAS * math.sqrt(v1 + v2)))
+    m1, m2, rise = float(m1), float(m2), float(m2 - m1)
+    z = SLIDE_SIGMAS if noisy else 0.0
+    if rise > DROP_REL * abs(m2) and rise > z * math.sqrt(v1 + v2):
+        return "sticking", (f"mu rises {m1:.4g} -> {m2:.4g} over the descent, towards tan(alpha) = {tan_a:.4g}: "
+                            f"the stick ratio approaching the geometric ceiling")
+    if m2 + z * math.sqrt(v2) >= (1 - STICK_GAP) * tan_a:
+        return "sticking", (f"mu level at {m2:.4g} = {m2 / tan_a:.1%} of tan(alpha) = {tan_a:.4g}: "
+                            f"at the geometric ceiling, where a sticking ball's ratio goes")
+    if -rise > DROP_REL * abs(m2) and -rise > z * math.sqrt(v1 + v2):
+        return "kinetic", (f"mu falls {m1:.4g} -> {m2:.4g} over the descent, to {m2 / tan_a:.1%} of tan(alpha) = "
+                           f"{tan_a:.4g}: a breakaway too noisy or gradual to locate")
+    return "kinetic", (f"mu flat at {m2:.4g} = {m2 / tan_a:.1%} of tan(alpha) = {tan_a:.4g}, the spring "
+                       f"carrying a constant share of the load: sliding from contact, breakaway not seen")
 
 
 def _smooth_phase(t, x, noise, channel, smooth: bool, window: int, from_contact: int):
@@ -438,17 +463,24 @@ def reduce_trial_eiv(meta: dict, samples: np.ndarray, noise: np.ndarray, window:
     b = None if b is None else b + c0
 
     def stick_end(hi):
-        """mu at sample hi-1 (the last stick sample): F_v and F_n each from a local
-        quadratic in t over the MU_S_WINDOW stick samples before it, their ratio."""
+        """mu at the breakaway after stick sample hi-1: F_v and F_n each from a local
+        quadratic in t over the MU_S_WINDOW stick samples before it (fewer after contact: a
+        lower degree), their ratio extrapolated (from 3 samples on) to the middle of
+        the sample interval in which the ball broke away (uniform there: variance
+        slope^2 dt^2 / 12 added). Noise-free data: mu at sample hi-1."""
         if not mu_noisy:
             return float(r["mu"][hi - 1]), 0.0
         sl = slice(max(c0, hi - MU_S_WINDOW), hi)
-        fv, v_fv = _end_value(t[sl], F_v[sl], vFv[sl])
-        fn, v_fn = _end_value(t[sl], F_n[sl], vFn[sl])
+        # the breakaway interval; fewer than 3 stick samples give no slope to extrapolate with
+        dt = float(t[hi] - t[hi - 1]) if hi < n and hi - sl.start >= 3 else 0.0
+        t0 = float(t[hi - 1]) + 0.5 * dt
+        fv, dfv, v_fv = _end_value(t[sl], F_v[sl], vFv[sl], t0)
+        fn, dfn, v_fn = _end_value(t[sl], F_n[sl], vFn[sl], t0)
         if not fn > 3 * math.sqrt(v_fn):
             return math.nan, math.inf        # the load there is lost in the noise
         m, v = _ratio(fv, fn, v_fv, v_fn)
-        return float(m), float(v)
+        slope = (dfv - float(m) * dfn) / fn
+        return float(m), float(v) + (slope * dt) ** 2 / 12
 
     def slide_mean(lo):
         """mu_d over samples [lo, n): a ratio of sums (unbiased to O(1/n), unlike a mean
@@ -466,19 +498,29 @@ def reduce_trial_eiv(meta: dict, samples: np.ndarray, noise: np.ndarray, window:
     rec["file"], rec["alpha_deg"], rec["specimen"] = meta["file"], meta["alpha_deg"], meta["specimen"]
     rec["mu_s"] = rec["mu_d"] = rec["mu_s_se"] = rec["mu_d_se"] = rec["y_break_mm"] = rec["mu_max"] = np.nan
     phases = [(0, n)]
+    tan_a = math.tan(a)
     if observed:
-        rec["slides"] = True
+        rec["slides"], rec["state"] = True, "breakaway"
+        rec["evidence"] = (f"mu drops {mu_s:.4g} -> {mu_d:.4g} at y = {samples['y_mm'][b]:.4g} mm "
+                           f"({drop / math.sqrt(v_s + v_d) if v_s + v_d > 0 else math.inf:.3g} standard errors)")
         rec["mu_s"], rec["mu_d"], rec["mu_s_se"], rec["mu_d_se"] = mu_s, mu_d, math.sqrt(v_s), math.sqrt(v_d)
         rec["mu_max"], rec["y_break_mm"], rec["n_slide"] = mu_s, samples["y_mm"][b], n - b - 1
         phases = [(0, b + 1), (b + 1, n)]
-    elif _still_rising(F_v[c0:], F_n[c0:], vFv[c0:], vFn[c0:], mu_noisy):
-        m_end, v_end = stick_end(n)        # never slid: mu_s >= mu at the end of the descent
-        rec["mu_max"] = m_end - 1.645 * math.sqrt(v_end)
     else:
-        # kinetic from the first samples on: the stick phase (if any) is too short or too
-        # lightly loaded to show; mu_d from all samples in contact, mu_s unobserved
-        mu_d, v_d = slide_mean(c0)
-        rec["slides"], rec["mu_d"], rec["mu_d_se"], rec["n_slide"] = True, mu_d, math.sqrt(v_d), n - c0
+        rec["state"], rec["evidence"] = classify_unbroken(a, F_v[c0:], F_n[c0:], vFv[c0:], vFn[c0:], mu_noisy)
+        if rec["state"] == "sticking":
+            # never slid: mu_s >= mu at the end of the descent (one-sided 95 % bound); never above
+            # the ceiling tan(alpha), which bounds it too
+            m_end, v_end = _ratio(F_v[n - MU_S_WINDOW:].sum(), F_n[n - MU_S_WINDOW:].sum(),
+                                  vFv[n - MU_S_WINDOW:].sum(), vFn[n - MU_S_WINDOW:].sum())
+            rec["mu_max"] = min(float(m_end) - 1.645 * math.sqrt(float(v_end)), tan_a)
+        else:
+            # kinetic, breakaway not seen: the stick phase (if any) is too short, too lightly
+            # loaded or too noisy to show; mu_d over the second half of the samples in contact
+            # (a breakaway hidden early in the descent is left out), mu_s unobserved
+            lo = c0 + (n - c0) // 2
+            mu_d, v_d = slide_mean(lo)
+            rec["slides"], rec["mu_d"], rec["mu_d_se"], rec["n_slide"] = True, mu_d, math.sqrt(v_d), n - lo
     win = samples["y_mm"] <= d_window_mm
     rec["max_d_n_mm"], rec["max_d_t_mm"] = r["d_n"].max(), r["d_t"].max()
     rec["max_d_n_win_mm"] = r["d_n"][win].max() if win.any() else np.nan
@@ -662,11 +704,96 @@ def hertz_K_v(E_MPa: float, R_c_mm: float) -> float:
 
 
 METHODS = ("eiv", "ls")
+TARE_MIN_SAMPLES = 10   # approach samples (y < 0) needed to measure the force offsets
+SPIKE_SIGMAS = 8.0      # a sample this many noise deviations off its neighbours' line is a spike
+SPIKE_STEPS = 4.0       # ... and this many times the channel's steps beside it
+PREP_DTYPE = np.dtype([("tare_F_a_N", float), ("tare_F_v_N", float), ("tare_drift", bool), ("n_spikes", int)])
+
+
+def tare(samples: np.ndarray) -> tuple[np.ndarray, tuple]:
+    """The force channels' offsets from the approach before first contact (y < 0: no load,
+    so F_a and F_v read their offsets), subtracted, and those samples dropped. The offset is
+    a line a + b t fitted to the approach, extrapolated over the trial when its slope b is
+    significant (> 3 standard errors: a drift), else its mean. Without TARE_MIN_SAMPLES
+    approach samples the forces are used as recorded (offsets nan). Returns the samples in
+    contact and (offset of F_a at first contact, of F_v, whether a drift was removed)."""
+    k = int(np.argmax(samples["y_mm"] >= 0)) if (samples["y_mm"] >= 0).any() else 0   # leading y < 0
+    if k < TARE_MIN_SAMPLES:
+        return samples, (math.nan, math.nan, False)
+    pre = np.arange(len(samples)) < k
+    out = samples[~pre].copy()
+    tp = samples["t_s"][pre]
+    X = np.column_stack([np.ones(len(tp)), tp - tp[-1]])
+    offsets, drift = [], False
+    for c in ("F_a_N", "F_v_N"):
+        coef, res, *_ = np.linalg.lstsq(X, samples[c][pre], rcond=None)
+        dof = len(tp) - 2
+        s2 = float(res[0]) / dof if len(res) and dof > 0 else 0.0
+        se_b = math.sqrt(s2 * np.linalg.inv(X.T @ X)[1, 1])
+        if abs(coef[1]) > 3 * se_b:
+            out[c] -= coef[0] + coef[1] * (out["t_s"] - tp[-1])
+            drift = True
+        else:
+            coef[0] = float(samples[c][pre].mean())
+            out[c] -= coef[0]
+        offsets.append(float(coef[0]))
+    return out, (*offsets, drift)
+
+
+def despike(samples: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, int]:
+    """Rows with an isolated spike on a force channel dropped: a sample more than
+    SPIKE_SIGMAS noise deviations (the estimated model, `noise_variance`) off the line
+    through its two neighbours, which lie close together (less than half the excursion
+    apart: a breakaway's drop is a step), and off it by more than SPIKE_STEPS times the
+    channel's steps on either side (x_{i-1} - x_{i-2}, x_{i+2} - x_{i+1}: the peak of F_v
+    at a breakaway soon after contact, where the load rises steeply, is no spike). Channels
+    without noise are left alone. Returns the kept samples and how many were dropped."""
+    n = len(samples)
+    keep = np.ones(n, bool)
+    if n < 5:
+        return samples, 0
+    t = samples["t_s"]
+    w = (t[3:-1] - t[2:-2]) / np.maximum(t[3:-1] - t[1:-3], 1e-300)
+    for c in ("F_a_N", "F_v_N"):
+        x = samples[c]
+        line = w * x[1:-3] + (1 - w) * x[3:-1]
+        r = np.abs(x[2:-2] - line)
+        var = noise_variance(noise, c, line) * (1 + w ** 2 + (1 - w) ** 2)
+        steps = np.maximum(np.abs(x[1:-3] - x[:-4]), np.abs(x[4:] - x[3:-1]))
+        spike = ((var > 0) & (r > SPIKE_SIGMAS * np.sqrt(var)) & (np.abs(x[3:-1] - x[1:-3]) < 0.5 * r)
+                 & (r > SPIKE_STEPS * steps))
+        keep[2:-2] &= ~spike
+    return samples[keep], int(n - keep.sum())
+
+
+def prepare_trials(trials, noise: np.ndarray | None = None):
+    """Trials ready to reduce: tared (`tare`), and with noise given despiked (`despike`).
+    Returns the trials and a PREP_DTYPE record per trial."""
+    out, prep = [], np.zeros(len(trials), PREP_DTYPE)
+    for i, (m, s) in enumerate(trials):
+        s, (oa, ov, dr) = tare(s)
+        k = 0
+        if noise is not None:
+            s, k = despike(s, noise)
+        out.append((m, s))
+        prep[i] = (oa, ov, dr, k)
+    return out, prep
 
 
 def identify(folder, d_window_mm: float = D_WINDOW_MM, method: str = "eiv") -> dict:
     """Reduce a trial folder (`identify_trials`)."""
     return {**identify_trials(read_trials(folder), d_window_mm, method), "folder": str(folder)}
+
+
+def _line_eiv(rows, key: str, what: str, which: str) -> dict:
+    """`fit_line_wls` of rows[key] on alpha, or, when the rows cannot give a line, every
+    number nan, identified False and the reason in "error"."""
+    try:
+        return {**fit_line_wls(rows["alpha_deg"], rows[key], rows[f"{key}_se"] ** 2, what), "identified": True}
+    except TrialDataError as e:
+        nan2 = (math.nan, math.nan)
+        return {"a": math.nan, "b_per_deg": math.nan, "ci_a": nan2, "ci_b": nan2, "n": len(rows),
+                "rms": math.nan, "tau2": math.nan, "identified": False, "error": f"{e} with {which}"}
 
 
 def identify_trials(trials, d_window_mm: float = D_WINDOW_MM, method: str = "eiv", n_boot: int = N_BOOT) -> dict:
@@ -679,8 +806,11 @@ def identify_trials(trials, d_window_mm: float = D_WINDOW_MM, method: str = "eiv
     comparison: mu_s the maximum of mu, K_v by least squares (`fit_K_v`), lines by `fit_line`."""
     if method not in METHODS:
         raise ValueError(f"method {method!r}: one of {', '.join(METHODS)}")
+    raw = trials
+    trials, prep = prepare_trials(trials)
     if method == "eiv":
         noise = estimate_noise(trials)
+        trials, prep = prepare_trials(raw, noise)
         out = [reduce_trial_eiv(m, s, noise, d_window_mm=d_window_mm) for m, s in trials]
         table = np.array([r for r, _ in out], TRIAL_DTYPE)
         k_v = fit_K_v_eiv([p for _, p in out], noise, n_boot)
@@ -695,28 +825,24 @@ def identify_trials(trials, d_window_mm: float = D_WINDOW_MM, method: str = "eiv
             F_n.append(r["F_n"][use])
             grp.append(np.full(use.sum(), i))
         k_v = fit_K_v(np.concatenate(d_n), np.concatenate(F_n), np.concatenate(grp))
+    for c in PREP_DTYPE.names:
+        table[c] = prep[c]
     sl = table[table["slides"]]
     never = table[~table["slides"]]
     hint = (f"; {len(never)} trial(s) never slide (alpha = "
             f"{sorted(set(never['alpha_deg'].tolist()))})" if len(never) else "")
-    try:
-        if method == "eiv":
-            line_d = fit_line_wls(sl["alpha_deg"], sl["mu_d"], sl["mu_d_se"] ** 2, "mu_d (Eq. 16)")
-        else:
+    if method == "ls":
+        try:
             line_s = fit_line(sl["alpha_deg"], sl["mu_s"], "mu_s (Eq. 15)")
             line_d = fit_line(sl["alpha_deg"], sl["mu_d"], "mu_d (Eq. 16)")
-    except TrialDataError as e:
-        raise TrialDataError(f"{e}{hint}") from None
-    if method == "eiv":
-        obs = sl[np.isfinite(sl["mu_s"])]   # breakaway observed
-        try:
-            line_s = fit_line_wls(obs["alpha_deg"], obs["mu_s"], obs["mu_s_se"] ** 2, "mu_s (Eq. 15)")
-        except TrialDataError as e:   # mu_d and K_v stand without it
-            nan2 = (math.nan, math.nan)
-            line_s = {"a": math.nan, "b_per_deg": math.nan, "ci_a": nan2, "ci_b": nan2, "n": len(obs),
-                      "rms": math.nan, "tau2": math.nan,
-                      "error": f"{e} with the breakaway observed; {len(sl) - len(obs)} sliding trial(s) "
-                               f"break away too early or too lightly loaded to measure mu_s"}
+        except TrialDataError as e:
+            raise TrialDataError(f"{e}{hint}") from None
+    else:   # a line the data cannot give is reported as not identified; K_v stands without it
+        line_d = _line_eiv(sl, "mu_d", "mu_d (Eq. 16)", f"sliding trials{hint}")
+        obs = sl[np.isfinite(sl["mu_s"])]
+        line_s = _line_eiv(obs, "mu_s", "mu_s (Eq. 15)",
+                           f"trials with the breakaway observed; {len(sl) - len(obs)} sliding trial(s) break away "
+                           f"too early or too lightly loaded to measure mu_s{hint}")
     return {"trials": trials, "table": table, "K_v": k_v, "mu_s": line_s, "mu_d": line_d,
             "noise": noise, "method": method, "d_window_mm": d_window_mm}
 
@@ -735,16 +861,31 @@ FMU_UNITS = {"vessel.K_v": "N/m1.5", "vessel.mu_s0": "1", "vessel.mu_d0": "1",
              "vessel.mu_s_slope": "1/rad", "vessel.mu_d_slope": "1/rad"}
 
 
+def _json_null(x):
+    """x with every non-finite float as None: JSON has no NaN, and a quantity the data cannot
+    identify has no number."""
+    if isinstance(x, dict):
+        return {k: _json_null(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_null(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    return x
+
+
 def write_outputs(result: dict, out, E_MPa: float, R_c_mm: float) -> dict:
     """per_trial.csv, fit.json, identified.ssv in `out`; returns the paths."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t = result["table"]
     paths = {"table": out / "per_trial.csv", "fit": out / "fit.json", "ssv": out / "identified.ssv"}
-    np.savetxt(paths["table"], np.column_stack([t[c] for c in TRIAL_DTYPE.names]), delimiter=",",
-               fmt="%s", header=",".join(TRIAL_DTYPE.names), comments="")
+    with open(paths["table"], "w", newline="") as f:   # csv quotes the evidence's commas
+        w = csv.writer(f)
+        w.writerow(TRIAL_DTYPE.names)
+        w.writerows([[r[c].item() for c in TRIAL_DTYPE.names] for r in t])
     values = fmu_values(result)
     fit = {k: result[k] for k in ("folder", "method", "K_v", "mu_s", "mu_d", "d_window_mm")}
+    fit["not_identified"] = {k: result[k]["error"] for k in ("mu_s", "mu_d") if not result[k].get("identified", True)}
     if result["noise"] is not None:
         fit["noise"] = [{"channel": str(r["channel"]), "sigma_abs": float(r["sigma_abs"]), "rel": float(r["rel"])}
                         for r in result["noise"]]
@@ -752,7 +893,8 @@ def write_outputs(result: dict, out, E_MPa: float, R_c_mm: float) -> dict:
                     "d_window_mm": "mm", "sigma_abs": "channel unit (mm, deg, N)"}
     fit["hertz"] = {"E_MPa": E_MPa, "R_c_mm": R_c_mm, "K_v": hertz_K_v(E_MPa, R_c_mm)}
     fit["never_slides"] = t["file"][~t["slides"]].tolist()
+    fit["classification"] = {str(r["file"]): {"state": str(r["state"]), "evidence": str(r["evidence"])} for r in t}
     fit["fmu"] = {k: {"value": v, "unit": FMU_UNITS[k]} for k, v in values.items()}
-    paths["fit"].write_text(json.dumps(fit, indent=2) + "\n")
+    paths["fit"].write_text(json.dumps(_json_null(fit), indent=2, allow_nan=False) + "\n")
     write_ssv(paths["ssv"], "identified", values, FMU_UNITS)
     return paths

@@ -3,6 +3,7 @@ samples, Eq. 11, the fits' confidence intervals, round trips through the virtual
 the committed Table 2 E dataset, and clear errors for bad data."""
 import json
 import math
+import re
 import shlex
 from pathlib import Path
 
@@ -305,12 +306,21 @@ def test_error_d_n_never_positive(folder):
         identify.identify(folder)
 
 
-def test_error_fewer_than_two_alphas(tmp_path):
-    # 5 deg never slides, so the mu lines have sliding trials at 8 deg only
+def test_fewer_than_two_sliding_alphas_leave_the_lines_unidentified(tmp_path):
+    # 5 deg never slides, so the mu lines have sliding trials at 8 deg only: eiv says the
+    # lines are not identified (no number, in fit.json too) and K_v stands; ls stops
     generate(tmp_path, 32.0, MU_S, MU_D, alphas=(5, 8), specimens=2, rate=50)
-    with pytest.raises(TrialDataError, match=r"mu_d \(Eq. 16\) line needs trials at >= 2 distinct "
-                                             r"alphas, got alpha = \[8.0\]; 2 trial\(s\) never slide"):
-        identify.identify(tmp_path)
+    r = identify.identify(tmp_path)
+    for key, eq in (("mu_d", 16), ("mu_s", 15)):
+        assert not r[key]["identified"] and math.isnan(r[key]["a"]) and math.isnan(r[key]["ci_a"][0])
+        assert re.search(rf"{key} \(Eq. {eq}\) line needs trials at >= 2 distinct alphas, got alpha = "
+                         r"\[8.0\] with .*; 2 trial\(s\) never slide", r[key]["error"]), r[key]["error"]
+    assert r["K_v"]["K_v"] == pytest.approx(32.0, rel=1e-3)
+    identify.write_outputs(r, tmp_path / "out", 0.4, 0.5)
+    fit = json.loads((tmp_path / "out" / "fit.json").read_text())
+    assert fit["mu_d"]["a"] is None and fit["mu_s"]["ci_a"] == [None, None]
+    assert set(fit["not_identified"]) == {"mu_s", "mu_d"}
+    assert "vessel.mu_d0" not in read_ssv(tmp_path / "out" / "identified.ssv")
     with pytest.raises(TrialDataError, match=r"mu_s \(Eq. 15\) line needs trials at >= 2 distinct "
                                              r"alphas, got alpha = \[8.0\]; 2 trial\(s\) never slide"):
         identify.identify(tmp_path, method="ls")
