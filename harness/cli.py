@@ -235,7 +235,9 @@ def _args_identify_coverage(p) -> None:
                    help=f"base noise seed (default {DEFAULT_SEED})")
     p.add_argument("--boot", type=int, default=499,
                    help="bootstrap resamples per K_v interval (default 499)")
-    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--models", default=None,
+                   help="comma-separated indices into coverage.MODELS to run (default: all)")
     p.add_argument("--report-only", action="store_true",
                    help="rewrite report.md and the plots from OUT/datasets.csv (no new runs)")
 
@@ -252,8 +254,15 @@ def cmd_identify_coverage(a) -> int:
     command = (f"python -m harness identify-coverage --datasets {a.datasets} --out {a.out}"
                + (f" --seed {a.seed}" if a.seed != coverage.DEFAULT_SEED else "")
                + (f" --boot {a.boot}" if a.boot != 499 else "")
-               + (f" --workers {a.workers}" if a.workers != 2 else ""))
-    path, summary = coverage.study(a.datasets, a.out, command, a.seed, a.boot, a.workers)
+               + (f" --workers {a.workers}" if a.workers != 1 else "")
+               + (f" --models {a.models}" if a.models else ""))
+    try:
+        models = None if a.models is None else [int(x) for x in a.models.split(",")]
+    except ValueError:
+        raise UsageError(f"--models {a.models!r}: comma-separated integers") from None
+    if models is not None and not all(0 <= m < len(coverage.MODELS) for m in models):
+        raise UsageError(f"--models {a.models!r}: indices 0..{len(coverage.MODELS) - 1}")
+    path, summary = coverage.study(a.datasets, a.out, command, a.seed, a.boot, a.workers, models)
     for r in summary:
         if r["param"] in ("K_v", "mu_d_a"):
             print(f"{r['model']:>20} {r['method']:>4} {r['param']:>7}: bias "

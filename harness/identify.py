@@ -81,6 +81,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse
 from scipy import ndimage, optimize, stats
 
 from catheter_physics.params import N_PER_MM15, write_ssv
@@ -261,6 +262,22 @@ def _third_differences(t, x):
     return (w * x[idx]).sum(axis=1), w, idx
 
 
+def _nnls2(A, b) -> np.ndarray:
+    """argmin |A c - b| over c >= 0 for two columns: the unconstrained solution if it is
+    non-negative, else the better of the two one-column fits (the KKT cases)."""
+    c = np.linalg.lstsq(A, b, rcond=None)[0]
+    if (c >= 0).all():
+        return c
+    best = np.zeros(2)
+    for j in range(2):
+        aa = float(A[:, j] @ A[:, j])
+        cj = np.zeros(2)
+        cj[j] = max(float(A[:, j] @ b) / aa, 0.0) if aa > 0 else 0.0
+        if np.sum((A @ cj - b) ** 2) < np.sum((A @ best - b) ** 2):
+            best = cj
+    return best
+
+
 def estimate_noise(trials) -> np.ndarray:
     """Each channel's noise from the data (NOISE_DTYPE, one row per channel of NOISE_CHANNELS):
     the variance model sigma^2(x) = sigma_abs^2 + (rel * x)^2, an absolute sensor floor plus a
@@ -295,7 +312,7 @@ def estimate_noise(trials) -> np.ndarray:
             pred = A @ coef if coef.any() else np.full(len(D2), np.median(D2[keep]))
             pred = np.maximum(pred, 1e-12 * pred.max()) if pred.max() > 0 else np.ones(len(D2))
             wts = 1 / pred[keep]
-            coef = optimize.nnls(A[keep] * wts[:, None], D2[keep] * wts)[0]
+            coef = _nnls2(A[keep] * wts[:, None], D2[keep] * wts)
             new = D2 <= 16 * np.maximum(A @ coef, 0)
             if np.array_equal(new, keep):
                 break
@@ -313,7 +330,8 @@ def noise_variance(noise: np.ndarray, channel: str, level) -> np.ndarray:
     return r["sigma_abs"] ** 2 + (r["rel"] * np.asarray(level, float)) ** 2
 
 
-def local_quadratic_matrix(t, window: int = SMOOTH_WINDOW, from_contact: int | None = None) -> np.ndarray:
+def local_quadratic_matrix(t, window: int = SMOOTH_WINDOW, from_contact: int | None = None,
+                           sparse: bool = False):
     """The linear smoother S (n x n) of a local quadratic regression in t: row i fits
     a + b (t - t_i) + c (t - t_i)^2 by least squares to the `window` samples nearest i
     (centred, shifted inward at the ends) and returns a. Exact for quadratics in t whatever
@@ -321,12 +339,13 @@ def local_quadratic_matrix(t, window: int = SMOOTH_WINDOW, from_contact: int | N
     from_contact: the number of samples since first contact at sample 0 (F ~ d^1.5 has
     unbounded derivatives there); row i then uses at most (from_contact + i)/4 samples
     either side (the relative bias of a local quadratic on a power law scales as
-    (half-width / distance from its origin)^4)."""
+    (half-width / distance from its origin)^4). sparse: S as a scipy.sparse CSR matrix (it is
+    banded; a dense one costs n^2 at high sample rates)."""
     t = np.asarray(t, float)
     n = len(t)
     w = min(window, n)
     if w < 3:
-        return np.eye(n)
+        return scipy.sparse.identity(n, format="csr") if sparse else np.eye(n)
     start = np.clip(np.arange(n) - w // 2, 0, n - w)
     idx = start[:, None] + np.arange(w)
     mask = np.ones((n, w))
@@ -340,6 +359,9 @@ def local_quadratic_matrix(t, window: int = SMOOTH_WINDOW, from_contact: int | N
     XtX = np.einsum("nwi,nwj->nij", X, X)
     XtX[~enough] = np.eye(3)
     row = np.linalg.solve(XtX, X.transpose(0, 2, 1))[:, 0, :]       # (n, w): e0' (X'X)^-1 X'
+    if sparse:
+        row[~enough] = (idx[~enough] == np.flatnonzero(~enough)[:, None]).astype(float)
+        return scipy.sparse.csr_matrix((row.ravel(), (np.repeat(np.arange(n), w), idx.ravel())), shape=(n, n))
     S = np.zeros((n, n))
     np.put_along_axis(S, idx, row, axis=1)
     S[~enough] = np.eye(n)[~enough]
@@ -433,9 +455,11 @@ def classify_unbroken(alpha_rad, F_v, F_n, vFv, vFn, noisy: bool) -> tuple[str, 
 def _smooth_phase(t, x, noise, channel, smooth: bool, window: int, from_contact: int):
     """A channel over one phase: smoothed values, their variances and the noise gain
     sum_j S_ij^2 of each (`local_quadratic_matrix`)."""
-    S = local_quadratic_matrix(t, window, from_contact) if smooth else np.eye(len(t))
+    S = (local_quadratic_matrix(t, window, from_contact, sparse=True) if smooth
+         else scipy.sparse.identity(len(t), format="csr"))
     xs = S @ x
-    return xs, (S ** 2) @ noise_variance(noise, channel, xs), (S ** 2).sum(axis=1)
+    S2 = S.multiply(S).tocsr()
+    return xs, S2 @ noise_variance(noise, channel, xs), np.asarray(S2.sum(axis=1)).ravel()
 
 
 def reduce_trial_eiv(meta: dict, samples: np.ndarray, noise: np.ndarray, window: int = SMOOTH_WINDOW,

@@ -444,21 +444,28 @@ def test_eiv_beats_ls_on_a_noisy_dataset(tmp_path):
 
 
 def test_coverage_study_small(tmp_path):
-    # a small version of `identify-coverage` (3 datasets per model): the command's files,
-    # and loose bounds that tell the methods apart
+    # a small version of `identify-coverage` (3 datasets of four models, two from each
+    # simulator): the command's files, and loose bounds that tell the methods apart
     from harness import coverage
+    models = (0, 4, 5, 8)
+    assert [coverage.MODELS[m][1] for m in models] == ["apparatus"] * 2 + ["independent"] * 2
     assert run_cli(["identify-coverage", "--datasets", "3", "--boot", "49", "--workers", "1", "--seed", "99",
-                    "--out", str(tmp_path)]) == 0
+                    "--models", ",".join(map(str, models)), "--out", str(tmp_path)]) == 0
     res = np.genfromtxt(tmp_path / "datasets.csv", delimiter=",", names=True, dtype=None, encoding=None)
-    assert len(res) == 3 * len(coverage.MODELS) * len(identify.METHODS) and res["ok"].all()
-    summary = json.loads((tmp_path / "summary.json").read_text())["summary"]
-    row = {(r["model"], r["method"], r["param"]): r for r in summary}
-    for label, *_ in coverage.MODELS:
+    assert len(res) == 3 * len(models) * len(identify.METHODS) and res["ok"][res["method"] == "eiv"].all()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    row = {(r["model"], r["method"], r["param"]): r for r in summary["summary"]}
+    for m in models:
+        label = coverage.MODELS[m][0]
         assert abs(row[label, "eiv", "K_v"]["bias_rel"]) < 0.02, label
         assert abs(row[label, "eiv", "mu_d_a"]["bias_rel"]) < 0.01, label
     assert row["3 % + 20 µm, 0.2°", "ls", "K_v"]["bias_rel"] < -0.03   # today's attenuation
+    # rigid contact: no breakaway anywhere, so mu_s is not identified (and ls cannot reduce it)
+    rigid = coverage.MODELS[8][0]
+    assert row[rigid, "eiv", "mu_s_a"]["failed"] == 3 and row[rigid, "ls", "K_v"]["failed"] == 3
+    assert all(c["misclassified"] == 0 for c in summary["classification"] if c["method"] == "eiv")
     text = (tmp_path / "report.md").read_text()
-    assert "| forces 1 % | eiv |" in text and "Against the target" in text
+    assert "| forces 1 % | eiv |" in text and "Against the target" in text and "Classification" in text
     assert "identify-coverage --datasets 3 --out" in text
     for name in ("coverage.png", "coverage.svg", "errors.png", "errors.svg"):
         assert (tmp_path / name).is_file(), name
