@@ -27,17 +27,23 @@ y and theta enters d_n through Eq. 4, errors in the regressor), interval cluster
    less well: in the virtual apparatus theta jumps by 0.28 deg at breakaway at 8 deg but
    only bends at 12 deg, and d_t carries L cos(alpha + theta) = 45 mm/rad of theta's noise
    (160 um per sample at 0.2 deg); they are reported (d_t maxima), the forces locate the
-   onset. mu_s = F_v/F_n at the last stick
-   sample, F_v and F_n each from a local quadratic in t over the 15 stick samples before
-   it: a value at a place chosen by the drop, not by its own noise, so not the max bias.
-   mu_d = sum F_v / sum F_n over the sliding phase (a ratio of sums: unbiased to O(1/n),
-   where a mean of ratios with noisy F_n is biased by ~ var(F_n)/F_n^2). Variances by the
-   delta method from step 1. A trial slides if mu drops by > 5 standard errors and > 2 %;
-   if no drop shows, it never slid when mu rises over the trial (a sticking ball's ratio
-   grows with the load: mu_s >= a one-sided 95 % lower bound of mu at the end, left out of
-   both lines), else it slid from its first samples with the stick phase too short or too
-   lightly loaded to see (mu_d only; the virtual apparatus breaks away within 1 um of
-   descent at 20-25 deg).
+   onset. mu_s = F_v/F_n at the breakaway, F_v and F_n each from a local quadratic in t
+   over the 15 stick samples before the drop, extrapolated to the middle of the sample
+   interval in which the ball broke away (uniform there: slope^2 dt^2 / 12 added to the
+   variance): a value at a place chosen by the drop, not by its own noise, so not the max
+   bias. mu_d = sum F_v / sum F_n over the sliding phase (a ratio of sums: unbiased to
+   O(1/n), where a mean of ratios with noisy F_n is biased by ~ var(F_n)/F_n^2). Variances
+   by the delta method from step 1. A trial slides ("breakaway") if mu drops by > 5
+   standard errors and > 2 %. Without a drop it is classified by the apparatus's mechanics
+   (`classify_unbroken`): the ball's balance gives mu = tan(a) - F_s / (F_n cos a), so a
+   sticking ball with the spring pushing back stays at or below tan(a) and approaches it;
+   a sliding one stays at mu_d < mu_s < tan(a). Rising, or level within STICK_GAP = 5 % of
+   tan(a): "sticking" (mu_s >= a one-sided 95 % lower bound of mu at the end; left out of
+   both lines). Flat or falling below (1 - STICK_GAP) tan(a) by 5 standard errors:
+   "kinetic", the stick phase too short, too lightly loaded or too noisy to see (mu_d over
+   the second half of the descent only; the virtual apparatus breaks away within 1 um of
+   descent at 20-25 deg). Before all this, force offsets are tared from approach samples
+   (`tare`) and isolated force spikes dropped (`despike`).
 3. Smoothing (`local_quadratic_matrix`): y, theta and F_a per phase (stick, sliding) by
    local quadratics in t over 41 samples, at most (samples since contact)/4 either side
    near first contact (F ~ d^1.5 has unbounded derivatives there); a smoothed value
@@ -68,8 +74,10 @@ y and theta enters d_n through Eq. 4, errors in the regressor), interval cluster
    (specimens differ), weights 1/(v_i + tau^2), tau^2 by the method of moments,
    Knapp-Hartung intervals (t with n-2 dof, residual scale floored at 1) (`fit_line_wls`).
 
-How well this works, measured (bias, RMSE, coverage of each interval over five noise
-models, beside "ls"): `python -m harness identify-coverage` (harness/coverage.py).
+How well this works, measured (bias, RMSE, coverage of each interval and the
+classification, over noise models of the virtual apparatus and variants of a second,
+independently written simulator, beside "ls"): `python -m harness identify-coverage`
+(harness/coverage.py, harness/trials_independent.py).
 
 CLI: python -m harness identify TRIALS_DIR --out DIR [--method eiv|ls]
 """

@@ -32,11 +32,10 @@ What follows (checked by the tests). With "mindlin" and c <= 1 a sticking ball's
 F_v / F_n stays below tan(a) (the shaft leans downhill, the spring pushes back) and rises
 towards it as the contact takes over from the spring: at tan(a) < mu_s it never slides; else
 it breaks away where the ratio meets mu_s, which `breakaway` places at a chosen fraction of
-the descent by solving for c. "linear" and "none" have a finite tangential stiffness at zero
-normal load, so the ball slips at first touch; "none" then slides to the end at every alpha
-(also at tan(a) < mu_s: the slip started at vanishing load never stops); "linear" sticks
-again and its ratio levels at tan(a) k_t cos^2(a) / (k_t cos^2(a) + k) (the spring and the
-sheet in series), breaking away later if that level exceeds mu_s.
+the descent by solving for c (`breakaway_stiffness`). "linear" and "none" (infinitely stiff)
+keep their tangential stiffness at zero normal load, so the ball slips at first touch, and then slides to the end at every alpha,
+also at tan(a) < mu_s (checked for k_t of 0.5-5 N/mm: its sticking trial force keeps
+exceeding mu_d F_n); `classify` reports what each trial did.
 
 Sensors (`Sensors`): per sample, t on a uniform clock at `rate`; Gaussian noise, relative
 (std = rel * reading) and absolute per channel; force offsets (each trial its own) with a
