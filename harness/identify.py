@@ -34,7 +34,7 @@ y and theta enters d_n through Eq. 4, errors in the regressor), interval cluster
    bias. mu_d = sum F_v / sum F_n over the sliding phase (a ratio of sums: unbiased to
    O(1/n), where a mean of ratios with noisy F_n is biased by ~ var(F_n)/F_n^2). Variances
    by the delta method from step 1. A trial slides ("breakaway") if mu drops by > 5
-   standard errors and > 2 %. Without a drop it is classified by the apparatus's mechanics
+   standard errors and > 2 %, to a level below (1 - STICK_GAP) tan(a) (see below). Without a drop it is classified by the apparatus's mechanics
    (`classify_unbroken`): the ball's balance gives mu = tan(a) - F_s / (F_n cos a), so a
    sticking ball with the spring pushing back stays at or below tan(a) and approaches it;
    a sliding one stays at mu_d < mu_s < tan(a). Rising, or level within STICK_GAP = 5 % of
@@ -525,7 +525,11 @@ def reduce_trial_eiv(meta: dict, samples: np.ndarray, noise: np.ndarray, window:
         mu_s, v_s = stick_end(b + 1)
         mu_d, v_d = slide_mean(b + 1)
         drop = mu_s - mu_d
-        observed = bool(drop > SLIDE_SIGMAS * math.sqrt(v_s + v_d) and drop > DROP_REL * abs(mu_s))
+        # a drop to a level at the geometric ceiling is no breakaway (a sliding ball stays at
+        # mu_d < mu_s < tan(alpha)): noise or a spike left over; the trial is classified below
+        ceiling = (1 - STICK_GAP) * math.tan(a) - (SLIDE_SIGMAS * math.sqrt(v_d) if mu_noisy else 0.0)
+        observed = bool(drop > SLIDE_SIGMAS * math.sqrt(v_s + v_d) and drop > DROP_REL * abs(mu_s)
+                        and mu_d < ceiling)
     rec = np.zeros((), TRIAL_DTYPE)
     rec["file"], rec["alpha_deg"], rec["specimen"] = meta["file"], meta["alpha_deg"], meta["specimen"]
     rec["mu_s"] = rec["mu_d"] = rec["mu_s_se"] = rec["mu_d_se"] = rec["y_break_mm"] = rec["mu_max"] = np.nan

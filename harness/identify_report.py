@@ -209,7 +209,7 @@ def _md_method(result) -> list[str]:
             "ball's balance gives μ = tan α − F_s/(F_n cos α), so a sticking ball with the spring pushing back "
             "stays at or below tan α and approaches it as the contact takes the load; a sliding one stays at "
             "μ_d < μ_s < tan α. A trial is *breakaway* if μ drops by > 5 standard errors and > 2 % (the largest "
-            "drop of ratios of summed forces over 5 samples either side); without a drop it is *sticking* if μ "
+            "drop of ratios of summed forces over 5 samples either side) to below 95 % of tan α; without a drop it is *sticking* if μ "
             "rises or levels within 5 % of tan α, *kinetic* (breakaway not seen) only if μ is flat or falls "
             "clearly below that. Sticking trials give a lower bound on μ_s and are left out of both lines. "
             "μ_s = F_v/F_n from local quadratic fits over the 15 stick samples before the drop, extrapolated to "
