@@ -321,7 +321,11 @@ def _md_target(summary) -> list[str]:
                  f"{_pct(rs, 'coverage_identified')} ({rs['n'] - rs['failed']}/{rs['n']})")
         md.append(f"| {label} | {100 * rk['bias_rel']:+.3f} % | {_pct(rk, 'coverage')} | {s_txt} | "
                   f"{100 * rd['bias_rel']:+.3f} % | {_pct(rd, 'coverage')} | {'yes' if met else '**no**'} |")
-    return md + [""]
+    n = summary[0]["n"]
+    return md + ["", f"'met' compares the point estimates with the target; with {n} datasets per model a "
+                 f"coverage of 95 % has a Monte Carlo standard error of {100 * math.sqrt(0.95 * 0.05 / n):.1f} %, "
+                 "so an observed coverage less than two of them below 90 % does not show that the interval "
+                 "undercovers.", ""]
 
 
 def write_report(res, summary, out, meta) -> Path:
