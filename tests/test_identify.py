@@ -3,6 +3,7 @@ samples, Eq. 11, the fits' confidence intervals, round trips through the virtual
 the committed Table 2 E dataset, and clear errors for bad data."""
 import json
 import math
+import re
 import shlex
 from pathlib import Path
 
@@ -305,12 +306,21 @@ def test_error_d_n_never_positive(folder):
         identify.identify(folder)
 
 
-def test_error_fewer_than_two_alphas(tmp_path):
-    # 5 deg never slides, so the mu lines have sliding trials at 8 deg only
+def test_fewer_than_two_sliding_alphas_leave_the_lines_unidentified(tmp_path):
+    # 5 deg never slides, so the mu lines have sliding trials at 8 deg only: eiv says the
+    # lines are not identified (no number, in fit.json too) and K_v stands; ls stops
     generate(tmp_path, 32.0, MU_S, MU_D, alphas=(5, 8), specimens=2, rate=50)
-    with pytest.raises(TrialDataError, match=r"mu_d \(Eq. 16\) line needs trials at >= 2 distinct "
-                                             r"alphas, got alpha = \[8.0\]; 2 trial\(s\) never slide"):
-        identify.identify(tmp_path)
+    r = identify.identify(tmp_path)
+    for key, eq in (("mu_d", 16), ("mu_s", 15)):
+        assert not r[key]["identified"] and math.isnan(r[key]["a"]) and math.isnan(r[key]["ci_a"][0])
+        assert re.search(rf"{key} \(Eq. {eq}\) line needs trials at >= 2 distinct alphas, got alpha = "
+                         r"\[8.0\] with .*; 2 trial\(s\) never slide", r[key]["error"]), r[key]["error"]
+    assert r["K_v"]["K_v"] == pytest.approx(32.0, rel=1e-3)
+    identify.write_outputs(r, tmp_path / "out", 0.4, 0.5)
+    fit = json.loads((tmp_path / "out" / "fit.json").read_text())
+    assert fit["mu_d"]["a"] is None and fit["mu_s"]["ci_a"] == [None, None]
+    assert set(fit["not_identified"]) == {"mu_s", "mu_d"}
+    assert "vessel.mu_d0" not in read_ssv(tmp_path / "out" / "identified.ssv")
     with pytest.raises(TrialDataError, match=r"mu_s \(Eq. 15\) line needs trials at >= 2 distinct "
                                              r"alphas, got alpha = \[8.0\]; 2 trial\(s\) never slide"):
         identify.identify(tmp_path, method="ls")
@@ -434,21 +444,28 @@ def test_eiv_beats_ls_on_a_noisy_dataset(tmp_path):
 
 
 def test_coverage_study_small(tmp_path):
-    # a small version of `identify-coverage` (3 datasets per model): the command's files,
-    # and loose bounds that tell the methods apart
+    # a small version of `identify-coverage` (3 datasets of four models, two from each
+    # simulator): the command's files, and loose bounds that tell the methods apart
     from harness import coverage
+    models = (0, 4, 5, 8)
+    assert [coverage.MODELS[m][1] for m in models] == ["apparatus"] * 2 + ["independent"] * 2
     assert run_cli(["identify-coverage", "--datasets", "3", "--boot", "49", "--workers", "1", "--seed", "99",
-                    "--out", str(tmp_path)]) == 0
+                    "--models", ",".join(map(str, models)), "--out", str(tmp_path)]) == 0
     res = np.genfromtxt(tmp_path / "datasets.csv", delimiter=",", names=True, dtype=None, encoding=None)
-    assert len(res) == 3 * len(coverage.MODELS) * len(identify.METHODS) and res["ok"].all()
-    summary = json.loads((tmp_path / "summary.json").read_text())["summary"]
-    row = {(r["model"], r["method"], r["param"]): r for r in summary}
-    for label, *_ in coverage.MODELS:
+    assert len(res) == 3 * len(models) * len(identify.METHODS) and res["ok"][res["method"] == "eiv"].all()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    row = {(r["model"], r["method"], r["param"]): r for r in summary["summary"]}
+    for m in models:
+        label = coverage.MODELS[m][0]
         assert abs(row[label, "eiv", "K_v"]["bias_rel"]) < 0.02, label
         assert abs(row[label, "eiv", "mu_d_a"]["bias_rel"]) < 0.01, label
     assert row["3 % + 20 µm, 0.2°", "ls", "K_v"]["bias_rel"] < -0.03   # today's attenuation
+    # rigid contact: no breakaway anywhere, so mu_s is not identified (and ls cannot reduce it)
+    rigid = coverage.MODELS[8][0]
+    assert row[rigid, "eiv", "mu_s_a"]["failed"] == 3 and row[rigid, "ls", "K_v"]["failed"] == 3
+    assert all(c["misclassified"] == 0 for c in summary["classification"] if c["method"] == "eiv")
     text = (tmp_path / "report.md").read_text()
-    assert "| forces 1 % | eiv |" in text and "Against the target" in text
+    assert "| forces 1 % | eiv |" in text and "Against the target" in text and "Classification" in text
     assert "identify-coverage --datasets 3 --out" in text
     for name in ("coverage.png", "coverage.svg", "errors.png", "errors.svg"):
         assert (tmp_path / name).is_file(), name
