@@ -33,6 +33,13 @@ BINARY_SRC = FMU_SRC / "binary"
 DOC = ROOT / "docs" / "using_fmu.md"
 DOC_BEGIN = "<!-- BEGIN GENERATED: variables (python build_fmu.py --doc) -->"
 DOC_END = "<!-- END GENERATED: variables -->"
+# the generic FMI face every slave imports; its build-time part, fmi_build.py (the
+# modelDescription's finishing, the docs table), is imported here and not shipped
+FACE = [FMU_SRC / "fmi_face.py", FMU_SRC / "fmi_variables.py", FMU_SRC / "fmi_state.py",
+        FMU_SRC / "fmi_bootstrap.py"]
+sys.path.insert(0, str(FMU_SRC))
+import fmi_build  # noqa: E402  (the face's to_xml imports it by this name at build time)
+sys.path.remove(str(FMU_SRC))
 
 
 @dataclass
@@ -49,7 +56,7 @@ class Target:
 TARGETS = {
     "CatheterVessel": Target(
         script=FMU_SRC / "catheter_vessel_fmu.py",
-        project_files=[FMU_SRC / "catheter_physics", FMU_SRC / "fmi_face.py", FMU_SRC / "fmi_bootstrap.py"],
+        project_files=[FMU_SRC / "catheter_physics", *FACE],
         config_file="catheter_vessel_build.json",
         # what the compiled runtime imports; scipy (its banded solver) only on the numpy
         # reference path: numba missing, CATHETER_VESSEL_KERNEL=numpy, a model the kernel
@@ -61,14 +68,14 @@ TARGETS = {
     ),
     "CatheterDrive": Target(  # issue 7: the insertion stage (python build_fmu.py --drive)
         script=FMU_SRC / "catheter_drive_fmu.py",
-        project_files=[FMU_SRC / "drive_physics", FMU_SRC / "fmi_face.py", FMU_SRC / "fmi_bootstrap.py"],
+        project_files=[FMU_SRC / "drive_physics", *FACE],
         config_file="catheter_drive_build.json",
         requirements=["numpy", "scipy"],
         default_out=ROOT / "build" / "CatheterDrive.fmu",
     ),
     "InsertionProfile": Target(  # issue 7: the speed command source (--profile)
         script=FMU_SRC / "insertion_profile_fmu.py",
-        project_files=[FMU_SRC / "drive_physics", FMU_SRC / "fmi_face.py", FMU_SRC / "fmi_bootstrap.py"],
+        project_files=[FMU_SRC / "drive_physics", *FACE],
         config_file="insertion_profile_build.json",
         requirements=["numpy", "scipy"],
         default_out=ROOT / "build" / "InsertionProfile.fmu",
@@ -328,12 +335,7 @@ def model_description(fmu) -> str:
 
 def variables_markdown(fmu) -> str:
     """The variables table (markdown) generated from the FMU's modelDescription."""
-    sys.path.insert(0, str(FMU_SRC))
-    try:
-        import fmi_face
-    finally:
-        sys.path.remove(str(FMU_SRC))
-    return fmi_face.variables_markdown(model_description(fmu))
+    return fmi_build.variables_markdown(model_description(fmu))
 
 
 def update_doc(fmu, doc: Path = DOC) -> bool:

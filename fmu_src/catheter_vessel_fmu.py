@@ -2,7 +2,8 @@
 
 Thin: the variable table (the one place that defines the interface), the mapping of FMI
 values to catheter_physics.Params/Inputs, and the state's layout check. Everything generic
-(units, modelDescription, error handling, FMU state and its codec) is in fmi_face.py; all physics is in
+(units, modelDescription, error handling, FMU state and its codec) is in fmi_face.py and the
+modules it imports (fmi_variables, fmi_state; fmi_build at build time); all physics is in
 catheter_physics. Built by `python build_fmu.py` (which writes the build settings,
 n_links, to resources/catheter_vessel_build.json; read per instance).
 `python build_fmu.py --vessel models/vessels/NAME.csv` builds it with a polyline vessel
@@ -203,7 +204,7 @@ class CatheterVessel(FmiFace):
                 f"resources/: {len(pts)} centerline points in the catheter's frame, the base "
                 "starting at the origin; the end segments continue as rays"
                 + (", radius from its R_v_m column" if self.vessel[1] else "") + ")"))
-        return _face.finish_model_description(root, self)
+        return self.finish_model_description(root)
 
     def output_layout(self):
         return self._layout

@@ -1,4 +1,10 @@
-"""Generic FMI 2.0 co-simulation face over pythonfmu 0.7.0. No physics here.
+"""Generic FMI 2.0 co-simulation face over pythonfmu 0.7.0 (the slave). No physics here.
+
+The face's jobs, by file: this one, the generic slave (FMI entry points, values, outputs,
+logging, the native step's switch); fmi_variables.py, the variable and unit table and its
+FMI rules; fmi_state.py, the FMU state and its codec; fmi_build.py, build-time code that
+is not shipped in the FMU (the modelDescription's finishing, the docs table). A slave
+gets every name it needs from this module (Var, Unit, check_layout, ...).
 
 A slave derives from `FmiFace`, lists its interface as a table of `Var` (one place: the
 modelDescription, the getters/setters and the docs are all generated from it) and fills in
@@ -6,9 +12,9 @@ a handful of hooks. The face does what pythonfmu leaves out or gets wrong (docs/
 
 - registration of the table with explicit causality / variability / initial, arrays
   expanded to structured names `name[1]..name[n]`;
-- modelDescription post-processing: units, display units, `<UnitDefinitions>`, min/max,
-  exact start values, ModelStructure (Outputs with `dependencies=""`, InitialUnknowns),
-  capability flags, a content-derived GUID;
+- modelDescription post-processing at build time (fmi_build.py): units, display units,
+  `<UnitDefinitions>`, min/max, exact start values, ModelStructure (Outputs with
+  `dependencies=""`, InitialUnknowns), capability flags, a content-derived GUID;
 - no Python exception ever reaches pythonfmu's C++ layer (which turns it into fmi2Fatal
   and frees the Python object under the host's feet): every FMI entry point is guarded,
   logs a message naming the variable and value, and `do_step` refuses with False, which
@@ -17,7 +23,7 @@ a handful of hooks. The face does what pythonfmu leaves out or gets wrong (docs/
   initialization, after a refused one) they read the outputs of start_model at the
   declared start values; after a refused step, the last good ones;
 - FMU state get/set/serialize of the WHOLE instance (time, all variable values, outputs,
-  the slave's own model state), with one codec (format version, the build's identity,
+  the slave's own model state), with one codec (fmi_state.py: format version, the build's identity,
   size bound, shape/dtype/finiteness checks; no pickle, no compression): a slave whose
   model state is a dataclass of floats, ints and numpy arrays (STATE_TYPE) writes no
   state code of its own;
@@ -62,171 +68,24 @@ so that two FMUs shipping different versions of it can run in one process.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
-import hashlib
 import json
 import logging
 import math
-import re
-import struct
 import sys
 import traceback
-import uuid
-import xml.etree.ElementTree as ET
 from collections.abc import MutableMapping
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Optional
+from typing import Optional
 
+import fmi_state
 import numpy as np
+from fmi_state import BadState, FaceState, check_layout, decode_dataclass, encode_dataclass  # noqa: F401
+from fmi_variables import UNITS, Unit, Var, check_table  # noqa: F401  (the slaves' names)
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real
 
-FACE_VERSION = "2"     # the serialized FMU state's format
-MAX_STATE_BYTES = 64 << 20   # a serialized state larger than this is refused unread
-MAX_HEAD_BYTES = 1 << 20
 C_BINARY = "catheter-c"      # what fmu_src/binary sets as _fmi_binary
-
-
-# ---- the variable table ----------------------------------------------------------------
-@dataclass(frozen=True)
-class Var:
-    """One row of a slave's interface table.
-
-    type: 'Real' | 'Integer' | 'Boolean'; causality: parameter | input | output | local;
-    variability: constant | fixed | tunable | discrete | continuous; initial: exact |
-    approx | calculated | None (None only where FMI 2 forbids it: inputs).
-    size: None for a scalar; n for an array, registered as name[1]..name[n].
-    unit: required for Real (a key of the unit table); Integer/Boolean have none in FMI 2.
-    """
-    name: str
-    type: str
-    causality: str
-    variability: str
-    description: str
-    unit: Optional[str] = None
-    start: Any = None
-    min: Any = None
-    max: Any = None
-    initial: Optional[str] = None
-    display_unit: Optional[str] = None
-    size: Optional[int] = None
-
-    def expand(self) -> list["Var"]:
-        """Scalar rows: the row itself, or name[i] for i = 1..size."""
-        if self.size is None:
-            return [self]
-        return [Var(f"{self.name}[{i}]", self.type, self.causality, self.variability,
-                    f"{self.description} (i = {i})", self.unit, self.start, self.min,
-                    self.max, self.initial, self.display_unit, None)
-                for i in range(1, self.size + 1)]
-
-
-@dataclass(frozen=True)
-class Unit:
-    """A unit: SI base-unit exponents (None: no BaseUnit, e.g. non-integer exponents) and
-    display units as (name, factor, offset) with display = factor * value + offset."""
-    base: Optional[dict]
-    display: tuple = ()
-
-
-_DEG = 180.0 / math.pi
-UNITS = {
-    "1": Unit({}),
-    "s": Unit({"s": 1}, (("ms", 1e3, 0.0),)),
-    "m": Unit({"m": 1}, (("mm", 1e3, 0.0), ("um", 1e6, 0.0))),
-    "m/s": Unit({"m": 1, "s": -1}, (("mm/s", 1e3, 0.0),)),
-    "rad": Unit({"rad": 1}, (("deg", _DEG, 0.0),)),
-    "1/rad": Unit({"rad": -1}, (("1/deg", 1.0 / _DEG, 0.0),)),
-    "rad/s": Unit({"rad": 1, "s": -1}, (("rpm", 30.0 / math.pi, 0.0),)),
-    "N": Unit({"kg": 1, "m": 1, "s": -2}, (("mN", 1e3, 0.0),)),
-    "N/m": Unit({"kg": 1, "s": -2}, (("N/mm", 1e-3, 0.0),)),
-    "N/m1.5": Unit(None, (("N/mm1.5", 1e-3 ** 1.5, 0.0),)),  # exponent 1.5: no FMI 2 BaseUnit
-    "N.m": Unit({"kg": 1, "m": 2, "s": -2}, (("N.mm", 1e3, 0.0),)),
-    "N.m/rad": Unit({"kg": 1, "m": 2, "s": -2, "rad": -1}, (("N.mm/rad", 1e3, 0.0),)),
-    "N.m.s/rad": Unit({"kg": 1, "m": 2, "s": -1, "rad": -1}),
-    "N.m2": Unit({"kg": 1, "m": 3, "s": -2}),                 # bending stiffness EI
-    "kg": Unit({"kg": 1}),
-    "kg/m3": Unit({"kg": 1, "m": -3}),
-    "kg.m2": Unit({"kg": 1, "m": 2}),
-    "V": Unit({"kg": 1, "m": 2, "s": -3, "A": -1}),
-    "A": Unit({"A": 1}),
-    "Ohm": Unit({"kg": 1, "m": 2, "s": -3, "A": -2}),
-    "H": Unit({"kg": 1, "m": 2, "s": -2, "A": -2}),
-    "W": Unit({"kg": 1, "m": 2, "s": -3}),
-    "N.m/A": Unit({"kg": 1, "m": 2, "s": -2, "A": -1}),
-    "V.s/rad": Unit({"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1}),
-}
-
-# FMI 2 (Table in 2.2.7): which `initial` each causality/variability admits.
-_INITIAL_ALLOWED = {
-    ("parameter", "fixed"): {"exact"}, ("parameter", "tunable"): {"exact"},
-    ("input", "discrete"): {None}, ("input", "continuous"): {None},
-    ("output", "constant"): {"exact"},
-    ("output", "discrete"): {"approx", "calculated"},
-    ("output", "continuous"): {"approx", "calculated"},
-    ("local", "constant"): {"exact"},
-    ("local", "fixed"): {"calculated", "approx"}, ("local", "tunable"): {"calculated", "approx"},
-    ("local", "discrete"): {"exact", "approx", "calculated"},
-    ("local", "continuous"): {"exact", "approx", "calculated"},
-    ("calculatedParameter", "fixed"): {"calculated", "approx"},
-    ("calculatedParameter", "tunable"): {"calculated", "approx"},
-}
-
-
-def check_table(table: list[Var], units: dict) -> None:
-    """Raise ValueError for a table row that breaks FMI 2 or the team rules."""
-    seen = set()
-    for v in table:
-        if v.name in seen:
-            raise ValueError(f"{v.name}: duplicate name")
-        seen.add(v.name)
-        if not v.description:
-            raise ValueError(f"{v.name}: needs a description")
-        if v.type not in ("Real", "Integer", "Boolean"):
-            raise ValueError(f"{v.name}: type {v.type!r} not supported")
-        if v.type == "Real":
-            if v.unit not in units:
-                raise ValueError(f"{v.name}: Real needs a unit of the unit table, got {v.unit!r}")
-            if v.display_unit and v.display_unit not in [d[0] for d in units[v.unit].display]:
-                raise ValueError(f"{v.name}: display unit {v.display_unit!r} not in {v.unit!r}")
-        elif v.unit is not None:
-            raise ValueError(f"{v.name}: FMI 2 {v.type} has no unit")
-        if v.type != "Real" and v.variability == "continuous":
-            raise ValueError(f"{v.name}: {v.type} cannot be continuous (use discrete)")
-        if v.initial not in _INITIAL_ALLOWED.get((v.causality, v.variability), ()):
-            raise ValueError(f"{v.name}: initial={v.initial!r} not allowed for "
-                             f"{v.causality}/{v.variability}")
-        needs_start = v.initial in ("exact", "approx") or v.causality in ("input", "parameter")
-        if needs_start and v.start is None:
-            raise ValueError(f"{v.name}: needs a start value")
-        if v.start is not None and not needs_start:
-            raise ValueError(f"{v.name}: must not have a start value")
-        if v.min is not None and v.max is not None and v.min > v.max:
-            raise ValueError(f"{v.name}: min > max")
-
-
-# ---- FMU state --------------------------------------------------------------------------
-@dataclass(frozen=True)
-class FaceState:
-    """A saved FMU state: treat as immutable (the host may keep several)."""
-    owner: str            # class name and build settings: a state fits only its own build
-    time: float
-    phase: str
-    values: dict
-    outputs: dict
-    model: Any            # the slave's own state (get_model_state)
-
-
-@dataclass(frozen=True)
-class BadState:
-    """What deserialization returns for bytes it cannot read (it has no instance to log
-    to): setting it logs the reason and leaves the instance as it was."""
-    reason: str
-
-
-_MAGIC = b"FMIFACE" + FACE_VERSION.encode()
 
 
 def _esc(msg: str) -> str:
@@ -274,80 +133,6 @@ def forward_log(name: str, slave, level=logging.WARNING):
     finally:
         logger.removeHandler(handler)
 
-
-# ---- the codec of a dataclass model state -------------------------------------------------
-_DTYPES = {"<f8", "<i8", "<i4", "|i1", "|u1", "|b1"}
-
-
-def encode_dataclass(obj) -> bytes:
-    """A dataclass of floats, ints and numpy arrays as bytes: a JSON head
-    [[field, dtype, shape], ...] and the raw little-endian values (no pickle)."""
-    head, blobs = [], []
-    for f in dataclasses.fields(obj):
-        x = getattr(obj, f.name)
-        if isinstance(x, (bool, np.bool_)):
-            a = np.asarray(x, "|b1")
-        elif isinstance(x, (int, np.integer)):
-            a = np.asarray(x, "<i8")
-        elif isinstance(x, (float, np.floating)):
-            a = np.asarray(x, "<f8")
-        else:
-            a = np.ascontiguousarray(x)
-            a = a.astype(a.dtype.newbyteorder("<"), copy=False)
-        if a.dtype.str not in _DTYPES:
-            raise TypeError(f"state field {f.name}: dtype {a.dtype} not supported")
-        head.append([f.name, a.dtype.str, list(a.shape)])
-        blobs.append(a.tobytes())
-    h = json.dumps(head).encode()
-    return struct.pack("<I", len(h)) + h + b"".join(blobs)
-
-
-def decode_dataclass(cls, blob: bytes):
-    """The inverse of encode_dataclass, checking each field: the dataclass's fields in
-    order, allowed dtypes, sizes that add up exactly (a decoded state never allocates
-    more than the blob's size), finite floats."""
-    if len(blob) < 4:
-        raise ValueError("model state truncated")
-    (n,) = struct.unpack("<I", blob[:4])
-    if n > MAX_HEAD_BYTES or 4 + n > len(blob):
-        raise ValueError(f"model state head of {n} bytes does not fit the blob")
-    head = json.loads(blob[4:4 + n])
-    names = [f.name for f in dataclasses.fields(cls)]
-    if not isinstance(head, list) or [h[0] for h in head] != names:
-        raise ValueError(f"model state fields {[h[0] for h in head] if isinstance(head, list) else head!r} "
-                         f"are not {names}")
-    pos, kw = 4 + n, {}
-    for name, dtype, shape in head:
-        if dtype not in _DTYPES or not isinstance(shape, list) or len(shape) > 2 \
-                or not all(isinstance(k, int) and 0 <= k for k in shape):
-            raise ValueError(f"model state field {name}: bad dtype/shape {dtype} {shape}")
-        size = int(np.prod(shape, dtype=np.int64)) * np.dtype(dtype).itemsize
-        if pos + size > len(blob):
-            raise ValueError(f"model state truncated in field {name}")
-        a = np.frombuffer(blob, dtype, int(np.prod(shape, dtype=np.int64)), pos).reshape(shape)
-        pos += size
-        if a.dtype.kind == "f" and not np.isfinite(a).all():
-            raise ValueError(f"model state field {name} is not finite")
-        kw[name] = a.item() if not shape else a.astype(a.dtype.newbyteorder("="))
-    if pos != len(blob):
-        raise ValueError(f"model state has {len(blob) - pos} bytes too many")
-    return cls(**kw)
-
-
-def check_layout(state, like) -> None:
-    """ValueError unless dataclass `state` has the field types, dtypes and shapes of
-    `like` (a state this instance made): a state of another build does not fit."""
-    for f in dataclasses.fields(like):
-        a, b = getattr(state, f.name), getattr(like, f.name)
-        if isinstance(b, np.ndarray):
-            if not isinstance(a, np.ndarray) or a.shape != b.shape or a.dtype != b.dtype:
-                raise ValueError(f"model state field {f.name}: "
-                                 f"{getattr(a, 'dtype', type(a).__name__)} "
-                                 f"{getattr(a, 'shape', ())}, this instance needs "
-                                 f"{b.dtype} {b.shape}")
-        elif type(a) is not type(b):
-            raise ValueError(f"model state field {f.name}: {type(a).__name__}, this "
-                             f"instance needs {type(b).__name__}")
 
 
 def _num(x):
@@ -985,204 +770,34 @@ class FmiFace(Fmi2Slave):
         # Called on the class (no instance to log to). Under pythonfmu's binary never
         # raise (it would turn into fmi2Fatal); under the C layer an error is fmi2Error.
         try:
-            if isinstance(state, BadState):
-                raise ValueError(state.reason)
-            blobs, outs = [], {}
-            offset = 0
-            for k, v in state.outputs.items():
-                if isinstance(v, (tuple, list, np.ndarray)):
-                    b = np.asarray(v, dtype="<f8").tobytes()
-                    outs[k] = {"array": [offset, len(b)]}
-                    blobs.append(b)
-                    offset += len(b)
-                else:
-                    outs[k] = v
-            model = b"" if state.model is None else cls.encode_model_state(state.model)
-            head = {"format": FACE_VERSION, "owner": state.owner, "time": state.time,
-                    "phase": state.phase, "values": state.values, "outputs": outs,
-                    "model": None if state.model is None else [offset, len(model)]}
-            h = json.dumps(head, sort_keys=True).encode()
-            return _MAGIC + struct.pack("<Q", len(h)) + h + b"".join(blobs) + model
+            return fmi_state.to_bytes(state, cls.encode_model_state)
         except Exception as exc:
             if cls._fmi_binary == C_BINARY:
                 raise
-            return _MAGIC + b"BAD" + f"serializeFMUstate failed: {exc!r}".encode()
+            return fmi_state.bad_bytes(f"serializeFMUstate failed: {exc!r}")
 
     @classmethod
     def _fmu_state_from_bytes(cls, data: bytes):
-        """A FaceState, checked: magic and format version, size bounds, this build's
-        identity, finite values of known names, output arrays that add up, the model
-        state through its codec. Bytes it cannot read: BadState (pythonfmu's binary:
-        setting it logs the reason) or ValueError (the C layer: fmi2Error)."""
+        """A FaceState, checked (fmi_state.from_bytes). Bytes it cannot read: BadState
+        (pythonfmu's binary: setting it logs the reason) or ValueError (the C layer:
+        fmi2Error)."""
         try:
-            data = bytes(data)
-            if len(data) > MAX_STATE_BYTES:
-                raise ValueError(f"a serialized state of {len(data)} bytes: more than "
-                                 f"{MAX_STATE_BYTES} is refused unread")
-            if not data.startswith(_MAGIC):
-                raise ValueError("not a serialized state of this FMU (bad magic or format "
-                                 "version)")
-            rest = data[len(_MAGIC):]
-            if rest.startswith(b"BAD"):
-                raise ValueError(rest[3:].decode(errors="replace"))
-            if len(rest) < 8:
-                raise ValueError("serialized state truncated")
-            (n,) = struct.unpack("<Q", rest[:8])
-            if n > MAX_HEAD_BYTES or 8 + n > len(rest):
-                raise ValueError(f"serialized state truncated or its head ({n} bytes) too "
-                                 f"large")
-            head = json.loads(rest[8:8 + n])
-            if not isinstance(head, dict) or head.get("format") != FACE_VERSION:
-                raise ValueError(f"serialized state format {head.get('format') if isinstance(head, dict) else None!r}, "
-                                 f"this FMU reads {FACE_VERSION!r}")
-            owner = str(head["owner"])
-            if not owner.startswith(cls._identity() + " "):
-                raise ValueError(f"a state of {owner!r}, not of this build ({cls._identity()!r})")
-            body = rest[8 + n:]
-            values = head["values"]
-            if not isinstance(values, dict) or not all(
-                    isinstance(x, (int, float)) and math.isfinite(x) for x in values.values()):
-                raise ValueError("serialized state: values must be finite numbers")
-            outputs, end = {}, 0
-            for k, v in head["outputs"].items():
-                if isinstance(v, dict):
-                    o, ln = v["array"]
-                    if not (0 <= o and 0 <= ln and o + ln <= len(body) and ln % 8 == 0):
-                        raise ValueError(f"serialized state: output {k} out of bounds")
-                    outputs[k] = tuple(np.frombuffer(body, "<f8", ln // 8, o).tolist())
-                    end = max(end, o + ln)
-                elif isinstance(v, (int, float)):
-                    outputs[k] = v
-                else:
-                    raise ValueError(f"serialized state: output {k} = {v!r}")
-            model = None
-            if head["model"] is not None:
-                o, ln = head["model"]
-                if not (o == end and o + ln == len(body)):
-                    raise ValueError("serialized state: model state out of bounds")
-                model = cls.decode_model_state(body[o:o + ln])
-            elif end != len(body):
-                raise ValueError("serialized state: bytes beyond its content")
-            return FaceState(owner, float(head["time"]), str(head["phase"]), values,
-                             outputs, model)
+            return fmi_state.from_bytes(data, cls._identity(), cls.decode_model_state)
         except Exception as exc:
             if cls._fmi_binary == C_BINARY:
                 raise ValueError(f"deserializeFMUstate: {exc}") from None
             return BadState(f"deserializeFMUstate failed: {exc!r}")
 
-    # ---- modelDescription --------------------------------------------------------------
+
+    # ---- modelDescription (build time) ------------------------------------------------
     def to_xml(self, model_options: dict = {}):
-        return finish_model_description(super().to_xml(model_options), self)
+        return self.finish_model_description(super().to_xml(model_options))
+
+    def finish_model_description(self, root):
+        """pythonfmu's modelDescription `root` completed from the table. Build time only
+        (pythonfmu's builder calls to_xml): the code is fmi_build.py, which build_fmu.py
+        imports and does not ship in the FMU."""
+        import fmi_build
+        return fmi_build.finish_model_description(root, self)
 
 
-def _fmt(x) -> str:
-    if isinstance(x, bool):
-        return str(x).lower()
-    if isinstance(x, (int, np.integer)):
-        return str(int(x))
-    return repr(float(x))  # shortest exact repr (pythonfmu's .16g is not always exact)
-
-
-def finish_model_description(root: ET.Element, slave: FmiFace) -> ET.Element:
-    """Complete pythonfmu's modelDescription (docs/model.md §7-8): capability flags, units, min/max,
-    exact starts, ModelStructure with Outputs/InitialUnknowns, content-derived GUID."""
-    cs = root.find("CoSimulation")
-    for k, v in slave.COSIMULATION.items():
-        cs.set(k, v)
-    rows = slave._rows
-    used = []
-    for sv in root.iter("ScalarVariable"):
-        v = rows[sv.get("name")]
-        typ = sv[0]
-        if v.unit and v.unit not in used:
-            used.append(v.unit)
-        attrs = {"unit": v.unit, "displayUnit": v.display_unit,
-                 "min": None if v.min is None else _fmt(v.min),
-                 "max": None if v.max is None else _fmt(v.max),
-                 "start": None if v.start is None else _fmt(slave.values[v.name])}
-        typ.attrib.clear()
-        typ.attrib.update({k: a for k, a in attrs.items() if a is not None})
-    # <UnitDefinitions> goes right after <CoSimulation>
-    ud = ET.Element("UnitDefinitions")
-    for name in sorted(used):
-        u = slave.units[name]
-        ue = ET.SubElement(ud, "Unit", {"name": name})
-        if u.base is not None:
-            ET.SubElement(ue, "BaseUnit", {k: str(e) for k, e in u.base.items()})
-        for dname, factor, offset in u.display:
-            attrs = {"name": dname, "factor": repr(float(factor))}
-            if offset:
-                attrs["offset"] = repr(float(offset))
-            ET.SubElement(ue, "DisplayUnit", attrs)
-    if used:
-        root.insert(list(root).index(cs) + 1, ud)
-    # ModelStructure, rebuilt: outputs depend on no input within a step (no feedthrough);
-    # initial unknowns: the calculated outputs, depending on all knowns (no attribute).
-    ms = root.find("ModelStructure")
-    for child in list(ms):
-        ms.remove(child)
-    outs, init = [], []
-    for i, sv in enumerate(root.iter("ScalarVariable"), start=1):
-        v = rows[sv.get("name")]
-        if v.causality == "output":
-            outs.append(i)
-            if v.initial in ("approx", "calculated"):
-                init.append(i)
-    if outs:
-        oe = ET.SubElement(ms, "Outputs")
-        for i in outs:
-            ET.SubElement(oe, "Unknown", {"index": str(i), "dependencies": ""})
-    if init:
-        ie = ET.SubElement(ms, "InitialUnknowns")
-        for i in init:
-            ET.SubElement(ie, "Unknown", {"index": str(i)})
-    # GUID from the content, so that a rebuild of the same interface has the same GUID
-    root.set("guid", "")
-    stamp = root.get("generationDateAndTime")
-    root.set("generationDateAndTime", "")
-    digest = hashlib.sha256(ET.tostring(root)).hexdigest()
-    root.set("guid", "{" + str(uuid.UUID(digest[:32])) + "}")
-    root.set("generationDateAndTime", stamp or "")
-    return root
-
-
-# ---- documentation from a modelDescription --------------------------------------------
-def variables_markdown(model_description: str) -> str:
-    """A markdown table of the variables of a modelDescription.xml (text), with arrays
-    name[1..n] folded into one row name[i]."""
-    root = ET.fromstring(model_description)
-    rows, arrays = [], {}
-    for sv in root.iter("ScalarVariable"):
-        typ = sv[0]
-        name, vr = sv.get("name"), sv.get("valueReference")
-        m = re.fullmatch(r"(.*)\[(\d+)\]", name)
-        desc = sv.get("description", "")
-        if m:
-            if m.group(1) in arrays:
-                arrays[m.group(1)][1:] = [int(m.group(2)), vr]
-                continue
-            desc = re.sub(r" \(i = \d+\)$", "", desc)
-        start = typ.get("start", "")
-        if start and typ.tag == "Real":
-            start = f"{float(start):.6g}"
-        lo, hi = typ.get("min"), typ.get("max")
-        g = lambda x: f"{float(x):.6g}"
-        rng = ("" if lo is None and hi is None else f"≥ {g(lo)}" if hi is None
-               else f"≤ {g(hi)}" if lo is None else f"[{g(lo)}, {g(hi)}]")
-        row = [name, vr, typ.tag, sv.get("causality", "local"),
-               sv.get("variability", "continuous"),
-               typ.get("unit", "–") if typ.tag == "Real" else "–", start, rng, desc]
-        rows.append(row)
-        if m:
-            arrays[m.group(1)] = [row, int(m.group(2)), vr]
-    for base, (row, last, last_vr) in arrays.items():
-        row[0] = f"{base}[i], i = 1..{last}"
-        row[1] = f"{row[1]}..{last_vr}"
-    head = ["name", "vr", "type", "causality", "variability", "unit", "start", "range",
-            "description"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for r in rows:
-        r = [c.replace("|", "\\|") for c in r]
-        r[0] = f"`{r[0]}`"
-        lines.append("| " + " | ".join(r) + " |")
-    return "\n".join(lines) + "\n"

@@ -12,6 +12,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "fmu_src"))
 import catheter_vessel_fmu as cvf  # noqa: E402
 import catheter_physics as cp  # noqa: E402
+import fmi_build  # noqa: E402  (build time: not in the FMU)
+import fmi_state  # noqa: E402
 
 FmiFace = cvf.FmiFace
 face = cvf._face
@@ -278,7 +280,7 @@ def test_bad_serialized_state_is_refused(tmp_path):
     s = make(tmp_path)
     run(s, 0.0, 2)
     before = get(s, ["tip.x"])
-    for junk in (b"", b"garbage", face._MAGIC + b"\x05\x00\x00\x00\x00\x00\x00\x00{}"):
+    for junk in (b"", b"garbage", fmi_state._MAGIC + b"\x05\x00\x00\x00\x00\x00\x00\x00{}"):
         st = cvf.CatheterVessel._fmu_state_from_bytes(junk)
         assert isinstance(st, face.BadState)
         s._set_fmu_state(st)
@@ -304,7 +306,7 @@ def test_two_builds_in_one_process(tmp_path):
 def test_variables_markdown_folds_arrays(tmp_path):
     s = make(tmp_path, n=3, init=False)
     import xml.etree.ElementTree as ET
-    md = face.variables_markdown(ET.tostring(s.to_xml()).decode())
+    md = fmi_build.variables_markdown(ET.tostring(s.to_xml()).decode())
     assert "| `joint.q[i], i = 1..3` | 27..29 | Real | output | continuous | rad |" in md
     assert "joint.q[2]" not in md
     assert "| `vessel.K_v` | 1 | Real | input | continuous | N/m1.5 | 15811.4 | ≥ 0 |" in md

@@ -78,6 +78,7 @@ def test_cli_builds_where_asked_and_says_so(tmp_path):
     assert module.startswith("catheter_vessel_fmu_") and len(module) == 32
     tag = module[-12:]
     assert {f"resources/{module}.py", "resources/fmi_face.py",
+            f"resources/fmi_variables_{tag}.py", f"resources/fmi_state_{tag}.py",
             f"resources/catheter_physics_{tag}/__init__.py",
             f"resources/catheter_physics_{tag}/model.py", f"resources/fmi_bootstrap_{tag}.py",
             "resources/requirements.txt", "binaries/linux64/CatheterVessel.so",
@@ -86,6 +87,8 @@ def test_cli_builds_where_asked_and_says_so(tmp_path):
             "binaries/linux64/CatheterVessel_py.so", "binaries/win64/CatheterVessel.dll",
             "modelDescription.xml"} <= names
     assert not [n for n in names if n.startswith("resources/catheter_physics/")]
+    # the face's build-time code (modelDescription finishing, docs) stays out of the FMU
+    assert not [n for n in names if "fmi_build" in n]
     assert f"version={sys.version_info[0]}.{sys.version_info[1]}\n" in runtime
     assert "\nlibpython=/" in runtime and "\nhome=" in runtime
     assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]

@@ -218,8 +218,8 @@ def make_report(ssp_file: Path, out_dir: Path, sets=("TT", "ET"), steps=STUDY_ST
         v = np.asarray(r["v_stage"])
         ok = np.isfinite(ana)
         summary["drive"][f"step_{case}_max_err_m_s"] = float(np.abs(v[ok] - ana[ok]).max())
-    import fmi_face
-    summary["drive_variables_md"] = fmi_face.variables_markdown(md)
+    import fmi_build
+    summary["drive_variables_md"] = fmi_build.variables_markdown(md)
     r, ana = steps_["rest"]
     plot_drive_step(r, ana, out_dir / "drive_step",
                     "v_command step 0 -> 1 mm/s, no stage friction")
