@@ -20,8 +20,6 @@ _P = dp.resolve(dp.Params())   # defaults, with the designed PI gains
 # display units: name -> display unit
 _DISPLAY = {"motor.L": "mH", "drive.ratio": "mm/rev", "stage.F_c": "mN", "stage.F_s": "mN",
             "drive.v_max": "mm/s", "controller.Kp": "V/(mm/s)", "motor.J": "g.cm2"}
-_MIN = {"motor.J": 0.0, "stage.b": 0.0, "stage.F_c": 0.0, "stage.F_s": 0.0,
-        "controller.Kp": 0.0, "controller.Ki": 0.0}
 
 
 def variable_table() -> list:
@@ -29,15 +27,16 @@ def variable_table() -> list:
     R, I = "Real", "Integer"
     table = [
         Var("v_command", R, "input", "continuous", "Commanded stage (insertion) speed; "
-            "clamped to +-drive.v_max", "m/s", 0.0, display_unit="mm/s"),
+            "clamped to +-drive.v_max", "m/s", 0.0, *dp.RANGES["v_command"],
+            display_unit="mm/s"),
         Var("F_load", R, "input", "continuous", "Load force the stage pushes against "
             "(positive: resists forward motion); connect CatheterVessel.proximal.F_x", "N",
-            0.0, display_unit="mN"),
+            0.0, *dp.RANGES["F_load"], display_unit="mN"),
     ]
     for name, (fld, unit, desc) in dp.FIELDS.items():
-        mn = _MIN.get(name)
+        # the ranges are the physics' (drive_physics.RANGES): declared = enforced
         table.append(Var(name, R, "parameter", "fixed", desc, unit, getattr(_P, fld),
-                         min=mn, initial="exact", display_unit=_DISPLAY.get(name)))
+                         *dp.RANGES[name], initial="exact", display_unit=_DISPLAY.get(name)))
     out = lambda name, desc, unit, dunit=None, **kw: Var(
         name, R, "output", "continuous", desc, unit, initial="calculated",
         display_unit=dunit, **kw)

@@ -23,7 +23,14 @@ _face = globals().get("_face") or fmi_bootstrap.load_face(__file__)   # fmi_boot
 FmiFace, Var = _face.FmiFace, _face.Var
 
 _P, _I = cp.Params(), cp.Inputs()
-_PI2 = math.pi / 2
+# |vessel.alpha| < pi/2 (catheter_physics.check_params): the largest double below it
+_ALPHA_MAX = math.nextafter(math.pi / 2, 0.0)
+# m/s: |v_proximal|. The quasi-static contact model holds at the paper's mm/s to a robot's
+# cm/s (docs/model.md §7); at 0.1 m/s the base moves one default link length (0.1 mm)
+# per 1 ms communication step
+V_PROXIMAL_MAX = 0.1
+# the geometric parameters' ranges are the physics' (catheter_physics.params.RANGES)
+_RANGES = {fmi: {"min": lo, "max": hi} for fmi, lo, hi in cp.params.RANGES.values()}
 
 
 def variable_table(n: int, vessel: str = None, radius_table: bool = False) -> list:
@@ -34,8 +41,9 @@ def variable_table(n: int, vessel: str = None, radius_table: bool = False) -> li
     R, I, O = "Real", "Integer", "parameter"
     rows = [
         # inputs: held over a communication step, may change at every communication point
-        Var("v_proximal", R, "input", "continuous", "Proximal insertion speed dx_b/dt",
-            "m/s", _I.v_proximal, display_unit="mm/s"),
+        Var("v_proximal", R, "input", "continuous", "Proximal insertion speed dx_b/dt "
+            "(|v_proximal| <= 0.1 m/s: the quasi-static contact model's range, mm/s to cm/s)",
+            "m/s", _I.v_proximal, -V_PROXIMAL_MAX, V_PROXIMAL_MAX, display_unit="mm/s"),
         Var("vessel.K_v", R, "input", "continuous",
             "Wall stiffness of the normal contact law f_n = K_v delta^1.5 (Eq. 10)",
             "N/m1.5", _I.K_v, min=0.0, display_unit="N/mm1.5"),
@@ -52,19 +60,19 @@ def variable_table(n: int, vessel: str = None, radius_table: bool = False) -> li
             _I.mu_d_slope),
         # parameters: fixed, set before exitInitializationMode
         Var("vessel.R_v", R, O, "fixed", "Vessel radius (>= catheter.R_c)", "m", _P.R_v,
-            min=0.0, initial="exact", display_unit="mm"),
+            **_RANGES["vessel.R_v"], initial="exact", display_unit="mm"),
         Var("vessel.alpha", R, O, "fixed", "Bend angle of the vessel centerline (kink at "
-            "vessel.x_bend, counter-clockwise)", "rad", _P.alpha, min=-_PI2, max=_PI2,
-            initial="exact", display_unit="deg"),
+            "vessel.x_bend, counter-clockwise; |alpha| < pi/2)", "rad", _P.alpha,
+            min=-_ALPHA_MAX, max=_ALPHA_MAX, initial="exact", display_unit="deg"),
         Var("vessel.x_bend", R, O, "fixed", "x of the centerline's kink; the paper scenario "
-            "uses n l - (R_v - R_c)/sin(alpha)", "m", n * l, initial="exact",
-            display_unit="mm"),
+            "uses n l - (R_v - R_c)/sin(alpha)", "m", n * l, **_RANGES["vessel.x_bend"],
+            initial="exact", display_unit="mm"),
         Var("catheter.K_c", R, O, "fixed", "Elastic coefficient of each joint", "N.m/rad",
             _P.K_c, min=0.0, initial="exact", display_unit="N.mm/rad"),
-        Var("catheter.R_c", R, O, "fixed", "Catheter radius", "m", _P.R_c, min=0.0,
-            initial="exact", display_unit="mm"),
+        Var("catheter.R_c", R, O, "fixed", "Catheter radius", "m", _P.R_c,
+            **_RANGES["catheter.R_c"], initial="exact", display_unit="mm"),
         Var("catheter.link_length", R, O, "fixed", "Length l of each rigid link", "m", l,
-            min=0.0, initial="exact", display_unit="mm"),
+            **_RANGES["catheter.link_length"], initial="exact", display_unit="mm"),
         Var("catheter.density", R, O, "fixed", "Density of the catheter material", "kg/m3",
             _P.density, min=0.0, initial="exact"),
         Var("catheter.damping", R, O, "fixed", "Joint damping c_j", "N.m.s/rad", _P.damping,
@@ -118,20 +126,17 @@ def variable_table(n: int, vessel: str = None, radius_table: bool = False) -> li
             min=1, max=2, initial="exact"),
         Var("contact.l_ref", R, O, "fixed", "Line contact (contact.model = 2): the length "
             "over which the wall stiffness K_v acts (the paper's link length: line and point "
-            "models carry the same stiffness at n = 20)", "m", _P.l_ref, initial="exact",
-            display_unit="mm"),
+            "models carry the same stiffness at n = 20)", "m", _P.l_ref,
+            **_RANGES["contact.l_ref"], initial="exact", display_unit="mm"),
         Var("catheter.EI", R, O, "fixed", "Bending stiffness: 0 = catheter.K_c at every "
             "joint (the paper's chain); > 0 = joint stiffnesses EI/l, 2 EI/l at the base "
             "(the chain converges to an Euler-Bernoulli beam)", "N.m2", _P.EI, min=0.0,
             initial="exact"),
         Var("vessel.fillet_radius", R, O, "fixed", "Radius of the circular arc that rounds "
             "the centerline's kink (a polyline vessel: each corner); 0 = the paper's kink",
-            "m", _P.fillet_radius, initial="exact", display_unit="mm"),
+            "m", _P.fillet_radius, **_RANGES["vessel.fillet_radius"], initial="exact",
+            display_unit="mm"),
     ]
-    # the geometric parameters' ranges are the physics' (catheter_physics.params.RANGES)
-    ranges = {fmi: (lo, hi) for fmi, lo, hi in cp.params.RANGES.values()}
-    rows = [dataclasses.replace(r, min=ranges[r.name][0], max=ranges[r.name][1])
-            if r.name in ranges else r for r in rows]
     if vessel is not None:
         drop = {"vessel.alpha", "vessel.x_bend"} | ({"vessel.R_v"} if radius_table else set())
         rows = [r for r in rows if r.name not in drop]
@@ -317,3 +322,23 @@ class CatheterVessel(FmiFace):
         _face.check_layout(state, cp.initial_state(model))   # n links, dtypes
         self.stepper.load(state)
         self._pending = True     # the restored inputs reach the stepper at the next step
+
+    # the outputs a state's model state determines alone (its joint angles and base)
+    POSE = ("tip.x", "tip.y", "tip.angle", "proximal.x", "joint.q")
+
+    def check_state_outputs(self, outputs):
+        """A state's pose outputs must be those of its model state (1e-9 relative,
+        1e-12 absolute): a crafted tip.x is refused, not read with OK."""
+        if not outputs:
+            return
+        pose = cp.outputs(self.model, self.stepper.state(), self._inputs())
+        for name in (n for n in self.POSE if n in outputs):
+            saved = np.atleast_1d(np.asarray(outputs[name], float))
+            want = np.atleast_1d(np.asarray(pose[name], float))
+            off = ~(np.abs(saved - want) <= 1e-12 + 1e-9 * np.abs(want))
+            if off.any():
+                i = int(np.argmax(off))
+                at = name if saved.size == 1 else f"{name}[{i + 1}]"
+                raise ValueError(f"state output {at} = {float(saved[i])!r}: its model state "
+                                 f"gives {float(want[i])!r} (the joint angles and base of the "
+                                 f"state)")

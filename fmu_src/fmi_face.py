@@ -182,8 +182,12 @@ class FmiFace(Fmi2Slave):
         self._outputs: dict = {}
         self._out_slots: dict = {}     # output base name -> (buffer, index or slice)
         self.time = 0.0
+        self.start_time = 0.0          # setupExperiment's (a saved state keeps it)
         self.phase = "instantiated"   # -> "initialization" -> "stepping"
         self.ready = False             # start_model succeeded
+        self._terminated = False       # fmi2Terminate: only reset/free lead on
+        self._restored = False         # a running state set before initialization ended
+        self._base_rows = {row.name: row for row in self.table}
         self._dirty = set()            # names set since their last check
         self._rows: dict = {}          # scalar name -> Var (expanded rows)
         self._getters = {"Real": {}, "Integer": {}, "Boolean": {}, "String": {}}
@@ -216,17 +220,54 @@ class FmiFace(Fmi2Slave):
         self._unchanged = bytes(n_vr)  # Changed as it is with nothing set
         self._flat = None              # the flat output array _copies reads (output_layout)
         self._copies = ()              # (buffer view, flat array view) pairs
+        self._check_build()
 
     def _read_config(self) -> dict:
+        """The build settings (resources/CONFIG_FILE) over DEFAULT_CONFIG. Missing or
+        unreadable: ValueError (no instance), since defaults would make another model
+        than the one the FMU's variable table describes."""
         cfg = dict(self.DEFAULT_CONFIG)
         if self.CONFIG_FILE:
             path = Path(self.resources or ".") / self.CONFIG_FILE
-            if path.is_file():
+            try:
                 cfg.update(json.loads(path.read_text()))
-            else:
-                self.log_msg(Fmi2Status.warning,
-                             f"{path} not found: using default build settings {cfg}")
+            except (OSError, ValueError) as exc:
+                raise ValueError(f"resources folder {path.parent}: the build settings "
+                                 f"{self.CONFIG_FILE} cannot be read ({exc}); they say which "
+                                 f"model this FMU was built as: unzip the FMU again") from None
         return cfg
+
+    _described: dict = {}   # modelDescription.xml (path, mtime, size) -> [(vr, name)]
+
+    def _check_build(self) -> None:
+        """ValueError if the modelDescription.xml beside the resources folder (an
+        unzipped FMU) lists other variables than the build settings make here: the
+        resources of another build."""
+        if not self.resources:
+            return
+        md = Path(self.resources).parent / "modelDescription.xml"
+        try:
+            st = md.stat()
+        except OSError:
+            return   # not an unzipped FMU (a build's staging folder, a test's folder)
+        key = (str(md), st.st_mtime_ns, st.st_size)
+        listed = self._described.get(key)
+        if listed is None:
+            import xml.etree.ElementTree as ET
+            root = ET.parse(md).getroot()
+            if root.get("modelName") != self.modelName:
+                return
+            listed = [(int(sv.get("valueReference")), sv.get("name"))
+                      for sv in root.iter("ScalarVariable")]
+            FmiFace._described[key] = listed
+        here = sorted((vr, v.name) for vr, v in self.vars.items())
+        if listed != here:
+            diff = next(((a, b) for a, b in zip(listed, here) if a != b), None)
+            raise ValueError(
+                f"resources folder {self.resources}: its build settings {self.config} make "
+                f"{len(here)} variables, the modelDescription.xml beside it lists "
+                f"{len(listed)}" + (f" (first difference: {diff[0]} there, {diff[1]} here)"
+                                    if diff else "") + ": the resources of another build")
 
     def _fmi_buffers(self) -> dict:
         """The value buffers by FMI type, indexed by value reference ("Changed": set to 1
@@ -395,6 +436,10 @@ class FmiFace(Fmi2Slave):
         """Native steps advanced the model state, inputs and outputs behind Python's back:
         bring the slave's own caches up to date (called before anything else of it)."""
 
+    def check_state_outputs(self, outputs: dict) -> None:
+        """Optional: raise ValueError naming an output of a state being set (`outputs`,
+        by base name) that its model state, just set, contradicts. Default: none."""
+
     @classmethod
     def encode_model_state(cls, obj) -> bytes:
         if cls.STATE_TYPE is not None:
@@ -512,7 +557,14 @@ class FmiFace(Fmi2Slave):
     # ---- FMI entry points (all guarded) ------------------------------------------------
     def setup_experiment(self, start_time=0.0, stop_time=None, tolerance=None):
         try:
-            self.time = float(start_time)
+            if self._restored:   # the state set before it holds (its time included)
+                if float(start_time) != self.time:
+                    self.log_msg(Fmi2Status.warning,
+                                 f"setupExperiment(startTime = {start_time!r}): the FMU state "
+                                 f"set before it is at t = {self.time!r}; the instance goes "
+                                 f"on from that state (startTime not applied)")
+                return
+            self.time = self.start_time = float(start_time)
         except Exception as exc:
             self.log_exception("setupExperiment", exc)
 
@@ -524,6 +576,13 @@ class FmiFace(Fmi2Slave):
         stays in Initialization Mode; pythonfmu ignores it (doStep then refuses)."""
         try:
             self.phase = "stepping"
+            if self._restored:   # a state set before: it is the initial state
+                bad = self.check_values()
+                if bad:
+                    self.log_msg(Fmi2Status.error, f"exitInitializationMode: {bad}")
+                    return False
+                self._restored = False
+                return True
             return self._start("exitInitializationMode")
         except Exception as exc:
             self.log_exception("exitInitializationMode", exc)
@@ -624,7 +683,7 @@ class FmiFace(Fmi2Slave):
         self.native_done()
 
     def terminate(self):
-        pass
+        self._terminated = True
 
     def _get(self, kind, vrs, default):
         if self.phase == "initialization" and not self.ready:
@@ -722,8 +781,8 @@ class FmiFace(Fmi2Slave):
     def _get_fmu_state(self):
         try:
             self._collect_changed()
-            return FaceState(self._owner(), self.time, self.phase, dict(self.values),
-                             self._keep_outputs(self.outputs),
+            return FaceState(self._owner(), self.start_time, self.time, self.phase,
+                             dict(self.values), self._keep_outputs(self.outputs),
                              self.get_model_state() if self.ready else None)
         except Exception as exc:
             if self._fmi_binary == C_BINARY:
@@ -731,10 +790,16 @@ class FmiFace(Fmi2Slave):
             self.log_exception("getFMUstate", exc)
             return BadState(f"getFMUstate failed: {exc}")
 
-    def _set_fmu_state(self, state) -> bool:
-        """False (logged, the instance unchanged) if the state does not fit: the C layer
-        returns fmi2Error."""
+    def _set_fmu_state(self, state):
+        """The phase the instance is now in ("instantiated", "initialization" or
+        "stepping"), or False (logged, the instance unchanged: the C layer returns
+        fmi2Error) if the state does not fit. All of it is checked before anything is
+        applied (_check_state); what only the slave can check (set_model_state,
+        check_state_outputs) is rolled back when it refuses."""
         try:
+            if self._terminated:
+                raise ValueError("the instance is terminated (fmi2Terminate): only fmi2Reset "
+                                 "or fmi2FreeInstance may follow; reset it, then set the state")
             if isinstance(state, BadState):
                 raise ValueError(state.reason)
             if not isinstance(state, FaceState):
@@ -742,28 +807,90 @@ class FmiFace(Fmi2Slave):
             if state.owner != self._owner():
                 raise ValueError(f"state of {state.owner!r} does not fit this instance "
                                  f"({self._owner()!r})")
-            if set(state.values) != set(self._slots):
-                raise ValueError("the state's variables are not this instance's")
+            self._check_state(state)
             self._disarm()
-            old = (self.time, self.phase, dict(self.values), self.outputs, self.ready)
-            self.time, self.phase = state.time, state.phase
-            self.values.update(state.values)
-            self.outputs = dict(state.outputs)
-            self._changed[:] = 0
-            self._dirty = set(self.values)
+            old = (self.start_time, self.time, self.phase, dict(self.values), self.outputs,
+                   self.ready, self._restored, set(self._dirty),
+                   self.get_model_state() if self.ready else None)
+            before_init = self.phase in ("instantiated", "initialization")
             try:
+                self.start_time, self.time, self.phase = state.start, state.time, state.phase
+                self.values.update(state.values)
+                self.outputs = dict(state.outputs)
+                self._changed[:] = 0
+                self._dirty = set(self.values)
                 if state.model is None:
                     self.ready = False
                 else:
                     self.set_model_state(state.model)
                     self.ready = True
+                    self.check_state_outputs(self.outputs)
+                self._restored = before_init and self.ready
+                return self.phase
             except Exception:
-                self.time, self.phase, _, self.outputs, self.ready = old
-                self.values.update(old[2])
+                (self.start_time, self.time, self.phase, values, self.outputs, self.ready,
+                 self._restored, self._dirty, model) = old
+                self.values.update(values)
+                self._changed[:] = 0
+                if model is not None:
+                    self.set_model_state(model)
                 raise
-            return True
         except Exception as exc:
             return self._refuse("setFMUstate (the instance is unchanged)", exc)
+
+    def _check_state(self, state: FaceState) -> None:
+        """ValueError naming the first field of `state` this instance cannot take: its
+        times (finite, |t| <= fmi_state.MAX_TIME, start <= time), its phase, a value
+        outside its variable's declaration, an output of another shape or type, not
+        finite or outside its declared range. Changes nothing."""
+        fmi_state.check_times(state.start, state.time)
+        if state.phase not in ("instantiated", "initialization", "stepping"):
+            raise ValueError(f"state phase {state.phase!r}")
+        if state.model is not None and state.phase != "stepping":
+            raise ValueError(f"a state in phase {state.phase!r} has no model state")
+        if set(state.values) != set(self._slots):
+            raise ValueError("the state's variables are not this instance's")
+        for name, x in state.values.items():
+            bad = self._outside(self._rows[name], x, self._bounds[name][2:])
+            if bad:
+                raise ValueError(f"state value {name} = {x!r}: {bad}")
+        for name, x in state.outputs.items():
+            row = self._base_rows.get(name)
+            if row is None or row.causality != "output":
+                raise ValueError(f"state output {name}: no such output")
+            xs = (x,) if row.size is None else x
+            if (row.size is None) == isinstance(x, (tuple, list)) or len(xs) != (row.size or 1):
+                raise ValueError(f"state output {name}: {type(x).__name__} of "
+                                 f"{len(x) if isinstance(x, (tuple, list)) else 1} value(s), "
+                                 f"this instance has {row.size or 'a scalar'}")
+            lo = -math.inf if row.min is None else row.min
+            hi = math.inf if row.max is None else row.max
+            for i, xi in enumerate(xs):
+                bad = self._outside(row, xi, (lo, hi))
+                if bad:
+                    at = name if row.size is None else f"{name}[{i + 1}]"
+                    raise ValueError(f"state output {at} = {xi!r}: {bad}")
+
+    _INT32 = (-2 ** 31, 2 ** 31 - 1)
+
+    def _outside(self, row: Var, x, bounds) -> Optional[str]:
+        """Why value `x` does not fit `row` (declared `bounds` (lo, hi)), or None."""
+        lo, hi = bounds
+        if row.type == "Real":
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+                return "must be a finite number"
+        else:
+            if isinstance(x, float) and x.is_integer():
+                x = int(x)   # an Integer array output is serialized as float64
+            if not isinstance(x, int):
+                return f"must be an integer ({row.type})"
+            if not self._INT32[0] <= x <= self._INT32[1]:
+                return "does not fit a 32-bit integer"
+        if x < lo:
+            return f"below its min {lo!r}"
+        if x > hi:
+            return f"above its max {hi!r}"
+        return None
 
     @classmethod
     def _fmu_state_to_bytes(cls, state) -> bytes:

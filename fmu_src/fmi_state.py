@@ -16,15 +16,19 @@ from typing import Any
 
 import numpy as np
 
-FACE_VERSION = "2"     # the serialized FMU state's format
+FACE_VERSION = "3"     # the serialized FMU state's format (3: with the start time)
 MAX_STATE_BYTES = 64 << 20   # a serialized state larger than this is refused unread
 MAX_HEAD_BYTES = 1 << 20
+# s: the largest |time| a state may have (about 32 years); there a float64 time still
+# resolves 1.2e-7 s, far below a 1 ms communication step
+MAX_TIME = 1e9
 
 
 @dataclass(frozen=True)
 class FaceState:
     """A saved FMU state: treat as immutable (the host may keep several)."""
     owner: str            # class name and build settings: a state fits only its own build
+    start: float          # setupExperiment's start time
     time: float
     phase: str
     values: dict
@@ -135,7 +139,8 @@ def to_bytes(state: FaceState, encode_model) -> bytes:
         else:
             outs[k] = v
     model = b"" if state.model is None else encode_model(state.model)
-    head = {"format": FACE_VERSION, "owner": state.owner, "time": state.time,
+    head = {"format": FACE_VERSION, "owner": state.owner, "start": state.start,
+            "time": state.time,
             "phase": state.phase, "values": state.values, "outputs": outs,
             "model": None if state.model is None else [offset, len(model)]}
     h = json.dumps(head, sort_keys=True).encode()
@@ -200,5 +205,17 @@ def from_bytes(data: bytes, identity: str, decode_model) -> FaceState:
         model = decode_model(body[o:o + ln])
     elif end != len(body):
         raise ValueError("serialized state: bytes beyond its content")
-    return FaceState(owner, float(head["time"]), str(head["phase"]), values,
+    return FaceState(owner, head["start"], head["time"], str(head["phase"]), values,
                      outputs, model)
+
+
+def check_times(start, time) -> None:
+    """ValueError unless a state's start time and time are finite numbers, |t| <=
+    MAX_TIME, and start <= time (a state is never before its own start)."""
+    for name, t in (("start time", start), ("time", time)):
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) \
+                or abs(t) > MAX_TIME:
+            raise ValueError(f"state {name} = {t!r}: must be a finite number of at most "
+                             f"{MAX_TIME!r} s in magnitude")
+    if time < start:
+        raise ValueError(f"state time = {time!r}: before its start time {start!r}")

@@ -22,12 +22,12 @@ def variable_table() -> list:
         t, v = prof.SCENARIO[k - 1]
         rows.append(Var(f"profile.t[{k}]", "Real", "parameter", "fixed",
                         "Breakpoint time (non-decreasing; a repeated time is a jump)", "s", t,
-                        initial="exact"))
+                        *prof.T_RANGE, initial="exact"))
     for k in range(1, n + 1):
         t, v = prof.SCENARIO[k - 1]
         rows.append(Var(f"profile.v[{k}]", "Real", "parameter", "fixed",
-                        "Commanded speed at the breakpoint", "m/s", v, initial="exact",
-                        display_unit="mm/s"))
+                        "Commanded speed at the breakpoint", "m/s", v, *prof.V_RANGE,
+                        initial="exact", display_unit="mm/s"))
     rows.append(Var("v_command", "Real", "output", "continuous", "Commanded insertion speed "
                     "at the current time (linear between breakpoints)", "m/s",
                     initial="calculated", display_unit="mm/s"))

@@ -1,6 +1,7 @@
 """CatheterDrive: the PI design against the analytic closed loop, the exact
 hybrid step (friction modes, saturation), and the FMU (build, fmpy validate, the step
 response of the FMU alone in a child process)."""
+import dataclasses
 import math
 import sys
 import xml.etree.ElementTree as ET
@@ -207,6 +208,47 @@ def test_bad_input_and_step_leave_the_state():
             dp.step(d, s, *args)
 
 
+@pytest.mark.slow
+def test_every_parameter_at_its_declared_bounds_steps_finite_or_refuses():
+    """Issue 22 item 5: each parameter at its RANGES min and max (the others default),
+    full command and the largest load: every step's outputs are finite, or the step is
+    refused with a DriveError (chattering past MAX_EVENTS), never inf/NaN."""
+    seen = []
+    for name, fld in dp.NAMES.items():
+        for x in dp.RANGES[name]:
+            p = P.replace(**{fld: x})
+            p = p.replace(F_s=max(p.F_s, p.F_c)) if fld != "F_s" else p.replace(F_c=min(p.F_c, x))
+            d = dp.build(p)
+            s = dp.initial_state(d)
+            try:
+                for _ in range(2):
+                    s, out = dp.step(d, s, dp.RANGES["v_command"][1], dp.RANGES["F_load"][1], 1e-3)
+                    assert all(math.isfinite(v) for v in out.values()), (name, x, out)
+                seen.append("finite")
+            except dp.DriveError:
+                seen.append("refused")
+    assert len(seen) == 2 * len(dp.NAMES) and "finite" in seen
+
+
+@pytest.mark.slow   # the overflowing step bisects its mode events: about 1 s
+def test_out_of_range_inputs_and_non_finite_results_are_refused():
+    """F_load = 1e308 (motor.w was -inf with OK) is past the declared range; a state whose
+    next outputs overflow a double (a motor current of 1e308 A: the stage runs at inf) is
+    refused naming the output, and the state is not changed."""
+    d = dp.build(P)
+    s = dp.initial_state(d)
+    with pytest.raises(dp.DriveError) as e:
+        dp.step(d, s, 0.0, 1e308, 1e-3)
+    assert e.value.name == "F_load"
+    fast = dataclasses.replace(s, i=1e308)
+    with pytest.raises(dp.DriveError) as e, np.errstate(over="ignore", invalid="ignore"):
+        dp.step(d, fast, 0.0, 0.0, 1e-3)
+    assert not math.isfinite(e.value.value) and e.value.name in dp.outputs(d, s)
+    assert fast.i == 1e308 and "refused" in str(e.value)
+    with pytest.raises(dp.DriveError, match="drive.ratio"):
+        dp.build(P.replace(ratio=1e-300))      # was a raw ZeroDivisionError
+
+
 def test_profile_ramps_jumps_and_tolerates_float_times():
     pts = profile.SCENARIO
     profile.check(pts)
@@ -218,6 +260,9 @@ def test_profile_ramps_jumps_and_tolerates_float_times():
     assert profile.value(pts, -1.0) == 0.0 and profile.value(pts, 5.0) == 0.0
     with pytest.raises(dp.DriveError):
         profile.check([(0.0, 0.0), (-1.0, 0.0)])
+    for bad in ([(0.0, 0.0), (2e9, 0.0)], [(0.0, 1.5)]):   # past T_RANGE / V_RANGE
+        with pytest.raises(dp.DriveError, match="must be in"):
+            profile.check(bad)
 
 
 # ---- the FMU ---------------------------------------------------------------------------
@@ -246,6 +291,23 @@ def test_fmu_model_description_units_and_structure(drive_fmu):
     assert [int(u.get("index")) for u in outs] == idx
     assert all(u.get("dependencies") == "" for u in outs)
     assert root.find("ModelStructure/InitialUnknowns") is not None
+
+
+def test_fmus_declare_finite_ranges_the_physics_enforces(drive_fmu, profile_fmu):
+    """Every input and parameter of CatheterDrive and InsertionProfile declares a finite
+    min and max, and they are the ranges drive_physics checks (RANGES, T_RANGE, V_RANGE)."""
+    for fmu in (drive_fmu, profile_fmu):
+        with zipfile.ZipFile(fmu) as z:
+            root = ET.fromstring(z.read("modelDescription.xml"))
+        for sv in root.iter("ScalarVariable"):
+            if sv.get("causality") not in ("input", "parameter"):
+                continue
+            name, real = sv.get("name"), sv.find("Real")
+            lo, hi = float(real.get("min")), float(real.get("max"))
+            assert math.isfinite(lo) and math.isfinite(hi), name
+            want = (dp.RANGES.get(name) or (profile.T_RANGE if name.startswith("profile.t")
+                                            else profile.V_RANGE))
+            assert (lo, hi) == tuple(want), name
 
 
 def test_fmu_alone_tracks_a_step_with_the_designed_response(drive_fmu):

@@ -25,7 +25,7 @@ def unzip(dest):
         z.extractall(dest)
     return dest
 DIR = unzip(tempfile.mkdtemp(prefix="adv_"))
-lib = C.CDLL(os.path.join(DIR, "binaries", "linux64", "CatheterVessel.so"))
+lib = C.CDLL(os.path.join(DIR, "binaries", "linux64", md.coSimulation.modelIdentifier + ".so"))
 LOG = []
 LOGGER = C.CFUNCTYPE(None, C.c_void_p, C.c_char_p, C.c_int, C.c_char_p, C.c_char_p)
 @LOGGER
@@ -401,3 +401,335 @@ def test_python_discovery_in_a_bare_host(fmu, tmp_path):
         "CATHETER_FMU_PYTHON pointing at a Python of another minor version (NULL, message)": None,
         "CATHETER_FMU_PYTHON pointing at a Python without a shared libpython (NULL, message)": None,
         "CATHETER_FMU_PYTHON pointing at a Python with the requirements (runs)": OK})
+
+
+# ---- crafted FMU states, states around initialization and termination, build settings,
+# ranges (issue 22 items 5-8, 11, 12; docs/reliability.md "The face"). A crafted state is
+# a good serialized state with its JSON head (or its bytes) edited and the lengths
+# rewritten, so that only the edited field is wrong.
+CRAFT = r'''
+import struct
+def parse(b):
+    n = struct.unpack("<Q", b[8:16])[0]
+    return json.loads(b[16:16 + n]), bytearray(b[16 + n:])
+def pack(head, body):
+    h = json.dumps(head, sort_keys=True).encode()
+    return GOOD[:8] + struct.pack("<Q", len(h)) + h + bytes(body)
+def state_of(c):
+    st = C.c_void_p(); lib.fmi2GetFMUstate(c, C.byref(st))
+    n = C.c_size_t(); lib.fmi2SerializedFMUstateSize(c, st, C.byref(n))
+    buf = C.create_string_buffer(n.value); lib.fmi2SerializeFMUstate(c, st, buf, n.value)
+    lib.fmi2FreeFMUstate(c, C.byref(st))
+    return buf.raw
+def set_bytes(c, blob):
+    """(deserialize status, set status or None, the last error message)"""
+    out = C.c_void_p()
+    d = lib.fmi2DeSerializeFMUstate(c, blob, len(blob), C.byref(out))
+    if d != 0:
+        return d, None, last()
+    s = lib.fmi2SetFMUstate(c, out)
+    lib.fmi2FreeFMUstate(c, C.byref(out))
+    return d, s, last()
+'''
+
+
+def test_crafted_states_are_refused_whole(fmu):
+    """Items 6 and 7: each crafted state fails on one field; fmi2Error naming the field,
+    and the instance truly unchanged: time, inputs, outputs and the stepper's own inputs
+    (its next step is bitwise the one it would have taken)."""
+    r = child(fmu, CRAFT + r'''
+r = {}
+c = new(); init(c, [("vessel.K_v", 1e6)])
+for k in range(5):
+    lib.fmi2DoStep(c, k * 1e-3, 1e-3, 1)
+GOOD = state_of(c)
+names = ("tip.x", "tip.y", "v_proximal", "vessel.K_v", "joint.q[7]")
+before = get(c, *names)
+lib.fmi2DoStep(c, 5e-3, 1e-3, 1)
+after_step = get(c, *names)
+r["back"] = set_bytes(c, GOOD)[:2]    # at 5 ms again: the cases start from here
+def craft(edit):
+    h, b = parse(GOOD)
+    # every crafted state also carries a new time and new inputs: none may stick
+    h["time"] = 42.0
+    h["values"]["v_proximal"] = 0.0123
+    h["values"]["vessel.K_v"] = 7.0
+    edit(h, b)
+    return pack(h, b)
+def put(where, key, x):
+    return lambda h, b: h[where].__setitem__(key, x)
+def arr_q(fn):
+    def edit(h, b):
+        o, ln = h["outputs"]["joint.q"]["array"]
+        fn(h, b, o, ln)
+    return edit
+ITEM = {"<f8": 8, "<i8": 8, "<i4": 4, "|i1": 1, "|u1": 1, "|b1": 1}
+def model_q_one(h, b):
+    # the model state's own joint angles q: 1 element (its codec's head and bytes)
+    o, ln = h["model"]
+    blob = bytes(b[o:o + ln])
+    n = struct.unpack("<I", blob[:4])[0]
+    mh = json.loads(blob[4:4 + n])
+    pos, parts = 4 + n, []
+    for f in mh:
+        size = ITEM[f[1]] * math.prod(f[2])
+        raw = blob[pos:pos + size]
+        pos += size
+        if f[0] == "q":
+            f[2], raw = [1], raw[:8]
+        parts.append(raw)
+    mhb = json.dumps(mh).encode()
+    new = struct.pack("<I", len(mhb)) + mhb + b"".join(parts)
+    b[o:o + ln] = new
+    h["model"] = [o, len(new)]
+cases = {
+    "contact.count": put("outputs", "contact.count", 2 ** 40),
+    "tip.x": lambda h, b: h["outputs"].__setitem__("tip.x", {"array": h["outputs"]["joint.q"]["array"]}),
+    "friction.law": put("values", "friction.law", 1e300),
+    "time nan": lambda h, b: h.__setitem__("time", float("nan")),
+    "time inf": lambda h, b: h.__setitem__("time", float("inf")),
+    "time -5": lambda h, b: h.__setitem__("time", -5.0),
+    "time 1e308": lambda h, b: h.__setitem__("time", 1e308),
+    "tip.x nan": put("outputs", "tip.x", float("nan")),
+    "tip.x 1e300": put("outputs", "tip.x", 1e300),
+    "joint.q nan bytes": arr_q(lambda h, b, o, ln: b.__setitem__(slice(o, o + 8), struct.pack("<d", float("nan")))),
+    "joint.q 1 element": arr_q(lambda h, b, o, ln: h["outputs"]["joint.q"].__setitem__("array", [o, 8])),
+    "model q 1 element": model_q_one,
+    "v_proximal 1e10": put("values", "v_proximal", 1e10),
+}
+r["cases"] = {}
+for k, edit in cases.items():
+    st = set_bytes(c, craft(edit))
+    r["cases"][k] = [st[0], st[1], st[2]]
+    r.setdefault("unchanged", {})[k] = get(c, *names) == before
+r["time_status"] = (lambda t: (lib.fmi2GetRealStatus(c, 2, C.byref(t)), t.value))(C.c_double())
+r["step"] = lib.fmi2DoStep(c, 5e-3, 1e-3, 1)
+r["step_same"] = get(c, *names) == after_step
+r["good"] = set_bytes(c, GOOD)[:2]
+r["restored"] = get(c, *names) == before
+lib.fmi2FreeInstance(c)
+emit(r)
+''')
+    expect = {"contact.count": "contact.count", "tip.x": "tip.x", "friction.law": "friction.law",
+              "time nan": "time", "time inf": "time", "time -5": "time",
+              "time 1e308": "time", "tip.x nan": "tip.x", "tip.x 1e300": "tip.x",
+              "joint.q nan bytes": "joint.q", "joint.q 1 element": "joint.q",
+              "model q 1 element": "q", "v_proximal 1e10": "v_proximal"}
+    for k, field in expect.items():
+        deser, st, msg = r["cases"][k]
+        status = deser if st is None else st
+        assert status == ERROR, (k, r["cases"][k])
+        assert field in msg, (k, msg)
+        assert r["unchanged"][k], k
+    assert r["back"] == [OK, OK]
+    assert r["time_status"] == [OK, pytest.approx(5e-3)]
+    assert r["step"] == OK and r["step_same"]       # the stepper kept its own inputs
+    assert r["good"] == [OK, OK] and r["restored"]
+    record("adversarial:crafted FMU states", {
+        f"setFMUstate of a state with a bad {k} (+ time 42 s, v_proximal, K_v)":
+        (v[0] if v[1] is None else v[1]) for k, v in r["cases"].items()} | {
+        "doStep after them (bitwise the step before them)": r["step"]})
+
+
+def test_states_around_initialization_and_termination(fmu):
+    """Item 8: a running state set after a reset (Instantiated) is the initial state:
+    setup/enter/exit keep it (setupExperiment's other start time is not applied, with a
+    warning) and doStep goes on from it, bitwise as the run it came from. After
+    fmi2Terminate, setFMUstate is refused (fmi2Error) and the instance stays terminated."""
+    r = child(fmu, CRAFT + r'''
+r = {}
+c = new(); init(c, [("v_proximal", 2e-3)])
+for k in range(10):
+    lib.fmi2DoStep(c, k * 1e-3, 1e-3, 1)
+GOOD = state_of(c)
+names = ("tip.x", "tip.y", "joint.q[7]", "v_proximal")
+at_10 = get(c, *names)
+lib.fmi2DoStep(c, 10e-3, 1e-3, 1)
+at_11 = get(c, *names)
+r["reset"] = lib.fmi2Reset(c)
+r["set_instantiated"] = set_bytes(c, GOOD)[:2]
+r["setup"] = lib.fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0)
+r["setup_warning"] = [s for s, m in LOG if "startTime not applied" in m]
+r["enter"] = lib.fmi2EnterInitializationMode(c)
+r["exit"] = lib.fmi2ExitInitializationMode(c)
+r["kept"] = get(c, *names) == at_10
+t = C.c_double(); r["time"] = (lib.fmi2GetRealStatus(c, 2, C.byref(t)), t.value)
+r["step"] = lib.fmi2DoStep(c, 10e-3, 1e-3, 1)
+r["continues"] = get(c, *names) == at_11
+r["terminate"] = lib.fmi2Terminate(c)
+r["set_terminated"] = set_bytes(c, GOOD)
+r["step_terminated"] = lib.fmi2DoStep(c, 11e-3, 1e-3, 1)
+r["still_terminated"] = get(c, *names) == at_11
+r["reset_again"] = lib.fmi2Reset(c)
+r["set_after_reset"] = set_bytes(c, GOOD)[:2]
+lib.fmi2FreeInstance(c)
+emit(r)
+''')
+    assert r["reset"] == OK and r["set_instantiated"] == [OK, OK]
+    assert r["setup"] == OK and r["setup_warning"] == [WARNING]
+    assert r["enter"] == OK and r["exit"] == OK and r["kept"]
+    assert r["time"] == [OK, pytest.approx(10e-3)]
+    assert r["step"] == OK and r["continues"]
+    assert r["terminate"] == OK
+    assert r["set_terminated"][1] == ERROR and "terminated" in r["set_terminated"][2]
+    assert r["step_terminated"] == ERROR and r["still_terminated"]
+    assert r["reset_again"] == OK and r["set_after_reset"] == [OK, OK]
+    record("adversarial:FMU state and the state machine", {
+        "reset, setFMUstate(t = 10 ms), setup/enter/exit: the state kept": r["exit"],
+        "setupExperiment(startTime = 0) over it (warning logged)": r["setup"],
+        "doStep from it (bitwise the original run)": r["step"],
+        "setFMUstate after fmi2Terminate": r["set_terminated"][1],
+        "doStep after that (still terminated)": r["step_terminated"]})
+
+
+@pytest.mark.xfail(strict=True, reason="the C layer keeps an instance Instantiated after "
+                   "fmi2SetFMUstate; fmpy steps right after it (clayer's state table)")
+def test_fmpy_simulate_from_a_state(fmu):
+    """fmpy's simulate_fmu(fmu_state=...): instantiate, setFMUstate, doStep with no
+    initialization calls; the run goes on from the state as the original did."""
+    r = run_py(f"""
+import fmpy
+from fmpy import read_model_description, extract, instantiate_fmu
+from fmu_util import emit
+FMU = {str(fmu)!r}
+md = read_model_description(FMU)
+d = extract(FMU)
+f = instantiate_fmu(d, md)
+vr = {{v.name: v.valueReference for v in md.modelVariables}}
+f.setupExperiment(startTime=0.0); f.enterInitializationMode(); f.exitInitializationMode()
+for k in range(10):
+    f.doStep(k * 1e-3, 1e-3)
+blob = f.serializeFMUState(f.getFMUState())
+f.doStep(10e-3, 1e-3)
+want = f.getReal([vr["tip.x"]])[0]
+f.terminate(); f.freeInstance()
+res = fmpy.simulate_fmu(FMU, start_time=10e-3, stop_time=11e-3, output_interval=1e-3,
+                        fmu_state=blob, output=["tip.x"])
+emit([want, float(res["tip.x"][-1])])
+""")
+    assert r[0] == r[1]
+
+
+def test_build_settings_missing_or_of_another_build(fmu):
+    """Item 11 (the face's side): an instance or a reset whose resources folder has lost
+    its build settings, or holds settings that make another variable table than the
+    modelDescription beside it, is refused (NULL / fmi2Error) with a message naming the
+    folder; a refused reset leaves the old instance running."""
+    r = child(fmu, r'''
+r = {}
+cfg = os.path.join(DIR, "resources", "catheter_vessel_build.json")
+c = new(); init(c)
+r["step"] = lib.fmi2DoStep(c, 0.0, 1e-3, 1)
+os.rename(cfg, cfg + ".gone")
+r["reset_missing"] = lib.fmi2Reset(c)
+r["msg_missing"] = last()
+r["new_missing"] = new(b"m") is None
+r["step_old"] = lib.fmi2DoStep(c, 1e-3, 1e-3, 1)
+with open(cfg, "w") as f:
+    json.dump({"n_links": 5}, f)
+r["reset_other"] = lib.fmi2Reset(c)
+r["msg_other"] = last()
+r["new_other"] = new(b"o") is None
+os.replace(cfg + ".gone", cfg)
+r["reset_back"] = lib.fmi2Reset(c)
+r["init_back"] = init(c)
+lib.fmi2FreeInstance(c)
+emit(r)
+''')
+    res = "resources"
+    assert r["step"] == OK
+    assert r["reset_missing"] == ERROR and res in r["msg_missing"] \
+        and "catheter_vessel_build.json" in r["msg_missing"], r["msg_missing"]
+    assert r["new_missing"] and r["step_old"] == OK
+    assert r["reset_other"] == ERROR and "modelDescription.xml" in r["msg_other"] \
+        and "another build" in r["msg_other"], r["msg_other"]
+    assert r["new_other"]
+    assert r["reset_back"] == OK and r["init_back"] == [OK] * 3
+    record("adversarial:build settings", {
+        "fmi2Reset after the build settings are gone": r["reset_missing"],
+        "doStep of the old instance after that refused reset": r["step_old"],
+        "fmi2Reset with the settings of another build (5 links, a 20-link table)":
+        r["reset_other"]})
+
+
+def test_declared_ranges_are_the_accepted_ones(fmu):
+    """Item 12 and issue 24 item 4: a declared bound is the last accepted value and the
+    value past it is refused naming the variable (vessel.alpha at the largest double
+    below pi/2 and at pi/2; link length at its 1e-6 m minimum and below; v_proximal at
+    its 0.1 m/s bound and past it)."""
+    r = child(fmu, r'''
+r = {}
+decl = {v.name: (v.min, v.max) for v in md.modelVariables if v.type == "Real"}
+r["alpha"] = decl["vessel.alpha"]
+r["link"] = decl["catheter.link_length"]
+r["v"] = decl["v_proximal"]
+def exit_with(name, x):
+    c = new()
+    st = init(c, [(name, x)])[-1]
+    msg = last()
+    lib.fmi2FreeInstance(c)
+    return st, msg
+a_max = float(decl["vessel.alpha"][1])
+r["alpha_max"] = exit_with("vessel.alpha", a_max)[0]
+r["alpha_pi2"] = exit_with("vessel.alpha", math.pi / 2)
+r["link_min"] = exit_with("catheter.link_length", float(decl["catheter.link_length"][0]))[0]
+r["link_below"] = exit_with("catheter.link_length", 0.9e-6)
+c = new(); init(c)
+set_(c, "v_proximal", 0.1)
+r["v_max"] = lib.fmi2DoStep(c, 0.0, 1e-3, 1)
+set_(c, "v_proximal", 0.1000001)
+r["v_over"] = (lib.fmi2DoStep(c, 1e-3, 1e-3, 1), last())
+lib.fmi2FreeInstance(c)
+emit(r)
+''')
+    assert float(r["alpha"][1]) == math.nextafter(math.pi / 2, 0) == -float(r["alpha"][0])
+    assert float(r["link"][0]) == 1e-6 and [float(x) for x in r["v"]] == [-0.1, 0.1]
+    assert r["alpha_max"] == OK
+    assert r["alpha_pi2"][0] == ERROR and "vessel.alpha" in r["alpha_pi2"][1]
+    assert r["link_min"] == OK
+    assert r["link_below"][0] == ERROR and "catheter.link_length" in r["link_below"][1]
+    assert r["v_max"] == OK
+    assert r["v_over"][0] == DISCARD and "v_proximal" in r["v_over"][1]
+    record("adversarial:declared ranges", {
+        "vessel.alpha = its declared max (the double below pi/2)": r["alpha_max"],
+        "vessel.alpha = pi/2": r["alpha_pi2"][0],
+        "catheter.link_length = its declared min 1e-6 m": r["link_min"],
+        "catheter.link_length = 0.9e-6 m": r["link_below"][0],
+        "v_proximal = 0.1 m/s (its max)": r["v_max"],
+        "v_proximal = 0.1000001 m/s": r["v_over"][0]})
+
+
+def test_drive_refuses_out_of_range_and_non_finite(drive_fmu):
+    """Item 5 and 12 on CatheterDrive: F_load = 1e308 is past its declared max: doStep
+    Discard naming F_load, the outputs finite; the drive at its extreme load steps with
+    finite outputs; drive.ratio = 1e-300 and motor.R = 0 are refused at
+    exitInitializationMode by their declared minimum (no ZeroDivisionError text)."""
+    r = child(drive_fmu, r'''
+r = {}
+c = new(); init(c)
+r["set"] = set_(c, "F_load", 1e308)
+r["step"] = (lib.fmi2DoStep(c, 0.0, 1e-3, 1), last())
+r["w"] = get(c, "motor.w", "v_stage")[1]
+set_(c, "F_load", 1e3)
+r["step_max"] = [lib.fmi2DoStep(c, k * 1e-3, 1e-3, 1) for k in range(50)]
+r["w_max"] = get(c, "motor.w", "v_stage", "F_motor")[1]
+lib.fmi2FreeInstance(c)
+for name, x in (("drive.ratio", 1e-300), ("motor.R", 0.0), ("motor.L", -1.0), ("stage.mass", 0.0)):
+    c = new(b"p")
+    r[name] = (init(c, [(name, x)])[-1], last())
+    lib.fmi2FreeInstance(c)
+emit(r)
+''')
+    assert r["set"] == OK
+    assert r["step"][0] == DISCARD and "F_load" in r["step"][1], r["step"]
+    assert all(math.isfinite(x) for x in r["w"])
+    assert r["step_max"] == [OK] * 50 and all(math.isfinite(x) for x in r["w_max"])
+    for name in ("drive.ratio", "motor.R", "motor.L", "stage.mass"):
+        st, msg = r[name]
+        assert st == ERROR and name in msg and "below its min" in msg, (name, msg)
+        assert "ZeroDivision" not in msg
+    record("adversarial:CatheterDrive ranges", {
+        "doStep with F_load = 1e308": r["step"][0],
+        "50 steps at F_load = 1e3 N (its max): finite outputs": r["step_max"][-1],
+        **{f"exitInitializationMode with {n} = {x}": r[n][0] for n, x in (
+            ("drive.ratio", "1e-300"), ("motor.R", "0"), ("motor.L", "-1"), ("stage.mass", "0"))}})

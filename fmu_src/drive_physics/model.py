@@ -201,7 +201,12 @@ def step(drive: Drive, state: State, v_command: float, F_load: float, dt: float)
     new = State(state.t + dt, float(s[_I]), float(s[_V]), float(s[_X]), float(s[_Z]),
                 int(m[0]), r, float(F_load), drive.K * float(s[_Q]) / dt, acc[0] / dt,
                 int(acc[1]))
-    return new, outputs(drive, new)
+    out = outputs(drive, new)
+    for name, x in out.items():   # never a non-finite result: refused, the state kept
+        if not math.isfinite(x):
+            raise DriveError(name, x, f"not finite after a step of {dt!r} s (v_command = "
+                             f"{v_command!r}, F_load = {F_load!r}): the step is refused")
+    return new, out
 
 
 def outputs(drive: Drive, s: State) -> dict:

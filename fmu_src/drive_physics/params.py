@@ -105,21 +105,44 @@ def _finite(name, v):
         raise DriveError(name, v, "must be a finite number")
 
 
+# FMI name -> (min, max), inclusive: what the drive accepts (check_params, check_inputs)
+# and what the FMU declares. Finite everywhere; a minimum > 0 where 0 has no meaning
+# (R, L, k_t, ratio, mass, U_max, v_max divide or scale the dynamics). Wide enough for
+# any catheter robot's stage (the defaults sit 2-4 decades inside), narrow enough that
+# every step stays finite: F_load up to 5x the default stall force, speeds to 1 m/s.
+RANGES = {
+    "v_command": (-1.0, 1.0),           # m/s, clamped to +-drive.v_max
+    "F_load": (-1e3, 1e3),              # N
+    "motor.R": (1e-3, 1e3),             # Ohm
+    "motor.L": (1e-7, 1.0),             # H
+    "motor.k_t": (1e-4, 10.0),          # N.m/A
+    "motor.J": (0.0, 1e-2),             # kg.m2
+    "drive.ratio": (1e-6, 0.1),         # m/rad: a 6 um-lead screw to a 10 cm roller
+    "stage.mass": (1e-3, 100.0),        # kg
+    "stage.b": (0.0, 1e4),              # N.s/m
+    "stage.F_c": (0.0, 1e3),            # N
+    "stage.F_s": (0.0, 1e3),            # N
+    "supply.U_max": (1e-3, 1e3),        # V
+    "drive.v_max": (1e-6, 1.0),         # m/s
+    "controller.Kp": (0.0, 1e6),        # V.s/m (designed default 127)
+    "controller.Ki": (0.0, 1e9),        # V/m (designed default 3.1e4)
+}
+
+
+def _in_range(name, v):
+    _finite(name, v)
+    lo, hi = RANGES[name]
+    if not lo <= v <= hi:
+        raise DriveError(name, v, f"must be in [{lo!r}, {hi!r}]")
+
+
 def check_params(p: Params) -> None:
-    """Raise DriveError for a parameter outside its physical range."""
-    fmi = {f: n for n, f in NAMES.items()}
+    """Raise DriveError for a parameter outside its range (RANGES)."""
     for name, fld in NAMES.items():
         v = getattr(p, fld)
         if fld in ("Kp", "Ki") and isinstance(v, float) and math.isnan(v):
             continue  # resolved by design_pi
-        _finite(name, v)
-    for fld in ("R", "L", "k_t", "ratio", "mass", "U_max", "v_max"):
-        if getattr(p, fld) <= 0:
-            raise DriveError(fmi[fld], getattr(p, fld), "must be > 0")
-    for fld in ("J", "b", "F_c", "Kp", "Ki"):
-        v = getattr(p, fld)
-        if not math.isnan(v) and v < 0:
-            raise DriveError(fmi[fld], v, "must be >= 0")
+        _in_range(name, v)
     if p.F_s < p.F_c:
         raise DriveError("stage.F_s", p.F_s, f"must be >= stage.F_c = {p.F_c!r}")
     _finite("max_substep", p.max_substep)
@@ -129,5 +152,5 @@ def check_params(p: Params) -> None:
 
 
 def check_inputs(v_command, F_load) -> None:
-    _finite("v_command", v_command)
-    _finite("F_load", F_load)
+    _in_range("v_command", v_command)
+    _in_range("F_load", F_load)

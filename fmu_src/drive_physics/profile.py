@@ -9,9 +9,13 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 
-from .params import DriveError
+from .params import RANGES, DriveError
 
 N_POINTS = 8
+# what a breakpoint may be (inclusive; check enforces, the FMU declares): times within
+# +-1e9 s (about 32 years), speeds those CatheterDrive's v_command accepts
+T_RANGE = (-1e9, 1e9)      # s
+V_RANGE = RANGES["v_command"]   # m/s
 
 # The cosim scenario (issue 7): ramp to 1 mm/s, hold, stop (a command step), standstill,
 # ramp to -1 mm/s (retraction), hold, stop.
@@ -26,9 +30,11 @@ def check(points) -> None:
         raise DriveError("profile.t", (), "needs at least one breakpoint")
     prev = -math.inf
     for k, (t, v) in enumerate(points, start=1):
-        for name, x in ((f"profile.t[{k}]", t), (f"profile.v[{k}]", v)):
+        for name, x, (lo, hi) in ((f"profile.t[{k}]", t, T_RANGE), (f"profile.v[{k}]", v, V_RANGE)):
             if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
                 raise DriveError(name, x, "must be a finite number")
+            if not lo <= x <= hi:
+                raise DriveError(name, x, f"must be in [{lo!r}, {hi!r}]")
         if t < prev:
             raise DriveError(f"profile.t[{k}]", t, f"must be >= profile.t[{k - 1}] = {prev!r}")
         prev = t
