@@ -5,6 +5,7 @@
     python build_fmu.py --vessel models/vessels/tortuous.csv   # polyline vessel
     python build_fmu.py --doc              # build, then regenerate the variables table
                                            # in docs/using_fmu.md from its modelDescription
+    python build_fmu.py --dim 3 [--doc]    # -> build/CatheterVessel3D.fmu (3D, torsion)
 
 `build()` is generic: a slave script, the project files it imports and the build
 settings; another FMU of this repo (e.g. CatheterDrive) adds a `Target` to TARGETS and a
@@ -33,6 +34,8 @@ BINARY_SRC = FMU_SRC / "binary"
 DOC = ROOT / "docs" / "using_fmu.md"
 DOC_BEGIN = "<!-- BEGIN GENERATED: variables (python build_fmu.py --doc) -->"
 DOC_END = "<!-- END GENERATED: variables -->"
+DOC3D_BEGIN = "<!-- BEGIN GENERATED: variables3d (python build_fmu.py --dim 3 --doc) -->"
+DOC3D_END = "<!-- END GENERATED: variables3d -->"
 # the generic FMI face every slave imports; its build-time part, fmi_build.py (the
 # modelDescription's finishing, the docs table), is imported here and not shipped
 FACE = [FMU_SRC / "fmi_face.py", FMU_SRC / "fmi_variables.py", FMU_SRC / "fmi_state.py",
@@ -65,6 +68,14 @@ TARGETS = {
                       "CATHETER_VESSEL_KERNEL=numpy, or a model the kernel does not implement)"],
         default_out=ROOT / "build" / "CatheterVessel.fmu",
         numba_cache=True,
+    ),
+    "CatheterVessel3D": Target(  # issue 21: the 3D rod (python build_fmu.py --dim 3)
+        script=FMU_SRC / "catheter_vessel3d_fmu.py",
+        # the planar slave: its variable table is the 3D table's first part
+        project_files=[FMU_SRC / "catheter_physics", FMU_SRC / "catheter_vessel_fmu.py", *FACE],
+        config_file="catheter_vessel3d_build.json",
+        requirements=["numpy", "numba"],
+        default_out=ROOT / "build" / "CatheterVessel3D.fmu",
     ),
     "CatheterDrive": Target(  # issue 7: the insertion stage (python build_fmu.py --drive)
         script=FMU_SRC / "catheter_drive_fmu.py",
@@ -338,13 +349,14 @@ def variables_markdown(fmu) -> str:
     return fmi_build.variables_markdown(model_description(fmu))
 
 
-def update_doc(fmu, doc: Path = DOC) -> bool:
-    """Replace the generated block of `doc` by the table of `fmu`. True if it changed."""
+def update_doc(fmu, doc: Path = DOC, begin=DOC_BEGIN, end=DOC_END) -> bool:
+    """Replace the generated block of `doc` (between `begin` and `end`) by the table of
+    `fmu`. True if it changed."""
     text = doc.read_text()
-    if DOC_BEGIN not in text or DOC_END not in text:
-        raise SystemExit(f"{doc}: markers {DOC_BEGIN!r} ... {DOC_END!r} not found")
-    block = f"{DOC_BEGIN}\n{variables_markdown(fmu)}{DOC_END}"
-    new = re.sub(re.escape(DOC_BEGIN) + r".*?" + re.escape(DOC_END), lambda m: block, text,
+    if begin not in text or end not in text:
+        raise SystemExit(f"{doc}: markers {begin!r} ... {end!r} not found")
+    block = f"{begin}\n{variables_markdown(fmu)}{end}"
+    new = re.sub(re.escape(begin) + r".*?" + re.escape(end), lambda m: block, text,
                  flags=re.S)
     if new != text:
         doc.write_text(new)
@@ -367,7 +379,18 @@ def main(argv=None):
                     help="build the CatheterDrive FMU instead (build/CatheterDrive.fmu)")
     ap.add_argument("--profile", action="store_true",
                     help="build the InsertionProfile FMU instead (build/InsertionProfile.fmu)")
+    ap.add_argument("--dim", type=int, choices=(2, 3), default=2,
+                    help="3: the 3D catheter with torsion, free rod (build/CatheterVessel3D.fmu)")
     a = ap.parse_args(argv)
+    if a.dim == 3:
+        if a.vessel is not None or a.links < 1:
+            raise SystemExit("--dim 3: no --vessel (no wall contact in 3D yet); --links >= 1")
+        fmu = build_target("CatheterVessel3D", a.out, {"n_links": a.links})
+        print(f"wrote {fmu}")
+        if a.doc:
+            changed = update_doc(fmu, begin=DOC3D_BEGIN, end=DOC3D_END)
+            print(f"{'updated' if changed else 'unchanged'}: {DOC}")
+        return 0
     if a.drive or a.profile:
         fmu = build_target("CatheterDrive" if a.drive else "InsertionProfile", a.out)
         print(f"wrote {fmu}")
