@@ -221,16 +221,6 @@ class CatheterVessel3D(FmiFace):
         self.rod = rod
 
     def check_state_outputs(self, outputs):
-        """A state's pose outputs must be those of its model state (1e-9 relative, 1e-12
-        absolute): a crafted tip.x is refused, not read with OK."""
-        pose = spatial.outputs(self.rod)
-        for name in (n for n in self.POSE if n in outputs):
-            saved = np.atleast_1d(np.asarray(outputs[name], float))
-            want = np.atleast_1d(np.asarray(pose[name], float))
-            off = ~(np.abs(saved - want) <= 1e-12 + 1e-9 * np.abs(want))
-            if off.any():
-                i = int(np.argmax(off))
-                at = name if saved.size == 1 else f"{name}[{i + 1}]"
-                raise ValueError(f"state output {at} = {float(saved[i])!r}: its model state "
-                                 f"gives {float(want[i])!r} (the link orientations and base "
-                                 f"of the state)")
+        """A state's pose outputs must be those of its model state (check_pose)."""
+        _face.check_pose(outputs, spatial.outputs(self.rod), self.POSE,
+                         "the link orientations and base of the state")

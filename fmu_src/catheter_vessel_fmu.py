@@ -327,18 +327,8 @@ class CatheterVessel(FmiFace):
     POSE = ("tip.x", "tip.y", "tip.angle", "proximal.x", "joint.q")
 
     def check_state_outputs(self, outputs):
-        """A state's pose outputs must be those of its model state (1e-9 relative,
-        1e-12 absolute): a crafted tip.x is refused, not read with OK."""
+        """A state's pose outputs must be those of its model state (check_pose)."""
         if not outputs:
             return
         pose = cp.outputs(self.model, self.stepper.state(), self._inputs())
-        for name in (n for n in self.POSE if n in outputs):
-            saved = np.atleast_1d(np.asarray(outputs[name], float))
-            want = np.atleast_1d(np.asarray(pose[name], float))
-            off = ~(np.abs(saved - want) <= 1e-12 + 1e-9 * np.abs(want))
-            if off.any():
-                i = int(np.argmax(off))
-                at = name if saved.size == 1 else f"{name}[{i + 1}]"
-                raise ValueError(f"state output {at} = {float(saved[i])!r}: its model state "
-                                 f"gives {float(want[i])!r} (the joint angles and base of the "
-                                 f"state)")
+        _face.check_pose(outputs, pose, self.POSE, "the joint angles and base of the state")

@@ -79,7 +79,7 @@ from typing import Optional
 
 import fmi_state
 import numpy as np
-from fmi_state import BadState, FaceState, check_layout, decode_dataclass, encode_dataclass  # noqa: F401
+from fmi_state import BadState, FaceState, check_layout, check_pose, decode_dataclass, encode_dataclass  # noqa: F401
 from fmi_variables import UNITS, Unit, Var, check_table  # noqa: F401  (the slaves' names)
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability

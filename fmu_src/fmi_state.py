@@ -121,6 +121,21 @@ def check_layout(state, like) -> None:
                              f"instance needs {type(b).__name__}")
 
 
+def check_pose(saved: dict, pose: dict, names, of: str) -> None:
+    """ValueError naming the first output of `names` in `saved` (a state's outputs) that
+    is not `pose`'s, what its model state gives (1e-9 relative, 1e-12 absolute): a crafted
+    tip.x is refused, not read with OK. `of`: what the model state's pose is made of."""
+    for name in (n for n in names if n in saved):
+        got = np.atleast_1d(np.asarray(saved[name], float))
+        want = np.atleast_1d(np.asarray(pose[name], float))
+        off = ~(np.abs(got - want) <= 1e-12 + 1e-9 * np.abs(want))
+        if off.any():
+            i = int(np.argmax(off))
+            at = name if got.size == 1 else f"{name}[{i + 1}]"
+            raise ValueError(f"state output {at} = {float(got[i])!r}: its model state "
+                             f"gives {float(want[i])!r} ({of})")
+
+
 # ---- the serialized FMU state ---------------------------------------------------------
 def to_bytes(state: FaceState, encode_model) -> bytes:
     """`state` serialized: magic and format, a JSON head (owner, time, phase, values,

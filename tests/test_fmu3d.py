@@ -160,6 +160,49 @@ def test_the_3d_slave_declares_no_native_step(tmp_path):
         assert ("Native" in s._fmi_buffers()) == (cls is cvf.CatheterVessel)
 
 
+def test_a_crafted_state_is_refused_and_the_instance_kept(tmp_path):
+    """In-process: a state whose tip.roll output or link quaternion its model state
+    contradicts is refused (setFMUstate: error), the instance unchanged."""
+    import dataclasses
+    res = tmp_path / "res"
+    res.mkdir()
+    (res / cv3.CatheterVessel3D.CONFIG_FILE).write_text(json.dumps({"n_links": 4}))
+    s = cv3.CatheterVessel3D(instance_name="t", resources=str(res))
+    vr = {v.name: k for k, v in s.vars.items()}
+    s.setup_experiment(0.0)
+    s.enter_initialization_mode()
+    s.set_real([vr["omega_proximal"], vr["tip.M_ext[1]"]], [2.0, 1e-6])
+    assert s.exit_initialization_mode() and s.do_step(0.0, 1e-3)
+    good = s._get_fmu_state()
+    before = s.get_real(sorted(vr.values()))
+    crafted = dataclasses.replace(good, outputs={**good.outputs, "tip.roll": 1.0})
+    rod = good.model.rod.copy()
+    rod[3] *= 1.01                                         # link 1's w: |q| != 1
+    unnormed = dataclasses.replace(good, model=cv3.RodState(rod))
+    errors = []
+    s.log_msg = lambda status, msg: errors.append(msg)
+    assert s._set_fmu_state(crafted) is False and "state output tip.roll" in errors[-1]
+    assert s._set_fmu_state(unnormed) is False and "quaternion of link 1" in errors[-1]
+    assert s.get_real(sorted(vr.values())) == before
+    assert s._set_fmu_state(good) == "stepping"
+
+
+def test_a_wall_is_refused_by_name(tmp_path):
+    """No wall contact in 3D yet: vessel.K_v > 0 is refused at initialization, naming it
+    (and the contact outputs are then never a silent 0 of a wall that is there)."""
+    res = tmp_path / "res"
+    res.mkdir()
+    (res / cv3.CatheterVessel3D.CONFIG_FILE).write_text(json.dumps({"n_links": 4}))
+    s = cv3.CatheterVessel3D(instance_name="t", resources=str(res))
+    errors = []
+    s.log_msg = lambda status, msg: errors.append(msg)
+    s.setup_experiment(0.0)
+    s.enter_initialization_mode()
+    s.set_real([next(k for k, v in s.vars.items() if v.name == "vessel.K_v")], [1e6])
+    assert s.exit_initialization_mode() is False
+    assert "vessel.K_v = 1000000.0: above its max 0.0" in errors[-1], errors
+
+
 def test_torsion_tip_moment_rolls_the_tip_by_M_L_over_GJ(runs):
     t0, t1 = runs["torsion"]
     roll = t1["tip.roll"] - t1["proximal.roll"]
