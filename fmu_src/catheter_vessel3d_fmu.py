@@ -198,7 +198,7 @@ class CatheterVessel3D(FmiFace):
         return self._rod_outputs()
 
     def values_set(self, names):
-        self.rod.set_inputs(self._inputs())   # fixed parameters cannot change here
+        self.rod.set_inputs(self._inputs())   # only inputs: a fixed parameter set while stepping is refused
 
     def step_model(self, t, dt):
         self.rod.step(dt)   # in place; raises with the state unchanged
