@@ -128,7 +128,8 @@ def main(argv=None) -> int:
         "rounds. planar: CatheterVessel as shipped (native kernel step) in a straight 10 mm "
         "vessel it never touches; 3D: CatheterVessel3D (Python step path, numba-compiled "
         "stages); spin + load: omega_proximal = 1 rad/s, tip.F_ext = (0, 1e-4, 1e-4) N.", "",
-        "| n | row | CPU µs/step min / med | wall µs/step min / med | x real time (min CPU / min wall) | / planar (CPU min) |",
+        "| n | row | CPU µs/step min / med | wall µs/step min / med "
+        "| x real time (min CPU / min wall) | / planar (CPU min) |",
         "|---|---|---|---|---|---|",
     ]
     for n in NS:

@@ -24,7 +24,6 @@ import catheter_vessel_fmu as planar
 import fmi_bootstrap
 import numpy as np
 from catheter_physics import spatial
-from pythonfmu.default_experiment import DefaultExperiment
 
 _face = globals().get("_face") or fmi_bootstrap.load_face(__file__)   # fmi_bootstrap.py
 FmiFace, Var = _face.FmiFace, _face.Var
@@ -154,11 +153,11 @@ class CatheterVessel3D(FmiFace):
     description = ("3D catheter with torsion: chain of rigid links with one orientation "
                    "each, bending about two axes and twisting, driven by insertion and "
                    "spin at the base, dead tip load; free rod (no wall contact yet)")
-    author = "CatheterVessel team"
-    version = "0.1.0"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.4, step_size=1e-3)
+    # the planar FMU's author, version, experiment (0-0.4 s, 1 ms) and default build
+    author, version = planar.CatheterVessel.author, planar.CatheterVessel.version
+    default_experiment = planar.CatheterVessel.default_experiment
+    DEFAULT_CONFIG = planar.CatheterVessel.DEFAULT_CONFIG
     CONFIG_FILE = "catheter_vessel3d_build.json"
-    DEFAULT_CONFIG = {"n_links": 20}
     STATE_TYPE = RodState
     UNITS = {"1/m": _face.Unit({"m": -1}), "J": _face.Unit({"kg": 1, "m": 2, "s": -2})}
     # the outputs a model state determines alone (its pose), checked when a state is set
