@@ -119,7 +119,10 @@ def main(argv=None) -> int:
         "Load average (1, 5, 15 min): " + ", ".join(f"{x:.1f}" for x in load0) + " at the start, "
         + ", ".join(f"{x:.1f}" for x in load1) + " at the end: the machine is shared with other "
         "sessions, so absolute times are inflated and noisy; the rows are measured side by "
-        "side (child processes alternated per round).", "",
+        "side (child processes alternated per round). The CPU time is the cost of a step; "
+        "the wall time adds the waits for a core under this load (a longer timed window is "
+        "preempted more often), so the real-time factors by CPU are the ones of an unloaded "
+        "machine.", "",
         f"`python benchmarks/fmu3d_speed.py --rounds {a.rounds}`: setReal(v_proximal) + doStep(1 ms) "
         "+ getReal(tip.x, tip.y, proximal.F_x), default parameters, insertion at 1 mm/s, no "
         f"wall; {WARMUP} steps untimed from a fresh instance, then "
