@@ -2,7 +2,8 @@
 
 Thin: the variable table (the one place that defines the interface), the mapping of FMI
 values to catheter_physics.Params/Inputs, and the state's layout check. Everything generic
-(units, modelDescription, error handling, FMU state and its codec) is in fmi_face.py; all physics is in
+(units, modelDescription, error handling, FMU state and its codec) is in fmi_face.py and the
+modules it imports (fmi_variables, fmi_state; fmi_build at build time); all physics is in
 catheter_physics. Built by `python build_fmu.py` (which writes the build settings,
 n_links, to resources/catheter_vessel_build.json; read per instance).
 `python build_fmu.py --vessel models/vessels/NAME.csv` builds it with a polyline vessel
@@ -22,7 +23,14 @@ _face = globals().get("_face") or fmi_bootstrap.load_face(__file__)   # fmi_boot
 FmiFace, Var = _face.FmiFace, _face.Var
 
 _P, _I = cp.Params(), cp.Inputs()
-_PI2 = math.pi / 2
+# |vessel.alpha| < pi/2 (catheter_physics.check_params): the largest double below it
+_ALPHA_MAX = math.nextafter(math.pi / 2, 0.0)
+# m/s: |v_proximal|. The quasi-static contact model holds at the paper's mm/s to a robot's
+# cm/s (docs/model.md §7); at 0.1 m/s the base moves one default link length (0.1 mm)
+# per 1 ms communication step
+V_PROXIMAL_MAX = 0.1
+# the geometric parameters' ranges are the physics' (catheter_physics.params.RANGES)
+_RANGES = {fmi: {"min": lo, "max": hi} for fmi, lo, hi in cp.params.RANGES.values()}
 
 
 def variable_table(n: int, vessel: str = None, radius_table: bool = False) -> list:
@@ -33,8 +41,9 @@ def variable_table(n: int, vessel: str = None, radius_table: bool = False) -> li
     R, I, O = "Real", "Integer", "parameter"
     rows = [
         # inputs: held over a communication step, may change at every communication point
-        Var("v_proximal", R, "input", "continuous", "Proximal insertion speed dx_b/dt",
-            "m/s", _I.v_proximal, display_unit="mm/s"),
+        Var("v_proximal", R, "input", "continuous", "Proximal insertion speed dx_b/dt "
+            "(|v_proximal| <= 0.1 m/s: the quasi-static contact model's range, mm/s to cm/s)",
+            "m/s", _I.v_proximal, -V_PROXIMAL_MAX, V_PROXIMAL_MAX, display_unit="mm/s"),
         Var("vessel.K_v", R, "input", "continuous",
             "Wall stiffness of the normal contact law f_n = K_v delta^1.5 (Eq. 10)",
             "N/m1.5", _I.K_v, min=0.0, display_unit="N/mm1.5"),
@@ -51,19 +60,19 @@ def variable_table(n: int, vessel: str = None, radius_table: bool = False) -> li
             _I.mu_d_slope),
         # parameters: fixed, set before exitInitializationMode
         Var("vessel.R_v", R, O, "fixed", "Vessel radius (>= catheter.R_c)", "m", _P.R_v,
-            min=0.0, initial="exact", display_unit="mm"),
+            **_RANGES["vessel.R_v"], initial="exact", display_unit="mm"),
         Var("vessel.alpha", R, O, "fixed", "Bend angle of the vessel centerline (kink at "
-            "vessel.x_bend, counter-clockwise)", "rad", _P.alpha, min=-_PI2, max=_PI2,
-            initial="exact", display_unit="deg"),
+            "vessel.x_bend, counter-clockwise; |alpha| < pi/2)", "rad", _P.alpha,
+            min=-_ALPHA_MAX, max=_ALPHA_MAX, initial="exact", display_unit="deg"),
         Var("vessel.x_bend", R, O, "fixed", "x of the centerline's kink; the paper scenario "
-            "uses n l - (R_v - R_c)/sin(alpha)", "m", n * l, initial="exact",
-            display_unit="mm"),
+            "uses n l - (R_v - R_c)/sin(alpha)", "m", n * l, **_RANGES["vessel.x_bend"],
+            initial="exact", display_unit="mm"),
         Var("catheter.K_c", R, O, "fixed", "Elastic coefficient of each joint", "N.m/rad",
             _P.K_c, min=0.0, initial="exact", display_unit="N.mm/rad"),
-        Var("catheter.R_c", R, O, "fixed", "Catheter radius", "m", _P.R_c, min=0.0,
-            initial="exact", display_unit="mm"),
+        Var("catheter.R_c", R, O, "fixed", "Catheter radius", "m", _P.R_c,
+            **_RANGES["catheter.R_c"], initial="exact", display_unit="mm"),
         Var("catheter.link_length", R, O, "fixed", "Length l of each rigid link", "m", l,
-            min=0.0, initial="exact", display_unit="mm"),
+            **_RANGES["catheter.link_length"], initial="exact", display_unit="mm"),
         Var("catheter.density", R, O, "fixed", "Density of the catheter material", "kg/m3",
             _P.density, min=0.0, initial="exact"),
         Var("catheter.damping", R, O, "fixed", "Joint damping c_j", "N.m.s/rad", _P.damping,
@@ -117,20 +126,17 @@ def variable_table(n: int, vessel: str = None, radius_table: bool = False) -> li
             min=1, max=2, initial="exact"),
         Var("contact.l_ref", R, O, "fixed", "Line contact (contact.model = 2): the length "
             "over which the wall stiffness K_v acts (the paper's link length: line and point "
-            "models carry the same stiffness at n = 20)", "m", _P.l_ref, initial="exact",
-            display_unit="mm"),
+            "models carry the same stiffness at n = 20)", "m", _P.l_ref,
+            **_RANGES["contact.l_ref"], initial="exact", display_unit="mm"),
         Var("catheter.EI", R, O, "fixed", "Bending stiffness: 0 = catheter.K_c at every "
             "joint (the paper's chain); > 0 = joint stiffnesses EI/l, 2 EI/l at the base "
             "(the chain converges to an Euler-Bernoulli beam)", "N.m2", _P.EI, min=0.0,
             initial="exact"),
         Var("vessel.fillet_radius", R, O, "fixed", "Radius of the circular arc that rounds "
             "the centerline's kink (a polyline vessel: each corner); 0 = the paper's kink",
-            "m", _P.fillet_radius, initial="exact", display_unit="mm"),
+            "m", _P.fillet_radius, **_RANGES["vessel.fillet_radius"], initial="exact",
+            display_unit="mm"),
     ]
-    # the geometric parameters' ranges are the physics' (catheter_physics.params.RANGES)
-    ranges = {fmi: (lo, hi) for fmi, lo, hi in cp.params.RANGES.values()}
-    rows = [dataclasses.replace(r, min=ranges[r.name][0], max=ranges[r.name][1])
-            if r.name in ranges else r for r in rows]
     if vessel is not None:
         drop = {"vessel.alpha", "vessel.x_bend"} | ({"vessel.R_v"} if radius_table else set())
         rows = [r for r in rows if r.name not in drop]
@@ -203,7 +209,7 @@ class CatheterVessel(FmiFace):
                 f"resources/: {len(pts)} centerline points in the catheter's frame, the base "
                 "starting at the origin; the end segments continue as rays"
                 + (", radius from its R_v_m column" if self.vessel[1] else "") + ")"))
-        return _face.finish_model_description(root, self)
+        return self.finish_model_description(root)
 
     def output_layout(self):
         return self._layout
@@ -316,3 +322,13 @@ class CatheterVessel(FmiFace):
         _face.check_layout(state, cp.initial_state(model))   # n links, dtypes
         self.stepper.load(state)
         self._pending = True     # the restored inputs reach the stepper at the next step
+
+    # the outputs a state's model state determines alone (its joint angles and base)
+    POSE = ("tip.x", "tip.y", "tip.angle", "proximal.x", "joint.q")
+
+    def check_state_outputs(self, outputs):
+        """A state's pose outputs must be those of its model state (check_pose)."""
+        if not outputs:
+            return
+        pose = cp.outputs(self.model, self.stepper.state(), self._inputs())
+        _face.check_pose(outputs, pose, self.POSE, "the joint angles and base of the state")
