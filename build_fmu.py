@@ -1,14 +1,22 @@
 """Build the CatheterVessel FMU (docs/model.md §1, §7, §8).
 
     python build_fmu.py                    # -> build/CatheterVessel.fmu, 20 links
+    python build_fmu.py --links 50         # -> build/CatheterVessel_n50.fmu
     python build_fmu.py --links 50 --out /tmp/cv50.fmu
-    python build_fmu.py --vessel models/vessels/tortuous.csv   # polyline vessel
+    python build_fmu.py --vessel models/vessels/tortuous.csv   # -> build/CatheterVessel_tortuous.fmu
     python build_fmu.py --doc              # build, then regenerate the variables table
                                            # in docs/using_fmu.md from its modelDescription
 
 `build()` is generic: a slave script, the project files it imports and the build
 settings; another FMU of this repo (e.g. CatheterDrive) adds a `Target` to TARGETS and a
 command-line switch, and is built the same way.
+
+Without --out, a build whose options differ from the defaults gets a file name of its
+own: each option of OPTIONS with a value other than its default adds its tag
+(`CatheterVessel_n50_tortuous.fmu`), so no build overwrites another. Every FMU records
+what it was built from in resources/build_info.json (`built_from`): its options, the
+command and a digest of its sources; the harness rebuilds its default FMU when they do
+not match (harness/simulate.py).
 """
 from __future__ import annotations
 
@@ -33,6 +41,8 @@ BINARY_SRC = FMU_SRC / "binary"
 DOC = ROOT / "docs" / "using_fmu.md"
 DOC_BEGIN = "<!-- BEGIN GENERATED: variables (python build_fmu.py --doc) -->"
 DOC_END = "<!-- END GENERATED: variables -->"
+BUILD = ROOT / "build"
+BUILD_INFO = "build_info.json"   # resources/: what the FMU was built from (built_from)
 
 
 @dataclass
@@ -56,7 +66,7 @@ TARGETS = {
         # does not implement (tests/test_runtime_deps.py runs the FMU with scipy blocked)
         requirements=["numpy", "numba", "# scipy: only for the numpy reference path (no numba, "
                       "CATHETER_VESSEL_KERNEL=numpy, or a model the kernel does not implement)"],
-        default_out=ROOT / "build" / "CatheterVessel.fmu",
+        default_out=BUILD / "CatheterVessel.fmu",
         numba_cache=True,
     ),
     "CatheterDrive": Target(  # issue 7: the insertion stage (python build_fmu.py --drive)
@@ -64,14 +74,14 @@ TARGETS = {
         project_files=[FMU_SRC / "drive_physics", FMU_SRC / "fmi_face.py", FMU_SRC / "fmi_bootstrap.py"],
         config_file="catheter_drive_build.json",
         requirements=["numpy", "scipy"],
-        default_out=ROOT / "build" / "CatheterDrive.fmu",
+        default_out=BUILD / "CatheterDrive.fmu",
     ),
     "InsertionProfile": Target(  # issue 7: the speed command source (--profile)
         script=FMU_SRC / "insertion_profile_fmu.py",
         project_files=[FMU_SRC / "drive_physics", FMU_SRC / "fmi_face.py", FMU_SRC / "fmi_bootstrap.py"],
         config_file="insertion_profile_build.json",
         requirements=["numpy", "scipy"],
-        default_out=ROOT / "build" / "InsertionProfile.fmu",
+        default_out=BUILD / "InsertionProfile.fmu",
     ),
 }
 
@@ -296,19 +306,81 @@ def kernel_cache(fmu: Path) -> None:
                 z.write(f, f"resources/{dest.name}/{f.name}")
 
 
+# The build options of a CatheterVessel FMU: name -> (default, the tag a value other than
+# the default adds to the file name). A new option (e.g. --dim) adds its row here and its
+# argument to main(); build_catheter_vessel passes every option on to built_from.
+OPTIONS = {
+    "links": (20, lambda n: f"n{n}"),
+    "vessel": (None, lambda csv: Path(csv).stem),
+}
+
+
+def variant_name(options: dict, target: str = "CatheterVessel") -> str:
+    """The default file name of a build with `options` (OPTIONS' names): the target's
+    name, then the tag of each option that differs from its default."""
+    tags = [tag(options[k]) for k, (default, tag) in OPTIONS.items()
+            if options.get(k, default) != default]
+    return "_".join([target, *tags]) + ".fmu"
+
+
+def sources_digest(target: str = "CatheterVessel") -> str:
+    """sha256 of everything a build of `target` is made from: this file, the slave
+    script, its project files and the C layer."""
+    t = TARGETS[target]
+    files = [Path(__file__).resolve(), Path(t.script)]
+    for f in map(Path, [*t.project_files, BINARY_SRC]):
+        files += sorted(p for p in f.rglob("*") if p.is_file() and "__pycache__" not in p.parts
+                        and p.suffix != ".pyc") if f.is_dir() else [f]
+    h = hashlib.sha256()
+    for f in files:
+        h.update(f.relative_to(ROOT).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def command_line(options: dict, target: str = "CatheterVessel") -> str:
+    """The build_fmu.py command that builds `options` (default options left out)."""
+    if target != "CatheterVessel":
+        return f"python build_fmu.py --{'drive' if target == 'CatheterDrive' else 'profile'}"
+    args = [f"--{k} {options[k]}" for k, (default, _) in OPTIONS.items()
+            if options.get(k, default) != default]
+    return " ".join(["python build_fmu.py", *args])
+
+
+def built_from(target: str, options: dict) -> dict:
+    """What resources/build_info.json records: the target, its options (every OPTIONS
+    entry, defaults included), the command that builds them and the sources' digest."""
+    full = {k: options.get(k, default) for k, (default, _) in OPTIONS.items()} \
+        if target == "CatheterVessel" else dict(options)
+    return {"target": target, "options": {k: (str(v) if isinstance(v, Path) else v)
+                                          for k, v in full.items()},
+            "command": command_line(full, target), "sources": sources_digest(target)}
+
+
+def read_built_from(fmu) -> dict | None:
+    """An FMU's resources/build_info.json, or None (an FMU built before it existed)."""
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            return json.loads(z.read(f"resources/{BUILD_INFO}"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+
+
 def build_target(name: str, out=None, config: dict | None = None,
-                 resources: dict | None = None) -> Path:
+                 resources: dict | None = None, options: dict | None = None) -> Path:
     t = TARGETS[name]
-    extra = {t.config_file: json.dumps(config or {}, indent=1, sort_keys=True) + "\n"}
+    options = options or {}
+    extra = {t.config_file: json.dumps(config or {}, indent=1, sort_keys=True) + "\n",
+             BUILD_INFO: json.dumps(built_from(name, options), indent=1, sort_keys=True) + "\n"}
     if t.requirements:
         extra["requirements.txt"] = "\n".join(t.requirements) + "\n"
-    return build(t.script, t.project_files, out or t.default_out, {**extra, **(resources or {})},
+    out = out or (t.default_out.parent / variant_name(options, name))
+    return build(t.script, t.project_files, out, {**extra, **(resources or {})},
                  t.numba_cache)
 
 
 def build_catheter_vessel(n_links: int = 20, out=None, vessel=None) -> Path:
     """vessel: a polyline vessel CSV (x_m, y_m[, R_v_m]; docs/using_fmu.md), shipped in
-    resources/ as vessel_<name>.csv."""
+    resources/ as vessel_<name>.csv. Without `out`: build/ and variant_name's file name."""
     if n_links < 1:
         raise SystemExit(f"--links must be >= 1, got {n_links}")
     config, res = {"n_links": int(n_links)}, {}
@@ -318,7 +390,8 @@ def build_catheter_vessel(n_links: int = 20, out=None, vessel=None) -> Path:
             raise SystemExit(f"--vessel {vessel}: no such file")
         config["vessel"] = f"vessel_{vessel.stem}.csv"
         res[config["vessel"]] = vessel.read_text()
-    return build_target("CatheterVessel", out, config, res)
+    return build_target("CatheterVessel", out, config, res,
+                        {"links": int(n_links), "vessel": vessel})
 
 
 def model_description(fmu) -> str:
@@ -354,7 +427,11 @@ def main(argv=None):
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--links", type=int, default=20, help="number of rigid links n (20)")
     ap.add_argument("--out", type=Path, default=None,
-                    help="FMU file to write (build/CatheterVessel.fmu)")
+                    help="FMU file to write (default: build/ and a name of the options that "
+                         "differ from the defaults: CatheterVessel.fmu, "
+                         "CatheterVessel_n50.fmu, CatheterVessel_tortuous.fmu, ...)")
+    ap.add_argument("--dir", type=Path, default=None,
+                    help="folder of the default file name, instead of build/")
     ap.add_argument("--vessel", type=Path, default=None,
                     help="polyline vessel CSV (e.g. models/vessels/tortuous.csv) instead of "
                          "the bend (docs/using_fmu.md)")
@@ -366,11 +443,15 @@ def main(argv=None):
     ap.add_argument("--profile", action="store_true",
                     help="build the InsertionProfile FMU instead (build/InsertionProfile.fmu)")
     a = ap.parse_args(argv)
+    name = "CatheterDrive" if a.drive else "InsertionProfile" if a.profile else "CatheterVessel"
+    out = a.out
+    if out is None and a.dir is not None:
+        out = a.dir / variant_name({"links": a.links, "vessel": a.vessel}, name)
     if a.drive or a.profile:
-        fmu = build_target("CatheterDrive" if a.drive else "InsertionProfile", a.out)
+        fmu = build_target(name, out)
         print(f"wrote {fmu}")
         return 0
-    fmu = build_catheter_vessel(a.links, a.out, a.vessel)
+    fmu = build_catheter_vessel(a.links, out, a.vessel)
     print(f"wrote {fmu}")
     if a.doc:
         changed = update_doc(fmu)

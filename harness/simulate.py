@@ -44,26 +44,39 @@ def build_fmu_module():
 
 def fmu_path(fmu=None) -> Path:
     """The FMU to run: `fmu` if given (must exist), else the default build
-    (paths.DEFAULT_FMU: build/CatheterVessel.fmu in a checkout), built
-    (build_fmu.build_catheter_vessel, 20 links) if missing or older than its sources."""
+    (paths.DEFAULT_FMU: build/CatheterVessel.fmu in a checkout), (re)built
+    (build_fmu.build_catheter_vessel, 20 links) unless it records (build_fmu.built_from)
+    the default options and the present sources."""
     if fmu is not None:
         fmu = Path(fmu)
         if not fmu.is_file():
             raise SimulationError(f"{fmu}: no such FMU file")
         return fmu
-    bf = build_fmu_module()
-    target = bf.TARGETS["CatheterVessel"]
-    sources = [Path(bf.__file__), Path(target.script)]
-    for f in target.project_files:
-        sources += sorted(Path(f).rglob("*.py")) if Path(f).is_dir() else [Path(f)]
-    newest = max(f.stat().st_mtime for f in sources)
-    if not DEFAULT_FMU.is_file() or DEFAULT_FMU.stat().st_mtime < newest:
-        print(f"building {paths.shown(DEFAULT_FMU)} (build_fmu.py)", file=sys.stderr)
+    why = stale(DEFAULT_FMU)
+    if why:
+        print(f"building {paths.shown(DEFAULT_FMU)} ({why})", file=sys.stderr)
         DEFAULT_FMU.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=DEFAULT_FMU.parent) as tmp:
-            built = bf.build_catheter_vessel(20, Path(tmp) / DEFAULT_FMU.name)
+            built = build_fmu_module().build_catheter_vessel(20, Path(tmp) / DEFAULT_FMU.name)
             os.replace(built, DEFAULT_FMU)  # atomic: a concurrent reader sees old or new
     return DEFAULT_FMU
+
+
+def stale(fmu, options: dict | None = None) -> str | None:
+    """Why `fmu` is not a build of `options` (default: the default build) from the
+    present sources, or None when it is."""
+    bf = build_fmu_module()
+    if not Path(fmu).is_file():
+        return "missing"
+    have = bf.read_built_from(fmu)
+    want = bf.built_from("CatheterVessel", options or {})
+    if have is None:
+        return "it records no build_info.json: built by an older build_fmu.py"
+    if have.get("options") != want["options"]:
+        return f"it was built by `{have.get('command')}`, not `{want['command']}`"
+    if have.get("sources") != want["sources"]:
+        return "its sources changed since it was built"
+    return None
 
 
 def job(scn, csv, extra_outputs=(), start_values=None) -> dict:
