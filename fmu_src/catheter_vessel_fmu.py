@@ -12,10 +12,16 @@ import dataclasses
 import math
 from pathlib import Path
 
-import catheter_physics as cp
 import fmi_bootstrap
-import numpy as np
-from pythonfmu.default_experiment import DefaultExperiment
+
+fmi_bootstrap.require("numpy", needed_by="the model")   # before anything imports it
+import catheter_physics as cp  # noqa: E402
+import numpy as np  # noqa: E402
+from pythonfmu.default_experiment import DefaultExperiment  # noqa: E402
+
+if cp.kernel.BACKEND == "numpy":   # the reference's implicit solver: scipy's banded solve
+    fmi_bootstrap.require("scipy", needed_by=f"the numpy reference path ({cp.kernel.REASON})",
+                          instead=("numba", "the compiled kernel, which needs no scipy"))
 
 
 _face = globals().get("_face") or fmi_bootstrap.load_face(__file__)   # fmi_bootstrap.py
@@ -245,6 +251,8 @@ class CatheterVessel(FmiFace):
             # the kernel's warnings (numba missing, a cache miss) go to the FMU log
             with _face.forward_log("catheter_physics.kernel", self):
                 stepper = cp.stepper_for(model)
+            if isinstance(stepper, cp.model.Reference):   # numba failed for this model
+                fmi_bootstrap.require("scipy", needed_by="the numpy reference path")
             if self.stepper is not None:
                 stepper.load(self.stepper.state())
             self.model, self.stepper = model, stepper

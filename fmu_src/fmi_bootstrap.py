@@ -9,11 +9,17 @@ face it loaded first:
 
     _face = globals().get("_face") or fmi_bootstrap.load_face(__file__)
 
-This file is imported under its plain name: keep it this small and its one function's
-signature stable.
+A script also checks here, before it imports them, the packages the path it will take
+needs (`require`): a missing one refuses the instantiation (or the initialization) with
+one message naming the Python, what is missing and the pip line, instead of a doStep
+that fails at every retry.
+
+This file is imported under its plain name: keep it this small and its functions'
+signatures stable.
 """
 import hashlib
 import importlib.util
+import os
 import sys
 from pathlib import Path
 
@@ -27,3 +33,39 @@ def load_face(script_file):
         sys.modules[name] = module
         spec.loader.exec_module(module)
     return sys.modules[name]
+
+
+def _importable(name):
+    try:
+        return importlib.util.find_spec(name) is not None
+    except (ImportError, ValueError):   # a parent missing, or in sys.modules as None
+        return False
+
+
+def require(*modules, needed_by="the model", instead=None):
+    """ImportError with one message when any of `modules` cannot be imported: the Python
+    the FMU runs on, what is missing and what needs it, the pip line that installs it
+    there (and `instead`, (module, why), another package that would do), and, where the
+    FMU's own C layer started that Python (a host without Python), the variable that
+    picks another one; in a Python host only that host's Python can run the FMU."""
+    missing = [m for m in modules if not _importable(m)]
+    if not missing:
+        return
+    exe = sys.executable or "python3"
+    version = ".".join(map(str, sys.version_info[:3]))
+    try:   # the process is not a Python: a host that loaded the FMU's C layer, which started it
+        embedded = os.path.realpath("/proc/self/exe") != os.path.realpath(exe)
+    except OSError:
+        embedded = False
+    where = ("started by the FMU in this host without Python" if embedded
+             else "the host's own Python")
+    them = "them" if len(missing) > 1 else "it"
+    msg = (f"this FMU runs on Python {version} ({exe}, {where}), which lacks "
+           f"{' and '.join(missing)}, needed by {needed_by}: install {them} with "
+           f"`{exe} -m pip install {' '.join(missing)}`")
+    if instead:
+        msg += f", or {instead[0]} ({instead[1]}): `{exe} -m pip install {instead[0]}`"
+    if embedded:
+        msg += (f"; or set CATHETER_FMU_PYTHON=/path/to/python3 to a Python "
+                f"{sys.version_info[0]}.{sys.version_info[1]} that has {them}")
+    raise ImportError(msg, name=missing[0])

@@ -1,10 +1,19 @@
 """The compiled runtime needs numpy and numba, not scipy (issue 12): in a child process
 where scipy cannot be imported, the library's step and the built FMU run on the numba
-kernel and give the numpy reference's numbers; the FMU's requirements.txt says so."""
+kernel and give the numpy reference's numbers; the FMU's requirements.txt says so.
+
+A Python that lacks what the FMU's path needs (issue 25: a venv with fmpy and numpy but
+neither numba nor scipy; one without numpy) is refused at instantiation with one message
+naming that Python, what is missing and the pip line, and no doStep is ever taken."""
 import importlib.util
 import math
+import os
+import subprocess
+import sys
+import sysconfig
 import textwrap
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -77,3 +86,63 @@ def test_requirements_name_numpy_and_numba_only(fmu):
         req = z.read("resources/requirements.txt").decode().splitlines()
     assert [r.split("#")[0].strip() for r in req if r.split("#")[0].strip()] == ["numpy", "numba"]
     assert any("scipy" in r and r.lstrip().startswith("#") for r in req)
+
+
+def bare_venv(root: Path, packages) -> Path:
+    """A venv (no pip) whose only packages are `packages` of this environment (links to
+    their folders, on a .pth): a Python as a user has it. Its python."""
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(root / "venv")],
+                   check=True, timeout=120)
+    deps = root / "deps"
+    deps.mkdir()
+    site = Path(sysconfig.get_paths()["purelib"])
+    for name in packages:
+        for p in site.glob(name):
+            (deps / p.name).symlink_to(p)
+    py = root / "venv" / "bin" / "python"
+    purelib = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()"
+                              "['purelib'])"], capture_output=True, text=True, check=True).stdout
+    Path(purelib.strip(), "deps.pth").write_text(f"{deps}\n")
+    return py
+
+
+FMPY = ["fmpy", "lxml", "attr", "attrs", "jinja2", "markupsafe", "msgpack", "numpy", "numpy.libs"]
+INSTANTIATE = """
+import sys
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from fmu_util import emit
+log = []
+cb = fmi2CallbackFunctions()
+cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: log.append(msg.decode()))
+cb.allocateMemory, cb.freeMemory = defaultCallbacks.allocateMemory, defaultCallbacks.freeMemory
+md = read_model_description(FMU)
+s = FMU2Slave(guid=md.guid, unzipDirectory=extract(FMU),
+              modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bare")
+try:
+    s.instantiate(callbacks=cb, loggingOn=True)
+    refused = False
+except Exception:
+    refused = True
+try:   # fmpy's own loop: refused at once, not retried for ever
+    simulate_fmu(FMU, stop_time=0.01, output_interval=1e-3, logger=lambda *a: None)
+    simulated = True
+except Exception as e:
+    simulated = str(e)
+emit({"refused": refused, "log": "\\n".join(log), "simulated": simulated,
+      "python": sys.executable})
+"""
+
+
+def test_fmu_refuses_at_instantiation_what_it_lacks(fmu, tmp_path):
+    """fmpy and numpy, neither numba nor scipy: the numpy reference path would need
+    scipy at the first doStep; the FMU refuses to instantiate instead, naming it."""
+    py = bare_venv(tmp_path, FMPY)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    res = run_py(f"FMU = {str(fmu)!r}\n" + INSTANTIATE, python=str(py), env=env, timeout=120)
+    assert res["refused"] and res["simulated"] is not True, res
+    msg = res["log"]
+    assert f"runs on Python {sys.version_info[0]}.{sys.version_info[1]}." in msg, msg
+    assert f"`{res['python']} -m pip install scipy`" in msg and "numba" in msg, msg
+    # a Python host: the variable that picks the C layer's Python would do nothing here
+    assert "the host's own Python" in msg, msg
