@@ -14,7 +14,8 @@ so `from fmu_util import Slave, emit, simulate` works there:
     ''')
 
 Parent side: run_py, run_many (children in parallel), built_fmu / built_target (a cached
-build per test session, in a temp folder; tests/conftest.py has them as fixtures).
+build per test session, in a temp folder; tests/conftest.py has them as fixtures),
+unavailable (a host or tool that is not there: skip, or fail in CI).
 Child side:  emit, Slave (harness.child), simulate.
 """
 from __future__ import annotations
@@ -22,6 +23,7 @@ from __future__ import annotations
 import atexit
 import functools
 import importlib.util
+import os
 import shutil
 import subprocess
 import sys
@@ -30,6 +32,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
+CI = os.environ.get("CI", "").lower() == "true"   # .ci/run: every host must be there
 
 try:
     from harness import child
@@ -52,6 +55,23 @@ def run_many(codes, **kw) -> list:
     from concurrent.futures import ThreadPoolExecutor
     with ThreadPoolExecutor(max_workers=max(1, len(codes))) as ex:
         return list(ex.map(lambda c: run_py(c, **kw), codes))
+
+
+def unavailable(reason: str):
+    """What a test needs (a host, a tool, a package) is not there: skip with `reason`,
+    except in CI (CI=true), which installs every host (.ci/run), where it fails."""
+    import pytest
+    if CI:
+        pytest.fail(f"CI=true and {reason} (.ci/run must install it)", pytrace=False)
+    pytest.skip(reason)
+
+
+def need_module(name: str, why: str = ""):
+    """pytest.importorskip that fails in CI (unavailable); the module."""
+    try:
+        return importlib.import_module(name)
+    except (ImportError, OSError) as e:   # OSError: a module whose shared library is missing
+        unavailable(f"{name} cannot be imported ({type(e).__name__}: {e}){why}")
 
 
 @functools.lru_cache(maxsize=1)

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from fmu_util import ROOT
+from fmu_util import ROOT, need_module, unavailable
 from harness.reliability import record   # no-op unless `python -m harness reliability`
 
 RUNS = 20
@@ -146,7 +146,7 @@ def c_host(dest: Path) -> Path:
     import fmpy
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
-        pytest.skip("no C compiler")
+        unavailable("no C compiler (cc) for the C master")
     exe = dest / "fmi2_host"
     subprocess.run([cc, "-O1", "-o", str(exe), str(ROOT / "tests" / "c_host" / "fmi2_host.c"),
                     f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-ldl"], check=True,
@@ -174,15 +174,20 @@ def test_c_host_bare_environment_20_runs(fmu, md, reals, ref, tmp_path):
     check(runs(cmd, None, parse), ref, "C master (RTLD_LOCAL, env -i)")
 
 
-def ecos_binary():
-    try:
-        import ecospy
-    except ImportError:
-        return None
+def ecos_binary() -> Path:
+    """The ecos command line of the ecospy wheel, checked to start (skips the test, or
+    fails it in CI, when it cannot: ecospy missing, or Debian's libtbb12)."""
+    ecospy = need_module("ecospy", "; pip install ecospy")
     exe = Path(ecospy.__file__).parent / "binaries" / "ecos"
-    if exe.is_file() and not os.access(exe, os.X_OK):
+    if not exe.is_file():
+        unavailable(f"the ecospy wheel has no {exe}")
+    if not os.access(exe, os.X_OK):
         exe.chmod(exe.stat().st_mode | stat.S_IXUSR | stat.S_IXGRP | stat.S_IXOTH)  # wheel drops it
-    return exe if exe.is_file() else None
+    probe = subprocess.run([str(exe), "--version"], capture_output=True, text=True)
+    if probe.returncode != 0:
+        unavailable(f"ecos does not start ({probe.stderr.strip()[-300:]}); it needs Debian's "
+                    "libtbb12: apt-get install libtbb12")
+    return exe
 
 
 def test_ecos_cli_20_runs(fmu, reals, ref, tmp_path):
@@ -190,11 +195,6 @@ def test_ecos_cli_20_runs(fmu, reals, ref, tmp_path):
     precision (5e-7 absolute), not to 1e-12; the rows are the values at each step's start,
     so it runs one step more to print t = STEPS * DT."""
     exe = ecos_binary()
-    if exe is None:
-        pytest.skip("ecospy not installed")
-    probe = subprocess.run([str(exe), "--version"], capture_output=True, text=True)
-    if probe.returncode != 0 and "libtbb" in probe.stderr:
-        pytest.skip("ecos needs Debian's libtbb12 (.ci/run installs it)")
     shutil.copy(fmu, tmp_path / "CatheterVessel.fmu")
     cmd = ["env", "-i", "PATH=/usr/bin:/bin", str(exe), "simulate", "--path",
            "CatheterVessel.fmu", "--stopTime", repr((STEPS + 1) * DT), "--stepSize", repr(DT),
@@ -217,7 +217,7 @@ def test_ecos_cli_20_runs(fmu, reals, ref, tmp_path):
 
 
 def test_libcosimpy_20_runs(fmu, reals, ref):
-    pytest.importorskip("libcosimpy")
+    need_module("libcosimpy")
     check(runs([sys.executable, "-c", LIBCOSIM_RUN, str(fmu), json.dumps(list(reals))],
                clean_env(), last_json),
           ref, "libcosimpy")
@@ -252,7 +252,7 @@ print(json.dumps({"ok": ok, "t": ex.status().current_time,
 def test_example_osp_system_structure_in_libcosim(system_fmus, tmp_path):
     """examples/OspSystemStructure.xml as shipped (FMUs in ../build), 0.1 s: the stage
     moves the catheter's base and the catheter's force loads the stage."""
-    pytest.importorskip("libcosimpy")
+    need_module("libcosimpy")
     (tmp_path / "examples").mkdir()
     shutil.copy(ROOT / "examples" / "OspSystemStructure.xml", tmp_path / "examples")
     (tmp_path / "build").mkdir()
@@ -273,8 +273,6 @@ def test_example_ssp_in_the_ecos_cli(system_fmus, tmp_path):
     """The ecos/SSP form (examples/run_ecos.sh: the harness's SSP, ecos simulate), in a
     bare environment: the coupled system runs and the catheter's base follows the stage."""
     exe = ecos_binary()
-    if exe is None:
-        pytest.skip("ecospy not installed")
     from harness.cosim.ssp import CATHETER_OVERRIDES, build_ssp
     ssp = build_ssp(tmp_path / "CatheterCosim.ssp", fmus=system_fmus,
                     overrides=CATHETER_OVERRIDES)
