@@ -59,8 +59,8 @@ def _fmu_arg(value) -> Path:
 
 def _add_fmu(p, what="FMU to run") -> None:
     p.add_argument("--fmu", type=_fmu_arg, metavar="FILE",
-                   help=f"{what} (default: {paths.shown(paths.DEFAULT_FMU)}, built if missing "
-                        "or older than its sources)")
+                   help=f"{what} (default: {paths.shown(paths.DEFAULT_FMU)}, rebuilt unless it "
+                        "records the default build of the present sources)")
 
 
 def _add_jobs(p) -> None:
@@ -94,28 +94,29 @@ def _default_in_checkout(rel: str):
 def _args_build(p) -> None:
     p.add_argument("build_args", nargs="*", metavar="OPTION",
                    help="build_fmu.py's options, passed on: --links N, --out PATH, --vessel "
-                        "CSV, --drive, --profile, --doc (`build --help` lists them); default "
-                        f"output {paths.shown(paths.BUILD)}/")
+                        "CSV, --drive, --profile, --doc (`build --help` lists them); without "
+                        f"--out, into {paths.shown(paths.BUILD)}/ under a name of the options "
+                        "(CatheterVessel_n50.fmu)")
 
 
 def cmd_build(a) -> int:
     import build_fmu
 
-    argv = list(a.build_args)
-    if "--out" not in argv and not any(x.startswith("--out=") for x in argv) \
-            and "--help" not in argv and "-h" not in argv:
-        name = ("CatheterDrive" if "--drive" in argv else
-                "InsertionProfile" if "--profile" in argv else "CatheterVessel")
-        argv += ["--out", str(paths.BUILD / f"{name}.fmu")]
+    argv = [*a.build_args, "--dir", str(paths.BUILD)]   # the default file names, there
     sys.argv[0] = "catheter-vessel build"  # build_fmu's usage line
     return int(build_fmu.main(argv) or 0)
 
 
 # ---- run -------------------------------------------------------------------------------
 def _args_run(p) -> None:
-    p.add_argument("scenarios", nargs="+", metavar="SCENARIO",
+    p.add_argument("scenarios", nargs="*", metavar="SCENARIO",
                    help="scenario file (docs/scenarios.md), folder of them, or the name of "
-                        "one of the project's (e.g. paper_TT_a05)")
+                        "one of the project's (e.g. paper_TT_a05; models/scenarios also "
+                        "names the shipped folder in an install)")
+    p.add_argument("--all", action="store_true",
+                   help="every shipped scenario (models/scenarios), with any named")
+    p.add_argument("--list", action="store_true",
+                   help="list the shipped scenarios and sweeps by name, and stop")
     _add_fmu(p)
     p.add_argument("--out", type=Path, default=paths.BUILD / "results",
                    help=f"folder for the result CSVs and summary.json "
@@ -129,7 +130,15 @@ def _args_run(p) -> None:
 def cmd_run(a) -> int:
     from . import compare, run
 
-    summary = run.run(a.scenarios, a.fmu, a.out, a.jobs, not a.no_progress,
+    if a.list:
+        for kind, folder in (("scenarios", paths.SCENARIOS), ("sweeps", paths.SWEEPS)):
+            names = sorted(f.stem for f in folder.glob("*.json"))
+            print(f"{kind} ({paths.shown(folder)}): {' '.join(names)}")
+        return EXIT_OK
+    scenarios = [*a.scenarios, *([paths.SCENARIOS] if a.all else [])]
+    if not scenarios:
+        raise UsageError("run: name a scenario, a file or a folder, or give --all")
+    summary = run.run(scenarios, a.fmu, a.out, a.jobs, not a.no_progress,
                       a.update_reference)
     rows = summary["scenarios"]
     print(compare.format_table(rows, summary["units"]))

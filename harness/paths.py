@@ -45,3 +45,12 @@ def shown(path) -> str:
         except ValueError:
             pass
     return str(p)
+
+
+def data_path(arg) -> Path:
+    """A path from the command line: as given if it exists, else, for `models/...`, the
+    shipped data (the same path in a checkout; harness/models/... in an install)."""
+    p = Path(arg)
+    if not p.exists() and p.parts[:1] == ("models",):
+        return MODELS.joinpath(*p.parts[1:])
+    return p

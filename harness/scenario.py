@@ -62,8 +62,9 @@ class Scenario:
 
 def resolve(arg) -> list[Path]:
     """Scenario files named by a command-line argument: a file, a directory (its *.json)
-    or a bare name in models/scenarios/ ('paper_TT_a05')."""
-    p = Path(arg)
+    or a bare name in models/scenarios/ ('paper_TT_a05'); `models/...` names the shipped
+    data also in an install (paths.data_path)."""
+    p = paths.data_path(arg)
     if p.is_dir():
         files = sorted(p.glob("*.json"))
         if not files:

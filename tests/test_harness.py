@@ -430,3 +430,66 @@ def test_a_step_the_fmu_refuses_mid_run_ends_the_run_with_an_error(tmp_path, fmu
                                                    .read_text())["scenarios"]}
     err = summary["refused_mid_run"]["error"]
     assert "before stop_time" in err and "vessel.mu_d0" in err, err
+
+
+# ---- build outputs: a name per build, the record of what it was built from ---------------
+def test_builds_with_other_options_get_names_of_their_own():
+    from harness import simulate
+    bf = simulate.build_fmu_module()
+    assert bf.variant_name({"links": 20}) == "CatheterVessel.fmu"
+    assert bf.variant_name({"links": 50}) == "CatheterVessel_n50.fmu"
+    assert bf.variant_name({"vessel": "models/vessels/tortuous.csv"}) == "CatheterVessel_tortuous.fmu"
+    assert bf.variant_name({"links": 200, "vessel": "x/tortuous.csv"}) == "CatheterVessel_n200_tortuous.fmu"
+    assert bf.variant_name({}, "CatheterDrive") == "CatheterDrive.fmu"
+    assert bf.command_line({"links": 50, "vessel": None}) == "python build_fmu.py --links 50"
+
+
+def _with_build_info(fmu, dest, **changes):
+    """A copy of `fmu` whose resources/build_info.json has `changes`."""
+    import zipfile
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(dest, "w") as out:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "resources/build_info.json":
+                data = json.dumps({**json.loads(data), **changes}).encode()
+            out.writestr(item, data)
+    return dest
+
+
+def test_the_default_fmu_is_stale_unless_it_records_the_default_build_of_these_sources(fmu, tmp_path):
+    from harness import simulate
+    assert simulate.stale(fmu) is None          # the session's 20-link build: the default
+    assert simulate.stale(tmp_path / "none.fmu") == "missing"
+    vessel = _with_build_info(fmu, tmp_path / "v.fmu", command="python build_fmu.py --vessel "
+                              "models/vessels/tortuous.csv", options={"links": 20, "vessel":
+                              "models/vessels/tortuous.csv"})
+    assert "built by `python build_fmu.py --vessel models/vessels/tortuous.csv`, not " \
+           "`python build_fmu.py`" in simulate.stale(vessel)
+    old = _with_build_info(fmu, tmp_path / "o.fmu", sources="0" * 64)
+    assert simulate.stale(old) == "its sources changed since it was built"
+    assert simulate.stale(fmu, {"links": 5}).startswith("it was built by `python build_fmu.py`")
+
+
+@pytest.mark.slow
+def test_a_vessel_build_leaves_the_default_fmu_and_the_paper_scenarios_run(fmu, tmp_path):
+    """issue 25: `build_fmu.py --vessel X` overwrote build/CatheterVessel.fmu, and
+    `harness run paper_TT_a05` then failed (unknown variable 'vessel.R_v'). Now the
+    vessel build has its own name; an FMU of another build put in the default's place
+    is rebuilt, saying why."""
+    import os
+    import shutil
+    build = tmp_path / "build"
+    build.mkdir()
+    shutil.copy(fmu, build / "CatheterVessel.fmu")
+    env = {**os.environ, "CATHETER_VESSEL_BUILD": str(build)}
+    p = subprocess.run([sys.executable, "-m", "harness", "build", "--vessel",
+                        "models/vessels/tortuous.csv"], cwd=ROOT, env=env, capture_output=True,
+                       text=True, timeout=900)
+    assert p.returncode == 0 and (build / "CatheterVessel_tortuous.fmu").is_file(), p.stderr
+    assert (build / "CatheterVessel.fmu").read_bytes() == Path(fmu).read_bytes()
+    shutil.copy(build / "CatheterVessel_tortuous.fmu", build / "CatheterVessel.fmu")
+    p = subprocess.run([sys.executable, "-m", "harness", "run", "paper_TT_a05", "--out",
+                        tmp_path / "res", "--no-progress"], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=900)
+    assert p.returncode == 0 and "1 of 1 compared scenario passed" in p.stdout, p.stdout + p.stderr
+    assert "(it was built by `python build_fmu.py --vessel models/vessels/tortuous.csv`" in p.stderr

@@ -88,3 +88,24 @@ def test_commands_run_from_another_folder(installed, fmu):
     assert "communication steps" in p.stdout and (work / "cosim" / "table.csv").is_file()
     assert (work / "cache" / "CatheterCosim.ssp").is_file()   # built from the installed sources
     assert sorted(os.listdir(work)) == ["cache", "cosim", "cv4.fmu", "id", "paper", "res"]
+
+
+def test_every_shipped_scenario_and_sweep_runs_by_name_from_another_folder(installed, fmu):
+    """`run --all` (and `run models/scenarios`, as the docs write it) from outside the
+    checkout: the installed scenarios, all compared; every shipped sweep loads by name."""
+    venv, work, site = installed
+    work = work.parent / "elsewhere_all"   # test_commands_run_from_another_folder lists its own
+    work.mkdir()
+    shipped = sorted(f.stem for f in (ROOT / "models" / "scenarios").glob("*.json"))
+    for args in (["--all"], ["models/scenarios"]):
+        p = _run([venv / "bin" / "catheter-vessel", "run", *args, "--fmu", fmu, "--out",
+                  work / "all", "--no-progress"], work)
+        assert p.returncode == 0, p.stdout + p.stderr
+        n = len(shipped)
+        assert f"{n} of {n} compared scenarios passed, 0 failed" in p.stdout, p.stdout
+    p = _run([venv / "bin" / "catheter-vessel", "run", "--list"], work)
+    sweeps = sorted(f.stem for f in (ROOT / "models" / "sweeps").glob("*.json"))
+    assert p.returncode == 0 and " ".join(shipped) in p.stdout and " ".join(sweeps) in p.stdout
+    p = _run([venv / "bin" / "python", "-c", "import sys; from harness.sweep import spec\n"
+              "for n in sys.argv[1:]: print(spec.load(spec.resolve(n)).name)", *sweeps], work)
+    assert p.returncode == 0 and p.stdout.split() == sweeps, p.stdout + p.stderr
