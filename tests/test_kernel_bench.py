@@ -24,7 +24,7 @@ def test_benchmark_table_is_committed_with_its_command_machine_and_load(name):
 
 def test_fmu_overhead_table_has_the_compared_rows_for_each_n():
     md = (BENCH / "fmu_overhead.md").read_text()
-    ns = sorted({int(n) for n in re.findall(r"^\| (\d+) \|", md, re.M)})
+    ns = sorted({int(n) for n in re.findall(r"^\| (\d+) \| (?:no-op|numba) \|", md, re.M)})
     assert ns[0] == 20 and ns[-1] == 1000, ns
     for n in ns:
         for row in ("no-op", "stubbed", "numpy", "numba"):
