@@ -48,9 +48,14 @@ SLOW = {"test_solvers.py::test_explicit_proximal_force_is_minus_the_x_sum_of_con
 # FMU tests of the README's suite: the build, the FMU through fmpy, one host (fmpy's)
 QUICK = {"test_fmu_build.py::test_fmpy_validate_no_problems",
          "test_fmu_build.py::test_documented_variables",
+         "test_fmu_build.py::test_units_structure_experiment_capabilities",
          "test_fmu_build.py::test_c_variable_table_follows_the_model_description",
+         "test_fmu_run.py::test_paper_scenario_fmpy_equals_library",
+         "test_fmu_run.py::test_state_get_set_serialize_bitwise",
+         "test_fmu_run.py::test_bad_input_discard_log_rollback_reset",
          "test_hosts.py::test_fmpy_20_runs_exit_0",
          "test_harness.py::test_run_passes_the_golden_and_catches_kv_off_by_10_percent_and_by_1e4",
+         "test_harness.py::test_the_default_fmu_is_stale_unless_it_records_the_default_build_of_these_sources",
          "test_runtime_deps.py::test_fmu_refuses_at_instantiation_what_it_lacks"}
 SUITES = {"unit", "fmu", "slow"}
 UNIT_TEST_S = 2.0      # s: the longest a unit test may take (setup + call + teardown)

@@ -146,3 +146,22 @@ def test_fmu_refuses_at_instantiation_what_it_lacks(fmu, tmp_path):
     assert f"`{res['python']} -m pip install scipy`" in msg and "numba" in msg, msg
     # a Python host: the variable that picks the C layer's Python would do nothing here
     assert "the host's own Python" in msg, msg
+
+
+def test_fmu_started_by_its_c_layer_names_the_python_it_started(fmu, tmp_path):
+    """A host without Python (the C master of tests/c_host, env -i) and
+    CATHETER_FMU_PYTHON at a Python without numpy: refused at fmi2Instantiate, the
+    message naming that Python, the pip line, and the variable (it works in this host)."""
+    from fmpy import read_model_description
+    from test_hosts import c_host, unzipped
+    py = bare_venv(tmp_path, [])
+    exe = c_host(tmp_path)
+    unz = unzipped(fmu, tmp_path / "fmu")
+    md = read_model_description(str(fmu))
+    p = subprocess.run(["env", "-i", "PATH=/usr/bin:/bin", f"CATHETER_FMU_PYTHON={py}", str(exe),
+                        str(unz), "CatheterVessel", md.guid, "1", "0.001", "--"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 3 and "fmi2Instantiate failed" in p.stderr, p.stderr[-2000:]
+    (msg,) = [ln for ln in p.stderr.splitlines() if "lacks numpy" in ln]
+    assert "started by the FMU in this host without Python" in msg, msg
+    assert f"-m pip install numpy`" in msg and "CATHETER_FMU_PYTHON" in msg, msg
