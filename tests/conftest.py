@@ -41,10 +41,18 @@ FMU_FIXTURES = {"fmu", "fmu5", "drive_fmu", "profile_fmu", "md", "ssp", "et_runs
 # modules whose tests run FMUs (child processes) without taking one of the fixtures
 FMU_MODULES = {"test_fmu_build", "test_fmu_run", "test_robustness", "test_hosts",
                "test_fmi_adversarial", "test_cosim", "test_sweep", "test_install"}
-# long tests without an FMU, not marked in their files (their owners may mark them there)
+# long tests without an FMU, not marked in their files (their owners may mark them there):
+# a test, or a whole parametrized family by its function's name. CPU s measured under
+# load (pytest -m unit --budget), summed over a family's cases.
 SLOW = {"test_solvers.py::test_explicit_proximal_force_is_minus_the_x_sum_of_contact_forces",
-        "test_solvers.py::test_default_solver_agrees_with_paper_explicit_scheme"}  # 10-15 s,
-# the paper's explicit scheme at 1e-7 s sub-steps (one cached run shared by the two)
+        "test_solvers.py::test_default_solver_agrees_with_paper_explicit_scheme",  # 10-15 s,
+        # the paper's explicit scheme at 1e-7 s sub-steps (one cached run shared by the two)
+        "test_kernel_step.py::test_scenarios",           # 22 s: the 24 scenarios, kernel = numpy
+        "test_kernel_step.py::test_robustness_cases",    # 12 s
+        "test_kernel_step.py::test_tapered_walls",       # 10 s, up to 2.4 s a case
+        "test_identify.py::test_coverage_study_small",   # 8.8 s
+        "test_identify.py::test_cli_end_to_end",         # 2.6 s
+        "test_kinematics.py::test_free_chain_conserves_energy_and_damped_loses_it"}  # 2.1 s
 # FMU tests of the README's suite: the build, the FMU through fmpy, one host (fmpy's)
 QUICK = {"test_fmu_build.py::test_fmpy_validate_no_problems",
          "test_fmu_build.py::test_documented_variables",
@@ -96,7 +104,8 @@ def suite_of(nodeid: str, module: str, fixtures, marks) -> str | None:
     """The suite marker a test gets from conftest, or None when it has one already."""
     if SUITES & set(marks):
         return None
-    if nodeid.rpartition("/")[2] in SLOW:
+    name = nodeid.rpartition("/")[2]
+    if name in SLOW or name.split("[")[0] in SLOW:
         return "slow"
     return "fmu" if FMU_FIXTURES & set(fixtures) or module in FMU_MODULES else "unit"
 
