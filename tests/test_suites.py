@@ -30,3 +30,17 @@ def test_every_suite_marker_is_declared():
     cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())
     declared = {m.split(":")[0] for m in cfg["tool"]["pytest"]["ini_options"]["markers"]}
     assert conftest.SUITES | {"quick"} <= declared
+
+
+def test_a_missing_host_skips_with_its_reason_but_fails_in_ci(monkeypatch):
+    import pytest
+
+    import fmu_util
+    monkeypatch.setattr(fmu_util, "CI", False)
+    with pytest.raises(pytest.skip.Exception, match="no ecos here"):
+        fmu_util.unavailable("no ecos here")
+    with pytest.raises(pytest.skip.Exception, match="no_such_module_xyz cannot be imported"):
+        fmu_util.need_module("no_such_module_xyz")
+    monkeypatch.setattr(fmu_util, "CI", True)
+    with pytest.raises(pytest.fail.Exception, match="CI=true and no ecos here"):
+        fmu_util.unavailable("no ecos here")
