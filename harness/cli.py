@@ -437,8 +437,11 @@ def cmd_reliability(a) -> int:
 
 # ---- sweep ---------------------------------------------------------------------------------
 def _args_sweep(p) -> None:
-    p.add_argument("sweep_file", help="sweep JSON file (docs/sweep/README_section.md), or the "
-                                      "name of one of the project's (e.g. fig14)")
+    p.add_argument("sweep_file", nargs="?", help="sweep JSON file (docs/sweep/README_section."
+                                                 "md), or the name of one of the project's "
+                                                 "(e.g. fig14; `run --list` names them)")
+    p.add_argument("--all", action="store_true",
+                   help="every shipped sweep (models/sweeps), each into OUT/NAME")
     p.add_argument("--out", required=True, type=Path, help="output folder (results.csv, report)")
     p.add_argument("--scheduler", help="address of a running dask scheduler "
                                        "(default: a LocalCluster on this machine)")
@@ -453,14 +456,21 @@ def cmd_sweep(a) -> int:
     from . import sensitivity
     from .sweep import driver, spec
 
-    sw = spec.load(spec.resolve(a.sweep_file))
-    summary = driver.run(sw, a.out, scheduler=a.scheduler, workers=a.workers,
-                         retry_failed=a.retry_failed, fmu=a.fmu)
-    print(f"{summary['ran']} runs in {summary['seconds']:.1f} s ({summary['failed']} failed, "
-          f"{summary['skipped']} skipped) -> {summary['table']}")
-    if not a.no_report:
-        print(f"report: {sensitivity.report(sw, summary['table'], a.out)}")
-    return EXIT_FAILED if summary["failed"] else EXIT_OK
+    if bool(a.sweep_file) == a.all:
+        raise UsageError("sweep: name one sweep (a file or a shipped name), or give --all")
+    runs = ([(spec.resolve(f.stem), a.out / f.stem) for f in sorted(paths.SWEEPS.glob("*.json"))]
+            if a.all else [(spec.resolve(a.sweep_file), a.out)])
+    failed = 0
+    for path, out in runs:
+        sw = spec.load(path)
+        summary = driver.run(sw, out, scheduler=a.scheduler, workers=a.workers,
+                             retry_failed=a.retry_failed, fmu=a.fmu)
+        print(f"{sw.name}: {summary['ran']} runs in {summary['seconds']:.1f} s "
+              f"({summary['failed']} failed, {summary['skipped']} skipped) -> {summary['table']}")
+        if not a.no_report:
+            print(f"report: {sensitivity.report(sw, summary['table'], out)}")
+        failed += summary["failed"]
+    return EXIT_FAILED if failed else EXIT_OK
 
 
 # ---- the table -----------------------------------------------------------------------------

@@ -493,3 +493,18 @@ def test_a_vessel_build_leaves_the_default_fmu_and_the_paper_scenarios_run(fmu, 
                        capture_output=True, text=True, timeout=900)
     assert p.returncode == 0 and "1 of 1 compared scenario passed" in p.stdout, p.stdout + p.stderr
     assert "(it was built by `python build_fmu.py --vessel models/vessels/tortuous.csv`" in p.stderr
+
+
+def test_sweep_all_runs_every_shipped_sweep_into_its_own_folder(tmp_path, monkeypatch, capsys):
+    """`sweep --all --out DIR`: each shipped sweep by name into DIR/NAME (the driver,
+    which would run the FMU on dask, stubbed); a name and --all, or neither, exit 2."""
+    from harness.sweep import driver
+    ran = []
+    monkeypatch.setattr(driver, "run", lambda sw, out, **kw: ran.append((sw.name, out)) or
+                        {"ran": 1, "seconds": 0.0, "failed": 0, "skipped": 0, "table": out / "t"})
+    assert cli.main(["sweep", "--all", "--out", str(tmp_path), "--no-report"]) == 0
+    shipped = sorted(f.stem for f in (ROOT / "models" / "sweeps").glob("*.json"))
+    assert ran == [(n, tmp_path / n) for n in shipped]
+    assert cli.main(["sweep", "fig14", "--all", "--out", str(tmp_path)]) == 2
+    assert cli.main(["sweep", "--out", str(tmp_path)]) == 2
+    assert "name one sweep" in capsys.readouterr().err
