@@ -145,7 +145,7 @@ def test_fmu_refuses_at_instantiation_what_it_lacks(fmu, tmp_path):
     assert f"runs on Python {sys.version_info[0]}.{sys.version_info[1]}." in msg, msg
     assert f"`{res['python']} -m pip install scipy`" in msg and "numba" in msg, msg
     # a Python host: the variable that picks the C layer's Python would do nothing here
-    assert "the host's own Python" in msg, msg
+    assert "the host's own Python" in msg and "CATHETER_FMU_PYTHON" not in msg, msg
 
 
 def test_fmu_started_by_its_c_layer_names_the_python_it_started(fmu, tmp_path):

@@ -473,9 +473,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->slave = bridge->create(res, PY_MODULE, PY_CLASS, instanceName, visible != fmi2False,
                               bridge_logger, c, &c->buf);
     if (!c->slave) {   /* the bridge logged the Python error; say where it ran */
+        int host_py = !strcmp(py_origin, "the host's Python");   /* the variable does nothing there */
         logf_(&tmp, fmi2Error, "fmi2Instantiate: the model runs on %s, which needs the "
-              "packages of resources/requirements.txt; CATHETER_FMU_PYTHON=/path/to/python3 "
-              "selects another Python", py_origin);
+              "packages of resources/requirements.txt%s", py_origin, host_py ? "" :
+              "; CATHETER_FMU_PYTHON=/path/to/python3 selects another Python");
         free(c->name);
         free(c);
         return NULL;
