@@ -60,8 +60,8 @@ def _fmu_arg(value) -> Path:
 
 def _add_fmu(p, what="FMU to run") -> None:
     p.add_argument("--fmu", type=_fmu_arg, metavar="FILE",
-                   help=f"{what} (default: {paths.shown(paths.DEFAULT_FMU)}, built if missing "
-                        "or older than its sources)")
+                   help=f"{what} (default: {paths.shown(paths.DEFAULT_FMU)}, rebuilt unless it "
+                        "records the default build of the present sources)")
 
 
 def _add_jobs(p) -> None:
@@ -95,28 +95,29 @@ def _default_in_checkout(rel: str):
 def _args_build(p) -> None:
     p.add_argument("build_args", nargs="*", metavar="OPTION",
                    help="build_fmu.py's options, passed on: --links N, --out PATH, --vessel "
-                        "CSV, --drive, --profile, --doc (`build --help` lists them); default "
-                        f"output {paths.shown(paths.BUILD)}/")
+                        "CSV, --drive, --profile, --doc (`build --help` lists them); without "
+                        f"--out, into {paths.shown(paths.BUILD)}/ under a name of the options "
+                        "(CatheterVessel_n50.fmu)")
 
 
 def cmd_build(a) -> int:
     import build_fmu
 
-    argv = list(a.build_args)
-    if "--out" not in argv and not any(x.startswith("--out=") for x in argv) \
-            and "--help" not in argv and "-h" not in argv:
-        name = ("CatheterDrive" if "--drive" in argv else
-                "InsertionProfile" if "--profile" in argv else "CatheterVessel")
-        argv += ["--out", str(paths.BUILD / f"{name}.fmu")]
+    argv = [*a.build_args, "--dir", str(paths.BUILD)]   # the default file names, there
     sys.argv[0] = "catheter-vessel build"  # build_fmu's usage line
     return int(build_fmu.main(argv) or 0)
 
 
 # ---- run -------------------------------------------------------------------------------
 def _args_run(p) -> None:
-    p.add_argument("scenarios", nargs="+", metavar="SCENARIO",
+    p.add_argument("scenarios", nargs="*", metavar="SCENARIO",
                    help="scenario file (docs/scenarios.md), folder of them, or the name of "
-                        "one of the project's (e.g. paper_TT_a05)")
+                        "one of the project's (e.g. paper_TT_a05; models/scenarios also "
+                        "names the shipped folder in an install)")
+    p.add_argument("--all", action="store_true",
+                   help="every shipped scenario (models/scenarios), with any named")
+    p.add_argument("--list", action="store_true",
+                   help="list the shipped scenarios and sweeps by name, and stop")
     _add_fmu(p)
     p.add_argument("--out", type=Path, default=paths.BUILD / "results",
                    help=f"folder for the result CSVs and summary.json "
@@ -130,7 +131,15 @@ def _args_run(p) -> None:
 def cmd_run(a) -> int:
     from . import compare, run
 
-    summary = run.run(a.scenarios, a.fmu, a.out, a.jobs, not a.no_progress,
+    if a.list:
+        for kind, folder in (("scenarios", paths.SCENARIOS), ("sweeps", paths.SWEEPS)):
+            names = sorted(f.stem for f in folder.glob("*.json"))
+            print(f"{kind} ({paths.shown(folder)}): {' '.join(names)}")
+        return EXIT_OK
+    scenarios = [*a.scenarios, *([paths.SCENARIOS] if a.all else [])]
+    if not scenarios:
+        raise UsageError("run: name a scenario, a file or a folder, or give --all")
+    summary = run.run(scenarios, a.fmu, a.out, a.jobs, not a.no_progress,
                       a.update_reference)
     rows = summary["scenarios"]
     print(compare.format_table(rows, summary["units"]))
@@ -438,8 +447,11 @@ def cmd_reliability(a) -> int:
 
 # ---- sweep ---------------------------------------------------------------------------------
 def _args_sweep(p) -> None:
-    p.add_argument("sweep_file", help="sweep JSON file (docs/sweep/README_section.md), or the "
-                                      "name of one of the project's (e.g. fig14)")
+    p.add_argument("sweep_file", nargs="?", help="sweep JSON file (docs/sweep/README_section."
+                                                 "md), or the name of one of the project's "
+                                                 "(e.g. fig14; `run --list` names them)")
+    p.add_argument("--all", action="store_true",
+                   help="every shipped sweep (models/sweeps), each into OUT/NAME")
     p.add_argument("--out", required=True, type=Path, help="output folder (results.csv, report)")
     p.add_argument("--scheduler", help="address of a running dask scheduler "
                                        "(default: a LocalCluster on this machine)")
@@ -454,14 +466,21 @@ def cmd_sweep(a) -> int:
     from . import sensitivity
     from .sweep import driver, spec
 
-    sw = spec.load(spec.resolve(a.sweep_file))
-    summary = driver.run(sw, a.out, scheduler=a.scheduler, workers=a.workers,
-                         retry_failed=a.retry_failed, fmu=a.fmu)
-    print(f"{summary['ran']} runs in {summary['seconds']:.1f} s ({summary['failed']} failed, "
-          f"{summary['skipped']} skipped) -> {summary['table']}")
-    if not a.no_report:
-        print(f"report: {sensitivity.report(sw, summary['table'], a.out)}")
-    return EXIT_FAILED if summary["failed"] else EXIT_OK
+    if bool(a.sweep_file) == a.all:
+        raise UsageError("sweep: name one sweep (a file or a shipped name), or give --all")
+    runs = ([(spec.resolve(f.stem), a.out / f.stem) for f in sorted(paths.SWEEPS.glob("*.json"))]
+            if a.all else [(spec.resolve(a.sweep_file), a.out)])
+    failed = 0
+    for path, out in runs:
+        sw = spec.load(path)
+        summary = driver.run(sw, out, scheduler=a.scheduler, workers=a.workers,
+                             retry_failed=a.retry_failed, fmu=a.fmu)
+        print(f"{sw.name}: {summary['ran']} runs in {summary['seconds']:.1f} s "
+              f"({summary['failed']} failed, {summary['skipped']} skipped) -> {summary['table']}")
+        if not a.no_report:
+            print(f"report: {sensitivity.report(sw, summary['table'], out)}")
+        failed += summary["failed"]
+    return EXIT_FAILED if failed else EXIT_OK
 
 
 # ---- vessel --------------------------------------------------------------------------------
