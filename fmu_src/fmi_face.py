@@ -22,11 +22,16 @@ a handful of hooks. The face does what pythonfmu leaves out or gets wrong (docs/
 - outputs are never a silent NaN: before the model has computed any (before
   initialization, after a refused one) they read the outputs of start_model at the
   declared start values; after a refused step, the last good ones;
-- FMU state get/set/serialize of the WHOLE instance (time, all variable values, outputs,
-  the slave's own model state), with one codec (fmi_state.py: format version, the build's identity,
-  size bound, shape/dtype/finiteness checks; no pickle, no compression): a slave whose
-  model state is a dataclass of floats, ints and numpy arrays (STATE_TYPE) writes no
-  state code of its own;
+- FMU state get/set/serialize of the WHOLE instance (start time and time, all variable
+  values, outputs, the slave's own model state), with one codec (fmi_state.py: format
+  version, the build's identity, size bound, shape/dtype/finiteness checks; no pickle, no
+  compression): a slave whose model state is a dataclass of floats, ints and numpy arrays
+  (STATE_TYPE) writes no state code of its own. A state is checked whole against the
+  instance before any of it is applied (_check_state), and what the slave refuses is
+  rolled back: a refused state leaves the instance as it was. A running state set before
+  initialization ends is the initial state; after terminate no state is set;
+- build settings that are missing, or make another variable table than the
+  modelDescription.xml beside the resources folder, refuse the instance;
 - the values live in flat buffers indexed by value reference (`_fmi_buffers()`): the
   project's C layer (fmu_src/binary) reads and writes them directly, without calling
   Python; `self.values` is a name-keyed view of them and `self.outputs` writes them;
@@ -41,6 +46,8 @@ Hooks of a slave (see catheter_vessel_fmu.py for a complete one):
     def step_model(self, t, dt) -> dict    # one communication step, return outputs;
                                            # must not change the state if it raises
     def get_model_state(self) / set_model_state(obj)  # default: self.state
+    def check_state_outputs(self, outputs) # optional: refuse a state's outputs that its
+                                           # model state (just set) contradicts
     def values_set(self, names)            # optional: names set since the last step
     def output_layout(self)                # optional: [(name, offset, size)] of a flat
                                            # float array that start/step_model may return
@@ -840,9 +847,12 @@ class FmiFace(Fmi2Slave):
 
     def _check_state(self, state: FaceState) -> None:
         """ValueError naming the first field of `state` this instance cannot take: its
-        times (finite, |t| <= fmi_state.MAX_TIME, start <= time), its phase, a value
-        outside its variable's declaration, an output of another shape or type, not
-        finite or outside its declared range. Changes nothing."""
+        times (finite, |t| <= fmi_state.MAX_TIME, start <= time), its phase, a value of
+        another type than its variable's (an Integer past 32 bits), an output of another
+        shape or type, not finite or outside its declared range. Changes nothing. The
+        values' ranges are checked as those of a set value, at the next doStep or
+        exitInitializationMode (all are checked after a restore): a state saved with a
+        bad input pending restores as it was, and its next step is refused."""
         fmi_state.check_times(state.start, state.time)
         if state.phase not in ("instantiated", "initialization", "stepping"):
             raise ValueError(f"state phase {state.phase!r}")
@@ -851,7 +861,7 @@ class FmiFace(Fmi2Slave):
         if set(state.values) != set(self._slots):
             raise ValueError("the state's variables are not this instance's")
         for name, x in state.values.items():
-            bad = self._outside(self._rows[name], x, self._bounds[name][2:])
+            bad = self._misfit(self._rows[name], x)
             if bad:
                 raise ValueError(f"state value {name} = {x!r}: {bad}")
         for name, x in state.outputs.items():
@@ -873,19 +883,28 @@ class FmiFace(Fmi2Slave):
 
     _INT32 = (-2 ** 31, 2 ** 31 - 1)
 
-    def _outside(self, row: Var, x, bounds) -> Optional[str]:
-        """Why value `x` does not fit `row` (declared `bounds` (lo, hi)), or None."""
-        lo, hi = bounds
+    def _misfit(self, row: Var, x) -> Optional[str]:
+        """Why `x` cannot be a value of `row`'s type (its buffer), or None."""
         if row.type == "Real":
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-                return "must be a finite number"
-        else:
-            if isinstance(x, float) and x.is_integer():
-                x = int(x)   # an Integer array output is serialized as float64
-            if not isinstance(x, int):
-                return f"must be an integer ({row.type})"
-            if not self._INT32[0] <= x <= self._INT32[1]:
-                return "does not fit a 32-bit integer"
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                return "must be a number"
+            return None
+        if isinstance(x, float) and x.is_integer():
+            x = int(x)   # an Integer array output is serialized as float64
+        if not isinstance(x, int):
+            return f"must be an integer ({row.type})"
+        if not self._INT32[0] <= x <= self._INT32[1]:
+            return "does not fit a 32-bit integer"
+        return None
+
+    def _outside(self, row: Var, x, bounds) -> Optional[str]:
+        """Why output value `x` does not fit `row` (declared `bounds` (lo, hi)), or None."""
+        lo, hi = bounds
+        bad = self._misfit(row, x)
+        if bad:
+            return bad
+        if row.type == "Real" and not math.isfinite(x):
+            return "must be a finite number"
         if x < lo:
             return f"below its min {lo!r}"
         if x > hi:

@@ -495,7 +495,6 @@ cases = {
     "joint.q nan bytes": arr_q(lambda h, b, o, ln: b.__setitem__(slice(o, o + 8), struct.pack("<d", float("nan")))),
     "joint.q 1 element": arr_q(lambda h, b, o, ln: h["outputs"]["joint.q"].__setitem__("array", [o, 8])),
     "model q 1 element": model_q_one,
-    "v_proximal 1e10": put("values", "v_proximal", 1e10),
 }
 r["cases"] = {}
 for k, edit in cases.items():
@@ -505,6 +504,11 @@ for k, edit in cases.items():
 r["time_status"] = (lambda t: (lib.fmi2GetRealStatus(c, 2, C.byref(t)), t.value))(C.c_double())
 r["step"] = lib.fmi2DoStep(c, 5e-3, 1e-3, 1)
 r["step_same"] = get(c, *names) == after_step
+# a value past its declared range restores as a set value would be taken: its next step
+# is refused naming it (a state the FMU saved with a bad input pending restores as it was)
+h, b = parse(GOOD); h["values"]["v_proximal"] = 1e10
+r["v_1e10"] = set_bytes(c, pack(h, b))[:2]
+r["v_1e10_step"] = (lib.fmi2DoStep(c, 5e-3, 1e-3, 1), last())
 r["good"] = set_bytes(c, GOOD)[:2]
 r["restored"] = get(c, *names) == before
 lib.fmi2FreeInstance(c)
@@ -514,7 +518,7 @@ emit(r)
               "time nan": "time", "time inf": "time", "time -5": "time",
               "time 1e308": "time", "tip.x nan": "tip.x", "tip.x 1e300": "tip.x",
               "joint.q nan bytes": "joint.q", "joint.q 1 element": "joint.q",
-              "model q 1 element": "q", "v_proximal 1e10": "v_proximal"}
+              "model q 1 element": "q"}
     for k, field in expect.items():
         deser, st, msg = r["cases"][k]
         status = deser if st is None else st
@@ -524,11 +528,14 @@ emit(r)
     assert r["back"] == [OK, OK]
     assert r["time_status"] == [OK, pytest.approx(5e-3)]
     assert r["step"] == OK and r["step_same"]       # the stepper kept its own inputs
+    assert r["v_1e10"] == [OK, OK]
+    assert r["v_1e10_step"][0] == DISCARD and "v_proximal" in r["v_1e10_step"][1]
     assert r["good"] == [OK, OK] and r["restored"]
     record("adversarial:crafted FMU states", {
         f"setFMUstate of a state with a bad {k} (+ time 42 s, v_proximal, K_v)":
         (v[0] if v[1] is None else v[1]) for k, v in r["cases"].items()} | {
-        "doStep after them (bitwise the step before them)": r["step"]})
+        "doStep after them (bitwise the step before them)": r["step"],
+        "doStep after restoring a state whose v_proximal is 1e10": r["v_1e10_step"][0]})
 
 
 def test_states_around_initialization_and_termination(fmu):

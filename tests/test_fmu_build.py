@@ -151,7 +151,10 @@ def test_documented_variables(md):
     # physical bounds
     b = {n: (v[n][0].get("min"), v[n][0].get("max")) for n in v}
     assert b["vessel.K_v"] == ("0.0", None) and b["vessel.mu_s0"][0] == "0.0"
-    assert [float(x) for x in b["vessel.alpha"]] == [-math.pi / 2, math.pi / 2]
+    # |alpha| < pi/2 is what the physics accepts: the declared max is the double below it
+    a = math.nextafter(math.pi / 2, 0.0)
+    assert [float(x) for x in b["vessel.alpha"]] == [-a, a]
+    assert [float(x) for x in b["v_proximal"]] == [-0.1, 0.1]
     assert b["friction.law"] == ("1", "2") and b["contact.count"] == ("0", "20")
     for n in ("catheter.K_c", "catheter.density", "contact.F_n", "contact.f_n[3]"):
         assert b[n][0] == "0.0", n
