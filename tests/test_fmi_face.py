@@ -349,3 +349,24 @@ def test_kernel_warnings_reach_the_fmu_log(tmp_path, monkeypatch):
     got = [m for m in messages(s, Fmi2Status.warning) if "cache miss" in m]
     assert got == ["catheter_physics.kernel: physics kernel: cache miss 1"], got
     assert len(calls) == 1 and not logging.getLogger("catheter_physics.kernel").handlers
+
+
+def test_build_settings_missing_or_disagreeing_refuse_the_instance(tmp_path):
+    """Issue 22 item 11 (the face's side): no defaults stand in for missing build
+    settings, and settings that make another table than the modelDescription.xml beside
+    the resources folder (an unzipped FMU) are refused, naming the folder."""
+    res = tmp_path / "res"
+    res.mkdir()
+    with pytest.raises(ValueError, match="catheter_vessel_build.json") as e:
+        cvf.CatheterVessel(instance_name="t", resources=str(res))
+    assert str(res) in str(e.value)
+    import xml.etree.ElementTree as ET
+    (res / "catheter_vessel_build.json").write_text(json.dumps({"n_links": 3}))
+    s = cvf.CatheterVessel(instance_name="t", resources=str(res))
+    md = ET.tostring(s.to_xml()).decode()
+    (tmp_path / "modelDescription.xml").write_text(md)
+    cvf.CatheterVessel(instance_name="t", resources=str(res))      # agrees: fine
+    (res / "catheter_vessel_build.json").write_text(json.dumps({"n_links": 4}))
+    with pytest.raises(ValueError, match="another build") as e:
+        cvf.CatheterVessel(instance_name="t", resources=str(res))
+    assert str(res) in str(e.value) and "modelDescription.xml" in str(e.value)
