@@ -80,6 +80,7 @@ import logging
 import math
 import sys
 import traceback
+import xml.etree.ElementTree as ET
 from collections.abc import MutableMapping
 from pathlib import Path
 from typing import Optional
@@ -260,7 +261,6 @@ class FmiFace(Fmi2Slave):
         key = (str(md), st.st_mtime_ns, st.st_size)
         listed = self._described.get(key)
         if listed is None:
-            import xml.etree.ElementTree as ET
             root = ET.parse(md).getroot()
             if root.get("modelName") != self.modelName:
                 return
