@@ -184,8 +184,8 @@ def compile_layer(table_h: str, dest: Path, model_identifier: str) -> list:
     flags = ["-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-Wall", f"-I{gen}",
              f"-I{BINARY_SRC}", f"-I{fmi_headers}"]
     outs = [dest / f"{model_identifier}.so", dest / f"{model_identifier}_py.so"]
-    jobs = [[*cc, *flags, "-o", str(outs[0]), str(BINARY_SRC / "fmi2_layer.c"), "-ldl",
-             "-lpthread", "-lm"],
+    jobs = [[*cc, *flags, "-o", str(outs[0]), str(BINARY_SRC / "fmi2_layer.c"),
+             str(BINARY_SRC / "python_start.c"), "-ldl", "-lpthread", "-lm"],
             [*cc, *flags, f"-I{sysconfig.get_paths()['include']}", "-o", str(outs[1]),
              str(BINARY_SRC / "python_bridge.c")]]
     for cmd in jobs:
@@ -262,6 +262,8 @@ def binary_layer(fmu: Path) -> None:
     module = rename[script]
     out["resources/slavemodule.txt"] = module.encode()
     out["resources/python_runtime.txt"] = python_runtime().encode()
+    # the C layer refuses a resources folder of another build (the GUID it was built for)
+    out["resources/fmu_guid.txt"] = root.get("guid").encode()
     with tempfile.TemporaryDirectory(prefix="fmu_binary_") as tmp:
         libs = compile_layer(model_table_h(md, module, model_id), Path(tmp), model_id)
         for lib in libs:

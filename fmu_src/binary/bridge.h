@@ -13,7 +13,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define BRIDGE_ABI 2
+#define BRIDGE_ABI 3
 
 enum { K_REAL = 0, K_INTEGER = 1, K_BOOLEAN = 2, K_STRING = 3 };
 
@@ -35,6 +35,8 @@ typedef struct {
     int64_t *native;      /* the face's switch for the native step: [0] 1 when the layer
                            * may take the next step natively, [1] generation of the native
                            * entry (a new one when it changes); NULL: the slave has none */
+    double *time;         /* "Time": the FMU's time, written by the layer (its owner), read
+                           * by the face; NULL: the slave has none (the layer keeps it) */
 } BridgeBuffers;
 
 /* The slave's native step (_fmi_native(), fmi_face.py): a C function that steps the model
@@ -67,17 +69,19 @@ typedef struct {
     const char *python_version;  /* PY_VERSION of the headers it was compiled with */
     /* Start Python unless the process has it; 0 or -1 with a message in err. */
     int (*start)(const BridgeStart *cfg, char *err, size_t n_err);
-    /* A new slave object; NULL on failure (logged). */
+    /* A new slave object; NULL on failure (logged; *import_error 1 if the model's
+     * import failed for a missing module). */
     void *(*create)(const char *resources, const char *module, const char *cls,
                     const char *instance_name, int visible, bridge_log_fn log, void *env,
-                    BridgeBuffers *buffers);
+                    BridgeBuffers *buffers, int *import_error);
     /* Reset: a fresh object of the same class in place (buffers renewed). */
     int (*reset)(void *slave, BridgeBuffers *buffers);
     void (*destroy)(void *slave);
     int (*call)(void *slave, int method, double a, double b, int flag);
     int (*get)(void *slave, int kind, const uint32_t *vr, size_t n, void *out);
     int (*set)(void *slave, int kind, const uint32_t *vr, size_t n, const void *in);
-    double (*time)(void *slave, double fallback);  /* slave.time if it has one */
+    double (*time)(void *slave, double fallback);  /* slave.time if it has one (slaves
+                                                     * without the Time buffer) */
     /* FMU states are opaque Python objects (new references). */
     int (*state_get)(void *slave, void **state);
     int (*state_set)(void *slave, void *state);

@@ -8,37 +8,32 @@
  * Here: the state table (which call is allowed when, FMI 2.0 section 4.2.4), argument
  * checks against the variable table of this build (model_table.h, written by
  * build_fmu.py from the modelDescription), log text passed to the host as data, FMU
- * state bookkeeping. The bridge calls Python; nothing here knows the model. */
+ * state bookkeeping, the FMU's time (checked and advanced here, for native and Python
+ * steps alike). Finding and starting Python: python_start.c. The bridge calls Python;
+ * nothing here knows the model. */
 #define _GNU_SOURCE
-#include <dlfcn.h>
-#include <errno.h>
 #include <math.h>
 #include <pthread.h>
-#include <spawn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 #include <sys/stat.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include "fmi2Functions.h"
 #include "bridge.h"
+#include "model.h"
+#include "python_start.h"
 
-enum { C_PARAMETER, C_INPUT, C_OUTPUT, C_LOCAL, C_OTHER };
-enum { V_CONSTANT, V_FIXED, V_TUNABLE, V_DISCRETE, V_CONTINUOUS };
+static const Bridge *bridge = NULL;   /* python_ready's, from the first fmi2Instantiate */
 
-typedef struct {
-    const char *name;
-    int kind;          /* K_REAL ..., -1: no variable with this value reference */
-    int causality;
-    int variability;
-} Var;
-
-#include "model_table.h"   /* MODEL_GUID, PY_MODULE, PY_CLASS, PY_MINOR, PY_QUERY, VARS */
-
-extern char **environ;
+/* The largest communicationStepSize one fmi2DoStep takes, s: the models sub-step at
+ * 1 ms or less, so a longer call is refused rather than run for hours (or, past 2^63
+ * sub-steps, taken as one giant step). Declared in docs/model.md section 7. */
+#define MAX_STEP_SIZE 10.0
+/* A communication point (or stop time) within this relative tolerance is the FMU's. */
+#define TIME_TOL 1e-9
 
 /* ---- the state table ---------------------------------------------------------------- */
 enum {
@@ -72,6 +67,7 @@ typedef struct FmuState {
 
 typedef struct {
     uint32_t magic;
+    pthread_mutex_t lock;       /* one call at a time (hosts calling from two threads) */
     char *name;
     fmi2CallbackFunctions cb;
     int logging_on;
@@ -82,7 +78,13 @@ typedef struct {
     int native_off;             /* CATHETER_FMU_NATIVE=0: every step through Python */
     int64_t nat_gen;
     long nat_steps;             /* native steps Python has not been told of */
-    double start_time, last_time;
+    /* The FMU's time, owned here: checked and advanced by fmi2DoStep for native and Python
+     * steps alike. *time is the face's "Time" buffer when it offers one (the face reads
+     * it there and keeps no copy; it writes it only when restoring an FMU state), else
+     * own_time. */
+    double *time, own_time;
+    int stop_defined;
+    double stop_time;
     FmuState *states;
 } Instance;
 
@@ -99,12 +101,14 @@ static void host_log(Instance *c, fmi2Status status, const char *category, const
 }
 
 static void logf_(Instance *c, fmi2Status status, const char *fmt, ...) {
-    char msg[2048];
+    char *msg = NULL;   /* the whole text, however long (paths, versions) */
     va_list ap;
     va_start(ap, fmt);
-    vsnprintf(msg, sizeof msg, fmt, ap);
+    int n = vasprintf(&msg, fmt, ap);
     va_end(ap);
-    host_log(c, status, status >= fmi2Error ? "logStatusError" : "logAll", msg);
+    host_log(c, status, status >= fmi2Error ? "logStatusError" : status == fmi2Warning
+             ? "logStatusWarning" : "logAll", n >= 0 ? msg : fmt);
+    if (n >= 0) free(msg);
 }
 
 static void bridge_logger(void *env, int status, const char *category, const char *msg) {
@@ -116,9 +120,21 @@ static int valid(fmi2Component c) {
     return c && ((Instance *)c)->magic == INSTANCE_MAGIC;
 }
 
+/* The instance, locked until the calling function returns (cleanup attribute): a host
+ * calling one instance from two threads at once (FMI 2.0 forbids it) gets its calls
+ * one after the other. Recursive: a logger may call back into the instance. */
+static Instance *lock_(fmi2Component c) {
+    pthread_mutex_lock(&((Instance *)c)->lock);
+    return (Instance *)c;
+}
+
+static void unlock_(Instance **S) {
+    pthread_mutex_unlock(&(*S)->lock);
+}
+
 #define ENTER(fn, allowed)                                                                  \
     if (!valid(c)) return fmi2Error;                                                       \
-    Instance *S = (Instance *)c;                                                           \
+    Instance *S __attribute__((cleanup(unlock_))) = lock_(c);                              \
     if (!(S->state & (allowed))) {                                                         \
         logf_(S, fmi2Error, "%s: not allowed in state %s (FMI 2.0 co-simulation state "    \
               "machine); nothing was done", fn, state_name(S->state));                     \
@@ -175,193 +191,6 @@ static int check_settable(Instance *S, const char *fn, const fmi2ValueReference 
     return 0;
 }
 
-/* ---- finding and starting Python ---------------------------------------------------- */
-static pthread_mutex_t py_lock = PTHREAD_MUTEX_INITIALIZER;
-static const Bridge *bridge = NULL;
-static char py_origin[4400] = "the host's Python";   /* which Python runs the model */
-
-typedef struct {
-    char version[32], libpython[4096], home[4096], executable[4096];
-    char *paths[256];
-    size_t n_paths;
-} Runtime;
-
-static void runtime_clear(Runtime *rt) {
-    for (size_t i = 0; i < rt->n_paths; i++)
-        free(rt->paths[i]);
-    memset(rt, 0, sizeof *rt);
-}
-
-static void runtime_line(Runtime *rt, char *line) {
-    line[strcspn(line, "\r\n")] = 0;
-    char *eq = strchr(line, '=');
-    if (!eq) return;
-    *eq = 0;
-    const char *k = line, *v = eq + 1;
-    if (!strcmp(k, "version")) snprintf(rt->version, sizeof rt->version, "%s", v);
-    else if (!strcmp(k, "libpython")) snprintf(rt->libpython, sizeof rt->libpython, "%s", v);
-    else if (!strcmp(k, "home")) snprintf(rt->home, sizeof rt->home, "%s", v);
-    else if (!strcmp(k, "executable")) snprintf(rt->executable, sizeof rt->executable, "%s", v);
-    else if (!strcmp(k, "path") && rt->n_paths < 256) rt->paths[rt->n_paths++] = strdup(v);
-}
-
-static int runtime_read(FILE *f, Runtime *rt) {
-    char line[4200];
-    while (fgets(line, sizeof line, f))
-        runtime_line(rt, line);
-    return rt->version[0] ? 0 : -1;
-}
-
-/* Ask an interpreter (a path, or a name looked up on PATH) for its runtime (PY_QUERY,
- * the same question build_fmu.py asked the build Python). */
-static int runtime_ask(const char *python, Runtime *rt, char *err, size_t n_err) {
-    int fd[2];
-    if (pipe(fd) != 0) {
-        snprintf(err, n_err, "pipe: %s", strerror(errno));
-        return -1;
-    }
-    posix_spawn_file_actions_t fa;
-    posix_spawn_file_actions_init(&fa);
-    posix_spawn_file_actions_adddup2(&fa, fd[1], 1);
-    posix_spawn_file_actions_addclose(&fa, fd[0]);
-    char *argv[] = {(char *)python, "-I", "-c", PY_QUERY, NULL};
-    pid_t pid;
-    int rc = posix_spawnp(&pid, python, &fa, NULL, argv, environ);
-    posix_spawn_file_actions_destroy(&fa);
-    close(fd[1]);
-    if (rc != 0) {
-        close(fd[0]);
-        snprintf(err, n_err, "cannot run %s: %s", python, strerror(rc));
-        return -1;
-    }
-    FILE *f = fdopen(fd[0], "r");
-    int ok = f ? runtime_read(f, rt) : -1;
-    if (f) fclose(f); else close(fd[0]);
-    int status = 0;
-    waitpid(pid, &status, 0);
-    if (ok != 0 || !WIFEXITED(status) || WEXITSTATUS(status) != 0) {
-        snprintf(err, n_err, "%s did not answer (exit status %d)", python,
-                 WIFEXITED(status) ? WEXITSTATUS(status) : -1);
-        return -1;
-    }
-    return 0;
-}
-
-static const char *own_path(void) {
-    static char path[4096];
-    Dl_info info;
-    if (!path[0] && dladdr((void *)&fmi2GetVersion, &info) && info.dli_fname)
-        snprintf(path, sizeof path, "%s", info.dli_fname);
-    return path;
-}
-
-/* Load the bridge (and a Python, if the process has none). 0, or -1 with err set. */
-static int python_ready(const char *resources, char *err, size_t n_err) {
-    pthread_mutex_lock(&py_lock);
-    if (bridge) {
-        pthread_mutex_unlock(&py_lock);
-        return 0;
-    }
-    Runtime rt;
-    memset(&rt, 0, sizeof rt);
-    int rc = -1;
-    char why[4096] = "";
-    const char *(*get_version)(void) = (const char *(*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
-    if (!get_version) {    /* no Python in the process: find one and make it global */
-        const char *override = getenv("CATHETER_FMU_PYTHON");
-        char file[4200];
-        snprintf(file, sizeof file, "%s/python_runtime.txt", resources);
-        if (override && *override) {
-            if (runtime_ask(override, &rt, why, sizeof why) != 0) {
-                snprintf(err, n_err, "CATHETER_FMU_PYTHON=%s: %s", override, why);
-                goto done;
-            }
-            snprintf(py_origin, sizeof py_origin, "%s (CATHETER_FMU_PYTHON)", rt.executable);
-        } else {
-            /* the build interpreter, recorded in resources/python_runtime.txt */
-            FILE *f = fopen(file, "r");
-            int have = f && runtime_read(f, &rt) == 0 && access(rt.libpython, R_OK) == 0;
-            if (f) fclose(f);
-            snprintf(py_origin, sizeof py_origin, "%s (the build's, resources/python_runtime.txt)",
-                     rt.executable);
-            if (!have) {
-                runtime_clear(&rt);
-                if (runtime_ask("python3", &rt, why, sizeof why) != 0) {
-                    snprintf(err, n_err, "the Python recorded at build time (%s) is gone "
-                             "and python3 on PATH failed: %s. Set CATHETER_FMU_PYTHON to a "
-                             "Python 3.%d interpreter built with a shared libpython, or "
-                             "rebuild the FMU", file, why, PY_MINOR);
-                    goto done;
-                }
-                snprintf(py_origin, sizeof py_origin, "%s (python3 on PATH: the build's "
-                         "Python is gone)", rt.executable);
-            }
-        }
-        char want[16];
-        snprintf(want, sizeof want, "3.%d", PY_MINOR);
-        if (strcmp(rt.version, want) != 0) {
-            snprintf(err, n_err, "this FMU was built for Python %s; the Python found (%s) is "
-                     "%s. Rebuild the FMU with that Python, or set CATHETER_FMU_PYTHON to a "
-                     "Python %s", want, rt.executable, rt.version, want);
-            goto done;
-        }
-        if (!rt.libpython[0]) {
-            snprintf(err, n_err, "the Python found (%s) has no shared libpython (a build "
-                     "without --enable-shared): set CATHETER_FMU_PYTHON to a Python %s "
-                     "with a shared libpython", rt.executable, want);
-            goto done;
-        }
-        if (!dlopen(rt.libpython, RTLD_NOW | RTLD_GLOBAL)) {
-            snprintf(err, n_err, "cannot load %s: %s", rt.libpython, dlerror());
-            goto done;
-        }
-        get_version = (const char *(*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
-    }
-    if (!get_version) {
-        snprintf(err, n_err, "no Py_GetVersion in the process after loading libpython");
-        goto done;
-    }
-    {
-        const char *v = get_version();
-        char want[16];
-        snprintf(want, sizeof want, "3.%d.", PY_MINOR);
-        if (strncmp(v, want, strlen(want)) != 0) {
-            snprintf(err, n_err, "this FMU was built for Python 3.%d; the process runs "
-                     "Python %.20s. Rebuild the FMU with that Python", PY_MINOR, v);
-            goto done;
-        }
-    }
-    {
-        char lib[4200];
-        snprintf(lib, sizeof lib, "%s", own_path());
-        size_t L = strlen(lib);
-        if (L > 3 && !strcmp(lib + L - 3, ".so"))
-            lib[L - 3] = 0;
-        strncat(lib, "_py.so", sizeof lib - strlen(lib) - 1);
-        void *h = dlopen(lib, RTLD_NOW | RTLD_LOCAL);
-        bridge_entry_fn entry = h ? (bridge_entry_fn)dlsym(h, BRIDGE_ENTRY) : NULL;
-        if (!entry) {
-            snprintf(err, n_err, "cannot load the FMU's Python bridge %s: %s", lib, dlerror());
-            goto done;
-        }
-        const Bridge *b = entry();
-        if (b->abi != BRIDGE_ABI) {
-            snprintf(err, n_err, "%s: bridge ABI %d, expected %d (a mixed build)", lib, b->abi,
-                     BRIDGE_ABI);
-            goto done;
-        }
-        BridgeStart cfg = {rt.home, rt.executable, (const char *const *)rt.paths, rt.n_paths};
-        if (b->start(&cfg, err, n_err) != 0)
-            goto done;
-        bridge = b;
-        rc = 0;
-    }
-done:
-    runtime_clear(&rt);
-    pthread_mutex_unlock(&py_lock);
-    return rc;
-}
-
 /* ---- resource locations ------------------------------------------------------------- */
 static int hexval(char ch) {
     if (ch >= '0' && ch <= '9') return ch - '0';
@@ -370,14 +199,15 @@ static int hexval(char ch) {
     return -1;
 }
 
-/* A resource location (file:///p, file:/p, file://localhost/p, percent-encoded, or a
- * plain absolute path; NULL or "": ../../resources beside this library) as a directory
- * path. 0, or -1 with err set. */
+/* A resource location as a directory path: a file URI (RFC 8089, its scheme and host
+ * case-insensitive: file:///p, file:/p, file://localhost/p; percent-decoded), or a plain
+ * absolute path (taken as it is, '%' included); NULL or "": ../../resources beside this
+ * library. Refused: another host, a decoded NUL byte, a path longer than `n`. 0, or -1
+ * with err set. */
 static int resource_path(const char *uri, char *out, size_t n, char *err, size_t n_err) {
-    const char *p;
-    char tmp[4096];
     if (!uri || !*uri) {
-        snprintf(tmp, sizeof tmp, "%s", own_path());
+        char tmp[4096];
+        snprintf(tmp, sizeof tmp, "%s", layer_path());
         for (int k = 0; k < 3; k++) {   /* .../binaries/linux64/<id>.so -> ... */
             char *slash = strrchr(tmp, '/');
             if (!slash) break;
@@ -386,31 +216,75 @@ static int resource_path(const char *uri, char *out, size_t n, char *err, size_t
         snprintf(out, n, "%s/resources", tmp);
         return 0;
     }
-    if (!strncmp(uri, "file://localhost/", 17)) p = uri + 16;
-    else if (!strncmp(uri, "file:///", 8)) p = uri + 7;
-    else if (!strncmp(uri, "file://", 7)) {
-        snprintf(err, n_err, "resource location %s: a file URI with a host other than "
-                 "localhost is not a local folder", uri);
-        return -1;
-    } else if (!strncmp(uri, "file:/", 6)) p = uri + 5;
-    else if (uri[0] == '/') p = uri;
-    else {
-        snprintf(err, n_err, "resource location %s: not a file URI", uri);
+    const char *p = uri;
+    int decode = 0;
+    if (!strncasecmp(uri, "file:", 5)) {
+        p = uri + 5;
+        decode = 1;
+        if (!strncmp(p, "//", 2)) {   /* an authority: empty or localhost */
+            const char *host = p + 2, *end = strchr(host, '/');
+            size_t len = end ? (size_t)(end - host) : strlen(host);
+            if (!end || (len && !(len == 9 && !strncasecmp(host, "localhost", 9)))) {
+                snprintf(err, n_err, "resource location %.300s%s: a file URI with a host "
+                         "other than localhost (or no path) is not a local folder", uri,
+                         strlen(uri) > 300 ? "..." : "");
+                return -1;
+            }
+            p = end;
+        }
+    }
+    if (p[0] != '/') {
+        snprintf(err, n_err, "resource location %.300s%s: not a file URI or an absolute path",
+                 uri, strlen(uri) > 300 ? "..." : "");
         return -1;
     }
     size_t k = 0;
-    for (; *p && k + 1 < n; p++) {
+    for (; *p; p++) {
         int hi, lo;
-        if (*p == '%' && (hi = hexval(p[1])) >= 0 && (lo = hexval(p[2])) >= 0) {
-            out[k++] = (char)(hi * 16 + lo);
+        char ch = *p;
+        if (decode && ch == '%' && (hi = hexval(p[1])) >= 0 && (lo = hexval(p[2])) >= 0) {
+            ch = (char)(hi * 16 + lo);
             p += 2;
-        } else {
-            out[k++] = *p;
+            if (!ch) {
+                snprintf(err, n_err, "resource location %.300s%s: %%00 (a NUL byte) cannot be "
+                         "in a path", uri, strlen(uri) > 300 ? "..." : "");
+                return -1;
+            }
         }
+        if (k + 1 >= n) {
+            snprintf(err, n_err, "resource location of %zu bytes: a path longer than %zu "
+                     "bytes is refused (%.200s...)", strlen(uri), n - 1, uri);
+            return -1;
+        }
+        out[k++] = ch;
     }
     out[k] = 0;
     while (k > 1 && out[k - 1] == '/')
         out[--k] = 0;
+    return 0;
+}
+
+/* The GUID the resources were built for (resources/fmu_guid.txt, written by
+ * build_fmu.py): another build's resources would run another model behind this
+ * binary's variable table. 0, or -1 with err set. */
+static int check_resources_guid(const char *res, char *err, size_t n_err) {
+    char file[4200], guid[256] = "";
+    snprintf(file, sizeof file, "%s/fmu_guid.txt", res);
+    FILE *f = fopen(file, "r");
+    if (!f || !fgets(guid, sizeof guid, f)) {
+        snprintf(err, n_err, "the resource folder %s is not this FMU's (GUID %s): it has no "
+                 "fmu_guid.txt", res, MODEL_GUID);
+        if (f) fclose(f);
+        return -1;
+    }
+    fclose(f);
+    guid[strcspn(guid, "\r\n")] = 0;
+    if (strcmp(guid, MODEL_GUID) != 0) {
+        snprintf(err, n_err, "the resource folder %s was built for GUID %s, this binary is "
+                 "GUID %s: another build's resources (pass this FMU's resources folder)",
+                 res, guid, MODEL_GUID);
+        return -1;
+    }
     return 0;
 }
 
@@ -453,16 +327,30 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
               res, fmuResourceLocation ? fmuResourceLocation : "(none: beside the binary)");
         return NULL;
     }
-    if (python_ready(res, err, sizeof err) != 0) {
+    if (check_resources_guid(res, err, sizeof err) != 0) {
         logf_(&tmp, fmi2Error, "fmi2Instantiate: %s", err);
         return NULL;
     }
+    char warn[8192];
+    const Bridge *b = python_ready(res, err, sizeof err, warn, sizeof warn);
+    if (warn[0])
+        logf_(&tmp, fmi2Warning, "%s", warn);
+    if (!b) {
+        logf_(&tmp, fmi2Error, "fmi2Instantiate: %s", err);
+        return NULL;
+    }
+    bridge = b;
     Instance *c = calloc(1, sizeof *c);
-    if (!c || !(c->name = strdup(instanceName))) {
+    pthread_mutexattr_t attr;
+    pthread_mutexattr_init(&attr);
+    pthread_mutexattr_settype(&attr, PTHREAD_MUTEX_RECURSIVE);
+    if (!c || pthread_mutex_init(&c->lock, &attr) != 0 || !(c->name = strdup(instanceName))) {
         free(c);
+        pthread_mutexattr_destroy(&attr);
         logf_(&tmp, fmi2Error, "fmi2Instantiate: out of memory");
         return NULL;
     }
+    pthread_mutexattr_destroy(&attr);
     c->magic = INSTANCE_MAGIC;
     c->cb = *functions;
     c->logging_on = tmp.logging_on;
@@ -470,18 +358,30 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->nat_gen = -1;
     const char *nat = getenv("CATHETER_FMU_NATIVE");
     c->native_off = nat && !strcmp(nat, "0");
+    int import_error = 0;
     c->slave = bridge->create(res, PY_MODULE, PY_CLASS, instanceName, visible != fmi2False,
-                              bridge_logger, c, &c->buf);
+                              bridge_logger, c, &c->buf, &import_error);
     if (!c->slave) {   /* the bridge logged the Python error; say where it ran */
-        logf_(&tmp, fmi2Error, "fmi2Instantiate: the model runs on %s, which needs the "
-              "packages of resources/requirements.txt; CATHETER_FMU_PYTHON=/path/to/python3 "
-              "selects another Python", py_origin);
+        const char *origin = python_origin();
+        if (import_error)
+            logf_(&tmp, fmi2Error, "fmi2Instantiate: the model runs on %s, which lacks a "
+                  "package of resources/requirements.txt (the ImportError above): %s",
+                  origin, strcmp(origin, "the host's Python") == 0
+                  ? "install it into the host's Python"
+                  : "install it there, or set CATHETER_FMU_PYTHON=/path/to/python3 to a "
+                    "Python that has them");
+        else
+            logf_(&tmp, fmi2Error, "fmi2Instantiate: the model %s could not be made on %s "
+                  "(the error above)", PY_CLASS, origin);
+        pthread_mutex_destroy(&c->lock);
         free(c->name);
         free(c);
         return NULL;
     }
     if (c->buf.real && c->buf.n < N_VR)
         memset(&c->buf, 0, sizeof c->buf);   /* too short for this table: use the methods */
+    c->time = c->buf.time ? c->buf.time : &c->own_time;
+    *c->time = 0.0;
     return c;
 }
 
@@ -498,19 +398,39 @@ static void free_states(Instance *S) {
 
 void fmi2FreeInstance(fmi2Component c) {
     if (!valid(c)) return;
-    Instance *S = (Instance *)c;
+    Instance *S = lock_(c);
+    S->magic = 0;             /* a call waiting on the lock, or after, is refused */
     free_states(S);
     bridge->destroy(S->slave);
-    S->magic = 0;
+    pthread_mutex_unlock(&S->lock);
+    pthread_mutex_destroy(&S->lock);
     free(S->name);
     free(S);
 }
+
+/* The log categories the modelDescription declares (pythonfmu's: FMI 2.0's standard
+ * status categories but logStatusPending, and logAll). */
+static const char *const LOG_CATEGORIES[] = {
+    "logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal", "logAll",
+};
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
     ENTER("fmi2SetDebugLogging", S_ANY)
     if (nCategories > 0)
         NOT_NULL("fmi2SetDebugLogging", categories)
+    for (size_t i = 0; i < nCategories; i++) {
+        size_t k = 0, n = sizeof LOG_CATEGORIES / sizeof *LOG_CATEGORIES;
+        while (k < n && !(categories[i] && !strcmp(categories[i], LOG_CATEGORIES[k])))
+            k++;
+        if (k == n) {
+            logf_(S, fmi2Error, "fmi2SetDebugLogging: unknown log category %s (this FMU "
+                  "declares logStatusWarning, logStatusDiscard, logStatusError, "
+                  "logStatusFatal, logAll); logging unchanged",
+                  categories[i] ? categories[i] : "(null)");
+            return fmi2Error;
+        }
+    }
     S->logging_on = loggingOn != fmi2False;
     return fmi2OK;
 }
@@ -519,22 +439,21 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
 /* Before any call into Python: tell the slave of the steps taken natively since. */
 static void sync_(Instance *S) {
     if (S->nat_steps) {
-        bridge->native_done(S->slave, S->nat_steps, S->last_time);
+        bridge->native_done(S->slave, S->nat_steps, *S->time);
         S->nat_steps = 0;
     }
 }
 
-/* Take the step (t, h) with the slave's native step, without Python: only where the face
- * armed it (nothing is pending on its side), the step is the plain case (at the FMU's
- * time, a finite h > 0) and every value set since the last step is an input of the
+/* Take the step (t, h) (checked by fmi2DoStep) with the slave's native step, without
+ * Python: only where the face armed it (nothing is pending on its side) and every value
+ * set since the last step is an input of the
  * native step within its declared range; the native function itself declines a step
  * that needs a message (a refused input, a failed step, a warning), changing nothing.
  * 1: taken (outputs in the buffers, the inputs' Changed flags cleared); 0: the Python
  * path takes it (fmi_face.do_step), with the Changed flags as they were. */
 static int native_step(Instance *S, double t, double h) {
     const int64_t *sw = S->buf.native;
-    if (!sw || !sw[0] || S->native_off || !(h > 0 && isfinite(h)) ||
-        !(fabs(t - S->last_time) <= 1e-9 * fmax(1.0, fabs(S->last_time))))
+    if (!sw || !sw[0] || S->native_off)
         return 0;
     if (sw[1] != S->nat_gen) {   /* a new native entry (a new model): its arrays, once */
         sync_(S);
@@ -570,7 +489,7 @@ static int native_step(Instance *S, double t, double h) {
         else
             S->buf.integer[vr] = (int32_t)N->outputs[j];
     }
-    S->last_time = t + h;
+    *S->time = t + h;
     S->nat_steps++;
     return 1;
 }
@@ -588,8 +507,11 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
     }
     int st = bridge->call(S->slave, M_SETUP_EXPERIMENT, startTime, stopTime,
                           stopTimeDefined != fmi2False);
-    if (st <= fmi2Warning)
-        S->start_time = S->last_time = startTime;
+    if (st <= fmi2Warning) {
+        *S->time = startTime;
+        S->stop_defined = stopTimeDefined != fmi2False;
+        S->stop_time = stopTime;
+    }
     return (fmi2Status)st;
 }
 
@@ -606,7 +528,6 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     int st = bridge->call(S->slave, M_EXIT_INIT, 0, 0, 0);
     if (st <= fmi2Warning) {
         S->state = S_STEP_COMPLETE;
-        S->last_time = bridge->time(S->slave, S->start_time);
     } else {   /* refused (bad parameters: logged); fix them and call again */
         st = fmi2Error;
     }
@@ -632,8 +553,37 @@ fmi2Status fmi2Reset(fmi2Component c) {
     S->nat_gen = -1;
     S->nat_steps = 0;
     S->state = S_INSTANTIATED;
-    S->start_time = S->last_time = 0.0;
+    S->time = S->buf.time ? S->buf.time : &S->own_time;
+    *S->time = 0.0;
+    S->stop_defined = 0;
     return fmi2OK;
+}
+
+/* A step the FMU can take from its time: 0, or -1 (logged, fmi2Error, nothing done). */
+static int check_step(Instance *S, double t, double h) {
+    double now = *S->time;
+    const char *why = NULL;
+    if (!(h > 0) || !isfinite(h))
+        why = "communicationStepSize must be a finite number > 0";
+    else if (h > MAX_STEP_SIZE)
+        why = "communicationStepSize is more than one fmi2DoStep takes (MAX_STEP_SIZE, "
+              "docs/model.md section 7): make several calls";
+    else if (!(fabs(t - now) <= TIME_TOL * fmax(1.0, fabs(now))))
+        why = "currentCommunicationPoint must be the FMU's time (the end of the last step, "
+              "FMI 2.0 section 4.2.4)";
+    else if (t + h == t)
+        why = "communicationStepSize is too small to advance the time";
+    else if (S->stop_defined && t + h > S->stop_time + TIME_TOL * fmax(1.0, fabs(S->stop_time)))
+        why = "the step ends past stopTime (fmi2SetupExperiment; FMI 2.0 section 2.1.6)";
+    if (!why)
+        return 0;
+    char stop[64] = "";
+    if (S->stop_defined)
+        snprintf(stop, sizeof stop, ", stopTime = %.17g", S->stop_time);
+    logf_(S, fmi2Error, "fmi2DoStep(currentCommunicationPoint = %.17g, communicationStepSize "
+          "= %.17g): %s; the FMU is at t = %.17g%s, steps at most %g s; nothing was done", t,
+          h, why, now, stop, MAX_STEP_SIZE);
+    return -1;
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
@@ -641,22 +591,19 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Boolean noSetFMUStatePriorToCurrentCommunicationPoint) {
     (void)noSetFMUStatePriorToCurrentCommunicationPoint;
     ENTER("fmi2DoStep", S_STEP_COMPLETE)
-    if (native_step(S, currentCommunicationPoint, communicationStepSize))
+    double t = currentCommunicationPoint, h = communicationStepSize;
+    if (check_step(S, t, h) != 0)
+        return fmi2Error;   /* logged; nothing was done */
+    if (native_step(S, t, h))
         return fmi2OK;
     sync_(S);
-    int st = bridge->call(S->slave, M_DO_STEP, currentCommunicationPoint,
-                          communicationStepSize, 0);
-    if (st <= fmi2Warning) {
-        /* the face's time: off the FMU's, it stepped from its own (and warned); the
-         * native step's time check must see the same time as the face's */
-        S->last_time = bridge->time(S->slave, currentCommunicationPoint + communicationStepSize);
-    } else if (st == fmi2Discard) {
-        /* refused before anything changed (logged): the instance is still at its
-         * communication point and may step again, fmi2Terminated stays false */
-        S->last_time = bridge->time(S->slave, S->last_time);
-    } else {
+    int st = bridge->call(S->slave, M_DO_STEP, t, h, 0);
+    if (st <= fmi2Warning)
+        *S->time = t + h;
+    else if (st != fmi2Discard)
         S->state = S_STEP_FAILED;
-    }
+    /* Discard: refused before anything changed (logged): the instance is still at its
+     * communication point and may step again, fmi2Terminated stays false */
     return (fmi2Status)st;
 }
 
@@ -767,7 +714,7 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
         logf_(S, fmi2Discard, "fmi2GetRealStatus: kind %d is not a Real status", (int)s);
         return fmi2Discard;
     }
-    *value = S->last_time;
+    *value = *S->time;
     return fmi2OK;
 }
 
@@ -868,7 +815,8 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
         return fmi2Error;    /* the face left the instance as it was */
     if (S->state & (S_STEP_FAILED | S_TERMINATED))
         S->state = S_STEP_COMPLETE;
-    S->last_time = bridge->time(S->slave, S->last_time);
+    if (!S->buf.time)   /* a slave without the Time buffer: ask it */
+        S->own_time = bridge->time(S->slave, S->own_time);
     return fmi2OK;
 }
 

@@ -18,6 +18,8 @@ typedef struct {                   /* the slave's arrays the layer reads and wri
     int have_views;
     PyObject *switch_obj;          /* "Native" of _fmi_buffers: [armed, generation] */
     Py_buffer switch_view;
+    PyObject *time_obj;            /* "Time" of _fmi_buffers: [the FMU's time] */
+    Py_buffer time_view;
     PyObject *nat_objs[N_NATIVE];  /* the arrays of _fmi_native() */
     Py_buffer nat_views[N_NATIVE];
     int n_nat_views;
@@ -30,6 +32,7 @@ typedef struct {
     void *env;
     char *resources, *instance_name;
     int visible;
+    int import_error;              /* an ImportError was logged (a missing package) */
 } Slave;
 
 static const char *BUF_KEYS[4] = {"Real", "Integer", "Boolean", "Changed"};
@@ -49,6 +52,8 @@ static int py_error(Slave *s, const char *where) {
     PyObject *type, *value, *tb;
     PyErr_Fetch(&type, &value, &tb);
     PyErr_NormalizeException(&type, &value, &tb);
+    if (type && PyErr_GivenExceptionMatches(type, PyExc_ImportError))
+        s->import_error = 1;
     const char *tname = type ? ((PyTypeObject *)type)->tp_name : "error";
     PyObject *str = value ? PyObject_Str(value) : NULL;
     const char *text = str ? PyUnicode_AsUTF8(str) : NULL;
@@ -61,10 +66,12 @@ static int py_error(Slave *s, const char *where) {
     return ST_ERROR;
 }
 
-/* Forward and empty slave.log_queue (pythonfmu's LogMsg: status, category, msg). */
-static void drain_log(Slave *s) {
+/* Forward and empty slave.log_queue (pythonfmu's LogMsg: status, category, msg); the
+ * highest status forwarded (ST_OK if none). */
+static int drain_log(Slave *s) {
+    int worst = ST_OK;
     if (!s->queue || !PyList_Check(s->queue))
-        return;
+        return worst;
     Py_ssize_t n = PyList_GET_SIZE(s->queue);
     for (Py_ssize_t i = 0; i < n; i++) {
         PyObject *m = PyList_GET_ITEM(s->queue, i);
@@ -77,8 +84,9 @@ static void drain_log(Slave *s) {
         const char *c = (cat && PyUnicode_Check(cat)) ? PyUnicode_AsUTF8(cat) : NULL;
         if (PyErr_Occurred())
             PyErr_Clear();
-        s->log(s->env, (int)(status < 0 || status > ST_FATAL ? ST_ERROR : status),
-               c ? c : "logAll", t ? t : "(unreadable message)");
+        int st_msg = (int)(status < 0 || status > ST_FATAL ? ST_ERROR : status);
+        worst = st_msg > worst ? st_msg : worst;
+        s->log(s->env, st_msg, c ? c : "logAll", t ? t : "(unreadable message)");
         Py_XDECREF(st);
         Py_XDECREF(cat);
         Py_XDECREF(txt);
@@ -86,6 +94,7 @@ static void drain_log(Slave *s) {
     }
     if (PyList_SetSlice(s->queue, 0, n, NULL) < 0)
         PyErr_Clear();
+    return worst;
 }
 
 /* ---- starting Python --------------------------------------------------------------- */
@@ -141,6 +150,10 @@ static void release_views(Views *v) {
     if (v->switch_obj) {
         PyBuffer_Release(&v->switch_view);
         Py_CLEAR(v->switch_obj);
+    }
+    if (v->time_obj) {
+        PyBuffer_Release(&v->time_view);
+        Py_CLEAR(v->time_obj);
     }
     release_native(v);
 }
@@ -198,6 +211,9 @@ static int take_views(Slave *s, BridgeBuffers *b) {
     /* optional: the switch of a native step (the face offers one when its slave has one) */
     if (got == 4 && view_of(d, "Native", "q", 2, &s->v.switch_obj, &s->v.switch_view) != 0)
         s->v.switch_obj = NULL;
+    /* optional: the FMU's time, which the layer owns and the face reads */
+    if (got == 4 && view_of(d, "Time", "d", 1, &s->v.time_obj, &s->v.time_view) != 0)
+        s->v.time_obj = NULL;
     Py_DECREF(d);
     if (got != 4) {
         for (int k = 0; k < got; k++) {
@@ -217,6 +233,8 @@ static int take_views(Slave *s, BridgeBuffers *b) {
     b->n = (size_t)n;
     if (s->v.switch_obj)
         b->native = s->v.switch_view.buf;
+    if (s->v.time_obj)
+        b->time = s->v.time_view.buf;
     return 0;
 }
 
@@ -309,12 +327,14 @@ static int native_done(void *p, long steps, double time) {
 
 /* ---- slaves ------------------------------------------------------------------------ */
 static int construct(Slave *s, BridgeBuffers *b) {
-    PyObject *kw = Py_BuildValue("{s:N,s:s,s:O}", "instance_name",
+    /* the folder's name as the file system spells it (bytes that are not UTF-8 kept by
+     * surrogateescape, as os.fsdecode) */
+    PyObject *kw = Py_BuildValue("{s:N,s:N,s:O}", "instance_name",
                                  PyUnicode_DecodeUTF8(s->instance_name,
                                                       (Py_ssize_t)strlen(s->instance_name),
                                                       "replace"),
-                                 "resources", s->resources, "visible",
-                                 s->visible ? Py_True : Py_False);
+                                 "resources", PyUnicode_DecodeFSDefault(s->resources),
+                                 "visible", s->visible ? Py_True : Py_False);
     PyObject *args = PyTuple_New(0);
     s->obj = (kw && args) ? PyObject_Call(s->cls, args, kw) : NULL;
     Py_XDECREF(kw);
@@ -335,7 +355,8 @@ static int construct(Slave *s, BridgeBuffers *b) {
 
 static void *create(const char *resources, const char *module, const char *cls,
                     const char *instance_name, int visible, bridge_log_fn log, void *env,
-                    BridgeBuffers *buffers) {
+                    BridgeBuffers *buffers, int *import_error) {
+    *import_error = 0;
     Slave *s = calloc(1, sizeof *s);
     if (!s) return NULL;
     s->log = log;
@@ -369,6 +390,7 @@ static void *create(const char *resources, const char *module, const char *cls,
         }
     }
     if (st >= ST_ERROR || !s->obj) {
+        *import_error = s->import_error;
         release_views(&s->v);
         Py_CLEAR(s->obj);
         Py_CLEAR(s->queue);
@@ -456,7 +478,9 @@ static int call(void *p, int method, double a, double b, int flag) {
             st = ST_ERROR;
         Py_DECREF(r);
     }
-    drain_log(s);
+    /* a step taken with a warning (points past the vessel's end, ...) is fmi2Warning */
+    if (drain_log(s) == ST_WARNING && method == M_DO_STEP && st == ST_OK)
+        st = ST_WARNING;
     PyGILState_Release(g);
     return st;
 }
