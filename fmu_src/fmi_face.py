@@ -56,11 +56,14 @@ returns it from native_entry(); after each step the face took in Python with not
 pending, it arms the C layer ("Native" in _fmi_buffers: [armed, generation]) to take the
 next steps itself: inputs set in range go straight into the function's input array, its
 flat outputs into the buffers (_fmi_native: the maps). The function declines any step
-that needs a message, and any step with something unusual about it (a time off the
-FMU's, a value out of range, a restored state; any step size > 0 is plain) goes through
-do_step as before.
+that needs a message, and any step with something unusual about it (a value out of
+range, a restored state) goes through do_step as before.
 Before any other call into Python the C layer calls _fmi_native_done, which brings the
-face's time and caches up to date (and the slave's, native_done).
+face's caches up to date (and the slave's, native_done).
+
+The FMU's time has one owner, the C layer: it refuses a step off the FMU's time, past the
+stop time or of a bad size before any path runs, and advances the time after a step;
+the face reads it from the "Time" buffer (`time`) and keeps no copy.
 
 This module is imported by the slave under a content-derived name (fmi_bootstrap.py)
 so that two FMUs shipping different versions of it can run in one process.
@@ -181,7 +184,6 @@ class FmiFace(Fmi2Slave):
         self._bounds: dict = {}        # name -> (buffer, vr, lowest, highest allowed value)
         self._outputs: dict = {}
         self._out_slots: dict = {}     # output base name -> (buffer, index or slice)
-        self.time = 0.0
         self.phase = "instantiated"   # -> "initialization" -> "stepping"
         self.ready = False             # start_model succeeded
         self._dirty = set()            # names set since their last check
@@ -194,6 +196,8 @@ class FmiFace(Fmi2Slave):
                          "Boolean": np.zeros(n_vr, np.int32),
                          "Changed": np.zeros(n_vr, np.uint8)}
         self._changed = self._buffers["Changed"]
+        # the FMU's time, s: one place, written by the C layer (its owner), read here
+        self._clock = self._buffers["Time"] = np.zeros(1)
         # the C layer's switch for native steps (module docstring), if the slave has them
         self._native = None
         if type(self).native_entry is not FmiFace.native_entry:
@@ -509,10 +513,25 @@ class FmiFace(Fmi2Slave):
         names = self._output_names
         return {k: _num(v) for k, v in out.items() if k in names}
 
+    # ---- the FMU's time ------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """The FMU's time, s. The C layer owns it: it checks each doStep's communication
+        point and step size, advances the time after a step (native or here) and keeps it
+        in the "Time" buffer, which this reads; the face writes it only when restoring an
+        FMU state. Without the C layer (pythonfmu's own binary, a slave called from
+        Python) the face checks and advances it itself (_own_time)."""
+        return float(self._clock[0])
+
+    def _own_time(self, t: float) -> None:
+        """Set the time where no C layer owns it."""
+        if self._fmi_binary != C_BINARY:
+            self._clock[0] = t
+
     # ---- FMI entry points (all guarded) ------------------------------------------------
     def setup_experiment(self, start_time=0.0, stop_time=None, tolerance=None):
         try:
-            self.time = float(start_time)
+            self._own_time(float(start_time))
         except Exception as exc:
             self.log_exception("setupExperiment", exc)
 
@@ -552,14 +571,15 @@ class FmiFace(Fmi2Slave):
                 self.values_set(self._dirty)    # read during the call, then cleared
                 self._dirty.clear()
             t, h = float(current_time), float(step_size)
-            if not abs(t - self.time) <= 1e-9 * max(1.0, abs(self.time)):
-                self.log_msg(Fmi2Status.warning, f"{where()}: the FMU is at t = {self.time!r}; "
-                             f"stepping from there")
-                t = self.time
+            if self._fmi_binary != C_BINARY and not abs(t - self.time) <= 1e-9 * max(1.0, abs(self.time)):
+                # (the C layer refuses this before calling: fmi2DoStep's check_step)
+                self.log_msg(Fmi2Status.error, f"{where()}: currentCommunicationPoint must be "
+                             f"the FMU's time, t = {self.time!r}; nothing was done")
+                return False
             # a dict, or the slave's flat array: copied into the buffers, converted to
             # a dict only when read (a saved state converts, _get_fmu_state)
             self.outputs = self.step_model(t, h)
-            self.time = t + h
+            self._own_time(t + h)
             self._arm()
             return True
         except Exception as exc:
@@ -616,10 +636,9 @@ class FmiFace(Fmi2Slave):
         return {"fn": e["fn"], "context": e["context"], "inputs": e["inputs"],
                 "outputs": e["outputs"], "input_index": index, "output_map": omap, "bounds": bounds}
 
-    def _fmi_native_done(self, steps: int, time: float) -> None:
-        """`steps` native steps took the FMU to `time`: the C layer wrote the outputs
-        into the buffers and took the inputs set in between."""
-        self.time = time
+    def _fmi_native_done(self, steps: int) -> None:
+        """`steps` native steps were taken: the C layer wrote the outputs into the
+        buffers, the time into Time, and took the inputs set in between."""
         self._outputs = None
         self.native_done()
 
@@ -746,7 +765,7 @@ class FmiFace(Fmi2Slave):
                 raise ValueError("the state's variables are not this instance's")
             self._disarm()
             old = (self.time, self.phase, dict(self.values), self.outputs, self.ready)
-            self.time, self.phase = state.time, state.phase
+            self._clock[0], self.phase = state.time, state.phase   # the C layer reads it
             self.values.update(state.values)
             self.outputs = dict(state.outputs)
             self._changed[:] = 0
@@ -758,7 +777,7 @@ class FmiFace(Fmi2Slave):
                     self.set_model_state(state.model)
                     self.ready = True
             except Exception:
-                self.time, self.phase, _, self.outputs, self.ready = old
+                self._clock[0], self.phase, _, self.outputs, self.ready = old
                 self.values.update(old[2])
                 raise
             return True

@@ -85,9 +85,10 @@ emit({"same": runs["native"] == runs["python"], "calls": CALLS,
 
 
 def test_refusals_go_through_python_with_their_message(fmu):
-    """A value outside its declaration (nan), an input the physics refuses (mu_d0 >
-    mu_s0) and a step at another time: the native path declines, do_step says why, with
-    the same status and the instance unchanged, and the run goes on natively after."""
+    """A value outside its declaration (nan) and an input the physics refuses (mu_d0 >
+    mu_s0): the native path declines, do_step says why, with the same status and the
+    instance unchanged; a step at another time is refused by the layer before either
+    path (fmi2Error, the time unchanged); the run goes on natively after one Python step."""
     res = run_py(prelude(fmu) + '''
 out = {}
 for name, native in (("native", True), ("python", False)):
@@ -102,9 +103,8 @@ for name, native in (("native", True), ("python", False)):
         log.append([st, [m for lv, m in s.log if lv >= 3], outputs(s) == before])
         s.set({"v_proximal": 1e-3, "vessel.mu_d0": START["vessel.mu_d0"], "vessel.mu_s0": START["vessel.mu_s0"]})
     s.log.clear()
-    st = s.step(t + 0.5e-3, 1e-3)          # off the FMU's time: a warning, stepped from t
-    log.append([st, [m for lv, m in s.log if lv == 1]])
-    t += 1e-3
+    st = s.step(t + 0.5e-3, 1e-3)          # off the FMU's time: refused, still at t
+    log.append([st, [m for lv, m in s.log if lv >= 3]])
     calls0 = CALLS.get(name, 0)
     rows = []
     for _ in range(20):
@@ -120,9 +120,12 @@ emit(out)
         assert st == st_p == 2 and unchanged      # fmi2Discard, outputs as before
         assert msgs == msgs_p and msgs            # the same error, said once
     assert "v_proximal" in nat["log"][0][1][0] and "vessel.mu_d0" in nat["log"][1][1][0]
-    assert nat["log"][2][0] == 0 and nat["log"][2][1] == py["log"][2][1] != []
+    assert nat["log"][2][0] == 3 and nat["log"][2][1] == py["log"][2][1] != []
+    assert "currentCommunicationPoint must be the FMU's time" in nat["log"][2][1][0]
     assert nat["rows"] == py["rows"]
-    assert nat["calls_after"] == 0 and py["calls_after"] == 20   # native again at once
+    # the values set back after the refusals reach the model by one Python step (the
+    # refused off-time step changed nothing), then native again
+    assert nat["calls_after"] == 1 and py["calls_after"] == 20
 
 
 def test_fmu_state_and_serialization_see_the_native_steps(fmu):

@@ -56,11 +56,11 @@ emit({**out, "calls": CALLS})
     assert res["calls"]["native"] < res["calls"]["python"]   # native steps did run
 
 
-def test_a_host_off_the_fmu_time_is_warned_at_every_step(fmu):
-    """A host half a step off the FMU's time, and staying off: the Python path steps from
-    the FMU's time and warns at every step; the native path must not take the next steps
-    silently at the host's time (the layer kept the host's t + h as the FMU's time).
-    fmi2LastSuccessfulTime is the FMU's time in both."""
+def test_a_host_off_the_fmu_time_is_refused_at_every_step(fmu):
+    """A host half a step off the FMU's time, and staying off: every step is fmi2Error
+    with the layer's message, on the native and the Python path alike (the Python path
+    stepped from the FMU's time with a warning, the native one at the host's time);
+    fmi2LastSuccessfulTime and the outputs stay the FMU's."""
     res = run_py(prelude(fmu) + '''
 from fmpy.fmi2 import fmi2LastSuccessfulTime
 out = {}
@@ -73,15 +73,15 @@ for name, native in (("native", True), ("python", False)):
         s.log.clear()
         st = s.step(t, 1e-3)
         t += 1e-3
-        rows.append([st, [m for lv, m in s.log if lv == 1], s.fmu.getRealStatus(fmi2LastSuccessfulTime),
+        rows.append([st, [m for lv, m in s.log if lv >= 3], s.fmu.getRealStatus(fmi2LastSuccessfulTime),
                      outputs(s)])
     out[name] = rows
     s.fmu.terminate()
 emit(out)
 ''')
     nat, py = res["native"], res["python"]
-    assert all(len(r[1]) == 1 and "the FMU is at t" in r[1][0] for r in py)
-    assert [r[2] for r in py] == pytest.approx([4e-3, 5e-3, 6e-3], abs=1e-15)
+    assert all(r[0] == 3 and len(r[1]) == 1 and "must be the FMU's time" in r[1][0] for r in py)
+    assert [r[2] for r in py] == pytest.approx([3e-3] * 3, abs=1e-15)
     assert nat == py
 
 

@@ -91,9 +91,9 @@ typedef struct {
     int (*state_from_bytes)(void *slave, const char *data, size_t n, void **state);
     /* The slave's native step into *nat: 0, or -1 (logged; *nat zeroed). */
     int (*native)(void *slave, BridgeNative *nat);
-    /* Tell the slave that `steps` native steps took it to `time` (before any other call
-     * into it, so that Python sees what the native steps did). */
-    int (*native_done)(void *slave, long steps, double time);
+    /* Tell the slave that `steps` native steps were taken (before any other call into
+     * it, so that Python sees what the native steps did; the time is in Time). */
+    int (*native_done)(void *slave, long steps);
 } Bridge;
 
 typedef const Bridge *(*bridge_entry_fn)(void);

@@ -439,7 +439,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
 /* Before any call into Python: tell the slave of the steps taken natively since. */
 static void sync_(Instance *S) {
     if (S->nat_steps) {
-        bridge->native_done(S->slave, S->nat_steps, *S->time);
+        bridge->native_done(S->slave, S->nat_steps);
         S->nat_steps = 0;
     }
 }

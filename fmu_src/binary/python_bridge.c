@@ -314,10 +314,10 @@ done:
     return rc;
 }
 
-static int native_done(void *p, long steps, double time) {
+static int native_done(void *p, long steps) {
     Slave *s = p;
     PyGILState_STATE g = PyGILState_Ensure();
-    PyObject *r = PyObject_CallMethod(s->obj, "_fmi_native_done", "(ld)", steps, time);
+    PyObject *r = PyObject_CallMethod(s->obj, "_fmi_native_done", "(l)", steps);
     int st = r ? ST_OK : py_error(s, "the native steps (_fmi_native_done)");
     Py_XDECREF(r);
     drain_log(s);

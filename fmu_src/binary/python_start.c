@@ -161,7 +161,10 @@ static int runtime_choose(const char *resources, Runtime *rt, char *err, size_t 
  * serialise two builds. The lock all copies find is a name in Linux's abstract socket
  * namespace carrying the process id: bind() succeeds for one socket at a time, and the
  * kernel frees the name when the socket is closed or the process dies (nothing left on
- * disk, no stale lock after a crash). */
+ * disk, no stale lock after a crash). The lock's socket, NO_LOCK where the process may
+ * not make sockets (a sandbox: the start is then serialised within this copy only), or
+ * -1 with err set (another copy has been starting Python for START_WAIT_S). */
+#define NO_LOCK (-2)
 static int process_lock(char *err, size_t n_err) {
     struct sockaddr_un a;
     memset(&a, 0, sizeof a);
@@ -170,17 +173,17 @@ static int process_lock(char *err, size_t n_err) {
                        (long)getpid());
     socklen_t alen = (socklen_t)(offsetof(struct sockaddr_un, sun_path) + 1 + (size_t)len);
     int fd = socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
-    if (fd < 0) {
-        snprintf(err, n_err, "cannot make the process-wide start lock (socket: %s)",
-                 strerror(errno));
-        return -1;
-    }
+    if (fd < 0)
+        return NO_LOCK;
     struct timespec pause = {0, 1000000};   /* 1 ms */
     for (long waited = 0; bind(fd, (struct sockaddr *)&a, alen) != 0; waited++) {
-        if (errno != EADDRINUSE || waited > START_WAIT_S * 1000L) {
-            snprintf(err, n_err, "cannot take the process-wide start lock (%s)",
-                     errno == EADDRINUSE ? "another FMU has been starting Python for "
-                     "too long" : strerror(errno));
+        if (errno != EADDRINUSE) {
+            close(fd);
+            return NO_LOCK;
+        }
+        if (waited > START_WAIT_S * 1000L) {
+            snprintf(err, n_err, "another FMU in this process has been starting Python for "
+                     "more than %d s", START_WAIT_S);
             close(fd);
             return -1;
         }
@@ -297,10 +300,10 @@ const Bridge *python_ready(const char *resources, char *err, size_t n_err, char 
     pthread_mutex_lock(&py_lock);
     if (!bridge) {
         int fd = process_lock(err, n_err);
-        if (fd >= 0) {
+        if (fd != -1)
             bridge = start_locked(resources, err, n_err, warn, n_warn);
+        if (fd >= 0)
             close(fd);
-        }
     }
     const Bridge *b = bridge;
     pthread_mutex_unlock(&py_lock);
