@@ -421,7 +421,8 @@ def cmd_reliability(a) -> int:
             return EXIT_FAILED
     if not a.json.is_file():
         raise UsageError(f"{a.json}: no such file (written by --run-tests)")
-    a.out.write_text(reliability.render(json.loads(a.json.read_text())))
+    previous = a.out.read_text() if a.out.is_file() else ""   # its hand-written sections
+    a.out.write_text(reliability.render(json.loads(a.json.read_text()), previous))
     print(f"wrote {a.out}")
     return EXIT_OK
 

@@ -42,7 +42,15 @@ def run_tests(json_path: Path) -> int:
                            *TESTS], cwd=ROOT, env=env).returncode
 
 
-def render(doc: dict) -> str:
+def render(doc: dict, previous: str = "") -> str:
+    """The generated "## Reliability" section, followed by the hand-written sections of
+    `previous` (the file it replaces: every "## " section but the generated one)."""
+    kept = [sec for sec in ("\n" + previous).split("\n## ")[1:]
+            if not sec.startswith("Reliability\n")]
+    return _generated(doc) + "".join("\n## " + sec.rstrip("\n") + "\n" for sec in kept)
+
+
+def _generated(doc: dict) -> str:
     lines = ["## Reliability", "",
              "Figures recorded by `python -m harness reliability --run-tests` (it runs "
              + ", ".join(f"`{t}`" for t in TESTS) + " on a fresh build).", ""]
