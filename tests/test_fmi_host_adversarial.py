@@ -209,11 +209,20 @@ def test_a_python_loaded_privately_by_the_host_is_detected(hosts, vessel):
 
 # ---- issue 25 item 7: which Python, said whole ---------------------------------------------
 def test_a_host_of_another_python_gets_the_whole_sentence(vessel):
-    """A Python 3.12 host (ctypes): the refusal was cut mid-sentence ("runs Python 3.12.1
-    (main, May  9. Rebuild"); now it names the version and ends with what to do."""
-    py = Path("/root/.pyenv/versions/3.12.1/bin/python")
-    if not py.exists():
-        pytest.skip("no Python 3.12 on this machine")
+    """A host of another Python (3.12 here, through ctypes): the refusal was cut
+    mid-sentence ("runs Python 3.12.1 (main, May  9. Rebuild"); now it names the version
+    and ends with what to do."""
+    import glob
+    import sys
+    others = [p for m in (12, 13, 10) if m != sys.version_info[1]
+              for p in [shutil.which(f"python3.{m}"),
+                        *sorted(glob.glob(os.path.expanduser(f"~/.pyenv/versions/3.{m}.*/bin/python")))]
+              if p]
+    if not others:
+        pytest.skip("no Python of another minor version on this machine")
+    py = others[0]
+    version = subprocess.run([py, "-c", "import platform; print(platform.python_version())"],
+                             capture_output=True, text=True).stdout.strip()
     code = f'''
 import ctypes
 lib = ctypes.CDLL({str(vessel.dir / "binaries/linux64" / (vessel.id + ".so"))!r})
@@ -230,10 +239,10 @@ c = lib.fmi2Instantiate(b"x", 1, {vessel.guid.encode()!r}, None, ctypes.byref(cb
 print(c is None)
 print(msgs[-1])
 '''
-    p = subprocess.run([str(py), "-c", code], capture_output=True, text=True, timeout=60)
+    p = subprocess.run([py, "-c", code], capture_output=True, text=True, timeout=60)
     null, msg = p.stdout.splitlines()[:2]
     assert null == "True"
-    assert "Python 3.12.1" in msg and msg.endswith("rebuild the FMU with that Python"), msg
+    assert f"runs Python {version}:" in msg and msg.endswith("rebuild the FMU with that Python"), msg
 
 
 def test_with_the_build_python_gone_python3_on_path_is_used_with_a_warning(hosts, vessel,
