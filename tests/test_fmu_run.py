@@ -232,12 +232,13 @@ def test_bad_input_discard_log_rollback_reset(fmu):
         emit(r)
     """, with_output=True)
     assert res["nan_status"] == 2 and res["unchanged"]
-    assert res["order_status"] == 2 and res["zero_step"] == 2
+    assert res["order_status"] == 2
+    assert res["zero_step"] == 3    # a bad call, refused by the C layer: fmi2Error
     assert res["after_rollback"] == 0
     log1 = res["log1"]
     assert "vessel.K_v = nan" in log1[0]
     assert "vessel.mu_d0" in log1[1] and "0.01" in log1[1]
-    assert "communicationStepSize = 0.0" in log1[2]
+    assert "communicationStepSize = 0)" in log1[2] and "must be a finite number > 0" in log1[2]
     assert res["bad_param_status"] == 3 and res["after_fix"] == 0
     assert any("vessel.R_v = 0.0004" in m for m in res["log2"]), res["log2"]
     assert res["after_reset"] == [0, 0]
