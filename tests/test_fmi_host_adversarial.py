@@ -285,14 +285,18 @@ def test_two_builds_started_from_two_threads_at_once(hosts, vessel, drive, tmp_p
         assert not bad, f"{len(bad)} of 20 failed, first: {bad[0]}"
 
 
-def test_one_instance_stepped_from_two_threads_is_serialised(hosts, vessel):
+@pytest.mark.parametrize("native", ["1", "0"])
+def test_one_instance_stepped_from_two_threads_is_serialised(hosts, vessel, native):
     """Two threads each read fmi2LastSuccessfulTime t and call fmi2DoStep(t, 1 ms), 150
     times (FMI forbids calling one instance from two threads): every call is OK, or
     fmi2Error when the other thread stepped in between (its t is no longer the FMU's);
-    the final time is exactly the OK steps' sum, as if one after the other."""
+    the final time is exactly the OK steps' sum, as if one after the other. Native steps
+    and every step through Python (CATHETER_FMU_NATIVE=0). Without the instance lock, on
+    the Python path: 50 to 221 of 300 calls Discard and the time ahead of the OK steps'
+    sum (0.227 s for 79 OK steps), in 3 of 3 runs."""
     p = subprocess.run([str(hosts / "two_threads"), "share", str(vessel.dir), vessel.id,
-                        vessel.guid, "150", "0.001"], capture_output=True, text=True, env=ENV,
-                       timeout=300)
+                        vessel.guid, "150", "0.001"], capture_output=True, text=True,
+                       env={**ENV, "CATHETER_FMU_NATIVE": native}, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     r = json.loads(p.stdout)
     assert r["ok"] + r["error"] == 300 and r["other"] == 0
