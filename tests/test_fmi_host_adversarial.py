@@ -214,15 +214,16 @@ def test_a_host_of_another_python_gets_the_whole_sentence(vessel):
     and ends with what to do."""
     import glob
     import sys
-    others = [p for m in (12, 13, 10) if m != sys.version_info[1]
-              for p in [shutil.which(f"python3.{m}"),
-                        *sorted(glob.glob(os.path.expanduser(f"~/.pyenv/versions/3.{m}.*/bin/python")))]
-              if p]
+    def version(py):   # "" where it does not run (a pyenv shim of an unset version)
+        return subprocess.run([py, "-c", "import platform; print(platform.python_version())"],
+                              capture_output=True, text=True).stdout.strip()
+    others = [(p, version(p)) for m in (12, 13, 10) if m != sys.version_info[1]
+              for p in [*sorted(glob.glob(os.path.expanduser(f"~/.pyenv/versions/3.{m}.*/bin/python"))),
+                        shutil.which(f"python3.{m}")] if p]
+    others = [(p, v) for p, v in others if v]
     if not others:
         pytest.skip("no Python of another minor version on this machine")
-    py = others[0]
-    version = subprocess.run([py, "-c", "import platform; print(platform.python_version())"],
-                             capture_output=True, text=True).stdout.strip()
+    py, version = others[0]
     code = f'''
 import ctypes
 lib = ctypes.CDLL({str(vessel.dir / "binaries/linux64" / (vessel.id + ".so"))!r})
