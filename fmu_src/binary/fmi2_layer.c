@@ -85,6 +85,8 @@ typedef struct {
     double *time, own_time;
     int stop_defined;
     double stop_time;
+    int restored;               /* an FMU state set before initialization: it holds over
+                                 * fmi2SetupExperiment's startTime (as in the face) */
     FmuState *states;
 } Instance;
 
@@ -508,7 +510,8 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
     int st = bridge->call(S->slave, M_SETUP_EXPERIMENT, startTime, stopTime,
                           stopTimeDefined != fmi2False);
     if (st <= fmi2Warning) {
-        *S->time = startTime;
+        if (!S->restored)
+            *S->time = startTime;
         S->stop_defined = stopTimeDefined != fmi2False;
         S->stop_time = stopTime;
     }
@@ -528,6 +531,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     int st = bridge->call(S->slave, M_EXIT_INIT, 0, 0, 0);
     if (st <= fmi2Warning) {
         S->state = S_STEP_COMPLETE;
+        S->restored = 0;
     } else {   /* refused (bad parameters: logged); fix them and call again */
         st = fmi2Error;
     }
@@ -556,6 +560,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     S->time = S->buf.time ? S->buf.time : &S->own_time;
     *S->time = 0.0;
     S->stop_defined = 0;
+    S->restored = 0;
     return fmi2OK;
 }
 
@@ -813,6 +818,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     sync_(S);
     if (bridge->state_set(S->slave, s->py) > fmi2Warning)
         return fmi2Error;    /* the face left the instance as it was */
+    S->restored = (S->state & (S_INSTANTIATED | S_INIT)) != 0;
     if (S->state & (S_STEP_FAILED | S_TERMINATED))
         S->state = S_STEP_COMPLETE;
     if (!S->buf.time)   /* a slave without the Time buffer: ask it */
