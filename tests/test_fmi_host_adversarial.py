@@ -131,11 +131,11 @@ def polyline(tmp_path_factory):
 
 
 def test_a_polyline_run_past_its_last_point_returns_warning(hosts, polyline):
-    """v_proximal = 0.2 m/s on the tortuous vessel: the step where points first pass the
-    centerline's last point returns fmi2Warning (it was OK with the warning only logged);
-    the steps before and after are OK."""
-    inst, st, vals, log = calls(hosts, polyline, "setup:0", "init", "set:0=0.2",
-                                "steps:350:0.001", "steps:100:0.001", "steps:100:0.001")
+    """v_proximal = 0.1 m/s (its declared max) on the tortuous vessel: the step where
+    points first pass the centerline's last point (t = 0.791 s) returns fmi2Warning (it
+    was OK with the warning only logged); the steps before and after are OK."""
+    inst, st, vals, log = calls(hosts, polyline, "setup:0", "init", "set:0=0.1",
+                                "steps:700:0.001", "steps:200:0.001", "steps:100:0.001")
     assert st == [OK, OK, OK, OK, WARNING, OK]
     assert log.count("past the end of the modelled vessel centerline") == 1
 
