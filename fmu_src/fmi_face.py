@@ -63,11 +63,14 @@ returns it from native_entry(); after each step the face took in Python with not
 pending, it arms the C layer ("Native" in _fmi_buffers: [armed, generation]) to take the
 next steps itself: inputs set in range go straight into the function's input array, its
 flat outputs into the buffers (_fmi_native: the maps). The function declines any step
-that needs a message, and any step with something unusual about it (a time off the
-FMU's, a value out of range, a restored state; any step size > 0 is plain) goes through
-do_step as before.
+that needs a message, and any step with something unusual about it (a value out of
+range, a restored state) goes through do_step as before.
 Before any other call into Python the C layer calls _fmi_native_done, which brings the
-face's time and caches up to date (and the slave's, native_done).
+face's caches up to date (and the slave's, native_done).
+
+The FMU's time has one owner, the C layer: it refuses a step off the FMU's time, past the
+stop time or of a bad size before any path runs, and advances the time after a step;
+the face reads it from the "Time" buffer (`time`) and keeps no copy.
 
 This module is imported by the slave under a content-derived name (fmi_bootstrap.py)
 so that two FMUs shipping different versions of it can run in one process.
@@ -189,7 +192,6 @@ class FmiFace(Fmi2Slave):
         self._bounds: dict = {}        # name -> (buffer, vr, lowest, highest allowed value)
         self._outputs: dict = {}
         self._out_slots: dict = {}     # output base name -> (buffer, index or slice)
-        self.time = 0.0
         self.start_time = 0.0          # setupExperiment's (a saved state keeps it)
         self.phase = "instantiated"   # -> "initialization" -> "stepping"
         self.ready = False             # start_model succeeded
@@ -206,6 +208,8 @@ class FmiFace(Fmi2Slave):
                          "Boolean": np.zeros(n_vr, np.int32),
                          "Changed": np.zeros(n_vr, np.uint8)}
         self._changed = self._buffers["Changed"]
+        # the FMU's time, s: one place, written by the C layer (its owner), read here
+        self._clock = self._buffers["Time"] = np.zeros(1)
         # the C layer's switch for native steps (module docstring), if the slave has them
         self._native = None
         if type(self).native_entry is not FmiFace.native_entry:
@@ -561,17 +565,34 @@ class FmiFace(Fmi2Slave):
         names = self._output_names
         return {k: _num(v) for k, v in out.items() if k in names}
 
+    # ---- the FMU's time ------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """The FMU's time, s. The C layer owns it: it checks each doStep's communication
+        point and step size, advances the time after a step (native or here) and keeps it
+        in the "Time" buffer, which this reads; the face writes it only when restoring an
+        FMU state. Without the C layer (pythonfmu's own binary, a slave called from
+        Python) the face checks and advances it itself (_own_time)."""
+        return float(self._clock[0])
+
+    def _own_time(self, t: float) -> None:
+        """Set the time where no C layer owns it."""
+        if self._fmi_binary != C_BINARY:
+            self._clock[0] = t
+
     # ---- FMI entry points (all guarded) ------------------------------------------------
     def setup_experiment(self, start_time=0.0, stop_time=None, tolerance=None):
         try:
-            if self._restored:   # the state set before it holds (its time included)
+            if self._restored:   # the state set before it holds (its time included; the
+                # C layer keeps it too: fmi2SetupExperiment after fmi2SetFMUstate)
                 if float(start_time) != self.time:
                     self.log_msg(Fmi2Status.warning,
                                  f"setupExperiment(startTime = {start_time!r}): the FMU state "
                                  f"set before it is at t = {self.time!r}; the instance goes "
                                  f"on from that state (startTime not applied)")
                 return
-            self.time = self.start_time = float(start_time)
+            self.start_time = float(start_time)
+            self._own_time(self.start_time)
         except Exception as exc:
             self.log_exception("setupExperiment", exc)
 
@@ -618,14 +639,15 @@ class FmiFace(Fmi2Slave):
                 self.values_set(self._dirty)    # read during the call, then cleared
                 self._dirty.clear()
             t, h = float(current_time), float(step_size)
-            if not abs(t - self.time) <= 1e-9 * max(1.0, abs(self.time)):
-                self.log_msg(Fmi2Status.warning, f"{where()}: the FMU is at t = {self.time!r}; "
-                             f"stepping from there")
-                t = self.time
+            if self._fmi_binary != C_BINARY and not abs(t - self.time) <= 1e-9 * max(1.0, abs(self.time)):
+                # (the C layer refuses this before calling: fmi2DoStep's check_step)
+                self.log_msg(Fmi2Status.error, f"{where()}: currentCommunicationPoint must be "
+                             f"the FMU's time, t = {self.time!r}; nothing was done")
+                return False
             # a dict, or the slave's flat array: copied into the buffers, converted to
             # a dict only when read (a saved state converts, _get_fmu_state)
             self.outputs = self.step_model(t, h)
-            self.time = t + h
+            self._own_time(t + h)
             self._arm()
             return True
         except Exception as exc:
@@ -682,10 +704,9 @@ class FmiFace(Fmi2Slave):
         return {"fn": e["fn"], "context": e["context"], "inputs": e["inputs"],
                 "outputs": e["outputs"], "input_index": index, "output_map": omap, "bounds": bounds}
 
-    def _fmi_native_done(self, steps: int, time: float) -> None:
-        """`steps` native steps took the FMU to `time`: the C layer wrote the outputs
-        into the buffers and took the inputs set in between."""
-        self.time = time
+    def _fmi_native_done(self, steps: int) -> None:
+        """`steps` native steps were taken: the C layer wrote the outputs into the
+        buffers, the time into Time, and took the inputs set in between."""
         self._outputs = None
         self.native_done()
 
@@ -821,7 +842,8 @@ class FmiFace(Fmi2Slave):
                    self.get_model_state() if self.ready else None)
             before_init = self.phase in ("instantiated", "initialization")
             try:
-                self.start_time, self.time, self.phase = state.start, state.time, state.phase
+                # the time into the C layer's clock (it reads it from there)
+                self.start_time, self._clock[0], self.phase = state.start, state.time, state.phase
                 self.values.update(state.values)
                 self.outputs = dict(state.outputs)
                 self._changed[:] = 0
@@ -835,7 +857,7 @@ class FmiFace(Fmi2Slave):
                 self._restored = before_init and self.ready
                 return self.phase
             except Exception:
-                (self.start_time, self.time, self.phase, values, self.outputs, self.ready,
+                (self.start_time, self._clock[0], self.phase, values, self.outputs, self.ready,
                  self._restored, self._dirty, model) = old
                 self.values.update(values)
                 self._changed[:] = 0
