@@ -539,9 +539,10 @@ emit(r)
 
 
 def test_states_around_initialization_and_termination(fmu):
-    """Item 8: a running state set after a reset (Instantiated) is the initial state:
-    setup/enter/exit keep it (setupExperiment's other start time is not applied, with a
-    warning) and doStep goes on from it, bitwise as the run it came from. After
+    """Item 8: a running state set after a reset (Instantiated) puts the instance where the
+    state was taken (StepComplete, as Reference-FMUs do and fmpy's simulate_fmu(fmu_state=)
+    expects): setup/enter/exit are then refused (fmi2Error), never a silent return to
+    startTime, and doStep goes on from it, bitwise as the run it came from. After
     fmi2Terminate, setFMUstate is refused (fmi2Error) and the instance stays terminated."""
     r = child(fmu, CRAFT + r'''
 r = {}
@@ -556,7 +557,7 @@ at_11 = get(c, *names)
 r["reset"] = lib.fmi2Reset(c)
 r["set_instantiated"] = set_bytes(c, GOOD)[:2]
 r["setup"] = lib.fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0)
-r["setup_warning"] = [s for s, m in LOG if "startTime not applied" in m]
+r["setup_said"] = [s for s, m in LOG if "not allowed in state StepComplete" in m]
 r["enter"] = lib.fmi2EnterInitializationMode(c)
 r["exit"] = lib.fmi2ExitInitializationMode(c)
 r["kept"] = get(c, *names) == at_10
@@ -573,8 +574,8 @@ lib.fmi2FreeInstance(c)
 emit(r)
 ''')
     assert r["reset"] == OK and r["set_instantiated"] == [OK, OK]
-    assert r["setup"] == OK and r["setup_warning"] == [WARNING]
-    assert r["enter"] == OK and r["exit"] == OK and r["kept"]
+    assert r["setup"] == ERROR and r["setup_said"] == [ERROR]
+    assert r["enter"] == ERROR and r["exit"] == ERROR and r["kept"]
     assert r["time"] == [OK, pytest.approx(10e-3)]
     assert r["step"] == OK and r["continues"]
     assert r["terminate"] == OK
@@ -582,15 +583,13 @@ emit(r)
     assert r["step_terminated"] == ERROR and r["still_terminated"]
     assert r["reset_again"] == OK and r["set_after_reset"] == [OK, OK]
     record("adversarial:FMU state and the state machine", {
-        "reset, setFMUstate(t = 10 ms), setup/enter/exit: the state kept": r["exit"],
-        "setupExperiment(startTime = 0) over it (warning logged)": r["setup"],
+        "reset, setFMUstate(t = 10 ms): StepComplete, the state kept": r["set_instantiated"][1],
+        "setupExperiment / enterInitializationMode over it": r["setup"],
         "doStep from it (bitwise the original run)": r["step"],
         "setFMUstate after fmi2Terminate": r["set_terminated"][1],
         "doStep after that (still terminated)": r["step_terminated"]})
 
 
-@pytest.mark.xfail(strict=True, reason="the C layer keeps an instance Instantiated after "
-                   "fmi2SetFMUstate; fmpy steps right after it (clayer's state table)")
 def test_fmpy_simulate_from_a_state(fmu):
     """fmpy's simulate_fmu(fmu_state=...): instantiate, setFMUstate, doStep with no
     initialization calls; the run goes on from the state as the original did."""

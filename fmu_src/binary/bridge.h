@@ -13,7 +13,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define BRIDGE_ABI 3
+#define BRIDGE_ABI 4
 
 enum { K_REAL = 0, K_INTEGER = 1, K_BOOLEAN = 2, K_STRING = 3 };
 
@@ -84,7 +84,8 @@ typedef struct {
                                                      * without the Time buffer) */
     /* FMU states are opaque Python objects (new references). */
     int (*state_get)(void *slave, void **state);
-    int (*state_set)(void *slave, void *state);
+    int (*state_set)(void *slave, void *state, int *stepping);   /* *stepping: the state
+                                                                 * restored is a running one */
     void (*state_free)(void *state);
     /* bytes of a state: *blob is a new reference kept by the caller until freed */
     int (*state_bytes)(void *slave, void *state, void **blob, const char **data, size_t *n);

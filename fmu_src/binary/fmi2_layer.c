@@ -816,9 +816,18 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     FmuState *s = owned_state(S, "fmi2SetFMUstate", FMUstate);
     if (!s) return fmi2Error;
     sync_(S);
-    if (bridge->state_set(S->slave, s->py) > fmi2Warning)
+    int stepping = 0;
+    if (bridge->state_set(S->slave, s->py, &stepping) > fmi2Warning)
         return fmi2Error;    /* the face left the instance as it was */
     S->restored = (S->state & (S_INSTANTIATED | S_INIT)) != 0;
+    if (stepping && S->restored) {
+        /* a running state set before initialization: the instance steps on from it at
+         * once, as in Reference-FMUs (their state holds the state machine's too) and as
+         * fmpy's simulate_fmu(fmu_state=...) expects; fmi2SetupExperiment and the
+         * initialization calls are then refused, never a silent return to startTime */
+        S->state = S_STEP_COMPLETE;
+        S->restored = 0;
+    }
     if (S->state & (S_STEP_FAILED | S_TERMINATED))
         S->state = S_STEP_COMPLETE;
     if (!S->buf.time)   /* a slave without the Time buffer: ask it */

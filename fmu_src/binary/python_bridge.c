@@ -591,12 +591,13 @@ static int state_get(void *p, void **state) {
     return st;
 }
 
-static int state_set(void *p, void *state) {
+static int state_set(void *p, void *state, int *stepping) {
     Slave *s = p;
     PyGILState_STATE g = PyGILState_Ensure();
     PyObject *r = PyObject_CallMethod(s->obj, "_set_fmu_state", "(O)", (PyObject *)state);
-    /* the face says a refused state by False (or an exception) */
+    /* the face says a refused state by False (or an exception), else the phase it is in */
     int st = !r ? py_error(s, "fmi2SetFMUstate") : r == Py_False ? ST_ERROR : ST_OK;
+    *stepping = r && PyUnicode_Check(r) && PyUnicode_CompareWithASCIIString(r, "stepping") == 0;
     Py_XDECREF(r);
     drain_log(s);
     PyGILState_Release(g);
