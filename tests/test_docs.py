@@ -167,15 +167,17 @@ def quoted_matches(token: str, numbers: list) -> bool:
                          ids=[f"row{i + 1}" for i in range(len(results_rows()))])
 def test_readme_results_quote_the_file_they_cite(figure, cited):
     """Every number in a figure cell is in the cited file (to the digits quoted); a bound
-    `< X unit` (a round-off-level figure, whose digits do not reproduce) is met by a
-    number of the file within two decades below it."""
+    `< X unit` (a round-off-level figure, whose digits do not reproduce) is met by the
+    same bound in the file or by a number of the file within two decades below it."""
     assert cited.is_file(), f"README cites {cited}, which does not exist"
     text = cited.read_text()
     numbers = re.findall(NUMBER, text)
-    for value, unit in BOUND.findall(figure):   # within two decades below the bound
+    bounds = {_float(v) for v, _ in BOUND.findall(text)}
+    for value, unit in BOUND.findall(figure):   # the file's bound, or a number below it
         bound = _float(value)
-        assert any(bound / 100 <= abs(_float(n)) < bound for n in numbers), \
-            f"README: < {value} {unit}; {cited.name} has no number in [{bound / 100:g}, {bound:g})"
+        assert bound in bounds or any(bound / 100 <= abs(_float(n)) < bound for n in numbers), \
+            f"README: < {value} {unit}; {cited.name} says no < {value} and has no number in " \
+            f"[{bound / 100:g}, {bound:g})"
     plain = BOUND.sub("", figure.replace("**", ""))
     missing = [t for t in re.findall(NUMBER, plain) if not quoted_matches(t.lstrip("−-"), numbers)
                and not quoted_matches(t, numbers)]
