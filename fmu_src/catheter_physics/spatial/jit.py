@@ -8,6 +8,7 @@ fallback is logged once (logger catheter_physics.spatial: INFO where numpy was a
 WARNING where numba cannot be imported).
 """
 import logging
+from types import FunctionType
 
 from .. import kernel
 
@@ -26,3 +27,18 @@ def jit(fn):
     if not COMPILED:
         return fn
     return numba.njit(cache=True, error_model="numpy", nogil=True)(fn)
+
+
+def laws(module, names):
+    """The planar one-point laws `names` of a stage module, through `jit` from their one
+    definition: each is a copy of the function whose globals are the module's with the
+    named laws replaced by their compiled form, so a law that calls another (next_mode
+    calls in_cone) calls the compiled one. A dict by name; where numba does not run, the
+    module's own functions."""
+    if not COMPILED:
+        return {name: getattr(module, name) for name in names}
+    scope = dict(vars(module))
+    for name in names:
+        fn = getattr(module, name)
+        scope[name] = jit(FunctionType(fn.__code__, scope, name, fn.__defaults__))
+    return {name: scope[name] for name in names}
