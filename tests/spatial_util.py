@@ -59,12 +59,14 @@ def assemble(qb, q, Kbar, b, l, F=None, F_tip=(0, 0, 0), M_tip=(0, 0, 0), wall=N
     G, A, B, C = (np.zeros((n, 3, 3)) for _ in range(4))
     if wall is not None:
         Jf = np.zeros((n, 3, 3))
-        wall = tuple(wall) + (np.zeros(n), Jf, np.zeros(n), np.zeros((n + 1, 3)), np.zeros(vessel.L_SIZE))
+        rod = spatial.Rod(spatial.Params(n_links=n))        # a rod's friction arrays, friction off
+        wall = tuple(wall) + (np.zeros(n), Jf, np.zeros(n), np.zeros((n + 1, 3)), np.zeros(vessel.L_SIZE),
+                              np.zeros((n, 11)), (False,) + rod._fric_arrays)
     solver.residual(qb, q, Kbar, b, l, F, np.asarray(F_tip, float), np.asarray(M_tip, float), True,
                     theta, M, G, N, d3, r, A, B, C, np.zeros(4), np.zeros((5, 3, 3)), wall)
     if wall is None:
         return r, dense(A, B, C), M
-    A9, B9, C9, rhs = np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 9))
+    A9, B9, C9, rhs = np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 11))
     solver.contact_blocks(l, A, B, C, r, d3, Jf, A9, B9, C9, rhs)
     T9 = dense(A9, B9, C9)
     ph = np.concatenate([np.arange(9 * k, 9 * k + 3) for k in range(n)])

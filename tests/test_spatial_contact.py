@@ -22,7 +22,8 @@ K_V = 1011928.8512538814   # the ET set (models/parameters/ET.ssv), N/m^1.5
 def forces_at(geo, P, K_v=3e4, R_c=5e-4):
     n = P.shape[0] - 1
     F, J, s, d = np.zeros((n, 3)), np.zeros((n, 3, 3)), np.zeros(n), np.zeros(n)
-    wall.point_forces(geo, P, R_c, K_v, np.full(n, np.nan), 1e-3, s, F, J, d, np.zeros(vessel.L_SIZE))
+    wall.point_forces(geo, P, R_c, K_v, np.full(n, np.nan), 1e-3, s, F, J, d, np.zeros(vessel.L_SIZE),
+                      np.zeros((n, 11)))
     return F, J, d
 
 

@@ -12,9 +12,12 @@ from catheter_physics.spatial import friction
 RNG = np.random.default_rng(2026)
 
 
-def law(mode, f, v, lam, mu_d=0.04):
+E = np.array([0.6, -0.8])     # a kinetic direction
+
+
+def law(mode, f, v, lam, mu_d=0.04, e=E):
     F2, dF, c, dc = np.zeros(2), np.zeros((2, 5)), np.zeros(2), np.zeros((2, 6))
-    mult = friction.point_law(mode, f, np.asarray(v, float), np.asarray(lam, float), mu_d, F2, dF, c, dc)
+    mult = friction.point_law(mode, f, np.asarray(v, float), np.asarray(lam, float), e, mu_d, F2, dF, c, dc)
     return mult, F2, dF, c, dc
 
 
@@ -41,13 +44,24 @@ def test_point_law_derivatives_against_finite_differences(mode):
         assert np.max(np.abs(fd_c - dc)) <= 1e-6 * max(np.max(np.abs(dc)), 1.0), (fd_c, dc)
 
 
-def test_kinetic_force_lies_on_the_cone_against_the_slip():
+def test_kinetic_force_lies_on_the_cone_against_its_direction():
     for _ in range(50):
         f, v = RNG.uniform(1e-3, 0.2), RNG.normal(size=3) * 1e-6
-        mult, F2, *_ = law(friction.KINETIC, f, v, np.zeros(2), mu_d=0.04)
+        e = RNG.normal(size=2)
+        e /= np.linalg.norm(e)
+        mult, F2, *_ = law(friction.KINETIC, f, v, np.zeros(2), mu_d=0.04, e=e)
         assert not mult
         assert abs(np.linalg.norm(F2) - 0.04 * f) <= 1e-15
-        assert abs(F2 @ v[1:] + 0.04 * f * np.linalg.norm(v[1:])) <= 1e-12 * 0.04 * f * np.linalg.norm(v[1:])
+        assert abs(F2 @ e + 0.04 * f) <= 1e-15
+
+
+def test_kinetic_direction_follows_the_slip_or_turns_against_the_load():
+    e = np.array([1.0, 0.0])
+    assert friction.next_direction(friction.KINETIC, friction.KINETIC, np.array([0, 3e-6, 4e-6]), np.zeros(2), e)
+    assert np.allclose(e, [0.6, 0.8], rtol=0, atol=1e-15)
+    assert not friction.next_direction(friction.KINETIC, friction.KINETIC, np.array([0, 3e-6, 4e-6]), np.zeros(2), e)
+    assert not friction.next_direction(friction.STATIC, friction.KINETIC, np.zeros(3), np.array([0.0, 2e-3]), e)
+    assert np.array_equal(e, [0.0, -1.0])
 
 
 def test_static_constraint_is_the_force_collinear_with_minus_the_slip():
@@ -86,7 +100,8 @@ def test_mode_decision_in_the_plane_is_the_planar_ones(mode):
         vn, vt = RNG.normal() * 1e-6, abs(RNG.normal()) * 1e-6 * RNG.choice([1e-9, 1e-2, 1, 1e2])
         lam = -abs(RNG.normal()) * 0.1 * f
         want = planar.next_mode(mode, vn, vt, lam, f, 0.08, 0.04)
-        got = friction.next_mode(mode, f, np.array([vn, vt, 0.0]), np.array([lam, 0.0]), 0.08, 0.04)
+        got = friction.next_mode(mode, f, np.array([vn, vt, 0.0]), np.array([lam, 0.0]), np.array([1.0, 0.0]),
+                                 0.08, 0.04)
         assert got == want
 
 
@@ -94,3 +109,70 @@ def test_contact_angle_is_the_planar_one():
     a = 0.3
     d3, n = np.array([math.cos(a), math.sin(a), 0.0]), np.array([0.0, 1.0, 0.0])
     assert abs(friction.contact_angle(d3, n) - a) <= 1e-15
+
+
+def _reduction(set_name, steps):
+    """The paper scenario (Table 1 chain, n = 20, R_v = R_c, alpha = 12 deg, x_bend = n l)
+    with a friction set (models/parameters/<set>.ssv), pushed at 1 mm/s, held, then
+    pulled back: the planar implicit solver (numpy reference) and the 3D rod side by side,
+    the 3D rod's friction checked against its cone at every contact of every step."""
+    import catheter_physics as cp
+    from pathlib import Path
+    from catheter_physics import kinematics, params
+    from catheter_physics.solvers import implicit
+    from catheter_physics import spatial
+    from catheter_physics.spatial import vessel
+
+    alpha = math.radians(12.0)
+    ssv = params.read_ssv(Path(__file__).parents[1] / "models" / "parameters" / f"{set_name}.ssv")
+    mu = {k.split(".")[1]: v for k, v in ssv.items() if k.startswith("vessel.mu")}
+    p2 = cp.Params(n_links=20, alpha=alpha)
+    m = cp.build_model(p2)
+    rod = spatial.Rod(spatial.Params(n_links=20), vessel.bend(m.x_bend, alpha, 0.0, 0.0, R_v=p2.R_v))
+    s = cp.initial_state(m)
+    worst_p = worst_F = F_max = 0.0
+    modes, steps_differ, jammed = set(), 0, 0
+    for k, v in enumerate([1e-3] * steps[0] + [0.0] * steps[1] + [-1e-3] * steps[2]):
+        u2 = cp.Inputs(K_v=ssv["vessel.K_v"], v_proximal=v, **mu)
+        rod.set_inputs(spatial.Inputs(K_v=ssv["vessel.K_v"], v_proximal=v, **mu))
+        s = implicit.advance(m, s, u2, 1e-3)
+        rod.step(1e-3)
+        out = spatial.outputs(rod)
+        pts = kinematics.points(s.x_b, kinematics.link_angles(s.q), m.p.link_length)
+        assert np.all(out["points"][:, 2] == 0) and np.all(rod.q[:, 1:3] == 0)
+        worst_p = max(worst_p, np.max(np.abs(out["points"][:, :2] - pts)))
+        F_max = max(F_max, abs(s.F_x))
+        # the cone: static |F_t| <= mu_s |f_n|, held <= mu_d |f_n|, kinetic = mu_d |f_n|
+        f_n, f_t = out["contact.f_n"], out["contact.f_t_abs"]
+        mu_s, mu_d = out["contact.mu"].T
+        on = f_n > 0
+        kin = on & (rod.mode == friction.KINETIC)
+        assert np.all(np.abs(f_t[kin] - mu_d[kin] * f_n[kin]) <= 1e-12 * f_n[kin])
+        st = on & (rod.mode == friction.STATIC)
+        assert np.all(f_t[st] <= mu_s[st] * f_n[st] * (1 + 1e-9))
+        hd = on & (rod.mode == friction.HOLD)
+        assert np.all(f_t[hd] <= mu_d[hd] * f_n[hd] * (1 + 1e-9))
+        same = np.array_equal(np.where(on, rod.mode, 0),
+                              np.where(on, np.where(s.mode == planar.KINETIC_NEG, planar.KINETIC_POS, s.mode), 0))
+        steps_differ += not same
+        if same and not s.jammed:    # equal, consistent modes: the same equations, the same forces
+            worst_F = max(worst_F, abs(out["proximal.F_x"] - s.F_x))
+        jammed += s.jammed > 0
+        modes.update(rod.mode[on].tolist())
+    return worst_p, worst_F, F_max, modes, steps_differ, jammed
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("set_name", ["ET", "EE"])
+def test_planar_reduction_with_friction_matches_the_planar_solver(set_name):
+    """Both friction sets with points kinetic (push, pull), static and held (the stop),
+    180 steps of 1 ms. Measured: points 7.8e-15 m (ET), 5.6e-15 m (EE) apart, z exactly
+    0; proximal.F_x within 4.3e-13 (ET), 6.8e-10 (EE) of its largest value on the steps with the same
+    consistent modes at every point (ET 161 of 180, EE 162: the others are the steps where
+    the planar solver's modes cycle at the stop, near rest, and are settled (`jammed`, 2
+    and 9 steps), and those after them while the held points' forces, statically
+    indeterminate, stay as settled; the points still agree)."""
+    worst_p, worst_F, F_max, modes, differ, jammed = _reduction(set_name, (120, 20, 40))
+    assert worst_p <= 1e-12 and worst_F <= 1e-8 * F_max, (worst_p, worst_F / F_max, differ, jammed)
+    assert differ <= 0.15 * 180
+    assert {friction.KINETIC, friction.STATIC} <= modes or {friction.KINETIC, friction.HOLD} <= modes, modes

@@ -27,7 +27,7 @@ from .. import contact as planar_contact
 from ..errors import ModelError, SolverError, ValidityError
 from ..params import Inputs as PlanarInputs, Params as PlanarParams, LENGTH_MAX, RADIUS_MAX as _RADIUS_MAX
 from ..solvers.implicit import SPLIT_MAX
-from . import chain, joints, rotation, solver, vessel, wall
+from . import chain, friction, joints, rotation, solver, vessel, wall
 
 _PLANAR, _PLANAR_INPUTS = PlanarParams(), PlanarInputs()
 
@@ -65,6 +65,22 @@ class Inputs:
     F_ext: tuple = (0.0, 0.0, 0.0)               # N, dead force at the tip p_n
     M_ext: tuple = (0.0, 0.0, 0.0)               # N m, dead moment on link n
     K_v: float = _PLANAR_INPUTS.K_v              # vessel.K_v, N/m^1.5 (in a vessel)
+    mu_s0: float = 0.0                           # vessel.mu_s0 (Eq. 15; 0 with mu_d0 = 0: frictionless)
+    mu_d0: float = 0.0                           # vessel.mu_d0 (Eq. 16), <= mu_s0
+    mu_s_slope: float = 0.0                      # 1/rad
+    mu_d_slope: float = 0.0                      # 1/rad
+
+    def friction(self) -> np.ndarray:
+        """[mu_s0, mu_d0, mu_s_slope, mu_d_slope] as friction.coefficients reads them."""
+        mu = np.array([self.mu_s0, self.mu_d0, self.mu_s_slope, self.mu_d_slope], float)
+        if not np.all(np.isfinite(mu)):
+            raise ModelError("vessel.mu", mu, "friction coefficients must be finite")
+        if self.mu_s0 < 0 or self.mu_d0 < 0:
+            raise ModelError("vessel.mu_d0" if self.mu_d0 < 0 else "vessel.mu_s0", min(self.mu_s0, self.mu_d0),
+                             "must be >= 0")
+        if self.mu_d0 > self.mu_s0:
+            raise ModelError("vessel.mu_d0", self.mu_d0, f"must be <= vessel.mu_s0 = {self.mu_s0!r}")
+        return mu
 
     def vector(self) -> np.ndarray:
         """[v_proximal, omega_proximal, F_ext(3), M_ext(3)] as solver.substep reads it."""
@@ -136,7 +152,7 @@ class Rod:
         self.delta = np.zeros(n)                  # penetrations of the last step, m
         self.base_force = np.zeros(3)             # the base's force and moment on the rod
         self.base_moment = np.zeros(3)            # over the last step, N and N m
-        self._q_save = np.empty((n, 5))
+        self._q_save = np.empty((n, 10))
         self._w3 = np.zeros((8, n, 3))
         self._w33 = np.zeros((4, n, 3, 3))
         self._dx = np.zeros((n, 3))
@@ -148,8 +164,20 @@ class Rod:
         if geo is not None:
             self._wall = (np.zeros(n), np.zeros((n, 3, 3)), self.delta, np.zeros((n + 1, 3)),
                           np.zeros(vessel.L_SIZE))
-            self._aug = (np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 9)),
-                         np.zeros((n, 9)), np.zeros((n, 9), np.int64), np.zeros(9))
+            self._augs = {b: (np.zeros((n, b, b)), np.zeros((n, b, b)), np.zeros((n, b, b)), np.zeros((n, b)),
+                              np.zeros((n, b)), np.zeros((n, b), np.int64), np.zeros(b)) for b in (9, 11)}
+            self._frame = np.zeros((n, 11))
+        # the friction's state (modes, friction.FREE...; multipliers lam (n, 2), N, and
+        # kinetic directions, in the contact's (t, c)) and work arrays; fric[0]: friction on (a coefficient > 0)
+        self.mode = np.zeros(n, np.int64)
+        self.lam = np.zeros((n, 2))
+        self.kdir = np.zeros((n, 2))              # kinetic directions, unit in (t, c)
+        self._mu = np.zeros(4)
+        self._fric_arrays = (self.mode, self.lam, self._mu, np.zeros((n + 1, 3)), np.zeros((n, 4)),
+                             np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 2)),
+                             np.zeros((n, 2, 5)), np.zeros((n, 2)), np.zeros((n, 2, 6)), np.zeros(n, np.int64),
+                             np.zeros((n, 2)), np.zeros((2, 4)), np.zeros(3), np.zeros((4, 3, 3)),
+                             np.zeros((n, 2)), np.zeros(n, np.int64), self.kdir)
         self.set_inputs(u or Inputs())
         if p.start == 2:
             self.thread()
@@ -163,7 +191,7 @@ class Rod:
         s_now, Jf, delta, pts, loc = self._wall
         chain.points(0.0, self.q, self.p.link_length, pts)
         self.s[:] = math.nan
-        wall.point_forces(self.geo, pts, self.p.R_c, 0.0, self.s, 0.0, s_now, self.F, Jf, delta, loc)
+        wall.point_forces(self.geo, pts, self.p.R_c, 0.0, self.s, 0.0, s_now, self.F, Jf, delta, loc, self._frame)
         if straight and np.max(delta) > self.p.R_c:
             i = int(np.argmax(delta)) + 1
             raise ModelError("vessel", "(geometry)", f"the straight catheter at t = 0 leaves the vessel: point "
@@ -175,28 +203,37 @@ class Rod:
 
     def set_inputs(self, u: Inputs) -> None:
         self.u = u.vector()
+        self._mu[:] = u.friction()
         self.K_v = float(u.K_v)
 
     def state(self) -> np.ndarray:
-        return np.concatenate((self.hdr, self.q.ravel(), self.s, self.rate.ravel()))
+        return np.concatenate((self.hdr, self.q.ravel(), self.s, self.rate.ravel(), self.mode, self.lam.ravel(),
+                               self.kdir.ravel()))
 
     def load(self, s) -> None:
         s = np.asarray(s, float)
         n = self.n
         h = solver.H_SIZE
-        if s.shape != (h + 8 * n,) or not (np.all(np.isfinite(s[:h + 4 * n])) and np.all(np.isfinite(s[h + 5 * n:]))):
-            raise ModelError("state", s.shape, f"must be {h + 8 * n} numbers, all finite but the tracked arclengths")
+        if s.shape != (h + 13 * n,) or not (np.all(np.isfinite(s[:h + 4 * n])) and np.all(np.isfinite(s[h + 5 * n:]))):
+            raise ModelError("state", s.shape, f"must be {h + 13 * n} numbers, all finite but the tracked arclengths")
+        mode = s[h + 8 * n:h + 9 * n]
+        if not np.all(np.isin(mode, (friction.FREE, friction.STATIC, friction.KINETIC, friction.HOLD))):
+            raise ModelError("state", "(friction modes)", "friction modes must be FREE, STATIC, KINETIC or HOLD")
         self.hdr[:] = s[:h]
         self.q[:] = s[h:h + 4 * n].reshape(n, 4)
         self.s[:] = s[h + 4 * n:h + 5 * n]
-        self.rate[:] = s[h + 5 * n:].reshape(n, 3)
+        self.rate[:] = s[h + 5 * n:h + 8 * n].reshape(n, 3)
+        self.mode[:] = mode
+        self.lam[:] = s[h + 9 * n:h + 11 * n].reshape(n, 2)
+        self.kdir[:] = s[h + 11 * n:].reshape(n, 2)
 
     def step(self, dt: float) -> None:
         """Advance by dt (s) with the inputs held; on failure raise SolverError and keep the state."""
         if not (math.isfinite(dt) and dt > 0):
             raise ModelError("dt", dt, "must be a finite step > 0 s")
         saved = self.state()
-        self._last = (self.F.copy(), self.delta.copy())   # the outputs' forces, restored with the state
+        self._last = (self.F.copy(), self.delta.copy(), self._fric_arrays[5].copy(), self._fric_arrays[6].copy(),
+                      self._fric_arrays[8].copy())   # the outputs' forces, restored with the state
         t_end = self.hdr[0] + dt
         status = self._advance(self.p.damping, dt)
         if status != solver.OK:
@@ -269,15 +306,20 @@ class Rod:
     def _advance(self, c_j, dt):
         """solver.advance of the live state by dt with joint damping c_j; its status."""
         p = self.p
-        contact = None if self.geo is None else (self.geo, p.R_c, self.K_v, p.track_window, self.s) + self._wall
+        if self.geo is None:
+            contact = aug = None
+        else:
+            on = bool(np.any(self._mu[:2] > 0) or np.any(self._mu[2:] != 0))
+            contact = ((self.geo, p.R_c, self.K_v, p.track_window, self.s) + self._wall
+                       + (self._frame, (on,) + self._fric_arrays))
+            aug = self._augs[11 if on else 9]
         return solver.advance(self.hdr, self.q, self.rate, self.K, self.theta0, c_j, p.link_length, self.u,
                               self.F, dt, p.max_substep, self._q_save, self._w3, self._w33, self._dx,
-                              self._piv, self._col, self._q4, self._tmp, self._stack, contact,
-                              None if self.geo is None else self._aug)
+                              self._piv, self._col, self._q4, self._tmp, self._stack, contact, aug)
 
     def _restore(self, saved):
         self.load(saved)
-        self.F[:], self.delta[:] = self._last
+        self.F[:], self.delta[:], self._fric_arrays[5][:], self._fric_arrays[6][:], self._fric_arrays[8][:] = self._last
 
     def _check_valid(self, saved):
         """Refuse a step whose result the contact law cannot represent (docs/model.md §4.6,

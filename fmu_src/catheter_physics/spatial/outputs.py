@@ -16,10 +16,10 @@ import math
 import numpy as np
 
 from .. import contact
-from .chain import axis, base_quat, normal, points
+from .chain import axes, axis, base_quat, normal, points
 from .jit import jit
 from .joints import energy, strains
-from .solver import H_DISS, H_WORK
+from .solver import H_DISS, H_FRIC, H_WORK
 
 
 @jit
@@ -53,6 +53,12 @@ def twists(qb, q, tau, v):
         for i in range(3):
             a[i] = b[i]
             d1p[i] = d1[i]
+
+
+def _axes(q):
+    d3 = np.empty((q.shape[0], 3))
+    axes(q, d3)
+    return d3
 
 
 def outputs(rod) -> dict:
@@ -90,4 +96,15 @@ def outputs(rod) -> dict:
         out.update({"contact.f_n": f, "contact.F_n": float(f.sum()), "contact.count": int(np.sum(f > 0)),
                     "contact.max_penetration": float(max(rod.delta.max(), 0.0)), "contact.s": rod.s.copy(),
                     "energy.wall": float(np.sum(contact.wall_energy(rod.delta, rod.K_v)))})
+        fr = rod._fric_arrays
+        F2, Tq, mus = fr[8], fr[6], fr[13]
+        on = f > 0
+        f2 = np.where(on[:, None], F2, 0.0)
+        M_t = np.einsum("ij,ij->i", np.where(on[:, None], Tq, 0.0), _axes(rod.q))
+        out.update({"contact.f_t": f2[:, 0].copy(), "contact.f_c": f2[:, 1].copy(),
+                    "contact.f_t_abs": np.hypot(f2[:, 0], f2[:, 1]),
+                    "contact.F_t": float(np.hypot(f2[:, 0], f2[:, 1]).sum()),
+                    "contact.M_t": float(M_t.sum()), "contact.m_t": M_t,
+                    "contact.mu": np.where(on[:, None], mus, 0.0), "contact.mode": rod.mode.copy(),
+                    "work.friction": float(rod.hdr[H_FRIC])})
     return out

@@ -28,18 +28,20 @@ import math
 import numpy as np
 
 from .. import solvers
-from ..solvers.implicit import MAX_DPHI, NEWTON_MAX, SPLIT_MAX, TOL_PHI, TOL_R
+from ..solvers.implicit import MAX_DPHI, MODE_ROUNDS_MAX, NEWTON_MAX, SPLIT_MAX, TOL_PHI, TOL_R
 from .chain import axis, base_quat, points
 from .jit import jit
 from .joints import moments, strains
 from .rotation import quat_exp, quat_log, quat_mul, quat_normalize
+from . import friction
+from .friction import blocks as friction_blocks, converged as friction_converged, forces as friction_forces
 from .wall import point_forces
 
 OK, NOT_CONVERGED, SINGULAR = 0, 1, 2
 # hdr, the state's scalars: time s, base x m, base roll rad, the base's axial force N and
 # torque N m on the catheter at the end of the last sub-step, the drive's work J (trapezoid
-# over sub-steps of F_b dx_b + M_b dpsi_b) and the damping's dissipation J
-H_T, H_X, H_PSI, H_F, H_M, H_WORK, H_DISS, H_SIZE = range(8)
+# over sub-steps of F_b dx_b + M_b dpsi_b), the damping's and the wall friction's dissipation J
+H_T, H_X, H_PSI, H_F, H_M, H_WORK, H_DISS, H_FRIC, H_SIZE = range(9)
 substeps = jit(solvers.substeps)       # the planar solvers' rule, compiled once here
 
 
@@ -135,18 +137,30 @@ def residual(qb, q, Kbar, b, l, F, F_tip, M_tip, tangent, theta, M, G, N, d3, r,
     (geo, x_b, R_c, K_v, s_prev, window, s_now, Jf, delta, p, loc): then F and Jf are the
     wall's forces at the points of q (wall.point_forces)."""
     n = q.shape[0]
+    for k in range(n):
+        axis(q[k], d3[k])
+    on = False
     if wall is not None:
-        geo, x_b, R_c, K_v, s_prev, window, s_now, Jf, delta, p, loc = wall
+        geo, x_b, R_c, K_v, s_prev, window, s_now, Jf, delta, p, loc, frame, fric = wall
         points(x_b, q, l, p)
-        point_forces(geo, p, R_c, K_v, s_prev, window, s_now, F, Jf, delta, loc)
+        point_forces(geo, p, R_c, K_v, s_prev, window, s_now, F, Jf, delta, loc, frame)
+        on = fric[0]
+        if on:
+            friction_forces(fric, R_c, p, q, d3, frame)
     moments(qb, q, Kbar, b, theta, M, G, tangent, qrel, tmp)
     for a in range(3):
         N[n - 1, a] = F[n - 1, a] + F_tip[a]
     for k in range(n - 2, -1, -1):
         for a in range(3):
             N[k, a] = N[k + 1, a] + F[k, a]
+    if on:
+        Ft, Tq = fric[6], fric[7]
+        for a in range(3):
+            acc = 0.0
+            for k in range(n - 1, -1, -1):
+                acc += Ft[k, a]
+                N[k, a] += acc
     for k in range(n):
-        axis(q[k], d3[k])
         d, f = d3[k], N[k]
         for a in range(3):
             r[k, a] = M[k, a] - (M[k + 1, a] if k + 1 < n else 0.0)
@@ -156,6 +170,9 @@ def residual(qb, q, Kbar, b, l, F, F_tip, M_tip, tangent, theta, M, G, N, d3, r,
         if k == n - 1:
             for a in range(3):
                 r[k, a] -= M_tip[a]
+        if on:
+            for a in range(3):
+                r[k, a] -= fric[7][k, a]
         if not tangent:
             continue
         df = d[0] * f[0] + d[1] * f[1] + d[2] * f[2]
@@ -191,11 +208,11 @@ def residual(qb, q, Kbar, b, l, F, F_tip, M_tip, tangent, theta, M, G, N, d3, r,
 def contact_blocks(l, A, B, C, r, d3, Jf, A9, B9, C9, rhs):
     """The augmented Newton system (module docstring) in A9, B9, C9 (n, 9, 9), rhs (n, 9)
     from the rotation blocks A, B, C, the residual r, the axes d3 and the force Jacobians Jf."""
-    n = A.shape[0]
+    n, b = A.shape[0], A9.shape[1]
     for k in range(n):
-        for i in range(9):
+        for i in range(b):
             rhs[k, i] = 0.0
-            for j in range(9):
+            for j in range(b):
                 A9[k, i, j] = 0.0
                 B9[k, i, j] = 0.0
                 C9[k, i, j] = 0.0
@@ -234,11 +251,16 @@ def newton(qb, q, Kbar, b, l, F, F_tip, M_tip, theta, M, G, N, d3, r, A, B, C, d
             for a in range(3):
                 if not abs(r[k, a]) <= TOL_R * Kbar[k, a]:
                     done = False
+        if done and wall is not None and wall[12][0]:
+            done = friction_converged(wall[12], wall[11])
         if done:
             return OK
         if wall is not None:
             A9, B9, C9, rhs, x9, piv9, col9 = aug
+            fric = wall[12]
             contact_blocks(l, A, B, C, r, d3, wall[7], A9, B9, C9, rhs)
+            if fric[0]:
+                friction_blocks(fric, wall[2], d3, wall[11], B9, rhs)
             if not block_solve(A9, B9, C9, rhs, x9, piv9, col9):
                 return SINGULAR
             for k in range(n):
@@ -265,10 +287,84 @@ def newton(qb, q, Kbar, b, l, F, F_tip, M_tip, theta, M, G, N, d3, r, A, B, C, d
             quat_normalize(qrel)
             for a in range(4):
                 q[k, a] = qrel[a]
+        if wall is not None and wall[12][0]:
+            lam = wall[12][2]
+            for k in range(n):
+                for a in range(2):
+                    lam[k, a] += scale * aug[4][k, 9 + a]
         if big < TOL_PHI:
             residual(qb, q, Kbar, b, l, F, F_tip, M_tip, False, theta, M, G, N, d3, r, A, B, C, qrel, tmp, wall)
             return OK
     return NOT_CONVERGED
+
+
+@jit
+def solve_modes(qb, q, Kbar, b, l, F, F_tip, M_tip, theta, M, G, N, d3, r, A, B, C, dx, piv, col, qrel, qinc, tmp,
+                wall, aug):
+    """newton at the friction's fixed modes, with the planar solver's retries: from the
+    step's start, then with the held, then the held and static points released (FREE:
+    the next mode round classifies them by how they move). The multipliers restart from
+    their values on entry each time."""
+    fric = wall[12]
+    mode, lam, q_old, lam0 = fric[1], fric[2], fric[5], fric[18]
+    n = q.shape[0]
+    for k in range(n):
+        for a in range(2):
+            lam0[k, a] = lam[k, a]
+    status = newton(qb, q, Kbar, b, l, F, F_tip, M_tip, theta, M, G, N, d3, r, A, B, C, dx, piv, col, qrel, qinc,
+                    tmp, wall, aug)
+    for attempt in range(3):
+        if status == OK:
+            return OK
+        released = False
+        for k in range(n):
+            if attempt == 0:
+                continue
+            if mode[k] == friction.HOLD or (attempt == 2 and mode[k] == friction.STATIC):
+                mode[k] = friction.FREE
+                released = True
+        if attempt > 0 and not released:
+            continue
+        for k in range(n):
+            for a in range(4):
+                q[k, a] = q_old[k, a]
+            for a in range(2):
+                lam[k, a] = lam0[k, a]
+        status = newton(qb, q, Kbar, b, l, F, F_tip, M_tip, theta, M, G, N, d3, r, A, B, C, dx, piv, col, qrel,
+                        qinc, tmp, wall, aug)
+    return status
+
+
+@jit
+def mode_rounds(qb, q, Kbar, b, l, F, F_tip, M_tip, theta, M, G, N, d3, r, A, B, C, dx, piv, col, qrel, qinc, tmp,
+                wall, aug):
+    """The planar stick/slip mode logic (solvers/implicit.py) at the points: solves at fixed
+    modes, switched by friction.next_mode until consistent (at most MODE_ROUNDS_MAX);
+    where they cycle, settled monotonically (friction.settle), so that the accepted forces
+    lie in the cone."""
+    fric, frame = wall[12], wall[11]
+    mode, lam, mult, new = fric[1], fric[2], fric[13], fric[19]
+    n = q.shape[0]
+    for _ in range(MODE_ROUNDS_MAX):
+        status = solve_modes(qb, q, Kbar, b, l, F, F_tip, M_tip, theta, M, G, N, d3, r, A, B, C, dx, piv, col,
+                             qrel, qinc, tmp, wall, aug)
+        if status != OK:
+            return status
+        if not friction.update_modes(fric, frame, new):
+            return OK
+        for k in range(n):
+            if not mult[k]:
+                lam[k, 0] = 0.0
+                lam[k, 1] = 0.0
+            mode[k] = new[k]
+    status = solve_modes(qb, q, Kbar, b, l, F, F_tip, M_tip, theta, M, G, N, d3, r, A, B, C, dx, piv, col,
+                         qrel, qinc, tmp, wall, aug)
+    for _ in range(n + 1):
+        if status != OK or not friction.settle(fric, frame):
+            break
+        status = solve_modes(qb, q, Kbar, b, l, F, F_tip, M_tip, theta, M, G, N, d3, r, A, B, C, dx, piv, col,
+                             qrel, qinc, tmp, wall, aug)
+    return status
 
 
 @jit
@@ -288,6 +384,12 @@ def substep(hdr, q, rate, K, theta0, c_j, l, u, F, h, w3, w33, dx, piv, col, q4,
     n = q.shape[0]
     base_quat(hdr[H_PSI], qb)
     strains(qb, q, theta_old, qrel)
+    if contact is not None and contact[11][0]:      # friction: the step's start
+        fric = contact[11]
+        for k in range(n):
+            for a in range(4):
+                fric[5][k, a] = q[k, a]
+        points(hdr[H_X], q, l, fric[4])
     for k in range(n):
         for a in range(3):
             Kbar[k, a] = K[k, a] + c_j / h
@@ -307,13 +409,20 @@ def substep(hdr, q, rate, K, theta0, c_j, l, u, F, h, w3, w33, dx, piv, col, q4,
         status = newton(qb, q, Kbar, b, l, F, u[2:5], u[5:8], theta, M, G, N, d3, r, A, B, C, dx, piv, col,
                         qrel, qinc, tmp, None, None)
     else:
-        geo, R_c, K_v, window, s, s_now, Jf, delta, p, loc = contact
+        geo, R_c, K_v, window, s, s_now, Jf, delta, p, loc, frame, fric = contact
         w = window if window > 0.0 else 4.0 * l + abs(u[0]) * h
-        status = newton(qb, q, Kbar, b, l, F, u[2:5], u[5:8], theta, M, G, N, d3, r, A, B, C, dx, piv, col,
-                        qrel, qinc, tmp, (geo, x1, R_c, K_v, s, w, s_now, Jf, delta, p, loc), aug)
+        wl = (geo, x1, R_c, K_v, s, w, s_now, Jf, delta, p, loc, frame, fric)
+        if fric[0]:
+            status = mode_rounds(qb, q, Kbar, b, l, F, u[2:5], u[5:8], theta, M, G, N, d3, r, A, B, C, dx, piv,
+                                 col, qrel, qinc, tmp, wl, aug)
+        else:
+            status = newton(qb, q, Kbar, b, l, F, u[2:5], u[5:8], theta, M, G, N, d3, r, A, B, C, dx, piv, col,
+                            qrel, qinc, tmp, wl, aug)
         if status == OK:
             for k in range(n):
                 s[k] = s_now[k]
+            if fric[0]:
+                hdr[H_FRIC] += friction.dissipation(fric, frame)
     if status == OK:
         F1, M1 = -N[0, 0], -M[0, 0]
         hdr[H_WORK] += 0.5 * (hdr[H_F] + F1) * (x1 - hdr[H_X]) + 0.5 * (hdr[H_M] + M1) * (psi1 - hdr[H_PSI])
@@ -349,8 +458,8 @@ def rates(q, q_old, h, rate, qa, qb):
 def advance(hdr, q, rate, K, theta0, c_j, l, u, F, dt, max_substep, q_save, w3, w33, dx, piv, col, q4, tmp, stack,
             contact, aug):
     """Advance by dt in equal sub-steps of at most max_substep, each halved up to SPLIT_MAX
-    times when Newton fails (stack: int (SPLIT_MAX + 3,) scratch; q_save (n, 5): q and the
-    tracked arclengths). Each solved sub-step sets rate (the links' rotation rates, the
+    times when Newton fails (stack: int (SPLIT_MAX + 3,) scratch; q_save (n, 10): q, the
+    tracked arclengths, the friction modes, multipliers and kinetic directions). Each solved sub-step sets rate (the links' rotation rates, the
     next one's predictor). Returns OK, or the failing status with hdr, q (and the
     contact's s) as they were at the start of the failing sub-step."""
     n = q.shape[0]
@@ -368,6 +477,11 @@ def advance(hdr, q, rate, K, theta0, c_j, l, u, F, dt, max_substep, q_save, w3, 
                     q_save[i, a] = q[i, a]
                 if contact is not None:
                     q_save[i, 4] = contact[4][i]
+                    q_save[i, 5] = contact[11][1][i]
+                    q_save[i, 6] = contact[11][2][i, 0]
+                    q_save[i, 7] = contact[11][2][i, 1]
+                    q_save[i, 8] = contact[11][20][i, 0]
+                    q_save[i, 9] = contact[11][20][i, 1]
             status = substep(hdr, q, rate, K, theta0, c_j, l, u, F, h / 2.0 ** depth, w3, w33, dx, piv, col, q4,
                              tmp, contact, aug)
             if status == OK:
@@ -378,6 +492,11 @@ def advance(hdr, q, rate, K, theta0, c_j, l, u, F, dt, max_substep, q_save, w3, 
                         q[i, a] = q_save[i, a]
                     if contact is not None:
                         contact[4][i] = q_save[i, 4]
+                        contact[11][1][i] = int(q_save[i, 5])
+                        contact[11][2][i, 0] = q_save[i, 6]
+                        contact[11][2][i, 1] = q_save[i, 7]
+                        contact[11][20][i, 0] = q_save[i, 8]
+                        contact[11][20][i, 1] = q_save[i, 9]
                 if depth >= SPLIT_MAX:
                     break
                 stack[top + 1] = depth + 1

@@ -23,15 +23,18 @@ normal_magnitude = jit(contact.normal_magnitude)   # the planar law, compiled on
 
 
 @jit
-def point_forces(geo, p, R_c, K_v, s_prev, window, s_now, F, Jf, delta, loc):
+def point_forces(geo, p, R_c, K_v, s_prev, window, s_now, F, Jf, delta, loc, frame):
     """Wall forces F (n, 3) at the points p[1..n] (p: (n+1, 3), m), their Jacobians Jf
     (n, 3, 3) (N/m), the tracked arclengths s_now (n,) (from s_prev within +-window, m) and
-    the penetrations delta (n,) (m). loc: a vessel.L_SIZE scratch."""
+    the penetrations delta (n,) (m), and per point the contact's frame (n, 9) for the
+    friction stage: |f_n| (N), d|f_n|/d delta (N/m), n (3), t (3), m, |p - c| (m), krho
+    (1/m) (|f_n| = 0 where out of contact, the rest then unset). loc: a vessel.L_SIZE scratch."""
     for k in range(p.shape[0] - 1):
         s_now[k] = vessel.locate(geo, p[k + 1, 0], p[k + 1, 1], p[k + 1, 2], s_prev[k], window, loc)
         dist = loc[vessel.L_DIST]
         delta[k] = dist + R_c - loc[vessel.L_RV]
         f, fp = normal_magnitude(delta[k], K_v)
+        frame[k, 0] = 0.0
         for i in range(3):
             F[k, i] = 0.0
             for j in range(3):
@@ -43,6 +46,10 @@ def point_forces(geo, p, R_c, K_v, s_prev, window, s_now, F, Jf, delta, loc):
         m, krho = loc[vessel.L_M], loc[vessel.L_KRHO]
         c0, c1, c2 = t1 * n2 - t2 * n1, t2 * n0 - t0 * n2, t0 * n1 - t1 * n0
         g = (n0 - m * t0, n1 - m * t1, n2 - m * t2)
+        frame[k, 0], frame[k, 1], frame[k, 8], frame[k, 9], frame[k, 10] = f, fp, m, dist, krho
+        for i in range(3):
+            frame[k, 2 + i] = loc[vessel.L_N + i]
+            frame[k, 5 + i] = loc[vessel.L_T + i]
         t = (t0, t1, t2)
         c = (c0, c1, c2)
         for i in range(3):
