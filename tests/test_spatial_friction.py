@@ -176,3 +176,47 @@ def test_planar_reduction_with_friction_matches_the_planar_solver(set_name):
     assert worst_p <= 1e-12 and worst_F <= 1e-8 * F_max, (worst_p, worst_F / F_max, differ, jammed)
     assert differ <= 0.15 * 180
     assert {friction.KINETIC, friction.STATIC} <= modes or {friction.KINETIC, friction.HOLD} <= modes, modes
+
+
+def _capstan(v, omega, steps=40):
+    """design-3d V5: straight 5 mm / a 20 mm arc through 90 deg / straight 5 mm, R_c = 0.5
+    mm, R_v = R_c + 5 um, K_v = 1.01e6, mu_s = mu_d = 0.08, EI = 1e-8, l = 0.5 mm (60
+    links, threaded), a dead 0.1 N pull at the tip along the distal leg, then the base
+    driven at v (m/s) and omega (rad/s). GJ = 1e-4 N m^2 (**choice**: the closed forms do
+    not depend on GJ; at the default EI/1.3 the drive winds the catheter ~12 rad before it
+    slips, thousands of steps, and the first spun step does not converge: not done)."""
+    from catheter_physics import spatial
+    from catheter_physics.spatial import vessel
+    R_c, mu, F_tip, L_arc, L_s, l = 5e-4, 0.08, 0.1, 20e-3, 5e-3, 5e-4
+    R = L_arc / (math.pi / 2)
+    geo = vessel.bend(L_s + R, math.pi / 2, R, 0.0, R_v=R_c + 5e-6)
+    p = spatial.Params(n_links=60, link_length=l, EI=1e-8, GJ=1e-4, R_c=R_c, start=2, damping=0.0)
+    load = dict(K_v=1.01e6, F_ext=(0.0, F_tip, 0.0))
+    rod = spatial.Rod(p, geo, spatial.Inputs(v_proximal=0.0, **load))
+    rod.set_inputs(spatial.Inputs(v_proximal=v, omega_proximal=omega, mu_s0=mu, mu_d0=mu, **load))
+    for _ in range(steps):
+        rod.step(1e-3)
+    return spatial.outputs(rod)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("v, omega, F_b, M_b", [(-1e-3, 0.0, 0.11339, 0.0), (-1e-3, 2.0, 0.10929, 4.65e-6),
+                                               (0.0, 2.0, 0.1, 6.283e-6)])
+def test_capstan_with_rotation(v, omega, F_b, M_b):
+    """design-3d V5 (torque and drag in a soft string): F_b = F_tip exp(mu Theta cos psi),
+    tan psi = omega R_c/|v|, M_b = R_c tan psi (F_b - F_tip), at v = 0 the pure friction
+    torque mu R_c F_tip Theta; all within 2 %. Measured after 40 steps of 1 ms: |F_x| =
+    0.113389, 0.109275, 0.099979 N; |M_x| = 0, 4.632e-6, 6.259e-6 N m (the closed forms'
+    0.113390, 0.109293, 0.1; 0, 4.646e-6, 6.283e-6), every point in contact kinetic; the
+    friction torque contact.M_t = -proximal.M_x."""
+    psi = math.atan2(omega * 5e-4, abs(v))
+    closed = 0.1 * math.exp(0.08 * math.pi / 2 * math.cos(psi))
+    assert abs(closed - F_b) <= 5e-5 * F_b                       # the design note's numbers (5 digits)
+    out = _capstan(v, omega)
+    on = out["contact.f_n"] > 0
+    assert np.all(out["contact.mode"][on] == friction.KINETIC) and on.sum() >= 30
+    assert abs(abs(out["proximal.F_x"]) - closed) <= 0.02 * closed
+    M_closed = (5e-4 * math.tan(psi) * (closed - 0.1)) if v else 0.08 * 5e-4 * 0.1 * math.pi / 2
+    assert abs(M_closed - M_b) <= 2e-3 * max(M_b, 1e-300)
+    assert abs(abs(out["proximal.M_x"]) - M_closed) <= 0.02 * M_closed + 1e-12
+    assert abs(out["contact.M_t"] + out["proximal.M_x"]) <= 1e-9 * max(abs(out["proximal.M_x"]), 1e-12)
