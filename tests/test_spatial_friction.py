@@ -44,7 +44,8 @@ def test_point_law_derivatives_against_finite_differences(mode):
         assert np.max(np.abs(fd_c - dc)) <= 1e-6 * max(np.max(np.abs(dc)), 1.0), (fd_c, dc)
 
 
-def test_kinetic_force_lies_on_the_cone_against_its_direction():
+def test_kinetic_force_lies_on_the_cone_against_the_slip_or_its_direction():
+    """Against the slip where the point slips along its held direction e, else against e."""
     for _ in range(50):
         f, v = RNG.uniform(1e-3, 0.2), RNG.normal(size=3) * 1e-6
         e = RNG.normal(size=2)
@@ -52,7 +53,8 @@ def test_kinetic_force_lies_on_the_cone_against_its_direction():
         mult, F2, *_ = law(friction.KINETIC, f, v, np.zeros(2), mu_d=0.04, e=e)
         assert not mult
         assert abs(np.linalg.norm(F2) - 0.04 * f) <= 1e-15
-        assert abs(F2 @ e + 0.04 * f) <= 1e-15
+        d = v[1:] / np.linalg.norm(v[1:]) if v[1:] @ e > 0 else e
+        assert abs(F2 @ d + 0.04 * f) <= 1e-15
 
 
 def test_kinetic_direction_follows_the_slip_or_turns_against_the_load():
@@ -220,3 +222,33 @@ def test_capstan_with_rotation(v, omega, F_b, M_b):
     assert abs(M_closed - M_b) <= 2e-3 * max(M_b, 1e-300)
     assert abs(abs(out["proximal.M_x"]) - M_closed) <= 0.02 * M_closed + 1e-12
     assert abs(out["contact.M_t"] + out["proximal.M_x"]) <= 1e-9 * max(abs(out["proximal.M_x"]), 1e-12)
+
+
+@pytest.mark.parametrize("omega", [0.0, 0.5])
+def test_energy_balance_with_friction(omega):
+    """design-3d V7 with friction: work.proximal = the change of energy.joints +
+    energy.wall + work.damping + work.friction (the friction's dissipation, -F_t . slip
+    summed over the steps), to 1e-3 of work.proximal. The spun insertion of
+    test_spatial_contact's frictionless balance (a filleted bend turned out of the plane
+    by 0.6 rad, 1 mm/s), with mu_s = 0.08, mu_d = 0.04, 600 steps of 1 ms. Measured:
+    4.8e-5 (omega 0 and 0.5 rad/s); friction takes about half the drive's work."""
+    from catheter_physics import spatial
+    from catheter_physics.spatial import vessel
+    rod = spatial.Rod(spatial.Params(n_links=20, damping=0.0, max_substep=1e-3),
+                      vessel.bend(1.5e-3, math.radians(30), 1e-3, 0.6, R_v=5.02e-4))
+    rod.set_inputs(spatial.Inputs(K_v=1011928.8512538814, v_proximal=1e-3, omega_proximal=omega,
+                                  mu_s0=0.08, mu_d0=0.04))
+    rod.step(1e-3)
+    o0 = spatial.outputs(rod)
+    fric = 0.0
+    for _ in range(600):
+        rod.step(1e-3)
+        o = spatial.outputs(rod)
+        assert o["work.friction"] >= fric - 1e-15      # dissipation only
+        fric = o["work.friction"]
+    W = o["work.proximal"] - o0["work.proximal"]
+    dE = o["energy.joints"] + o["energy.wall"] - o0["energy.joints"] - o0["energy.wall"]
+    D = o["work.damping"] - o0["work.damping"] + o["work.friction"] - o0["work.friction"]
+    assert o["contact.count"] >= 10 and abs(o["tip.z"]) > 1e-5
+    assert o["work.friction"] - o0["work.friction"] > 0.3 * W
+    assert abs(W - dE - D) <= 1e-3 * W, (W, dE, D)

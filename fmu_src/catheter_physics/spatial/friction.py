@@ -13,8 +13,9 @@ i about its axis by (d3 . (R_c n x F_t)) d3: the pair is conjugate to v. By mode
 planar ones, friction.py; KINETIC_POS stands for "kinetic" and carries no sign here):
 
     STATIC   F2 = lam (a 2-vector multiplier),  c = |f_n| v_t + v_n lam = 0
-    KINETIC  F2 = -mu_d |f_n| e (friction.kinetic_force), e a unit 2-vector held during
-             a solve and updated between mode rounds to v_t/|v_t| (**choice**, below)
+    KINETIC  F2 = -mu_d |f_n| e (friction.kinetic_force): e = v_t/|v_t|, linearised as
+             -mu_d |f_n| (I - e e^T)/|v_t|, while the point slips by more than SLIP_MIN
+             along its held direction; else that direction (**choice**, below)
     HOLD     F2 = lam, c = v_t = 0
     FREE     F2 = 0
 
@@ -24,12 +25,14 @@ and on -|lam| (so a multiplier point leaving its cone slides against its load, e
 -lam/|lam|); mu(theta) is friction.coefficients at theta = asin|d3 . n|, the planar
 contact angle in the plane.
 
-**Choice** (the design note linearises e = v_t/|v_t| inside the solve, as
--mu_d |f_n| (I - e e^T)/|v_t|): near rest that tangent is unbounded and e flips with
-displacements of 1e-15 m, and Newton did not converge on the paper scenario's stop. As
-the planar KINETIC_POS/NEG fix the sign during a solve, e is held during a solve and a
-mode round that moves it by more than DIR_TOL is a change of mode (another round). In
-the plane e = (+-1, 0) exactly: the planar law and mode sequence.
+**Choice**: near rest the design note's tangent is unbounded and e flips with
+displacements of 1e-15 m (Newton did not converge on the paper scenario's stop), so a
+kinetic point keeps a held direction (state, like the planar KINETIC_POS/NEG's sign)
+and takes e = v_t/|v_t| only while it slips along it by more than SLIP_MIN; a mode round
+that moves the held direction by more than DIR_TOL is a change of mode (another round).
+Holding e through the whole solve instead (tried) left the directions of a spun
+insertion oscillating from round to round. In the plane e = (+-1, 0) exactly: the
+planar law and mode sequence.
 """
 import math
 
@@ -43,6 +46,7 @@ _next_mode = _LAWS["next_mode"]
 FREE, STATIC, KINETIC, HOLD = friction.FREE, friction.STATIC, friction.KINETIC_POS, friction.HOLD
 EPS_DP = friction.EPS_DP
 DIR_TOL = 1e-9     # a kinetic direction moved by less than this (unit vectors' difference) is kept
+SLIP_MIN = 1e3 * EPS_DP   # m: a kinetic point slipping more than this along its direction takes e = v_t/|v_t|
 
 
 @jit
@@ -83,9 +87,16 @@ def point_law(mode, f, v, lam, e, mu_d, F2, dF, cst, dc):
         dc[i, 4 + i] = 1.0
     if mode == KINETIC:
         g = kinetic_force(mu_d, f)
+        vt = math.sqrt(v[1] * v[1] + v[2] * v[2])
+        along = vt > SLIP_MIN and v[1] * e[0] + v[2] * e[1] > 0.0
+        d0, d1 = (v[1] / vt, v[2] / vt) if along else (e[0], e[1])
         for i in range(2):
-            F2[i] = -g * e[i]
-            dF[i, 2] = -mu_d * e[i]
+            F2[i] = -g * (d0 if i == 0 else d1)
+            dF[i, 2] = -mu_d * (d0 if i == 0 else d1)
+        if along:                   # the design note's tangent -mu_d |f_n| (I - e e^T)/|v_t|
+            dF[0, 0] = -g * (1.0 - d0 * d0) / vt
+            dF[0, 1] = dF[1, 0] = g * d0 * d1 / vt
+            dF[1, 1] = -g * (1.0 - d1 * d1) / vt
         return False
     if mode == STATIC or mode == HOLD:
         for i in range(2):
