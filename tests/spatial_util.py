@@ -89,3 +89,17 @@ def solve_static(rod, F=(0, 0, 0), M=(0, 0, 0), ramps=10, dt=1e-3):
         rod.set_inputs(spatial.Inputs(v_proximal=0.0, F_ext=tuple(s * F), M_ext=tuple(s * M)))
         rod.step(dt)
     return spatial.outputs(rod)
+
+
+def step_beside_planar(m, s, u2, rod, dt=1e-3):
+    """One step of the planar implicit solver (model m, state s, inputs u2) and of the 3D
+    rod side by side; asserts the 3D rod stays in the plane (z and the quaternions' x, y
+    exactly 0). Returns (the planar state, the 3D outputs, the points' largest distance)."""
+    from catheter_physics import kinematics
+    from catheter_physics.solvers import implicit
+    s = implicit.advance(m, s, u2, dt)
+    rod.step(dt)
+    out = spatial.outputs(rod)
+    pts = kinematics.points(s.x_b, kinematics.link_angles(s.q), m.p.link_length)
+    assert np.all(out["points"][:, 2] == 0) and np.all(rod.q[:, 1:3] == 0)
+    return s, out, np.max(np.abs(out["points"][:, :2] - pts))

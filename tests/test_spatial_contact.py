@@ -8,11 +8,9 @@ import numpy as np
 import pytest
 
 import catheter_physics as cp
-from catheter_physics import kinematics
-from catheter_physics.solvers import implicit
 from catheter_physics import spatial
 from catheter_physics.spatial import joints, vessel, wall
-from spatial_util import assemble, base, mat, qexp, qmul
+from spatial_util import assemble, base, mat, qexp, qmul, step_beside_planar
 
 RNG = np.random.default_rng(321)
 ALPHA = math.radians(12.0)
@@ -77,12 +75,8 @@ def test_planar_reduction_in_contact_matches_the_planar_solver():
     s = cp.initial_state(m)
     worst_p, dF, F_max = 0.0, [], 0.0
     for k in range(120):
-        s = implicit.advance(m, s, u2, 1e-3)
-        rod.step(1e-3)
-        out = spatial.outputs(rod)
-        pts = kinematics.points(s.x_b, kinematics.link_angles(s.q), m.p.link_length)
-        assert np.all(out["points"][:, 2] == 0) and np.all(rod.q[:, 1:3] == 0)
-        worst_p = max(worst_p, np.max(np.abs(out["points"][:, :2] - pts)))
+        s, out, dp = step_beside_planar(m, s, u2, rod)
+        worst_p = max(worst_p, dp)
         dF.append(abs(out["proximal.F_x"] - s.F_x))
         F_max = max(F_max, abs(s.F_x))
     assert worst_p <= 1e-12 and max(dF) <= 1e-8 * F_max, (worst_p, max(dF) / F_max)

@@ -8,6 +8,7 @@ import pytest
 
 from catheter_physics import friction as planar
 from catheter_physics.spatial import friction
+from spatial_util import step_beside_planar
 
 RNG = np.random.default_rng(2026)
 
@@ -120,8 +121,7 @@ def _reduction(set_name, steps):
     the 3D rod's friction checked against its cone at every contact of every step."""
     import catheter_physics as cp
     from pathlib import Path
-    from catheter_physics import kinematics, params
-    from catheter_physics.solvers import implicit
+    from catheter_physics import params
     from catheter_physics import spatial
     from catheter_physics.spatial import vessel
 
@@ -137,12 +137,8 @@ def _reduction(set_name, steps):
     for k, v in enumerate([1e-3] * steps[0] + [0.0] * steps[1] + [-1e-3] * steps[2]):
         u2 = cp.Inputs(K_v=ssv["vessel.K_v"], v_proximal=v, **mu)
         rod.set_inputs(spatial.Inputs(K_v=ssv["vessel.K_v"], v_proximal=v, **mu))
-        s = implicit.advance(m, s, u2, 1e-3)
-        rod.step(1e-3)
-        out = spatial.outputs(rod)
-        pts = kinematics.points(s.x_b, kinematics.link_angles(s.q), m.p.link_length)
-        assert np.all(out["points"][:, 2] == 0) and np.all(rod.q[:, 1:3] == 0)
-        worst_p = max(worst_p, np.max(np.abs(out["points"][:, :2] - pts)))
+        s, out, dp = step_beside_planar(m, s, u2, rod)
+        worst_p = max(worst_p, dp)
         F_max = max(F_max, abs(s.F_x))
         # the cone: static |F_t| <= mu_s |f_n|, held <= mu_d |f_n|, kinetic = mu_d |f_n|
         f_n, f_t = out["contact.f_n"], out["contact.f_t_abs"]
