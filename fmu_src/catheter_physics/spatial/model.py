@@ -12,8 +12,9 @@ and torque of the last sub-step, the drive's work and the damping's dissipation)
 (n, 4), in a vessel the points' tracked arclengths s (n,) (NaN at t = 0: a global
 search), and the links' rotation rates of the last step (n, 3) (the predictor); `state()` / `load()` copy them to and from one flat array. Every work array of
 the step is allocated once, here. Without a vessel (geo None) the rod is free but for its
-base and its dead tip load; in one, the wall acts on the points by Eq. 10, frictionless
-(wall.py: the friction cone is not in this stage yet).
+base and its dead tip load; in one, the wall acts on the points by Eq. 10 (wall.py) and,
+with a friction coefficient > 0 in the inputs, by Appendix A's friction (friction.py);
+the state then also holds the points' friction modes, multipliers and kinetic directions.
 """
 from __future__ import annotations
 
@@ -144,7 +145,7 @@ class Rod:
         self.hdr = np.zeros(solver.H_SIZE)        # solver.H_*
         self.q = np.zeros((n, 4))
         self.q[:, 0] = 1.0                        # straight along +x
-        self.F = np.zeros((n, 3))                 # point forces (wall contact: not yet)
+        self.F = np.zeros((n, 3))                 # the wall's normal forces at the points, N
         self.u = Inputs().vector()
         self.K_v = Inputs().K_v
         self.s = np.full(n, np.nan)               # tracked arclengths (in a vessel)

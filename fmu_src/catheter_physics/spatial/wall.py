@@ -1,5 +1,5 @@
 """Stage 2b of the 3D rod: the wall's normal forces at the contact points (Eq. 10 in the
-3D tube; docs/model.md §10.5). Frictionless: the friction cone is not in this stage yet.
+3D tube; docs/model.md §10.5); the friction at the same points is friction.py's.
 
 Contact points are the links' distal ends p_1..p_n (the planar model's, §2.1). For each,
 vessel.locate gives the nearest centerline point c within the tracked arclength window,
