@@ -3,7 +3,7 @@ assembled densely, rotations, and a static solve by load steps."""
 import numpy as np
 
 from catheter_physics import spatial
-from catheter_physics.spatial import chain, rotation, solver, vessel
+from catheter_physics.spatial import chain, friction, rotation, solver, vessel
 
 
 def qexp(phi):
@@ -48,29 +48,35 @@ def dense(A, B, C):
     return T
 
 
-def assemble(qb, q, Kbar, b, l, F=None, F_tip=(0, 0, 0), M_tip=(0, 0, 0), wall=None):
+def assemble(qb, q, Kbar, b, l, F=None, F_tip=(0, 0, 0), M_tip=(0, 0, 0), wall=None, fric=None):
     """(r (n, 3), the dense Newton matrix (3n, 3n), M (n, 3)) of solver.residual. With a
     wall = (geo, x_b, R_c, K_v, s_prev, window): the wall's forces at the points, and the
     Newton matrix of the augmented system (solver.contact_blocks) reduced to the rotation
-    increments (its Schur complement: the total derivative of r)."""
+    increments (its Schur complement: the total derivative of r). fric: a rod's friction
+    arrays (model.Rod._fric_arrays): its friction at their modes too (11 x 11 blocks)."""
     n = q.shape[0]
     F = np.zeros((n, 3)) if F is None else F
     theta, M, N, d3, r = (np.zeros((n, 3)) for _ in range(5))
     G, A, B, C = (np.zeros((n, 3, 3)) for _ in range(4))
     if wall is not None:
         Jf = np.zeros((n, 3, 3))
-        rod = spatial.Rod(spatial.Params(n_links=n))        # a rod's friction arrays, friction off
+        on = fric is not None
+        fric = (on,) + (fric if on else spatial.Rod(spatial.Params(n_links=n))._fric_arrays)
+        frame = np.zeros((n, 11))
         wall = tuple(wall) + (np.zeros(n), Jf, np.zeros(n), np.zeros((n + 1, 3)), np.zeros(vessel.L_SIZE),
-                              np.zeros((n, 11)), (False,) + rod._fric_arrays)
+                              frame, fric)
     solver.residual(qb, q, Kbar, b, l, F, np.asarray(F_tip, float), np.asarray(M_tip, float), True,
                     theta, M, G, N, d3, r, A, B, C, np.zeros(4), np.zeros((5, 3, 3)), wall)
     if wall is None:
         return r, dense(A, B, C), M
-    A9, B9, C9, rhs = np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 9, 9)), np.zeros((n, 11))
+    nb = 11 if on else 9
+    A9, B9, C9, rhs = np.zeros((n, nb, nb)), np.zeros((n, nb, nb)), np.zeros((n, nb, nb)), np.zeros((n, nb))
     solver.contact_blocks(l, A, B, C, r, d3, Jf, A9, B9, C9, rhs)
+    if on:
+        friction.blocks(fric, wall[2], d3, frame, B9, rhs)
     T9 = dense(A9, B9, C9)
-    ph = np.concatenate([np.arange(9 * k, 9 * k + 3) for k in range(n)])
-    y = np.setdiff1d(np.arange(9 * n), ph)
+    ph = np.concatenate([np.arange(nb * k, nb * k + 3) for k in range(n)])
+    y = np.setdiff1d(np.arange(nb * n), ph)
     T = T9[np.ix_(ph, ph)] - T9[np.ix_(ph, y)] @ np.linalg.solve(T9[np.ix_(y, y)], T9[np.ix_(y, ph)])
     return r, T, M
 

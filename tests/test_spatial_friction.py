@@ -194,7 +194,7 @@ def _capstan(v, omega, steps=40):
     rod.set_inputs(spatial.Inputs(v_proximal=v, omega_proximal=omega, mu_s0=mu, mu_d0=mu, **load))
     for _ in range(steps):
         rod.step(1e-3)
-    return spatial.outputs(rod)
+    return dict(spatial.outputs(rod), rod=rod)
 
 
 @pytest.mark.slow
@@ -248,3 +248,39 @@ def test_energy_balance_with_friction(omega):
     assert o["contact.count"] >= 10 and abs(o["tip.z"]) > 1e-5
     assert o["work.friction"] - o0["work.friction"] > 0.3 * W
     assert abs(W - dE - D) <= 1e-3 * W, (W, dE, D)
+
+
+@pytest.mark.slow
+def test_newton_matrix_with_kinetic_friction_against_finite_differences():
+    """The augmented system with friction (11 x 11 blocks) reduced to the rotations against
+    central differences of the residual at the same modes and kinetic directions: the spun
+    retraction of V5 after 5 steps, every point in contact kinetic, q perturbed out of the
+    equilibrium. Compared: the friction's part (with minus without friction). The tangent
+    leaves out the spin arm's turn and takes d(spin) = d3 . dphi (docs/model.md 10.7):
+    measured 1.8e-3 of the friction part's largest entry."""
+    from spatial_util import assemble, base, qexp, qmul
+    o = _capstan(-1e-3, 2.0, steps=5)
+    rod = o["rod"]
+    n, l = rod.n, rod.p.link_length
+    q = np.array([qmul(qexp(RNG.normal(size=3) * 1e-5), qk) for qk in rod.q])
+    b = rod.K * rod.theta0
+    wall = (rod.geo, rod.hdr[1], rod.p.R_c, rod.K_v, rod.s.copy(), 4 * l)
+    fr = rod._fric_arrays
+
+    def parts(qq):
+        r1, T1, _ = assemble(base(rod.hdr[2]), qq, rod.K, b, l, F_tip=rod.u[2:5], wall=wall, fric=fr)
+        r0, T0, _ = assemble(base(rod.hdr[2]), qq, rod.K, b, l, F_tip=rod.u[2:5], wall=wall)
+        return r1 - r0, T1 - T0
+
+    r, T = parts(q)
+    eps = 1e-8
+    fd = np.zeros_like(T)
+    for j in range(n):
+        for a in range(3):
+            e = np.zeros(3)
+            e[a] = eps
+            qp, qm = q.copy(), q.copy()
+            qp[j], qm[j] = qmul(qexp(e), q[j]), qmul(qexp(-e), q[j])
+            fd[:, 3 * j + a] = ((parts(qp)[0] - parts(qm)[0]) / (2 * eps)).ravel()
+    err = np.max(np.abs(fd - T)) / np.max(np.abs(T))
+    assert np.max(np.abs(T)) > 0 and err <= 5e-3, err

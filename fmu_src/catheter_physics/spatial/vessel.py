@@ -26,7 +26,6 @@ point, L_N (3) the outward normal, L_T (3) the axial tangent, L_RV, L_M the wall
 L_DIST = |p - c|, L_KRHO the turning rate of n.
 """
 import csv
-import logging
 import math
 
 import numpy as np
@@ -34,15 +33,7 @@ import numpy as np
 from ..errors import ModelError
 from ..vessel import FAR
 
-try:
-    import numba
-
-    jit = numba.njit
-except ImportError:             # the same source, uncompiled (slow but the same numbers)
-    logging.getLogger(__name__).warning("numba is missing: spatial.vessel runs uncompiled")
-
-    def jit(f):
-        return f
+from .jit import jit          # the 3D stages' one switch (numba, or the same source uncompiled)
 
 GEO_W = 15
 H_NP, H_NT, H_SLO, H_SHI, H_RV = range(5)
@@ -361,9 +352,10 @@ def locate(geo, px, py, pz, s_prev, window, out):
         rho = math.hypot(qx * geo[r, C_T] + qy * geo[r, C_T + 1] + qz * geo[r, C_T + 2],
                          qx * geo[r, C_V] + qy * geo[r, C_V + 1] + qz * geo[r, C_V + 2])
         s_rate = geo[r, C_SL] / rho
-        krho = (rho - geo[r, C_LR]) / (dist * rho)
+        krho = (rho - geo[r, C_LR]) / (dist * rho) if dist > 0 else 0.0   # on the centerline: no force
     tn = tx * nx + ty * ny + tz * nz
-    tx, ty, tz = tx - tn * nx, ty - tn * ny, tz - tn * nz
+    if abs(tn) < 1.0:               # (on the centerline n is any normal: t may lie along it)
+        tx, ty, tz = tx - tn * nx, ty - tn * ny, tz - tn * nz
     tl = math.sqrt(tx * tx + ty * ty + tz * tz)
     R, k_s = radius_at(geo, s)
     out[L_S] = s
