@@ -109,3 +109,18 @@ def step_beside_planar(m, s, u2, rod, dt=1e-3):
     pts = kinematics.points(s.x_b, kinematics.link_angles(s.q), m.p.link_length)
     assert np.all(out["points"][:, 2] == 0) and np.all(rod.q[:, 1:3] == 0)
     return s, out, np.max(np.abs(out["points"][:, :2] - pts))
+
+
+def rotation_fd(residual, q, eps=1e-8):
+    """Central differences (3n, 3n) of residual(q) (n, 3) under left rotation increments
+    exp(+-eps e_a) of each link."""
+    n = q.shape[0]
+    fd = np.zeros((3 * n, 3 * n))
+    for j in range(n):
+        for a in range(3):
+            e = np.zeros(3)
+            e[a] = eps
+            qp, qm = q.copy(), q.copy()
+            qp[j], qm[j] = qmul(qexp(e), q[j]), qmul(qexp(-e), q[j])
+            fd[:, 3 * j + a] = ((residual(qp) - residual(qm)) / (2 * eps)).ravel()
+    return fd

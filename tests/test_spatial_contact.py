@@ -10,7 +10,7 @@ import pytest
 import catheter_physics as cp
 from catheter_physics import spatial
 from catheter_physics.spatial import joints, vessel, wall
-from spatial_util import assemble, base, mat, qexp, qmul, step_beside_planar
+from spatial_util import assemble, base, mat, qexp, qmul, rotation_fd, step_beside_planar
 
 RNG = np.random.default_rng(321)
 ALPHA = math.radians(12.0)
@@ -117,16 +117,7 @@ def test_newton_matrix_in_contact_is_the_residuals_total_derivative():
     r, T, _ = assemble(base(0.0), q, Kbar, b, 1e-4, wall=wall_args)
     _, _, d = forces_at(geo, spatial.outputs(rod)["points"], K_v=3e5)
     assert np.sum(d > 0) >= 4                                      # points in contact (6)
-    eps = 1e-8
-    fd = np.zeros_like(T)
-    for j in range(n):
-        for a in range(3):
-            e = np.zeros(3)
-            e[a] = eps
-            qp, qm = q.copy(), q.copy()
-            qp[j], qm[j] = qmul(qexp(e), q[j]), qmul(qexp(-e), q[j])
-            fd[:, 3 * j + a] = ((assemble(base(0.0), qp, Kbar, b, 1e-4, wall=wall_args)[0]
-                                 - assemble(base(0.0), qm, Kbar, b, 1e-4, wall=wall_args)[0]) / (2 * eps)).ravel()
+    fd = rotation_fd(lambda qq: assemble(base(0.0), qq, Kbar, b, 1e-4, wall=wall_args)[0], q)
     assert np.max(np.abs(fd - T)) <= 1e-6 * np.max(np.abs(T))
 
 

@@ -258,7 +258,7 @@ def test_newton_matrix_with_kinetic_friction_against_finite_differences():
     equilibrium. Compared: the friction's part (with minus without friction). The tangent
     leaves out the spin arm's turn and takes d(spin) = d3 . dphi (docs/model.md 10.7):
     measured 1.8e-3 of the friction part's largest entry."""
-    from spatial_util import assemble, base, qexp, qmul
+    from spatial_util import assemble, base, qexp, qmul, rotation_fd
     o = _capstan(-1e-3, 2.0, steps=5)
     rod = o["rod"]
     n, l = rod.n, rod.p.link_length
@@ -272,15 +272,7 @@ def test_newton_matrix_with_kinetic_friction_against_finite_differences():
         r0, T0, _ = assemble(base(rod.hdr[2]), qq, rod.K, b, l, F_tip=rod.u[2:5], wall=wall)
         return r1 - r0, T1 - T0
 
-    r, T = parts(q)
-    eps = 1e-8
-    fd = np.zeros_like(T)
-    for j in range(n):
-        for a in range(3):
-            e = np.zeros(3)
-            e[a] = eps
-            qp, qm = q.copy(), q.copy()
-            qp[j], qm[j] = qmul(qexp(e), q[j]), qmul(qexp(-e), q[j])
-            fd[:, 3 * j + a] = ((parts(qp)[0] - parts(qm)[0]) / (2 * eps)).ravel()
+    _, T = parts(q)
+    fd = rotation_fd(lambda qq: parts(qq)[0], q)
     err = np.max(np.abs(fd - T)) / np.max(np.abs(T))
     assert np.max(np.abs(T)) > 0 and err <= 5e-3, err
