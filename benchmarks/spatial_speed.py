@@ -3,13 +3,13 @@
     python benchmarks/spatial_speed.py [--rounds 5] [--ns 20 200 1000]
 
 Table 1's chain (K_c = 8.9e-3 N m/rad, l = 0.1 mm, c_j = 1e-8 N m s/rad) inserted at
-1 mm/s. The 3D rod's contact is frictionless (no friction cone yet), so the contact rows
-are the paper scenario (ET's K_v, alpha = 12 deg, x_bend = n l) with friction off in both:
+1 mm/s. The contact rows are the paper scenario (ET's K_v, alpha = 12 deg, x_bend = n l):
   planar kernel, paper    the planar compiled stepper (kernel.compiled) on the paper
                           scenario with its friction (ET's mu): the product today
   planar kernel, mu = 0   the same, friction off
-  3D, paper, mu = 0       spatial.Rod.step in the same bend (spatial.vessel.bend),
-                          frictionless point contact (9 x 9 blocks per link)
+  3D, paper               spatial.Rod.step in the same bend (spatial.vessel.bend) with
+                          ET's friction (11 x 11 blocks per link, the mode rounds)
+  3D, paper, mu = 0       the same, frictionless point contact (9 x 9 blocks per link)
 and free rods (a tip pre-curved at 500 1/m over its distal 1 mm):
   planar kernel, free     the planar stepper, the pre-curved rod in a straight vessel of
                           R_v = 0.1 m (no contact)
@@ -91,13 +91,14 @@ def window(st):
     return run
 
 
-def rod3d(n, spin, vessel=False):
+def rod3d(n, spin, vessel=False, mu=False):
     if vessel:
-        p2, u2 = paper(n, False)
+        p2, u2 = paper(n, mu)
         m = cp.build_model(p2)
         rod = spatial.Rod(spatial.Params(n_links=n, link_length=p2.link_length, K_c=p2.K_c, R_c=p2.R_c),
                           spatial.vessel.bend(m.x_bend, p2.alpha, 0.0, 0.0, R_v=p2.R_v))
-        rod.set_inputs(spatial.Inputs(K_v=u2.K_v))
+        rod.set_inputs(spatial.Inputs(K_v=u2.K_v, mu_s0=u2.mu_s0, mu_d0=u2.mu_d0, mu_s_slope=u2.mu_s_slope,
+                                      mu_d_slope=u2.mu_d_slope))
         for _ in range(WARMUP):
             rod.step(DT)
         return window(rod)
@@ -114,6 +115,7 @@ def rod3d(n, spin, vessel=False):
 
 
 PATHS = {"planar kernel, paper": lambda n: planar(n, "paper"), "planar kernel, mu = 0": lambda n: planar(n, "mu0"),
+         "3D, paper": lambda n: rod3d(n, False, vessel=True, mu=True),
          "3D, paper, mu = 0": lambda n: rod3d(n, False, vessel=True),
          "planar kernel, free": lambda n: planar(n, "free"),
          "3D, free in plane": lambda n: rod3d(n, False), "3D, spin + tip load": lambda n: rod3d(n, True)}
@@ -145,8 +147,8 @@ def main():
             print(f"n = {n:5d}  {name:22s} {lo * 1e6:10.1f} {med * 1e6:10.1f} us  {DT / med:8.2f}x real time", flush=True)
     lines = ["# 3D rod speed beside the planar kernel", "",
              f"`python benchmarks/spatial_speed.py --rounds {a.rounds} --ns {' '.join(map(str, a.ns))}` "
-             "(the paths: the script's docstring). The 3D rod's contact is frictionless: compare it with "
-             "the planar mu = 0 row.", "",
+             "(the paths: the script's docstring). The 3D paper rows with and without friction sit beside "
+             "the planar ones.", "",
              f"Machine: {machine()}. Load average (1, 5, 15 min): {load0} at the start, {load()} at the end "
              "(a machine shared with other jobs: read ratios, not absolute times).", "",
              "| n | path | steps per round | min µs / step | median µs / step | real-time factor (median) |",
