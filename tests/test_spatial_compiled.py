@@ -39,7 +39,18 @@ for k in range(40):
     rod.step(1e-3)
     out = spatial.outputs(rod)
     wall.append([float(x) for x in rod.q.ravel()] + [out["proximal.F_x"]] + [float(x) for x in out["contact.f_n"]])
-print(json.dumps({"compiled": spatial.jit.COMPILED, "rows": rows, "wall": wall}))
+rod = spatial.Rod(spatial.Params(n_links=6, link_length=2e-4, K_c=2e-3, damping=1e-8),
+                  vessel.bend(1.0e-3, math.radians(25), 0.0, 0.5, R_v=5.05e-4))
+fric = []
+for k in range(40):
+    rod.set_inputs(spatial.Inputs(v_proximal=2e-3 if k < 30 else -1e-3, omega_proximal=1.0, K_v=3e5,
+                                  mu_s0=0.08, mu_d0=0.04, mu_s_slope=0.1))
+    rod.step(1e-3)
+    out = spatial.outputs(rod)
+    fric.append([float(x) for x in rod.q.ravel()] + [out["proximal.F_x"], out["proximal.M_x"], out["work.friction"]]
+                + [float(x) for x in out["contact.f_t"]] + [float(x) for x in out["contact.f_c"]]
+                + [float(x) for x in out["contact.mode"]])
+print(json.dumps({"compiled": spatial.jit.COMPILED, "rows": rows, "wall": wall, "fric": fric}))
 """
 
 
@@ -74,3 +85,12 @@ def test_compiled_and_uncompiled_runs_agree():
     for col in range(24, a.shape[1]):                             # proximal.F_x, contact.f_n, N
         assert d[:, col].max() <= 1e-14 * np.abs(a[:, 24:]).max()   # measured 3.5e-15
     assert np.abs(a[:, 25:]).max() > 0 and np.abs(a[:, 24]).max() > 0
+    # with friction (ET's mu and a slope; pushed, then pulled back; static and kinetic points):
+    # the same modes and forces (measured: bit for bit)
+    a, b = np.array(py["fric"]), np.array(nb["fric"])
+    d = np.abs(a - b)
+    assert np.array_equal(a[:, -6:], b[:, -6:]) and len(set(a[:, -6:].ravel())) >= 2   # modes
+    assert d[:, :24].max() <= 1e-14                                # unit quaternions
+    for col in (24, 25, 26):                                      # F_x, M_x, work.friction
+        assert d[:, col].max() <= 1e-12 * np.abs(a[:, col]).max()
+    assert d[:, 27:-6].max() <= 1e-12 * np.abs(a[:, 27:-6]).max() and np.abs(a[:, 27:-6]).max() > 0
