@@ -1,5 +1,5 @@
 """CatheterVessel3D: the FMI 2.0 co-simulation face of catheter_physics.spatial, the 3D rod
-with torsion (docs/model.md §10.7).
+with torsion (docs/model.md §10.8).
 
 Thin, as the planar slave (catheter_vessel_fmu.py) it extends: its variable table first,
 unchanged in names, value references and meaning (the planar slave's variable_table is
@@ -77,7 +77,7 @@ def _planar_rows(n: int) -> list:
 
 
 def variable_table(n: int) -> list:
-    """The interface of an n-link 3D build (docs/model.md §10.7): the planar table's rows
+    """The interface of an n-link 3D build (docs/model.md §10.8): the planar table's rows
     and value references, then the 3D variables. Order = value references."""
     R, O, out = "Real", "parameter", "output"
     c, calc = "continuous", "calculated"

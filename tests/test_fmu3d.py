@@ -1,4 +1,4 @@
-"""The 3D FMU (python build_fmu.py --dim 3; docs/model.md §10.7) against closed forms and
+"""The 3D FMU (python build_fmu.py --dim 3; docs/model.md §10.8) against closed forms and
 the planar chain: one build and one unzipped copy per module (the 3D stages compile once
 into it), one fmpy child for the physics, the C master under env -i on the same copy.
 

@@ -8,11 +8,9 @@ import numpy as np
 import pytest
 
 import catheter_physics as cp
-from catheter_physics import kinematics
-from catheter_physics.solvers import implicit
 from catheter_physics import spatial
 from catheter_physics.spatial import joints, vessel, wall
-from spatial_util import assemble, base, mat, qexp, qmul
+from spatial_util import assemble, base, mat, qexp, qmul, rotation_fd, step_beside_planar
 
 RNG = np.random.default_rng(321)
 ALPHA = math.radians(12.0)
@@ -22,7 +20,8 @@ K_V = 1011928.8512538814   # the ET set (models/parameters/ET.ssv), N/m^1.5
 def forces_at(geo, P, K_v=3e4, R_c=5e-4):
     n = P.shape[0] - 1
     F, J, s, d = np.zeros((n, 3)), np.zeros((n, 3, 3)), np.zeros(n), np.zeros(n)
-    wall.point_forces(geo, P, R_c, K_v, np.full(n, np.nan), 1e-3, s, F, J, d, np.zeros(vessel.L_SIZE))
+    wall.point_forces(geo, P, R_c, K_v, np.full(n, np.nan), 1e-3, s, F, J, d, np.zeros(vessel.L_SIZE),
+                      np.zeros((n, 11)))
     return F, J, d
 
 
@@ -76,12 +75,8 @@ def test_planar_reduction_in_contact_matches_the_planar_solver():
     s = cp.initial_state(m)
     worst_p, dF, F_max = 0.0, [], 0.0
     for k in range(120):
-        s = implicit.advance(m, s, u2, 1e-3)
-        rod.step(1e-3)
-        out = spatial.outputs(rod)
-        pts = kinematics.points(s.x_b, kinematics.link_angles(s.q), m.p.link_length)
-        assert np.all(out["points"][:, 2] == 0) and np.all(rod.q[:, 1:3] == 0)
-        worst_p = max(worst_p, np.max(np.abs(out["points"][:, :2] - pts)))
+        s, out, dp = step_beside_planar(m, s, u2, rod)
+        worst_p = max(worst_p, dp)
         dF.append(abs(out["proximal.F_x"] - s.F_x))
         F_max = max(F_max, abs(s.F_x))
     assert worst_p <= 1e-12 and max(dF) <= 1e-8 * F_max, (worst_p, max(dF) / F_max)
@@ -122,16 +117,7 @@ def test_newton_matrix_in_contact_is_the_residuals_total_derivative():
     r, T, _ = assemble(base(0.0), q, Kbar, b, 1e-4, wall=wall_args)
     _, _, d = forces_at(geo, spatial.outputs(rod)["points"], K_v=3e5)
     assert np.sum(d > 0) >= 4                                      # points in contact (6)
-    eps = 1e-8
-    fd = np.zeros_like(T)
-    for j in range(n):
-        for a in range(3):
-            e = np.zeros(3)
-            e[a] = eps
-            qp, qm = q.copy(), q.copy()
-            qp[j], qm[j] = qmul(qexp(e), q[j]), qmul(qexp(-e), q[j])
-            fd[:, 3 * j + a] = ((assemble(base(0.0), qp, Kbar, b, 1e-4, wall=wall_args)[0]
-                                 - assemble(base(0.0), qm, Kbar, b, 1e-4, wall=wall_args)[0]) / (2 * eps)).ravel()
+    fd = rotation_fd(lambda qq: assemble(base(0.0), qq, Kbar, b, 1e-4, wall=wall_args)[0], q)
     assert np.max(np.abs(fd - T)) <= 1e-6 * np.max(np.abs(T))
 
 
