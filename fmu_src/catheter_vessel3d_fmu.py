@@ -141,9 +141,25 @@ def variable_table(n: int) -> list:
 
 @dataclass(frozen=True)
 class RodState:
-    """The model state: the rod's flat state array [t, x_b, psi_b, q_1..q_n (w, x, y, z)]
-    (spatial.Rod.state)."""
+    """The model state: the rod's flat state array (spatial.Rod.state: the header, the link
+    quaternions (w, x, y, z), the tracked arclengths, the friction state), with the
+    arclengths not yet tracked (NaN in the rod: no wall point found yet) as 0 and marked
+    False in `tracked`, since a serialized state holds finite numbers only."""
     rod: np.ndarray
+    tracked: np.ndarray
+
+
+def _arclengths(n: int) -> slice:
+    """Where the tracked arclengths stand in spatial.Rod.state()."""
+    h = spatial.solver.H_SIZE
+    return slice(h + 4 * n, h + 5 * n)
+
+
+def _rod_state(flat: np.ndarray, n: int) -> RodState:
+    flat = flat.copy()
+    tracked = np.isfinite(flat[_arclengths(n)])
+    flat[_arclengths(n)][~tracked] = 0.0
+    return RodState(flat, tracked)
 
 
 class CatheterVessel3D(FmiFace):
@@ -204,18 +220,21 @@ class CatheterVessel3D(FmiFace):
         return self._rod_outputs()
 
     def get_model_state(self):
-        return RodState(self.rod.state())
+        return _rod_state(self.rod.state(), self.rod.n)
 
     def set_model_state(self, state):
         rod = spatial.Rod(self._params())
-        _face.check_layout(state, RodState(rod.state()))   # n links, dtype
-        q = state.rod[3:].reshape(rod.n, 4)
+        _face.check_layout(state, _rod_state(rod.state(), rod.n))   # n links, dtypes
+        h = spatial.solver.H_SIZE   # the header, then the n link quaternions
+        q = state.rod[h:h + 4 * rod.n].reshape(rod.n, 4)
         norm = np.linalg.norm(q, axis=1)
         if not np.all(np.abs(norm - 1.0) <= 1e-12):
             k = int(np.argmax(np.abs(norm - 1.0)))
             raise ValueError(f"model state: the quaternion of link {k + 1} has norm "
                              f"{float(norm[k])!r}, not 1")
-        rod.load(state.rod)
+        flat = state.rod.copy()
+        flat[_arclengths(rod.n)][~state.tracked] = np.nan
+        rod.load(flat)
         rod.set_inputs(self._inputs())
         self.rod = rod
 

@@ -177,8 +177,8 @@ def test_a_crafted_state_is_refused_and_the_instance_kept(tmp_path):
     before = s.get_real(sorted(vr.values()))
     crafted = dataclasses.replace(good, outputs={**good.outputs, "tip.roll": 1.0})
     rod = good.model.rod.copy()
-    rod[3] *= 1.01                                         # link 1's w: |q| != 1
-    unnormed = dataclasses.replace(good, model=cv3.RodState(rod))
+    rod[cv3.spatial.solver.H_SIZE] *= 1.01                    # link 1's w: |q| != 1
+    unnormed = dataclasses.replace(good, model=dataclasses.replace(good.model, rod=rod))
     errors = []
     s.log_msg = lambda status, msg: errors.append(msg)
     assert s._set_fmu_state(crafted) is False and "state output tip.roll" in errors[-1]
