@@ -165,3 +165,21 @@ def test_fmu_started_by_its_c_layer_names_the_python_it_started(fmu, tmp_path):
     (msg,) = [ln for ln in p.stderr.splitlines() if "lacks numpy" in ln]
     assert "started by the FMU in this host without Python" in msg, msg
     assert f"-m pip install numpy`" in msg and "CATHETER_FMU_PYTHON" in msg, msg
+
+
+@pytest.mark.parametrize("reason, level", [
+    ("numba is not importable (ModuleNotFoundError: No module named 'numba')", "WARNING"),
+    ("CATHETER_VESSEL_KERNEL=numpy", "INFO")])
+def test_numpy_path_is_said_per_model_where_an_fmu_logger_hears_it(monkeypatch, caplog, reason,
+                                                                    level):
+    """Issue 22 item 12: where numba does not run, each model says it runs on the numpy
+    reference when its stepper is made (the FMU wraps that in its FMI logger; the line at
+    import time goes to stderr only): a warning, an info where numpy was asked for; once."""
+    from catheter_physics import kernel
+    monkeypatch.setattr(kernel, "BACKEND", "numpy")
+    monkeypatch.setattr(kernel, "REASON", reason)
+    model = cp.build_model(cp.Params(n_links=5))
+    with caplog.at_level("INFO", logger="catheter_physics.kernel"):
+        assert kernel.compiled_for(model) is None and kernel.compiled_for(model) is None
+    said = [(r.levelname, r.getMessage()) for r in caplog.records]
+    assert said == [(level, f"physics kernel: this model runs on the numpy reference: {reason}")]

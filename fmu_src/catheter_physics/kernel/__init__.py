@@ -55,18 +55,21 @@ def compiled_for(model):
     kernel does not implement, or numba failing to compile or load (logged once per
     model, with the reason). A stepper's buffers are not for stepping from two threads
     at once: each FMU instance makes its own."""
-    if BACKEND != "numba":
-        return None
     key = id(model)
     entry = _why.get(key)
     known = entry is not None and entry[0]() is model
     if known and entry[1] is not None:
         return None
-    from .compiled import Compiled, unsupported
-    why, inst = unsupported(model.p), None
-    if why:   # the explicit solver was asked for; anything else is a gap of the kernel
+    inst = None
+    if BACKEND != "numba":   # said per model too: the import-time line reaches no FMI logger
+        why, asked = REASON or "numba does not run here", REASON.startswith(ENV)
+    else:
+        from .compiled import Compiled, unsupported
+        why = unsupported(model.p)
+        asked = model.p.solver != "implicit"   # the explicit solver; else a gap of the kernel
+    if why:
         if not known:
-            (log.info if model.p.solver != "implicit" else log.warning)(
+            (log.info if asked else log.warning)(
                 "physics kernel: this model runs on the numpy reference: %s", why)
     else:
         try:
