@@ -7,9 +7,12 @@ values to drive_physics.Params, the state hooks. Everything generic is in fmi_fa
 all physics in drive_physics. Built by `python build_fmu.py --drive`.
 """
 
-import drive_physics as dp
 import fmi_bootstrap
-from pythonfmu.default_experiment import DefaultExperiment
+
+# drive_physics imports numpy and scipy (expm): refused at instantiation with the pip line
+fmi_bootstrap.require("numpy", "scipy", needed_by="the drive model (drive_physics)")
+import drive_physics as dp  # noqa: E402
+from pythonfmu.default_experiment import DefaultExperiment  # noqa: E402
 
 
 _face = globals().get("_face") or fmi_bootstrap.load_face(__file__)   # fmi_bootstrap.py

@@ -6,9 +6,12 @@ parameters) and any SSP tool runs it without master-side inputs. Built by
 `python build_fmu.py --profile`.
 """
 
-from drive_physics import profile as prof
 import fmi_bootstrap
-from pythonfmu.default_experiment import DefaultExperiment
+
+# drive_physics (its package) imports numpy and scipy: refused at instantiation with the pip line
+fmi_bootstrap.require("numpy", "scipy", needed_by="drive_physics, the profile's package")
+from drive_physics import profile as prof  # noqa: E402
+from pythonfmu.default_experiment import DefaultExperiment  # noqa: E402
 
 
 _face = globals().get("_face") or fmi_bootstrap.load_face(__file__)   # fmi_bootstrap.py
