@@ -53,7 +53,11 @@ SLOW = {"test_solvers.py::test_explicit_proximal_force_is_minus_the_x_sum_of_con
         "test_identify.py::test_coverage_study_small",   # 8.8 s
         "test_identify.py::test_cli_end_to_end",         # 2.6 s
         "test_kinematics.py::test_free_chain_conserves_energy_and_damped_loses_it",  # 2.1 s
-        "test_identify_independent.py::test_every_trial_classified_as_simulated",  # 4.4 s
+        # the independent simulator's variants (a module fixture of 4.4 s, on whichever
+        # of its three tests runs first)
+        "test_identify_independent.py::test_every_trial_classified_as_simulated",
+        "test_identify_independent.py::test_intervals_cover_on_every_variant",
+        "test_identify_independent.py::test_mu_s_without_a_breakaway_is_not_identified",
         "test_spatial_start.py::test_threaded_in_a_straight_vessel_is_the_straight_start",  # 3.2 s
         "test_spatial_closed_forms.py::test_greenhill_critical_torque_of_a_clamped_rod"}  # 1.4 s
 # FMU tests of the README's suite: the build, the FMU through fmpy, one host (fmpy's)
