@@ -126,16 +126,18 @@ def test_a_step_past_the_stop_time_is_an_error(hosts, vessel):
 
 @pytest.fixture(scope="module")
 def polyline(tmp_path_factory):
-    return unzip(built_target("--vessel", "models/vessels/tortuous.csv"), tmp_path_factory,
+    return unzip(built_target("--vessel", "models/vessels/short_bends.csv"), tmp_path_factory,
                  "polyline")
 
 
 def test_a_polyline_run_past_its_last_point_returns_warning(hosts, polyline):
-    """v_proximal = 0.1 m/s (its declared max) on the tortuous vessel: the step where
-    points first pass the centerline's last point (t = 0.791 s) returns fmi2Warning (it
-    was OK with the warning only logged); the steps before and after are OK."""
+    """v_proximal = 0.1 m/s (its declared max) through short_bends.csv (16 mm): the step
+    where the tip first passes the centerline's last point (t = 0.139 s) returns
+    fmi2Warning (it was OK with the warning only logged); the steps before and after are OK.
+    (Through tortuous.csv the base, which moves along x only, leaves the vessel at its first
+    bend first: the validity guard refuses that step, Discard, at t = 0.524 s.)"""
     inst, st, vals, log = calls(hosts, polyline, "setup:0", "init", "set:0=0.1",
-                                "steps:700:0.001", "steps:200:0.001", "steps:100:0.001")
+                                "steps:100:0.001", "steps:100:0.001", "steps:100:0.001")
     assert st == [OK, OK, OK, OK, WARNING, OK]
     assert log.count("past the end of the modelled vessel centerline") == 1
 
